@@ -1,0 +1,1 @@
+"""Experiments: scenarios, runner, metrics, logging, video, sweeps, bench and the qolo CLI."""

@@ -1,0 +1,1 @@
+"""Pure pipeline algorithms (detection -> DS planner -> MPC); never imports the simulator."""

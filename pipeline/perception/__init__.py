@@ -1,0 +1,1 @@
+"""Perception (thesis ch. 7): scans to obstacles and the target."""

@@ -1,0 +1,1 @@
+"""High-level DS planner (thesis ch. 5): modulated dynamical systems."""

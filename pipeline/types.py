@@ -1,0 +1,430 @@
+"""Contracts between the simulator and the pipeline stages (DESIGN §2).
+
+Plain frozen dataclasses of numpy arrays; numpy and the standard library only, so that both ``sim``
+and ``pipeline`` can import them.  Everything is in the world frame (REP-103: x forward, y left,
+z up, yaw counter-clockwise) unless a field name says otherwise; units are in the field names.
+
+Arrays are converted to ``float64`` (or ``int64`` for ids) and made read-only in ``__post_init__``
+so that a stage can never mutate another stage's data by accident.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+from typing import Mapping, Optional, Tuple
+
+import numpy as np
+
+__all__ = [
+    "RobotLimits",
+    "Scan",
+    "RobotState",
+    "PeopleDetections",
+    "Obstacles",
+    "Target",
+    "PlannerOutput",
+    "CommandStatus",
+    "Command",
+    "StepTimings",
+    "wrap_angle",
+]
+
+
+def wrap_angle(angle_rad):
+    """Wrap an angle (scalar or array) to [-pi, pi)."""
+    return (np.asarray(angle_rad) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def _frozen_array(value, shape_tail: Tuple[int, ...], name: str, dtype=np.float64) -> np.ndarray:
+    """Return ``value`` as a read-only array whose trailing dimensions are ``shape_tail``."""
+    arr = np.array(value, dtype=dtype, copy=True)
+    if shape_tail == ():
+        if arr.ndim != 0:
+            raise ValueError(f"{name}: expected a scalar, got shape {arr.shape}")
+    elif arr.ndim != len(shape_tail) or any(
+        want >= 0 and got != want for want, got in zip(shape_tail, arr.shape)
+    ):
+        if arr.size == 0 and len(shape_tail) >= 1:
+            # Accept any empty input for an (N, ...) array: N = 0 is valid everywhere.
+            arr = np.zeros((0,) + tuple(max(s, 0) for s in shape_tail[1:]), dtype=dtype)
+        else:
+            raise ValueError(f"{name}: expected shape {shape_tail} (-1 = any), got {arr.shape}")
+    arr.setflags(write=False)
+    return arr
+
+
+def _set(obj, name: str, value) -> None:
+    object.__setattr__(obj, name, value)
+
+
+@dataclass(frozen=True)
+class RobotLimits:
+    """Qolo's command limits, thesis Table 6.1 (speed, acceleration, jerk).
+
+    ``v_min_mps`` is the backward limit; the thesis allows ``-v_max``, Qolo's public limit is -0.7.
+    """
+
+    v_max_mps: float = 1.5
+    v_min_mps: float = -1.5
+    omega_max_radps: float = 3.0
+    accel_max_mps2: float = 1.5
+    ang_accel_max_radps2: float = 3.5
+    jerk_max_mps3: float = 0.1
+    ang_jerk_max_radps3: float = 0.05
+
+    def clip(self, v_mps: float, omega_radps: float) -> Tuple[float, float]:
+        """Clip a command to the speed limits; NaN/inf become 0 (a safe value)."""
+        v = float(v_mps) if np.isfinite(v_mps) else 0.0
+        w = float(omega_radps) if np.isfinite(omega_radps) else 0.0
+        return (
+            float(np.clip(v, self.v_min_mps, self.v_max_mps)),
+            float(np.clip(w, -self.omega_max_radps, self.omega_max_radps)),
+        )
+
+
+@dataclass(frozen=True)
+class Scan:
+    """One LIDAR scan.
+
+    ``mount_pose`` is the sensor's pose in the robot (base) frame: (x_m, y_m, yaw_rad).
+    ``origin_pose`` is the sensor's pose in the world frame at ``t_s`` as the robot believed it
+    when the scan was taken (x_m, y_m, yaw_rad); perception may ignore it and compose the
+    estimated robot pose with ``mount_pose`` instead (Eq. 7.28–7.30).
+    ``angles_rad[i]`` is the beam angle in the sensor frame, ``ranges_m[i]`` its range; ``inf``
+    means no return within ``max_range_m``; NaN is possible from a faulty sensor and must be
+    tolerated by consumers.
+    """
+
+    t_s: float
+    sensor: str
+    mount_pose: np.ndarray
+    angles_rad: np.ndarray
+    ranges_m: np.ndarray
+    max_range_m: float = 6.0
+    origin_pose: Optional[np.ndarray] = None
+
+    def __post_init__(self) -> None:
+        _set(self, "mount_pose", _frozen_array(self.mount_pose, (3,), "Scan.mount_pose"))
+        angles = _frozen_array(self.angles_rad, (-1,), "Scan.angles_rad")
+        ranges = _frozen_array(self.ranges_m, (-1,), "Scan.ranges_m")
+        if angles.shape != ranges.shape:
+            raise ValueError(
+                f"Scan: angles_rad {angles.shape} and ranges_m {ranges.shape} differ in shape"
+            )
+        _set(self, "angles_rad", angles)
+        _set(self, "ranges_m", ranges)
+        if self.origin_pose is not None:
+            _set(self, "origin_pose", _frozen_array(self.origin_pose, (3,), "Scan.origin_pose"))
+        _set(self, "t_s", float(self.t_s))
+        _set(self, "max_range_m", float(self.max_range_m))
+
+    @property
+    def n_beams(self) -> int:
+        return int(self.ranges_m.shape[0])
+
+
+@dataclass(frozen=True)
+class RobotState:
+    """Robot pose (x_m, y_m, theta_rad) and twist (v_mps, omega_radps) at ``t_s``.
+
+    The simulator hands out two of these: the ground truth and the (noisy) estimate the pipeline
+    sees; they are different objects and only ``experiments`` ever holds both.
+    """
+
+    t_s: float
+    pose: np.ndarray
+    twist: np.ndarray = field(default_factory=lambda: np.zeros(2))
+
+    def __post_init__(self) -> None:
+        _set(self, "t_s", float(self.t_s))
+        _set(self, "pose", _frozen_array(self.pose, (3,), "RobotState.pose"))
+        _set(self, "twist", _frozen_array(self.twist, (2,), "RobotState.twist"))
+
+    @property
+    def position(self) -> np.ndarray:
+        return self.pose[:2]
+
+    @property
+    def theta_rad(self) -> float:
+        return float(self.pose[2])
+
+    @property
+    def v_mps(self) -> float:
+        return float(self.twist[0])
+
+    @property
+    def omega_radps(self) -> float:
+        return float(self.twist[1])
+
+
+@dataclass(frozen=True)
+class PeopleDetections:
+    """Output of the robot's people detector (thesis §3.1): world positions at ``t_s``.
+
+    It runs at 10 Hz and may contain false positives and misses.  ``fresh`` is False when the
+    detector produced nothing new since the previous control step (the previous list is repeated).
+    """
+
+    t_s: float
+    positions: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    confidence: Optional[np.ndarray] = None
+    fresh: bool = True
+
+    def __post_init__(self) -> None:
+        _set(self, "t_s", float(self.t_s))
+        pos = _frozen_array(self.positions, (-1, 2), "PeopleDetections.positions")
+        _set(self, "positions", pos)
+        conf = self.confidence
+        if conf is None:
+            conf = np.ones(pos.shape[0])
+        conf = _frozen_array(conf, (-1,), "PeopleDetections.confidence")
+        if conf.shape[0] != pos.shape[0]:
+            raise ValueError("PeopleDetections: confidence and positions differ in length")
+        _set(self, "confidence", conf)
+
+    @classmethod
+    def empty(cls, t_s: float = 0.0) -> "PeopleDetections":
+        return cls(t_s=t_s)
+
+    def __len__(self) -> int:
+        return int(self.positions.shape[0])
+
+
+@dataclass(frozen=True)
+class Obstacles:
+    """N obstacles as arrays (N = 0 is valid).
+
+    ``axes_m[i] = (a, b)`` are the semi-axes of an ellipse rotated by ``angle_rad[i]`` about
+    ``center[i]``; a circle of radius r has ``a = b = r``.  ``velocity`` (m/s) and
+    ``angular_velocity_radps`` describe the obstacle motion (Eq. 5.13–5.14).  ``margin_m[i]`` is the
+    safety margin the planner adds to the axes (the enlargement of Eq. 8.4 may already be folded
+    into ``axes_m``; ``margin_m`` is extra).  ``track_id[i]`` is a stable identity (-1 = none).
+    """
+
+    center: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    velocity: Optional[np.ndarray] = None
+    axes_m: Optional[np.ndarray] = None
+    angle_rad: Optional[np.ndarray] = None
+    margin_m: Optional[np.ndarray] = None
+    track_id: Optional[np.ndarray] = None
+    angular_velocity_radps: Optional[np.ndarray] = None
+
+    def __post_init__(self) -> None:
+        center = _frozen_array(self.center, (-1, 2), "Obstacles.center")
+        n = center.shape[0]
+        _set(self, "center", center)
+
+        def fill(name, value, tail, default, dtype=np.float64):
+            if value is None:
+                value = np.full((n,) + tail, default, dtype=dtype)
+            arr = _frozen_array(value, (-1,) + tail, f"Obstacles.{name}", dtype=dtype)
+            if arr.shape[0] != n:
+                raise ValueError(f"Obstacles.{name}: {arr.shape[0]} rows for {n} obstacles")
+            _set(self, name, arr)
+
+        fill("velocity", self.velocity, (2,), 0.0)
+        fill("axes_m", self.axes_m, (2,), 0.25)
+        fill("angle_rad", self.angle_rad, (), 0.0)
+        fill("margin_m", self.margin_m, (), 0.0)
+        fill("track_id", self.track_id, (), -1, dtype=np.int64)
+        fill("angular_velocity_radps", self.angular_velocity_radps, (), 0.0)
+
+    @classmethod
+    def empty(cls) -> "Obstacles":
+        return cls()
+
+    @classmethod
+    def circles(cls, center, radius_m, velocity=None, track_id=None, margin_m=None) -> "Obstacles":
+        """Circles of radius ``radius_m`` (scalar or per obstacle)."""
+        center = np.asarray(center, dtype=float).reshape(-1, 2)
+        r = np.broadcast_to(np.asarray(radius_m, dtype=float), (center.shape[0],))
+        return cls(
+            center=center,
+            velocity=velocity,
+            axes_m=np.stack([r, r], axis=1),
+            track_id=track_id,
+            margin_m=margin_m,
+        )
+
+    def __len__(self) -> int:
+        return int(self.center.shape[0])
+
+    @property
+    def n(self) -> int:
+        return int(self.center.shape[0])
+
+    @property
+    def radius_m(self) -> np.ndarray:
+        """Bounding-circle radius of each obstacle (max semi-axis + margin)."""
+        return np.max(self.axes_m, axis=1) + self.margin_m
+
+    def select(self, mask) -> "Obstacles":
+        """The subset of obstacles where ``mask`` (bool array or index array) selects."""
+        return Obstacles(
+            center=self.center[mask],
+            velocity=self.velocity[mask],
+            axes_m=self.axes_m[mask],
+            angle_rad=self.angle_rad[mask],
+            margin_m=self.margin_m[mask],
+            track_id=self.track_id[mask],
+            angular_velocity_radps=self.angular_velocity_radps[mask],
+        )
+
+    @staticmethod
+    def concatenate(items) -> "Obstacles":
+        items = [o for o in items if len(o) > 0]
+        if not items:
+            return Obstacles()
+        cat = lambda name: np.concatenate([getattr(o, name) for o in items], axis=0)  # noqa: E731
+        return Obstacles(
+            center=cat("center"),
+            velocity=cat("velocity"),
+            axes_m=cat("axes_m"),
+            angle_rad=cat("angle_rad"),
+            margin_m=cat("margin_m"),
+            track_id=cat("track_id"),
+            angular_velocity_radps=cat("angular_velocity_radps"),
+        )
+
+
+@dataclass(frozen=True)
+class Target:
+    """The person to follow, as perception believes it.
+
+    ``visible`` is False when the target is not seen at this step (``position``/``velocity`` are
+    then the last estimate, possibly predicted); ``confidence`` is in [0, 1]; ``track_id`` -1 when
+    no target was ever acquired.  ``radius_m`` is its physical radius (before enlargement).
+    """
+
+    position: np.ndarray
+    velocity: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    track_id: int = -1
+    confidence: float = 0.0
+    visible: bool = False
+    radius_m: float = 0.3
+    t_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        _set(self, "position", _frozen_array(self.position, (2,), "Target.position"))
+        _set(self, "velocity", _frozen_array(self.velocity, (2,), "Target.velocity"))
+        _set(self, "track_id", int(self.track_id))
+        _set(self, "confidence", float(self.confidence))
+        _set(self, "visible", bool(self.visible))
+        _set(self, "radius_m", float(self.radius_m))
+        _set(self, "t_s", float(self.t_s))
+
+    @property
+    def acquired(self) -> bool:
+        return self.track_id >= 0
+
+
+@dataclass(frozen=True)
+class PlannerOutput:
+    """The DS planner's output (thesis ch. 5).
+
+    ``xi_dot`` is the desired planar velocity of the robot (m/s, world frame) after modulation and
+    saturation; ``attractor`` the attractor position used (and ``attractor_velocity`` its velocity,
+    Eq. 5.29); ``gamma[i]`` the Γ of each obstacle at the robot (Eq. 5.5), ``weights[i]`` its
+    weight (Eq. 5.17), ``reference_points[i]`` its reference point.  ``status`` is "ok", "inside"
+    (the robot is inside an obstacle and is being repelled), "no_target" or "fallback".
+    """
+
+    xi_dot: np.ndarray
+    attractor: np.ndarray
+    attractor_velocity: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    gamma: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    weights: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    reference_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    status: str = "ok"
+    diagnostics: Mapping[str, float] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        _set(self, "xi_dot", _frozen_array(self.xi_dot, (2,), "PlannerOutput.xi_dot"))
+        _set(self, "attractor", _frozen_array(self.attractor, (2,), "PlannerOutput.attractor"))
+        _set(
+            self,
+            "attractor_velocity",
+            _frozen_array(self.attractor_velocity, (2,), "PlannerOutput.attractor_velocity"),
+        )
+        _set(self, "gamma", _frozen_array(self.gamma, (-1,), "PlannerOutput.gamma"))
+        _set(self, "weights", _frozen_array(self.weights, (-1,), "PlannerOutput.weights"))
+        _set(
+            self,
+            "reference_points",
+            _frozen_array(self.reference_points, (-1, 2), "PlannerOutput.reference_points"),
+        )
+
+
+class CommandStatus(str, enum.Enum):
+    """How a command was obtained: solved normally, the shifted previous plan, or a safe brake."""
+
+    OK = "ok"
+    FALLBACK = "fallback"
+    BRAKE = "brake"
+
+
+@dataclass(frozen=True)
+class Command:
+    """A velocity command for the unicycle (Eq. 3.2) and how it was obtained.
+
+    ``horizon_states[k] = (x, y, θ)`` and ``horizon_inputs[k] = (v, ω)`` are the controller's
+    predicted plan (None for controllers without one).  ``solve_ms`` is the controller's own time.
+    The constructor refuses NaN/inf commands: a stage that cannot produce a finite command must
+    return ``Command.brake(...)``.
+    """
+
+    v_mps: float
+    omega_radps: float
+    status: CommandStatus = CommandStatus.OK
+    horizon_states: Optional[np.ndarray] = None
+    horizon_inputs: Optional[np.ndarray] = None
+    solve_ms: float = 0.0
+    message: str = ""
+
+    def __post_init__(self) -> None:
+        v, w = float(self.v_mps), float(self.omega_radps)
+        if not (np.isfinite(v) and np.isfinite(w)):
+            raise ValueError(f"Command: non-finite command v={v}, omega={w}")
+        _set(self, "v_mps", v)
+        _set(self, "omega_radps", w)
+        _set(self, "status", CommandStatus(self.status))
+        if self.horizon_states is not None:
+            _set(
+                self,
+                "horizon_states",
+                _frozen_array(self.horizon_states, (-1, 3), "Command.horizon_states"),
+            )
+        if self.horizon_inputs is not None:
+            _set(
+                self,
+                "horizon_inputs",
+                _frozen_array(self.horizon_inputs, (-1, 2), "Command.horizon_inputs"),
+            )
+
+    @classmethod
+    def brake(
+        cls,
+        previous_v_mps: float = 0.0,
+        previous_omega_radps: float = 0.0,
+        dt_s: float = 0.05,
+        limits: RobotLimits = RobotLimits(),
+        message: str = "",
+    ) -> "Command":
+        """A bounded brake: decelerate from the previous command at the acceleration limits."""
+        v0, w0 = limits.clip(previous_v_mps, previous_omega_radps)
+        dv = limits.accel_max_mps2 * dt_s
+        dw = limits.ang_accel_max_radps2 * dt_s
+        v = float(np.sign(v0) * max(abs(v0) - dv, 0.0))
+        w = float(np.sign(w0) * max(abs(w0) - dw, 0.0))
+        return cls(v_mps=v, omega_radps=w, status=CommandStatus.BRAKE, message=message)
+
+
+@dataclass(frozen=True)
+class StepTimings:
+    """Wall-clock milliseconds spent in each stage of one pipeline step."""
+
+    perception_ms: float = 0.0
+    planning_ms: float = 0.0
+    control_ms: float = 0.0
+    total_ms: float = 0.0

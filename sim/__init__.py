@@ -1,0 +1,1 @@
+"""Qolo testbed simulator: MuJoCo world building, robot, LIDAR, pedestrians, contacts, rendering."""
