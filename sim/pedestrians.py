@@ -1,0 +1,300 @@
+"""Pedestrian motion models: the common interface and the scripted models (DESIGN §3, thesis Eq. 8.2).
+
+Every motion model moves a *group* of pedestrians, vectorised over the group: it receives a
+``CrowdContext`` (the state of every pedestrian, the robot and the static map) and returns the new
+positions and velocities of its own pedestrians.  The world owns the mocap bodies and calls each
+model at the crowd rate; models never touch MuJoCo.
+
+Scripted models here: ``static``, ``constant_velocity``, ``waypoints``, ``sinusoidal``.
+Reactive crowds (``social_force``, ``orca``) and ``replay`` of ETH/UCY data live in ``sim.crowd``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol, Sequence, Tuple
+
+import numpy as np
+
+__all__ = [
+    "CrowdContext",
+    "MotionModel",
+    "PedestrianSpec",
+    "StaticMotion",
+    "ConstantVelocityMotion",
+    "WaypointsMotion",
+    "SinusoidalMotion",
+    "build_scripted_models",
+    "SCRIPTED_MOTIONS",
+]
+
+SCRIPTED_MOTIONS = ("static", "constant_velocity", "waypoints", "sinusoidal")
+
+
+@dataclass(frozen=True)
+class CrowdContext:
+    """What a motion model may read at one crowd step (world frame, SI units).
+
+    ``robot_segment`` is the robot footprint capsule's axis as two world points (2, 2), with radius
+    ``robot_radius_m``; ``walls`` are static line segments (W, 2, 2) and ``circles`` static discs
+    (C, 3: x, y, r) — boxes and ellipses are given to models as their boundary segments.
+    ``robot_visible`` False means the crowd must ignore the robot (CrowdNav's invisible robot).
+    """
+
+    t_s: float
+    dt_s: float
+    positions: np.ndarray
+    velocities: np.ndarray
+    radii: np.ndarray
+    robot_pose: np.ndarray
+    robot_velocity: np.ndarray
+    robot_segment: np.ndarray
+    robot_radius_m: float
+    robot_visible: bool
+    walls: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 2)))
+    circles: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+
+
+class MotionModel(Protocol):
+    """A group of pedestrians moved together.
+
+    ``indices`` are the pedestrians (rows of ``CrowdContext.positions``) it moves.
+    ``initial_positions()`` gives their positions at t = 0, ``step(ctx)`` their positions and
+    velocities at ``ctx.t_s + ctx.dt_s``.  ``reset(rng)`` restarts the model (seeded).
+    """
+
+    indices: np.ndarray
+
+    def initial_positions(self) -> np.ndarray: ...
+
+    def reset(self, rng: np.random.Generator) -> None: ...
+
+    def step(self, ctx: CrowdContext) -> Tuple[np.ndarray, np.ndarray]: ...
+
+
+@dataclass(frozen=True)
+class PedestrianSpec:
+    """One scripted pedestrian from a scenario file.
+
+    ``motion`` selects the model; its parameters (all optional, defaults beside the model):
+    - ``constant_velocity``: ``velocity`` (vx, vy) m/s.
+    - ``waypoints``: ``waypoints`` [(x, y), ...], ``speed_mps``, ``loop``.
+    - ``sinusoidal`` (thesis Eq. 8.2 family): v(t) = base + amplitude ⊙ (cos ωt, sin ωt), saturated
+      at ``max_speed_mps``: ``base_velocity``, ``amplitude``, ``frequency_radps``, ``phase_rad``.
+    ``is_target`` marks the person the robot must follow (at most one per scenario).
+    """
+
+    start: Tuple[float, float]
+    motion: str = "static"
+    radius_m: float = 0.25
+    height_m: float = 1.7
+    velocity: Tuple[float, float] = (0.0, 0.0)
+    waypoints: Tuple[Tuple[float, float], ...] = ()
+    speed_mps: float = 1.0
+    loop: bool = False
+    base_velocity: Tuple[float, float] = (0.3, 0.3)
+    amplitude: Tuple[float, float] = (0.2, 0.2)
+    frequency_radps: float = 0.3
+    phase_rad: float = 0.0
+    max_speed_mps: float = 0.5
+    is_target: bool = False
+    name: str = ""
+
+
+class StaticMotion:
+    """Pedestrians standing still."""
+
+    def __init__(self, indices: Sequence[int], starts: np.ndarray) -> None:
+        self.indices = np.asarray(indices, dtype=np.int64)
+        self._start = np.asarray(starts, dtype=float).reshape(-1, 2)
+
+    def initial_positions(self) -> np.ndarray:
+        return self._start.copy()
+
+    def reset(self, rng: np.random.Generator) -> None:
+        del rng
+
+    def step(self, ctx: CrowdContext) -> Tuple[np.ndarray, np.ndarray]:
+        return self._start.copy(), np.zeros_like(self._start)
+
+
+class ConstantVelocityMotion:
+    """p(t) = p0 + v t, evaluated in closed form (no drift)."""
+
+    def __init__(self, indices: Sequence[int], starts: np.ndarray, velocities: np.ndarray) -> None:
+        self.indices = np.asarray(indices, dtype=np.int64)
+        self._start = np.asarray(starts, dtype=float).reshape(-1, 2)
+        self._vel = np.asarray(velocities, dtype=float).reshape(-1, 2)
+
+    def initial_positions(self) -> np.ndarray:
+        return self._start.copy()
+
+    def reset(self, rng: np.random.Generator) -> None:
+        del rng
+
+    def step(self, ctx: CrowdContext) -> Tuple[np.ndarray, np.ndarray]:
+        t = ctx.t_s + ctx.dt_s
+        return self._start + self._vel * t, self._vel.copy()
+
+
+class WaypointsMotion:
+    """Piecewise-linear paths at constant speed through waypoints, optionally looping.
+
+    Closed-form in time: the arc length s = speed·t is mapped onto the polyline (vectorised over
+    pedestrians with padded paths).  Without ``loop`` a pedestrian stops at its last waypoint.
+    """
+
+    def __init__(
+        self,
+        indices: Sequence[int],
+        paths: Sequence[np.ndarray],
+        speeds_mps: np.ndarray,
+        loop: np.ndarray,
+    ) -> None:
+        self.indices = np.asarray(indices, dtype=np.int64)
+        n = len(paths)
+        lens = [len(p) for p in paths]
+        m = max(lens) + 1  # +1 for the closing segment of a loop
+        pts = np.zeros((n, m, 2))
+        cum = np.full((n, m), np.inf)
+        self._loop = np.asarray(loop, dtype=bool).reshape(n)
+        for i, p in enumerate(paths):
+            p = np.asarray(p, dtype=float).reshape(-1, 2)
+            if self._loop[i]:
+                p = np.vstack([p, p[:1]])
+            k = len(p)
+            pts[i, :k] = p
+            pts[i, k:] = p[-1]
+            seg = np.linalg.norm(np.diff(p, axis=0), axis=1)
+            cum[i, :k] = np.concatenate([[0.0], np.cumsum(seg)])
+        self._pts = pts
+        self._cum = cum
+        self._total = np.array([cum[i][np.isfinite(cum[i])][-1] for i in range(n)])
+        self._speed = np.asarray(speeds_mps, dtype=float).reshape(n)
+
+    def initial_positions(self) -> np.ndarray:
+        return self._pts[:, 0].copy()
+
+    def reset(self, rng: np.random.Generator) -> None:
+        del rng
+
+    def _position(self, t: float) -> np.ndarray:
+        s = self._speed * t
+        total = np.maximum(self._total, 1e-12)
+        s = np.where(self._loop, np.mod(s, total), np.minimum(s, self._total))
+        # Segment index: last cumulative length <= s.
+        idx = np.sum(self._cum <= s[:, None], axis=1) - 1
+        idx = np.clip(idx, 0, self._pts.shape[1] - 2)
+        rows = np.arange(len(s))
+        p0 = self._pts[rows, idx]
+        p1 = self._pts[rows, idx + 1]
+        c0 = self._cum[rows, idx]
+        c1 = self._cum[rows, idx + 1]
+        seg = np.where(np.isfinite(c1), c1 - c0, 0.0)
+        frac = np.where(seg > 1e-12, (s - c0) / np.where(seg > 1e-12, seg, 1.0), 0.0)
+        return p0 + np.clip(frac, 0.0, 1.0)[:, None] * (p1 - p0)
+
+    def step(self, ctx: CrowdContext) -> Tuple[np.ndarray, np.ndarray]:
+        t1 = ctx.t_s + ctx.dt_s
+        p1 = self._position(t1)
+        p0 = self._position(ctx.t_s)
+        return p1, (p1 - p0) / max(ctx.dt_s, 1e-9)
+
+
+class SinusoidalMotion:
+    """Thesis §8.1 target motion: v(t) = base + amp ⊙ (cos(ωt + φ), sin(ωt + φ)), |v| ≤ v_max.
+
+    The thesis's simulated target (Eq. 8.2 family) uses base (0.3, 0.3), amplitude (0.2, 0.2),
+    ω = 0.3 rad/s, saturated at 0.5 m/s.  Integrated exactly per step with the midpoint rule.
+    """
+
+    def __init__(
+        self,
+        indices: Sequence[int],
+        starts: np.ndarray,
+        base: np.ndarray,
+        amplitude: np.ndarray,
+        frequency_radps: np.ndarray,
+        phase_rad: np.ndarray,
+        max_speed_mps: np.ndarray,
+    ) -> None:
+        self.indices = np.asarray(indices, dtype=np.int64)
+        n = len(self.indices)
+        self._start = np.asarray(starts, dtype=float).reshape(n, 2)
+        self._base = np.asarray(base, dtype=float).reshape(n, 2)
+        self._amp = np.asarray(amplitude, dtype=float).reshape(n, 2)
+        self._w = np.asarray(frequency_radps, dtype=float).reshape(n)
+        self._phase = np.asarray(phase_rad, dtype=float).reshape(n)
+        self._vmax = np.asarray(max_speed_mps, dtype=float).reshape(n)
+        self._pos = self._start.copy()
+
+    def initial_positions(self) -> np.ndarray:
+        return self._start.copy()
+
+    def reset(self, rng: np.random.Generator) -> None:
+        del rng
+        self._pos = self._start.copy()
+
+    def velocity(self, t_s: float) -> np.ndarray:
+        arg = self._w * t_s + self._phase
+        v = self._base + self._amp * np.stack([np.cos(arg), np.sin(arg)], axis=1)
+        speed = np.linalg.norm(v, axis=1)
+        scale = np.where(speed > self._vmax, self._vmax / np.maximum(speed, 1e-12), 1.0)
+        return v * scale[:, None]
+
+    def step(self, ctx: CrowdContext) -> Tuple[np.ndarray, np.ndarray]:
+        v_mid = self.velocity(ctx.t_s + 0.5 * ctx.dt_s)
+        self._pos = self._pos + v_mid * ctx.dt_s
+        return self._pos.copy(), self.velocity(ctx.t_s + ctx.dt_s)
+
+
+def build_scripted_models(specs: Sequence[PedestrianSpec], offset: int = 0) -> list:
+    """Group scripted pedestrians by motion type into one vectorised model per type.
+
+    ``offset`` is the index of ``specs[0]`` among all pedestrians of the world.
+    Raises ``ValueError`` naming the pedestrian for an unknown motion or bad parameters.
+    """
+    groups: dict = {m: [] for m in SCRIPTED_MOTIONS}
+    for i, s in enumerate(specs):
+        if s.motion not in groups:
+            raise ValueError(
+                f"pedestrians[{i}].motion: unknown motion {s.motion!r}; "
+                f"expected one of {', '.join(SCRIPTED_MOTIONS)}"
+            )
+        if s.motion == "waypoints" and len(s.waypoints) < 1:
+            raise ValueError(f"pedestrians[{i}].waypoints: at least one waypoint is required")
+        groups[s.motion].append(i)
+    models: list = []
+    for motion, rows in groups.items():
+        if not rows:
+            continue
+        idx = [offset + r for r in rows]
+        sel = [specs[r] for r in rows]
+        starts = np.array([s.start for s in sel], dtype=float)
+        if motion == "static":
+            models.append(StaticMotion(idx, starts))
+        elif motion == "constant_velocity":
+            models.append(ConstantVelocityMotion(idx, starts, np.array([s.velocity for s in sel])))
+        elif motion == "waypoints":
+            paths = [np.vstack([np.array(s.start)[None], np.array(s.waypoints)]) for s in sel]
+            models.append(
+                WaypointsMotion(
+                    idx,
+                    paths,
+                    np.array([s.speed_mps for s in sel]),
+                    np.array([s.loop for s in sel]),
+                )
+            )
+        elif motion == "sinusoidal":
+            models.append(
+                SinusoidalMotion(
+                    idx,
+                    starts,
+                    np.array([s.base_velocity for s in sel]),
+                    np.array([s.amplitude for s in sel]),
+                    np.array([s.frequency_radps for s in sel]),
+                    np.array([s.phase_rad for s in sel]),
+                    np.array([s.max_speed_mps for s in sel]),
+                )
+            )
+    return models
