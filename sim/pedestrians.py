@@ -61,6 +61,9 @@ class MotionModel(Protocol):
     ``indices`` are the pedestrians (rows of ``CrowdContext.positions``) it moves.
     ``initial_positions()`` gives their positions at t = 0, ``step(ctx)`` their positions and
     velocities at ``ctx.t_s + ctx.dt_s``.  ``reset(rng)`` restarts the model (seeded).
+    A row of NaN in the returned positions means that pedestrian is absent at that time (a replayed
+    person not yet in or already out of the scene): the world parks its body out of the way and
+    leaves it out of ground truth and contacts.
     """
 
     indices: np.ndarray
