@@ -1,0 +1,208 @@
+"""Frozen configuration of the simulated world: physics, robot, LIDAR, noise, static obstacles.
+
+Defaults live here, beside the code that uses them; scenario files (experiments/) hold only
+differences.  Every field documents its unit; validation raises ``ValueError`` naming the field.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Optional, Tuple
+
+from sim.pedestrians import PedestrianSpec
+
+if TYPE_CHECKING:  # pragma: no cover
+    from sim.crowd.spawn import CrowdSpec
+
+__all__ = [
+    "PhysicsConfig",
+    "LidarConfig",
+    "NoiseConfig",
+    "RobotSpec",
+    "ObstacleSpec",
+    "WorldSpec",
+    "PedestrianSpec",
+    "RenderConfig",
+]
+
+
+def _check(cond: bool, key: str, allowed: str) -> None:
+    if not cond:
+        raise ValueError(f"{key}: must be {allowed}")
+
+
+@dataclass(frozen=True)
+class PhysicsConfig:
+    """Physics stepping. ``implicitfast`` at 2 ms: Euler/RK4 blow up with stiff wheel servos."""
+
+    timestep_s: float = 0.002
+    integrator: str = "implicitfast"
+    crowd_dt_s: float = 0.01  # pedestrians are moved at 100 Hz
+    control_dt_s: float = 0.05  # 20 Hz (thesis Table 6.2)
+
+    def __post_init__(self) -> None:
+        _check(0 < self.timestep_s <= 0.02, "sim.physics.timestep_s", "in (0, 0.02] s")
+        _check(
+            self.integrator in ("implicitfast", "implicit", "Euler", "RK4"),
+            "sim.physics.integrator",
+            "one of implicitfast, implicit, Euler, RK4",
+        )
+        _check(self.crowd_dt_s >= self.timestep_s, "sim.physics.crowd_dt_s", ">= timestep_s")
+        _check(self.control_dt_s >= self.crowd_dt_s, "sim.physics.control_dt_s", ">= crowd_dt_s")
+
+    @property
+    def physics_steps_per_crowd_step(self) -> int:
+        return max(1, int(round(self.crowd_dt_s / self.timestep_s)))
+
+    @property
+    def crowd_steps_per_control_step(self) -> int:
+        return max(1, int(round(self.control_dt_s / self.crowd_dt_s)))
+
+
+@dataclass(frozen=True)
+class LidarConfig:
+    """Front and rear LIDARs (DESIGN §3): beams over ``fov_rad`` each, ranges clipped at max.
+
+    ``backend``: ``"multiray"`` casts all beams of a sensor with one ``mj_multiRay`` call at the
+    control rate (fastest, measured); ``"rangefinder"`` reads a ring of MuJoCo rangefinder sensors
+    evaluated every ``sensor_interval_s``.  Both use the same sites and agree (tested).
+    ``range_noise_std_m`` is Gaussian range noise, ``dropout_prob`` the chance a beam returns nothing.
+    """
+
+    beams: int = 360
+    fov_rad: float = 6.283185307179586
+    max_range_m: float = 6.0
+    backend: str = "multiray"
+    range_noise_std_m: float = 0.01
+    dropout_prob: float = 0.0
+    enabled: Tuple[str, ...] = ("front", "rear")
+    sensor_interval_s: float = 0.05
+
+    def __post_init__(self) -> None:
+        _check(1 <= self.beams <= 8192, "sim.lidar.beams", "an integer in [1, 8192]")
+        _check(0 < self.fov_rad <= 6.283185307179587, "sim.lidar.fov_rad", "in (0, 2π]")
+        _check(0 < self.max_range_m <= 100, "sim.lidar.max_range_m", "in (0, 100] m")
+        _check(self.backend in ("multiray", "rangefinder"), "sim.lidar.backend",
+               "'multiray' or 'rangefinder'")
+        _check(self.range_noise_std_m >= 0, "sim.lidar.range_noise_std_m", ">= 0")
+        _check(0 <= self.dropout_prob <= 1, "sim.lidar.dropout_prob", "in [0, 1]")
+        _check(set(self.enabled) <= {"front", "rear"}, "sim.lidar.enabled",
+               "a list drawn from 'front', 'rear'")
+
+    def angles(self):
+        """Beam angles in the sensor frame (rad), centred on the sensor's x axis."""
+        import numpy as np
+
+        if self.fov_rad >= 2 * np.pi - 1e-9:
+            return -np.pi + 2 * np.pi * np.arange(self.beams) / self.beams
+        return np.linspace(-self.fov_rad / 2, self.fov_rad / 2, self.beams)
+
+
+@dataclass(frozen=True)
+class NoiseConfig:
+    """Noise of thesis ch. 6: input noise uniform ±``input_frac`` of the limits on every command,
+    pose-estimate noise N(0, σ) on (x, y, θ).  Off by default; scenarios opt in."""
+
+    input_frac: float = 0.0
+    pose_std: Tuple[float, float, float] = (0.0, 0.0, 0.0)
+    twist_std: Tuple[float, float] = (0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        _check(0 <= self.input_frac <= 1, "sim.noise.input_frac", "in [0, 1]")
+        _check(all(s >= 0 for s in self.pose_std), "sim.noise.pose_std", "three values >= 0")
+        _check(all(s >= 0 for s in self.twist_std), "sim.noise.twist_std", "two values >= 0")
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """The robot's start pose and drive limits (thesis Table 6.1 by default).
+
+    ``mass_kg`` 53 (empty) or 120 (with a user): the chassis mass is scaled to match.
+    The drive rate-limits commands at the acceleration limits, as the real robot does.
+    """
+
+    start: Tuple[float, float, float] = (0.0, 0.0, 0.0)
+    mass_kg: float = 53.0
+    v_max_mps: float = 1.5
+    v_min_mps: float = -1.5
+    omega_max_radps: float = 3.0
+    accel_max_mps2: float = 1.5
+    ang_accel_max_radps2: float = 3.5
+    rate_limit: bool = True
+
+    def __post_init__(self) -> None:
+        _check(20 <= self.mass_kg <= 300, "robot.mass_kg", "in [20, 300] kg")
+        _check(self.v_max_mps > 0, "robot.v_max_mps", "> 0")
+        _check(self.v_min_mps <= 0, "robot.v_min_mps", "<= 0")
+        _check(self.omega_max_radps > 0, "robot.omega_max_radps", "> 0")
+        _check(self.accel_max_mps2 > 0, "robot.accel_max_mps2", "> 0")
+        _check(self.ang_accel_max_radps2 > 0, "robot.ang_accel_max_radps2", "> 0")
+
+
+OBSTACLE_SHAPES = ("circle", "ellipse", "box", "wall")
+
+
+@dataclass(frozen=True)
+class ObstacleSpec:
+    """A static obstacle.
+
+    - ``circle``: ``center``, ``radius_m``.
+    - ``ellipse``: ``center``, ``semi_axes`` (a, b), ``angle_rad`` (thesis ch. 6 uses these).
+    - ``box``: ``center``, ``half_extents`` (hx, hy), ``angle_rad``.
+    - ``wall``: segment ``start`` → ``end`` with ``thickness_m``.
+    ``height_m`` is the vertical extent from the floor (LIDARs are at 0.36–0.47 m).
+    """
+
+    shape: str = "circle"
+    center: Tuple[float, float] = (0.0, 0.0)
+    radius_m: float = 0.3
+    semi_axes: Tuple[float, float] = (0.3, 0.3)
+    half_extents: Tuple[float, float] = (0.5, 0.5)
+    angle_rad: float = 0.0
+    start: Tuple[float, float] = (0.0, 0.0)
+    end: Tuple[float, float] = (1.0, 0.0)
+    thickness_m: float = 0.1
+    height_m: float = 1.0
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        _check(self.shape in OBSTACLE_SHAPES, "obstacles.shape", f"one of {', '.join(OBSTACLE_SHAPES)}")
+        _check(self.radius_m > 0, "obstacles.radius_m", "> 0")
+        _check(min(self.semi_axes) > 0, "obstacles.semi_axes", "two values > 0")
+        _check(min(self.half_extents) > 0, "obstacles.half_extents", "two values > 0")
+        _check(self.thickness_m > 0, "obstacles.thickness_m", "> 0")
+        _check(self.height_m > 0, "obstacles.height_m", "> 0")
+        if self.shape == "wall":
+            _check(self.start != self.end, "obstacles.end", "different from start")
+
+
+@dataclass(frozen=True)
+class RenderConfig:
+    """Offscreen video: size, frame rate, camera (``follow`` | ``top``), shadows (slow on llvmpipe)."""
+
+    width: int = 640
+    height: int = 480
+    fps: int = 20
+    camera: str = "follow"
+    shadows: bool = False
+    overlays: bool = True
+
+    def __post_init__(self) -> None:
+        _check(16 <= self.width <= 4096, "render.width", "in [16, 4096]")
+        _check(16 <= self.height <= 4096, "render.height", "in [16, 4096]")
+        _check(1 <= self.fps <= 120, "render.fps", "in [1, 120]")
+        _check(self.camera in ("follow", "top", "chase"), "render.camera", "'follow', 'top' or 'chase'")
+
+
+@dataclass(frozen=True)
+class WorldSpec:
+    """Everything the simulator needs to build and run one world."""
+
+    robot: RobotSpec = field(default_factory=RobotSpec)
+    physics: PhysicsConfig = field(default_factory=PhysicsConfig)
+    lidar: LidarConfig = field(default_factory=LidarConfig)
+    noise: NoiseConfig = field(default_factory=NoiseConfig)
+    pedestrians: Tuple[PedestrianSpec, ...] = ()
+    obstacles: Tuple[ObstacleSpec, ...] = ()
+    crowd: Optional[Any] = None  # sim.crowd.spawn.CrowdSpec
+    data_dir: Optional[str] = None

@@ -1,0 +1,38 @@
+"""MJCF names of the Qolo model and the scene (one place for every string the code looks up)."""
+
+from pathlib import Path
+
+ASSETS_DIR = Path(__file__).resolve().parent.parent / "assets"
+ROBOT_XML = ASSETS_DIR / "qolo.xml"
+SCENE_XML = ASSETS_DIR / "scene.xml"
+
+BASE_BODY = "base_link"
+ROOT_JOINT = "root"
+LEFT_WHEEL_JOINT = "left_wheel"
+RIGHT_WHEEL_JOINT = "right_wheel"
+LEFT_ACTUATOR = "left_wheel"
+RIGHT_ACTUATOR = "right_wheel"
+FOOTPRINT_GEOM = "footprint"
+FRONT_LIDAR_SITE = "front_lidar"
+REAR_LIDAR_SITE = "rear_lidar"
+LIDAR_SITES = (FRONT_LIDAR_SITE, REAR_LIDAR_SITE)
+FLOOR_GEOM = "floor"
+TOP_CAMERA = "top"
+FOLLOW_CAMERA = "follow"
+
+# Geometry (metres), the same numbers as in assets/qolo.xml.
+WHEEL_RADIUS_M = 0.152
+TRACK_M = 0.548
+FOOTPRINT_FRONT_X_M = 0.05
+FOOTPRINT_REAR_X_M = -0.50
+FOOTPRINT_RADIUS_M = 0.40
+FOOTPRINT_Z_M = 0.55
+
+# Collision bits (see the header of assets/qolo.xml).
+PEDESTRIAN_CONTYPE = 4
+PEDESTRIAN_CONAFFINITY = 2
+OBSTACLE_CONTYPE = 8
+OBSTACLE_CONAFFINITY = 2
+
+# Geom group seen by the LIDAR rays (robot geoms are in groups 1 and 3, the floor in group 2).
+LIDAR_VISIBLE_GROUP = 0

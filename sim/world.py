@@ -1,0 +1,392 @@
+"""The simulated world: Qolo + pedestrians + static obstacles built with MjSpec, stepped headless.
+
+``World`` owns the MuJoCo model and data.  Per control step (20 Hz) the caller sets a command,
+``advance()``s the physics (≈500 Hz) and the crowd (100 Hz), and reads scans, the robot's ground
+truth and noisy estimate, pedestrians' ground truth and contacts.  Pedestrians are mocap capsule
+bodies moved by motion models (sim.pedestrians, sim.crowd); a collision is a metric, not a crash.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+from typing import List, Optional, Sequence, Tuple
+
+import mujoco
+import numpy as np
+
+from pipeline.types import RobotState, Scan
+from sim import constants as C
+from sim.config import ObstacleSpec, WorldSpec
+from sim.lidar import Lidar, add_rangefinder_ring
+from sim.pedestrians import CrowdContext, MotionModel, PedestrianSpec, build_scripted_models
+from sim.robot import DiffDrive
+
+__all__ = ["World", "Contacts", "PedestrianTruth", "build_model", "ModelBuildError"]
+
+log = logging.getLogger(__name__)
+
+_PARK_Z = -20.0  # absent pedestrians are parked below the floor, out of every ray and contact
+
+
+class ModelBuildError(RuntimeError):
+    """The MJCF could not be built or compiled without warnings."""
+
+
+@dataclass(frozen=True)
+class PedestrianTruth:
+    """Ground truth of every pedestrian at one instant (rows = pedestrian index)."""
+
+    t_s: float
+    positions: np.ndarray  # (P, 2); NaN when absent
+    velocities: np.ndarray  # (P, 2)
+    radii: np.ndarray  # (P,)
+    active: np.ndarray  # (P,) bool
+    target_index: int  # -1 when the scenario has no target
+
+
+@dataclass(frozen=True)
+class Contacts:
+    """Robot contacts at one instant: with pedestrians (indices) and static obstacles (indices)."""
+
+    pedestrians: np.ndarray  # (k,) pedestrian indices in contact with the robot
+    obstacles: np.ndarray  # (j,) obstacle indices in contact with the robot
+    max_force_n: float  # largest normal force among robot contacts
+
+
+def _ellipse_prism_mesh(a: float, b: float, h: float, n: int = 128) -> np.ndarray:
+    """Vertices of an elliptic cylinder (convex) from z = 0 to z = h, n points around."""
+    t = 2 * np.pi * np.arange(n) / n
+    ring = np.stack([a * np.cos(t), b * np.sin(t)], axis=1)
+    bottom = np.hstack([ring, np.zeros((n, 1))])
+    top = np.hstack([ring, np.full((n, 1), h)])
+    return np.vstack([bottom, top])
+
+
+def _add_obstacle(spec: mujoco.MjSpec, i: int, ob: ObstacleSpec) -> None:
+    wb = spec.worldbody
+    name = ob.name or f"obstacle_{i:03d}"
+    g = wb.add_geom()
+    g.name = name
+    g.contype = C.OBSTACLE_CONTYPE
+    g.conaffinity = C.OBSTACLE_CONAFFINITY
+    g.group = C.LIDAR_VISIBLE_GROUP
+    g.material = "obstacle"
+    h = ob.height_m
+    if ob.shape == "circle":
+        g.type = mujoco.mjtGeom.mjGEOM_CYLINDER
+        g.size = [ob.radius_m, h / 2, 0]
+        g.pos = [ob.center[0], ob.center[1], h / 2]
+    elif ob.shape == "ellipse":
+        mesh = spec.add_mesh()
+        mesh.name = f"{name}_mesh"
+        mesh.uservert = _ellipse_prism_mesh(ob.semi_axes[0], ob.semi_axes[1], h).ravel().tolist()
+        # Keep vertices exactly where given (no recentring or inertia-frame alignment).
+        mesh.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL
+        g.type = mujoco.mjtGeom.mjGEOM_MESH
+        g.meshname = mesh.name
+        g.pos = [ob.center[0], ob.center[1], 0.0]
+        g.alt.type = mujoco.mjtOrientation.mjORIENTATION_EULER
+        g.alt.euler = [0.0, 0.0, ob.angle_rad]
+    elif ob.shape == "box":
+        g.type = mujoco.mjtGeom.mjGEOM_BOX
+        g.size = [ob.half_extents[0], ob.half_extents[1], h / 2]
+        g.pos = [ob.center[0], ob.center[1], h / 2]
+        g.alt.type = mujoco.mjtOrientation.mjORIENTATION_EULER
+        g.alt.euler = [0.0, 0.0, ob.angle_rad]
+    elif ob.shape == "wall":
+        p0, p1 = np.asarray(ob.start, float), np.asarray(ob.end, float)
+        mid = 0.5 * (p0 + p1)
+        length = float(np.linalg.norm(p1 - p0))
+        yaw = float(np.arctan2(*(p1 - p0)[::-1]))
+        g.type = mujoco.mjtGeom.mjGEOM_BOX
+        g.size = [length / 2, ob.thickness_m / 2, h / 2]
+        g.pos = [mid[0], mid[1], h / 2]
+        g.alt.type = mujoco.mjtOrientation.mjORIENTATION_EULER
+        g.alt.euler = [0.0, 0.0, yaw]
+
+
+def _add_pedestrian(spec: mujoco.MjSpec, i: int, radius: float, height: float, target: bool) -> None:
+    body = spec.worldbody.add_body()
+    body.name = f"pedestrian_{i:03d}"
+    body.mocap = True
+    body.pos = [1000.0 + 3.0 * i, 1000.0, _PARK_Z]
+    g = body.add_geom()
+    g.name = f"pedestrian_{i:03d}"
+    g.type = mujoco.mjtGeom.mjGEOM_CAPSULE
+    half = max(height / 2 - radius, 0.01)
+    g.size = [radius, half, 0]
+    g.pos = [0, 0, 0]
+    g.contype = C.PEDESTRIAN_CONTYPE
+    g.conaffinity = C.PEDESTRIAN_CONAFFINITY
+    g.group = C.LIDAR_VISIBLE_GROUP
+    g.material = "target" if target else "pedestrian"
+
+
+def _scene_extent(spec: WorldSpec, starts: np.ndarray) -> Tuple[np.ndarray, float]:
+    pts = [np.asarray(spec.robot.start[:2], float)[None]]
+    if len(starts):
+        pts.append(starts[np.all(np.isfinite(starts), axis=1)])
+    for ob in spec.obstacles:
+        pts.append(np.array([ob.center, ob.start, ob.end], float) if ob.shape == "wall"
+                   else np.array([ob.center], float))
+    p = np.vstack(pts)
+    lo, hi = p.min(axis=0) - 2.0, p.max(axis=0) + 2.0
+    return 0.5 * (lo + hi), float(max(hi - lo))
+
+
+def build_model(
+    spec: WorldSpec, radii: np.ndarray, heights: np.ndarray, target_index: int,
+    starts: np.ndarray,
+) -> mujoco.MjModel:
+    """Compile the scene for ``spec`` with ``len(radii)`` pedestrians; refuse compile warnings."""
+    ms = mujoco.MjSpec.from_file(str(C.SCENE_XML))
+    ms.option.timestep = spec.physics.timestep_s
+    ms.option.integrator = getattr(
+        mujoco.mjtIntegrator, f"mjINT_{spec.physics.integrator.upper()}"
+    )
+    base = ms.body(C.BASE_BODY)
+    base.mass = float(base.mass) + (spec.robot.mass_kg - 53.0)
+    q = spec.robot.start
+    base.pos = [q[0], q[1], 0.0]
+    base.quat = [np.cos(q[2] / 2), 0.0, 0.0, np.sin(q[2] / 2)]
+    for i, ob in enumerate(spec.obstacles):
+        _add_obstacle(ms, i, ob)
+    for i, r in enumerate(radii):
+        _add_pedestrian(ms, i, float(r), float(heights[i]), i == target_index)
+    if spec.lidar.backend == "rangefinder":
+        add_rangefinder_ring(ms, spec.lidar)
+    centre, extent = _scene_extent(spec, starts)
+    cam = ms.camera(C.TOP_CAMERA)
+    fovy = 60.0
+    cam.pos = [centre[0], centre[1], 0.5 * extent / np.tan(np.deg2rad(fovy / 2)) + 1.0]
+    try:
+        model = ms.compile()
+    except Exception as exc:  # MuJoCo raises ValueError with its own message
+        raise ModelBuildError(f"MuJoCo could not compile the scene: {exc}") from exc
+    return model
+
+
+class World:
+    """One seeded simulated episode."""
+
+    def __init__(self, spec: WorldSpec, rng: np.random.Generator) -> None:
+        self.spec = spec
+        self.rng = rng
+        scripted: Sequence[PedestrianSpec] = spec.pedestrians
+        self.models: List[MotionModel] = build_scripted_models(scripted, offset=0)
+        radii = [p.radius_m for p in scripted]
+        heights = [p.height_m for p in scripted]
+        target = [i for i, p in enumerate(scripted) if p.is_target]
+        if len(target) > 1:
+            raise ValueError("pedestrians: at most one pedestrian may have is_target = true")
+        self.target_index = target[0] if target else -1
+        if spec.crowd is not None:
+            from sim.crowd import build_crowd  # reactive crowds / replay (numpy only)
+
+            data_dir = Path(spec.data_dir) if spec.data_dir else None
+            crowd_model, crowd_radii = build_crowd(spec.crowd, len(radii), rng, data_dir)
+            self.models.append(crowd_model)
+            radii.extend(float(r) for r in crowd_radii)
+            heights.extend([1.7] * len(crowd_radii))
+        self.n_peds = len(radii)
+        self.radii = np.asarray(radii, dtype=float).reshape(-1)
+        self._heights = np.asarray(heights, dtype=float).reshape(-1)
+        self._pos = np.full((self.n_peds, 2), np.nan)
+        self._vel = np.zeros((self.n_peds, 2))
+        for m in self.models:
+            self._pos[m.indices] = m.initial_positions()
+        self.model = build_model(spec, self.radii, self._heights, self.target_index, self._pos)
+        self.data = mujoco.MjData(self.model)
+        self.drive = DiffDrive(self.model, spec.robot, spec.noise)
+        self.lidar = Lidar(self.model, spec.lidar)
+        m = self.model
+        self._mocap = np.array(
+            [m.body_mocapid[m.body(f"pedestrian_{i:03d}").id] for i in range(self.n_peds)],
+            dtype=np.int64,
+        )
+        # Vectorised contact classification: geom id -> pedestrian / obstacle index.
+        self._geom_ped = np.full(m.ngeom, -1, dtype=np.int64)
+        self._geom_obs = np.full(m.ngeom, -1, dtype=np.int64)
+        for i in range(self.n_peds):
+            self._geom_ped[m.geom(f"pedestrian_{i:03d}").id] = i
+        for i, ob in enumerate(spec.obstacles):
+            self._geom_obs[m.geom(ob.name or f"obstacle_{i:03d}").id] = i
+        self._robot_geom = np.zeros(m.ngeom, dtype=bool)
+        self._robot_geom[m.geom(C.FOOTPRINT_GEOM).id] = True
+        self._footprint_id = m.geom(C.FOOTPRINT_GEOM).id
+        self._obstacle_geom_ids = np.array(
+            [m.geom(ob.name or f"obstacle_{i:03d}").id for i, ob in enumerate(spec.obstacles)],
+            dtype=np.int64,
+        )
+        self._walls, self._circles = _static_map(spec.obstacles)
+        self._force = np.zeros(6)
+        self.reset()
+
+    # ------------------------------------------------------------------ episode control
+    def reset(self) -> None:
+        mujoco.mj_resetData(self.model, self.data)
+        self.drive.reset()
+        for mdl in self.models:
+            mdl.reset(self.rng)
+        self._pos = np.full((self.n_peds, 2), np.nan)
+        self._vel = np.zeros((self.n_peds, 2))
+        for mdl in self.models:
+            self._pos[mdl.indices] = mdl.initial_positions()
+        self._write_mocap()
+        mujoco.mj_forward(self.model, self.data)
+
+    @property
+    def time_s(self) -> float:
+        return float(self.data.time)
+
+    def set_command(self, v_mps: float, omega_radps: float) -> None:
+        self.drive.set_command(v_mps, omega_radps, self.rng)
+
+    def advance(self, duration_s: Optional[float] = None) -> None:
+        """Step physics and crowd for one control period (or ``duration_s``)."""
+        ph = self.spec.physics
+        n_crowd = (
+            ph.crowd_steps_per_control_step
+            if duration_s is None
+            else max(1, int(round(duration_s / ph.crowd_dt_s)))
+        )
+        k = ph.physics_steps_per_crowd_step
+        dt_c = k * ph.timestep_s
+        for _ in range(n_crowd):
+            self._step_crowd(dt_c)
+            self.drive.update(self.data, dt_c)
+            mujoco.mj_step(self.model, self.data, nstep=k)
+        if not np.all(np.isfinite(self.data.qpos)):
+            raise FloatingPointError("MuJoCo state became non-finite")
+
+    # ------------------------------------------------------------------ pedestrians
+    def _robot_segment(self, pose: np.ndarray) -> np.ndarray:
+        c, s = np.cos(pose[2]), np.sin(pose[2])
+        xs = np.array([C.FOOTPRINT_FRONT_X_M, C.FOOTPRINT_REAR_X_M])
+        return np.stack([pose[0] + c * xs, pose[1] + s * xs], axis=1)
+
+    def _step_crowd(self, dt_s: float) -> None:
+        if not self.models:
+            return
+        st = self.drive.state(self.data)
+        vel_world = st.twist[0] * np.array([np.cos(st.pose[2]), np.sin(st.pose[2])])
+        ctx = CrowdContext(
+            t_s=self.time_s,
+            dt_s=dt_s,
+            positions=self._pos.copy(),
+            velocities=self._vel.copy(),
+            radii=self.radii,
+            robot_pose=st.pose,
+            robot_velocity=vel_world,
+            robot_segment=self._robot_segment(st.pose),
+            robot_radius_m=C.FOOTPRINT_RADIUS_M,
+            robot_visible=bool(getattr(self.spec.crowd, "robot_visible", True)),
+            walls=self._walls,
+            circles=self._circles,
+        )
+        for mdl in self.models:
+            p, v = mdl.step(ctx)
+            self._pos[mdl.indices] = p
+            self._vel[mdl.indices] = np.where(np.isfinite(v), v, 0.0)
+        self._write_mocap()
+
+    def _write_mocap(self) -> None:
+        if self.n_peds == 0:
+            return
+        active = np.all(np.isfinite(self._pos), axis=1)
+        mp = np.empty((self.n_peds, 3))
+        mp[:, 0] = np.where(active, self._pos[:, 0], 1000.0 + 3.0 * np.arange(self.n_peds))
+        mp[:, 1] = np.where(active, self._pos[:, 1], 1000.0)
+        mp[:, 2] = np.where(active, self._heights / 2, _PARK_Z)
+        self.data.mocap_pos[self._mocap] = mp
+
+    def pedestrians(self) -> PedestrianTruth:
+        active = np.all(np.isfinite(self._pos), axis=1)
+        return PedestrianTruth(
+            t_s=self.time_s,
+            positions=self._pos.copy(),
+            velocities=np.where(active[:, None], self._vel, 0.0),
+            radii=self.radii.copy(),
+            active=active,
+            target_index=self.target_index,
+        )
+
+    # ------------------------------------------------------------------ sensing
+    def robot_truth(self) -> RobotState:
+        return self.drive.state(self.data)
+
+    def robot_estimate(self, truth: Optional[RobotState] = None) -> RobotState:
+        """The pose estimate the pipeline sees: truth + N(0, σ) noise (thesis ch. 6)."""
+        truth = truth or self.robot_truth()
+        n = self.spec.noise
+        pose = np.asarray(truth.pose, float).copy()
+        twist = np.asarray(truth.twist, float).copy()
+        if any(n.pose_std):
+            pose += self.rng.normal(0.0, 1.0, 3) * np.asarray(n.pose_std)
+        if any(n.twist_std):
+            twist += self.rng.normal(0.0, 1.0, 2) * np.asarray(n.twist_std)
+        return RobotState(t_s=truth.t_s, pose=pose, twist=twist)
+
+    def scans(self, estimate: Optional[RobotState] = None) -> Tuple[Scan, ...]:
+        return self.lidar.scans(self.data, self.rng, estimate or self.robot_truth())
+
+    # ------------------------------------------------------------------ contacts
+    def contacts(self) -> Contacts:
+        d = self.data
+        n = d.ncon
+        if n == 0:
+            return Contacts(np.zeros(0, np.int64), np.zeros(0, np.int64), 0.0)
+        g1 = d.contact.geom1[:n]
+        g2 = d.contact.geom2[:n]
+        robot = self._robot_geom[g1] | self._robot_geom[g2]
+        if not robot.any():
+            return Contacts(np.zeros(0, np.int64), np.zeros(0, np.int64), 0.0)
+        idx = np.nonzero(robot)[0]
+        other = np.where(self._robot_geom[g1[idx]], g2[idx], g1[idx])
+        peds = self._geom_ped[other]
+        obs = self._geom_obs[other]
+        fmax = 0.0
+        for ci in idx:
+            mujoco.mj_contactForce(self.model, d, int(ci), self._force)
+            fmax = max(fmax, abs(float(self._force[0])))
+        return Contacts(np.unique(peds[peds >= 0]), np.unique(obs[obs >= 0]), fmax)
+
+    def obstacle_clearance(self, distmax: float = 10.0) -> float:
+        """Surface distance (m) from the robot footprint to the nearest static obstacle."""
+        best = np.inf
+        fromto = np.zeros(6)
+        for gid in self._obstacle_geom_ids:
+            dist = mujoco.mj_geomDistance(
+                self.model, self.data, self._footprint_id, int(gid), distmax, fromto
+            )
+            best = min(best, float(dist))
+        return best
+
+
+def _static_map(obstacles: Sequence[ObstacleSpec]) -> Tuple[np.ndarray, np.ndarray]:
+    """Static obstacles as boundary segments (W, 2, 2) and discs (C, 3) for the crowd models."""
+    segs: List[np.ndarray] = []
+    circles: List[Tuple[float, float, float]] = []
+    for ob in obstacles:
+        if ob.shape == "circle":
+            circles.append((ob.center[0], ob.center[1], ob.radius_m))
+            continue
+        if ob.shape == "wall":
+            p0, p1 = np.asarray(ob.start, float), np.asarray(ob.end, float)
+            d = (p1 - p0) / np.linalg.norm(p1 - p0)
+            nrm = np.array([-d[1], d[0]]) * ob.thickness_m / 2
+            poly = np.array([p0 + nrm, p1 + nrm, p1 - nrm, p0 - nrm])
+        else:
+            if ob.shape == "box":
+                hx, hy = ob.half_extents
+                local = np.array([[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]])
+            else:  # ellipse: 32-gon
+                t = 2 * np.pi * np.arange(32) / 32
+                local = np.stack([ob.semi_axes[0] * np.cos(t), ob.semi_axes[1] * np.sin(t)], 1)
+            c, s = np.cos(ob.angle_rad), np.sin(ob.angle_rad)
+            poly = local @ np.array([[c, s], [-s, c]]) + np.asarray(ob.center, float)
+        segs.extend(np.stack([poly, np.roll(poly, -1, axis=0)], axis=1))
+    walls = np.asarray(segs, float).reshape(-1, 2, 2)
+    return walls, np.asarray(circles, float).reshape(-1, 3)
