@@ -1,0 +1,45 @@
+"""Reactive and replayed crowds (DESIGN §3 Pedestrians): social force, ORCA, ETH/UCY replay.
+
+``build_crowd(spec, first_index, rng, data_dir)`` turns a scenario's ``[crowd]`` table
+(``CrowdSpec``) into one vectorised ``MotionModel`` plus the body radii; the world calls it.
+Everything here is pure numpy (no MuJoCo).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+from typing import Tuple
+
+import numpy as np
+
+from sim.crowd.social_force import SocialForceConfig, SocialForceMotion
+from sim.crowd.spawn import CROWD_LAYOUTS, CROWD_MODELS, CrowdSpec, crowd_count, spawn_crowd
+
+__all__ = [
+    "CrowdSpec",
+    "CROWD_MODELS",
+    "CROWD_LAYOUTS",
+    "SocialForceConfig",
+    "SocialForceMotion",
+    "build_crowd",
+    "crowd_count",
+    "spawn_crowd",
+]
+
+
+def build_crowd(
+    spec: CrowdSpec, first_index: int, rng: np.random.Generator, data_dir: Path
+) -> Tuple[object, np.ndarray]:
+    """The crowd's motion model (pedestrian rows ``first_index …``) and its radii (P,)."""
+    if spec.model == "social_force":
+        starts, goals = spawn_crowd(spec, rng)
+        p = starts.shape[0]
+        cfg = SocialForceConfig(preferred_speed_mps=spec.preferred_speed_mps, on_goal=spec.on_goal)
+        radii = np.full(p, spec.radius_m)
+        model = SocialForceMotion(
+            first_index + np.arange(p), starts, goals, cfg, radii,
+            goal_region=spec.goal_region(), rng=rng,
+        )
+        return model, radii
+    raise ValueError(f"crowd.model: {spec.model!r} is not available yet")

@@ -1,0 +1,378 @@
+"""Social-force pedestrians (own numpy implementation), vectorised over the crowd.
+
+Model (per unit mass, i.e. accelerations), for pedestrian i with desired direction e_i:
+
+    a_i = (v0_i e_i - v_i) / τ                                     goal relaxation (HM 1995)
+        + Σ_j [ w(φ_ij) A e^{-s_ij/B} + k g(-s_ij) ] n_ij          other pedestrians
+              + κ g(-s_ij) ((v_j - v_i)·t_ij) t_ij                 sliding friction (HFV 2000)
+        + same terms against the robot capsule (if ``ctx.robot_visible``), walls and static circles
+
+with s the surface-to-surface distance, n the unit normal pointing away from the other body,
+t its tangent, g(x) = max(x, 0), and the visual-field weight w = 1 inside the field of view
+(|φ| ≤ 100°, i.e. 2φ = 200°) and ``c`` behind (Helbing & Molnár 1995, c = 0.5).
+
+Published defaults and where they come from:
+- τ = 0.5 s, v_max = 1.3 v0, field of view 200°, c = 0.5: Helbing & Molnár, Phys. Rev. E 51, 4282
+  (1995).  Their pedestrian potential V0 = 2.1 m²/s², σ = 0.3 m gives the social amplitude
+  A = V0/σ = 7 m/s² and range B = σ = 0.3 m; we apply it to the surface distance (the circular
+  specification of Helbing, Farkas & Vicsek 2000) instead of HM's elliptical centre distance.
+  Walls: U0 = 10 m²/s², R = 0.2 m → A_w = U0/R = 50 m/s², B_w = 0.2 m.
+- Body force k = 1.2e5 kg/s² and friction κ = 2.4e5 kg/(m s) at mass 80 kg (k/m = 1500 s⁻²,
+  κ/m = 3000 m⁻¹s⁻¹): Helbing, Farkas & Vicsek, Nature 407, 487 (2000).  These stop overlaps.
+- Desired speed 1.34 m/s (HM 1995, Weidmann 1993); CrowdNav scenarios pass 1.0 m/s.
+- Moussaïd et al. (Proc. R. Soc. B 276, 2009) calibrate a velocity-dependent interaction instead;
+  we keep the simpler HM/HFV form, whose parameters are more widely reused (pedsim, PySocialForce).
+
+Integration: semi-implicit Euler with ``ceil(dt / max_substep_s)`` sub-steps (default 5 ms, so two
+per 10 ms crowd step), the friction gain capped at 0.5/dt_sub for unconditional stability, speed
+capped at v_max, then (``resolve_overlaps``) a few vectorised projection passes that push
+overlapping discs apart (each side by half the penetration; fully out of walls, circles and the
+visible robot).  Other models' pedestrians in the context are treated as moving obstacles.
+
+On reaching its goal (within ``goal_tolerance_m``) a pedestrian ``stop``s (desired speed 0, still
+pushed by others), picks a ``new_goal`` uniformly in ``goal_region`` (from the model's Generator),
+or ``swap``s start and goal (walks back and forth: a continuous crowd).
+
+Groups are not modelled (see the module report).  ``ctx.robot_velocity`` is read as the robot's
+world-frame linear velocity (first two components); its rotation is ignored for friction.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+from typing import Optional, Sequence, Tuple
+
+import numpy as np
+
+from sim.crowd.geometry import closest_point_on_segment
+from sim.pedestrians import CrowdContext
+
+__all__ = ["SocialForceConfig", "SocialForceMotion", "ON_GOAL_CHOICES"]
+
+_LOG = logging.getLogger(__name__)
+_EPS = 1e-9
+ON_GOAL_CHOICES = ("stop", "new_goal", "swap")
+
+
+@dataclass(frozen=True)
+class SocialForceConfig:
+    """Social-force parameters (per unit mass; sources in the module docstring)."""
+
+    preferred_speed_mps: float = 1.34
+    relaxation_time_s: float = 0.5
+    max_speed_factor: float = 1.3
+    # Pedestrian–pedestrian social repulsion (HM 1995 V0/σ, σ).
+    ped_strength_mps2: float = 7.0
+    ped_range_m: float = 0.3
+    # Robot: same form; people keep at least the distance they keep from each other.
+    robot_strength_mps2: float = 7.0
+    robot_range_m: float = 0.4
+    # Walls and static circles (HM 1995 U0/R, R).
+    wall_strength_mps2: float = 50.0
+    wall_range_m: float = 0.2
+    # Physical contact (HFV 2000, divided by m = 80 kg).
+    body_stiffness_ps2: float = 1500.0
+    friction_coeff_pmps: float = 3000.0
+    # Visual field (HM 1995): half-angle 100°, weight behind 0.5.
+    fov_half_angle_rad: float = math.radians(100.0)
+    behind_weight: float = 0.5
+    # Own addition (not in HM/HFV): tangential side-step around what is ahead, so that a head-on
+    # obstacle or standing person is not a stable equilibrium; ties broken to the right
+    # (pedestrians' right-side preference, Moussaïd et al. 2009).  0 disables it.
+    evasion_gain: float = 0.7
+    right_bias: float = 0.1
+    interaction_cutoff_m: float = 5.0
+    goal_tolerance_m: float = 0.3
+    on_goal: str = "stop"
+    max_substep_s: float = 0.005
+    resolve_overlaps: bool = True
+    overlap_passes: int = 3
+
+    def __post_init__(self) -> None:
+        if self.on_goal not in ON_GOAL_CHOICES:
+            raise ValueError(
+                f"SocialForceConfig.on_goal: {self.on_goal!r}; expected one of {ON_GOAL_CHOICES}"
+            )
+        for name in ("relaxation_time_s", "max_substep_s", "ped_range_m", "wall_range_m",
+                     "robot_range_m", "max_speed_factor"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"SocialForceConfig.{name} must be > 0, got {getattr(self, name)}")
+
+
+def _repulsion(
+    s: np.ndarray,
+    n: np.ndarray,
+    dv: np.ndarray,
+    heading: np.ndarray,
+    desired: np.ndarray,
+    strength: float,
+    rng_m: float,
+    cfg: SocialForceConfig,
+    fric_cap: float,
+    mask: np.ndarray,
+) -> np.ndarray:
+    """Sum over axis 1 of social + body + friction accelerations.
+
+    s (N, K) surface distances, n (N, K, 2) unit normals away from the other body, dv (N, K, 2)
+    other's velocity minus own velocity, heading (N, 2) unit, mask (N, K) valid pairs.
+    """
+    # Visual field: cos of the angle between own heading and the direction to the other (-n).
+    cos_phi = -np.einsum("nkd,nd->nk", n, heading)
+    w = np.where(cos_phi >= math.cos(cfg.fov_half_angle_rad), 1.0, cfg.behind_weight)
+    pen = np.maximum(-s, 0.0)
+    social = np.where(mask, w * strength * np.exp(-np.maximum(s, -rng_m) / rng_m), 0.0)
+    mag = social + np.where(mask, cfg.body_stiffness_ps2 * pen, 0.0)
+    acc = np.sum(mag[..., None] * n, axis=1)
+    t = np.stack([-n[..., 1], n[..., 0]], axis=-1)
+    if cfg.evasion_gain > 0.0:
+        # Side-step around what lies ahead on the desired path; ties go to the right.
+        right = np.stack([desired[:, 1], -desired[:, 0]], axis=-1)
+        side = np.einsum("nkd,nd->nk", t, desired) + cfg.right_bias * np.einsum(
+            "nkd,nd->nk", t, right
+        )
+        sign = np.where(side >= 0.0, 1.0, -1.0)
+        ahead = np.maximum(-np.einsum("nkd,nd->nk", n, desired), 0.0)
+        acc += np.sum((cfg.evasion_gain * social * ahead * sign)[..., None] * t, axis=1)
+    gain = np.minimum(cfg.friction_coeff_pmps * pen, fric_cap)
+    gain = np.where(mask, gain, 0.0)
+    acc += np.sum((gain * np.einsum("nkd,nkd->nk", dv, t))[..., None] * t, axis=1)
+    return acc
+
+
+def _unit(d: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+    dist = np.linalg.norm(d, axis=-1)
+    safe = np.where(dist > _EPS, dist, 1.0)
+    n = d / safe[..., None]
+    # Coincident centres: push along +x (deterministic) rather than NaN.
+    n = np.where((dist > _EPS)[..., None], n, np.array([1.0, 0.0]))
+    return n, dist
+
+
+class SocialForceMotion:
+    """Social-force pedestrians (MotionModel).  See the module docstring for the model."""
+
+    def __init__(
+        self,
+        indices: Sequence[int],
+        starts: np.ndarray,
+        goals: np.ndarray,
+        config: SocialForceConfig = SocialForceConfig(),
+        radii: Optional[np.ndarray] = None,
+        *,
+        preferred_speeds_mps: Optional[np.ndarray] = None,
+        goal_region: Optional[Tuple[float, float, float, float]] = None,
+        rng: Optional[np.random.Generator] = None,
+    ) -> None:
+        self.indices = np.asarray(indices, dtype=np.int64).reshape(-1)
+        n = self.indices.shape[0]
+        self.config = config
+        self._start0 = np.asarray(starts, dtype=float).reshape(n, 2).copy()
+        self._goal0 = np.asarray(goals, dtype=float).reshape(n, 2).copy()
+        self.radii = (
+            np.full(n, 0.3) if radii is None else np.asarray(radii, dtype=float).reshape(n)
+        )
+        v0 = (
+            np.full(n, config.preferred_speed_mps)
+            if preferred_speeds_mps is None
+            else np.asarray(preferred_speeds_mps, dtype=float).reshape(n)
+        )
+        self._v0 = v0
+        if goal_region is None:
+            pts = np.vstack([self._start0, self._goal0]) if n else np.zeros((1, 2))
+            goal_region = (*pts.min(axis=0), *pts.max(axis=0))
+        self.goal_region = tuple(float(v) for v in goal_region)
+        self._rng = rng if rng is not None else np.random.default_rng(0)
+        self.reset(self._rng)
+
+    # -- MotionModel -----------------------------------------------------------------------
+    def initial_positions(self) -> np.ndarray:
+        return self._start0.copy()
+
+    def reset(self, rng: np.random.Generator) -> None:
+        self._rng = rng
+        self._pos = self._start0.copy()
+        self._vel = np.zeros_like(self._pos)
+        self._start = self._start0.copy()
+        self._goal = self._goal0.copy()
+        self._arrived = np.zeros(self._pos.shape[0], dtype=bool)
+        self.goals_reached = np.zeros(self._pos.shape[0], dtype=np.int64)
+
+    @property
+    def goals(self) -> np.ndarray:
+        """Current goals (N, 2) (change with ``new_goal`` / ``swap``)."""
+        return self._goal.copy()
+
+    @property
+    def arrived(self) -> np.ndarray:
+        """True for pedestrians that stopped at their goal (``on_goal = "stop"``)."""
+        return self._arrived.copy()
+
+    def step(self, ctx: CrowdContext) -> Tuple[np.ndarray, np.ndarray]:
+        n = self._pos.shape[0]
+        if n == 0:
+            return np.zeros((0, 2)), np.zeros((0, 2))
+        cfg = self.config
+        dt = float(ctx.dt_s)
+        k = max(1, int(math.ceil(dt / cfg.max_substep_s - 1e-9)))
+        h = dt / k
+        env = self._environment(ctx)
+        for _ in range(k):
+            acc = self._acceleration(self._pos, self._vel, env, h)
+            v = self._vel + h * acc
+            vmax = cfg.max_speed_factor * np.maximum(self._v0, 1e-3)
+            speed = np.linalg.norm(v, axis=1)
+            v *= np.minimum(1.0, vmax / np.maximum(speed, _EPS))[:, None]
+            x = self._pos + h * v
+            if cfg.resolve_overlaps:
+                x = self._project(x, env)
+            v = (x - self._pos) / h
+            speed = np.linalg.norm(v, axis=1)
+            self._vel = v * np.minimum(1.0, vmax / np.maximum(speed, _EPS))[:, None]
+            self._pos = x
+        self._handle_goals()
+        return self._pos.copy(), self._vel.copy()
+
+    # -- internals -------------------------------------------------------------------------
+    def _environment(self, ctx: CrowdContext) -> dict:
+        """Everything but the model's own pedestrians, frozen over one crowd step."""
+        own = np.zeros(ctx.positions.shape[0], dtype=bool)
+        own[self.indices[self.indices < own.shape[0]]] = True
+        others = (~own) & np.all(np.isfinite(ctx.positions), axis=1)
+        env = {
+            "o_pos": np.asarray(ctx.positions, dtype=float)[others],
+            "o_vel": np.nan_to_num(np.asarray(ctx.velocities, dtype=float)[others]),
+            "o_rad": np.asarray(ctx.radii, dtype=float)[others],
+            "walls": np.asarray(ctx.walls, dtype=float).reshape(-1, 2, 2),
+            "circles": np.asarray(ctx.circles, dtype=float).reshape(-1, 3),
+            "robot": None,
+        }
+        if ctx.robot_visible:
+            seg = np.asarray(ctx.robot_segment, dtype=float).reshape(2, 2)
+            if np.all(np.isfinite(seg)):
+                rv = np.asarray(ctx.robot_velocity, dtype=float).reshape(-1)[:2]
+                env["robot"] = (seg, float(ctx.robot_radius_m), np.nan_to_num(rv))
+        return env
+
+    def _heading(
+        self, pos: np.ndarray, vel: np.ndarray
+    ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+        to_goal = self._goal - pos
+        e, dist = _unit(to_goal)
+        speed = np.linalg.norm(vel, axis=1)
+        vdir = vel / np.maximum(speed, _EPS)[:, None]
+        heading = np.where((speed > 0.1)[:, None], vdir, e)
+        return e, dist, heading
+
+    def _acceleration(self, pos, vel, env, h) -> np.ndarray:
+        cfg = self.config
+        n = pos.shape[0]
+        fric_cap = 0.5 / h
+        e, gdist, heading = self._heading(pos, vel)
+        # Slow down over the last metre so that "stop" does not oscillate around the goal.
+        v_des = self._v0 * np.clip(gdist / 1.0, 0.0, 1.0)
+        v_des = np.where(self._arrived, 0.0, v_des)
+        acc = (v_des[:, None] * e - vel) / cfg.relaxation_time_s
+
+        # Pedestrians: own group plus the others from the context.
+        all_pos = np.vstack([pos, env["o_pos"]])
+        all_vel = np.vstack([vel, env["o_vel"]])
+        all_rad = np.concatenate([self.radii, env["o_rad"]])
+        d = pos[:, None, :] - all_pos[None, :, :]
+        nrm, dist = _unit(d)
+        s = dist - self.radii[:, None] - all_rad[None, :]
+        mask = s < cfg.interaction_cutoff_m
+        mask[np.arange(n), np.arange(n)] = False
+        dv = all_vel[None, :, :] - vel[:, None, :]
+        acc += _repulsion(s, nrm, dv, heading, e, cfg.ped_strength_mps2, cfg.ped_range_m,
+                          cfg, fric_cap, mask)
+
+        # Robot capsule.
+        if env["robot"] is not None:
+            seg, rr, rv = env["robot"]
+            c = closest_point_on_segment(pos, seg[0], seg[1])
+            nrm, dist = _unit(pos - c)
+            s = dist - self.radii - rr
+            dv = (rv[None, :] - vel)
+            acc += _repulsion(s[:, None], nrm[:, None], dv[:, None], heading, e,
+                              cfg.robot_strength_mps2, cfg.robot_range_m, cfg, fric_cap,
+                              (s < cfg.interaction_cutoff_m)[:, None])
+
+        # Walls (segments) and static circles.
+        walls = env["walls"]
+        if walls.shape[0]:
+            c = closest_point_on_segment(pos[:, None, :], walls[None, :, 0], walls[None, :, 1])
+            nrm, dist = _unit(pos[:, None, :] - c)
+            s = dist - self.radii[:, None]
+            acc += _repulsion(s, nrm, -vel[:, None, :] + 0 * nrm, heading, e,
+                              cfg.wall_strength_mps2, cfg.wall_range_m, cfg, fric_cap,
+                              s < cfg.interaction_cutoff_m)
+        circles = env["circles"]
+        if circles.shape[0]:
+            nrm, dist = _unit(pos[:, None, :] - circles[None, :, :2])
+            s = dist - self.radii[:, None] - circles[None, :, 2]
+            acc += _repulsion(s, nrm, -vel[:, None, :] + 0 * nrm, heading, e,
+                              cfg.wall_strength_mps2, cfg.wall_range_m, cfg, fric_cap,
+                              s < cfg.interaction_cutoff_m)
+        return acc
+
+    def _project(self, x: np.ndarray, env: dict) -> np.ndarray:
+        """Remove residual penetration (Jacobi passes, vectorised)."""
+        n = x.shape[0]
+        x = x.copy()
+        for _ in range(self.config.overlap_passes):
+            disp = np.zeros_like(x)
+            # Own pedestrians: split the correction.
+            d = x[:, None, :] - x[None, :, :]
+            nrm, dist = _unit(d)
+            pen = self.radii[:, None] + self.radii[None, :] - dist
+            pen[np.arange(n), np.arange(n)] = 0.0
+            pen = np.maximum(pen, 0.0)
+            disp += np.sum(0.5 * pen[..., None] * nrm, axis=1)
+            # Others and obstacles do not move: take the full correction.
+            if env["o_pos"].shape[0]:
+                nrm, dist = _unit(x[:, None, :] - env["o_pos"][None])
+                pen = np.maximum(self.radii[:, None] + env["o_rad"][None] - dist, 0.0)
+                disp += np.sum(0.5 * pen[..., None] * nrm, axis=1)
+            if env["robot"] is not None:
+                seg, rr, _ = env["robot"]
+                c = closest_point_on_segment(x, seg[0], seg[1])
+                nrm, dist = _unit(x - c)
+                disp += np.maximum(self.radii + rr - dist, 0.0)[:, None] * nrm
+            walls = env["walls"]
+            if walls.shape[0]:
+                c = closest_point_on_segment(x[:, None, :], walls[None, :, 0], walls[None, :, 1])
+                nrm, dist = _unit(x[:, None, :] - c)
+                pen = np.maximum(self.radii[:, None] - dist, 0.0)
+                disp += np.sum(pen[..., None] * nrm, axis=1)
+            circles = env["circles"]
+            if circles.shape[0]:
+                nrm, dist = _unit(x[:, None, :] - circles[None, :, :2])
+                pen = np.maximum(self.radii[:, None] + circles[None, :, 2] - dist, 0.0)
+                disp += np.sum(pen[..., None] * nrm, axis=1)
+            if not np.any(disp):
+                break
+            x += disp
+        return x
+
+    def _handle_goals(self) -> None:
+        reached = (np.linalg.norm(self._goal - self._pos, axis=1) < self.config.goal_tolerance_m)
+        reached &= ~self._arrived
+        if not np.any(reached):
+            return
+        self.goals_reached += reached
+        mode = self.config.on_goal
+        if mode == "stop":
+            self._arrived |= reached
+        elif mode == "swap":
+            g = self._goal[reached].copy()
+            self._goal[reached] = self._start[reached]
+            self._start[reached] = g
+        else:  # new_goal
+            xmin, ymin, xmax, ymax = self.goal_region
+            m = int(reached.sum())
+            self._start[reached] = self._goal[reached]
+            self._goal[reached] = np.column_stack(
+                [self._rng.uniform(xmin, xmax, m), self._rng.uniform(ymin, ymax, m)]
+            )

@@ -1,0 +1,73 @@
+"""Crowd spawning: no overlaps, density → count, clear zone around the robot (issue [B])."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sim.crowd.spawn import CrowdSpec, crowd_count, spawn_crowd
+
+
+def _min_pairwise(x):
+    d = np.linalg.norm(x[:, None] - x[None], axis=-1) + 1e9 * np.eye(len(x))
+    return d.min()
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_circle_crossing_matches_crowdnav(seed):
+    spec = CrowdSpec(layout="circle_crossing", robot_start=(0.0, -4.0), robot_goal=(0.0, 4.0))
+    s, g = spawn_crowd(spec, np.random.default_rng(seed))
+    assert s.shape == g.shape == (5, 2)
+    r = np.linalg.norm(s, axis=1)
+    assert np.all(np.abs(r - 4.0) <= 0.5 * np.sqrt(2) + 1e-9)
+    # Goals are across the circle (opposite side, up to the jitter).
+    assert np.all(np.linalg.norm(s + g, axis=1) <= np.sqrt(2) + 1e-9)
+    assert _min_pairwise(s) >= 0.7 and _min_pairwise(g) >= 0.7
+    assert np.all(np.linalg.norm(s - [0.0, -4.0], axis=1) >= 1.3)
+    assert np.all(np.linalg.norm(g - [0.0, 4.0], axis=1) >= 1.3)
+
+
+@pytest.mark.parametrize("density", [0.15, 0.65, 1.0])
+def test_random_crossing_count_matches_density_without_overlap(density):
+    spec = CrowdSpec(layout="random_crossing", density_ppsm=density, region=(-4, -4, 4, 4),
+                     robot_start=(0.0, 0.0), clear_radius_m=1.0)
+    s, g = spawn_crowd(spec, np.random.default_rng(7))
+    assert len(s) == crowd_count(spec) == round(density * 64)
+    assert _min_pairwise(s) >= spec.separation_m - 1e-12
+    assert _min_pairwise(g) >= spec.separation_m - 1e-12
+    assert np.all(np.abs(s) <= 4.0 - 0.3 + 1e-12)
+    assert np.all(np.linalg.norm(s, axis=1) >= 1.3)
+
+
+def test_corridor_has_two_counter_flows_inside_the_walls():
+    spec = CrowdSpec(layout="corridor", density_ppsm=0.65, corridor_width_m=4.0,
+                     corridor_length_m=12.0, center=(6.0, 0.0))
+    s, g = spawn_crowd(spec, np.random.default_rng(2))
+    assert len(s) == round(0.65 * 48)
+    assert np.all(np.abs(s[:, 1]) <= 2.0 - 0.3 + 1e-12)
+    assert np.all(np.abs(g[:, 1]) <= 2.0 - 0.3 + 1e-12)
+    assert np.all((s[:, 0] >= 0.0) & (s[:, 0] <= 12.0))
+    heading = np.sign(g[:, 0] - s[:, 0])
+    assert (heading > 0).sum() >= 5 and (heading < 0).sum() >= 5
+    assert _min_pairwise(s) >= spec.separation_m - 1e-12
+
+
+def test_same_seed_same_crowd():
+    spec = CrowdSpec(layout="random_crossing", count=20)
+    a = spawn_crowd(spec, np.random.default_rng(11))
+    b = spawn_crowd(spec, np.random.default_rng(11))
+    np.testing.assert_array_equal(a[0], b[0])
+    np.testing.assert_array_equal(a[1], b[1])
+
+
+def test_impossible_density_raises_a_clear_error():
+    spec = CrowdSpec(layout="random_crossing", density_ppsm=3.0, region=(-1, -1, 1, 1))
+    with pytest.raises(ValueError, match="could only place"):
+        spawn_crowd(spec, np.random.default_rng(0))
+
+
+def test_bad_spec_is_rejected():
+    with pytest.raises(ValueError, match="layout"):
+        CrowdSpec(layout="spiral")
+    with pytest.raises(ValueError, match="model"):
+        CrowdSpec(model="boids")
