@@ -1,0 +1,209 @@
+"""Configuration of the low-level controllers (thesis ch. 6), frozen dataclasses with thesis defaults.
+
+Where a default deliberately differs from the thesis the field's comment says so and why.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Tuple
+
+from pipeline.types import RobotLimits
+
+__all__ = [
+    "CONTROLLERS",
+    "SOLVERS",
+    "HEADING_METHODS",
+    "GAIN_SETS",
+    "VelocityGains",
+    "NmpcVelocityConfig",
+    "NmpcPositionConfig",
+    "BoundedMpcConfig",
+    "StabilizedFeedbackConfig",
+    "FlatnessConfig",
+    "FaultInjection",
+    "ControlConfig",
+]
+
+CONTROLLERS = ("nmpc_velocity", "nmpc_position", "bounded_mpc", "stabilized_feedback", "flatness")
+SOLVERS = ("fatrop", "ipopt")
+HEADING_METHODS = ("velocity", "target", "sigmoid")
+
+
+@dataclass(frozen=True)
+class VelocityGains:
+    """Gains of the velocity nMPC cost (Eq. 6.48, 6.62): G_θ = q_θ², G_V = q_V², G_u = R·R."""
+
+    q_theta: float = 1.0
+    q_vx: float = 10.0
+    q_vy: float = 10.0
+    r_v: float = 0.5
+    r_omega: float = 0.5
+
+
+#: The two gain sets of the brief: thesis Test 2/3 (Eq. 6.65) and the later tuned set.
+GAIN_SETS = {
+    "thesis": VelocityGains(q_theta=1.0, q_vx=10.0, q_vy=10.0, r_v=0.5, r_omega=0.5),
+    "tuned": VelocityGains(q_theta=4.0, q_vx=8.0, q_vy=8.0, r_v=0.5, r_omega=1.5),
+}
+
+
+@dataclass(frozen=True)
+class NmpcVelocityConfig:
+    """nMPC velocity control (§6.5, Eq. 6.46–6.61).
+
+    ``heading``: "velocity" (Eq. 6.49), "target" (Eq. 6.50, uses ``PlannerOutput.attractor_velocity``
+    as the target's velocity) or "sigmoid" (Eq. 6.51–6.53, slope ``sigmoid_s``, half distance
+    ``sigmoid_n``).  ``gain_set`` names an entry of :data:`GAIN_SETS` ("thesis" | "tuned").
+    ``accel_weight`` is a small penalty on the accelerations (not in the thesis) that keeps the
+    Hessian of the decision variables regular; it barely changes the solution.
+    ``reverse_flip``: the thesis text says "θ_mod = −θ_mod" when |θ_mod − θ_target| > π/2; negating an
+    angle has no geometric meaning, we read it as "drive backwards" (θ_mod + π) and do that.
+    """
+
+    heading: str = "velocity"
+    gain_set: str = "thesis"
+    sigmoid_s: float = 20.0
+    sigmoid_n: float = 0.5
+    accel_weight: float = 1e-3
+    reverse_flip: bool = True
+    min_speed_for_heading_mps: float = 0.02
+
+
+@dataclass(frozen=True)
+class NmpcPositionConfig:
+    """nMPC position control (§6.4, Eq. 6.28–6.42, Q = diag(10, 10, 0.1), R = 0: Eq. 6.44–6.45).
+
+    Reference (Eq. 6.31–6.32): the thesis uses one pose ``ξ + dt·ξ̇`` for the whole horizon.  With
+    ``reference = "ramp"`` (default) stage k gets ``ξ + (k + lookahead_steps)·dt·ξ̇``: the DS
+    integrated along the horizon, which tracks the DS speed instead of creeping towards a point
+    2.5 cm ahead.  ``reference = "next_pose"`` is the thesis's literal choice.
+    """
+
+    q_x: float = 10.0
+    q_y: float = 10.0
+    q_theta: float = 0.1
+    r_v: float = 0.0
+    r_omega: float = 0.0
+    reference: str = "ramp"
+    lookahead_steps: int = 1
+    accel_weight: float = 1e-3
+
+
+@dataclass(frozen=True)
+class BoundedMpcConfig:
+    """MPC with input bounding via feedback linearisation of a point P (§6.6, Eq. 6.70–6.79).
+
+    ``epsilon_m`` is the distance of P ahead of the centre (thesis: 0.2 = ε_safe; 0.05 / 0.1 tested).
+    Q = Q_N = I, R = 0.1·I (Eq. 6.79).  The DS is evaluated at the robot centre by the stack, so
+    ``plan.xi_dot`` is used as V_P (an approximation; :func:`point_p` gives P for a caller that wants
+    to evaluate the DS at P itself).
+    """
+
+    epsilon_m: float = 0.2
+    q_v: float = 1.0
+    q_omega: float = 1.0
+    qn_v: float = 1.0
+    qn_omega: float = 1.0
+    r_a: float = 0.1
+    r_alpha: float = 0.1
+    eps_abs: float = 1e-5
+    eps_rel: float = 1e-5
+    max_iter: int = 400
+
+
+@dataclass(frozen=True)
+class StabilizedFeedbackConfig:
+    """Stabilized feedback (Khoukhi & Shahab [27]; §6.2, Eq. 6.14–6.19).
+
+    ``k1, k2, k3`` default to the DS-tracking set of Test 3/4 (1.5, 1.8, 2.5); Test 1 uses
+    (0.1, 0.3, 1.5).  ``bound_gamma`` wraps γ_e (and δ_e) to [−π, π) (the fix of Test 2);
+    ``gamma_eps`` switches to Eq. 6.19 when |γ_e| is below it.  Fed by a DS the goal pose is
+    ``ξ + lookahead_s·ξ̇`` with heading atan2(ξ̇) (thesis: one step ahead, lookahead = dt,
+    which barely moves the robot; see :class:`~pipeline.control.config.ControlConfig`).
+    """
+
+    k1: float = 1.5
+    k2: float = 1.8
+    k3: float = 2.5
+    bound_gamma: bool = True
+    gamma_eps: float = 1e-6
+    lookahead_s: float = 1.0
+
+
+@dataclass(frozen=True)
+class FlatnessConfig:
+    """Differential flatness (§6.1, Eq. 6.7–6.13).
+
+    The next pose is the DS integrated over ``T = n_step·dt`` (thesis Test 3: n_step = 1, 10, 100),
+    heading atan2(ξ̇).  ``k`` is k_i = k_f of Eq. 6.9–6.12; ``k = 0`` (default) chooses
+    k = ‖ξ_f − ξ_i‖ (about the path length), which makes the initial speed ‖ξ̇‖ when aligned; the
+    thesis's k = 10 makes v = k/T huge (its conclusion: "unusable").
+    """
+
+    n_step: int = 10
+    k: float = 0.0
+
+
+@dataclass(frozen=True)
+class FaultInjection:
+    """Deterministic fault injection for robustness tests (no monkeypatching needed).
+
+    Step indices count calls to ``step`` since the last ``reset`` (0-based).
+    ``fail_steps``: the solver is reported failed; ``nan_steps``: the solution is replaced by NaN;
+    ``delay_steps``: ``delay_ms`` of sleep is added inside the timed section (an overrun when it
+    exceeds the deadline); ``raise_steps``: the solve raises an exception.
+    """
+
+    fail_steps: Tuple[int, ...] = ()
+    nan_steps: Tuple[int, ...] = ()
+    delay_steps: Tuple[int, ...] = ()
+    delay_ms: float = 0.0
+    raise_steps: Tuple[int, ...] = ()
+
+
+@dataclass(frozen=True)
+class ControlConfig:
+    """Top-level low-level control configuration (thesis ch. 6; frequencies of Table 6.2).
+
+    ``solver`` "fatrop" (default: fastest robust one measured on this machine, DESIGN §4) or
+    "ipopt" (exact Hessian: the thesis baseline).  ``jit`` compiles the NLP functions to C (build
+    3–7 s; off by default).  ``max_iter`` bounds the solver's work so that an overrun is bounded.
+    """
+
+    controller: str = "nmpc_velocity"
+    horizon: int = 20
+    dt_s: float = 0.05
+    integrator: str = "rk4"
+    solver: str = "fatrop"
+    warm_start: bool = True
+    deadline_ms: float = 50.0
+    limits: RobotLimits = RobotLimits()
+    jit: bool = False
+    max_iter: int = 100
+    tol: float = 1e-6
+    nmpc_velocity: NmpcVelocityConfig = NmpcVelocityConfig()
+    nmpc_position: NmpcPositionConfig = NmpcPositionConfig()
+    bounded_mpc: BoundedMpcConfig = BoundedMpcConfig()
+    stabilized_feedback: StabilizedFeedbackConfig = StabilizedFeedbackConfig()
+    flatness: FlatnessConfig = FlatnessConfig()
+    faults: FaultInjection = FaultInjection()
+
+    def __post_init__(self) -> None:
+        if self.controller not in CONTROLLERS:
+            raise ValueError(f"controller {self.controller!r} not in {CONTROLLERS}")
+        if self.solver not in SOLVERS:
+            raise ValueError(f"solver {self.solver!r} not in {SOLVERS}")
+        if self.integrator not in ("euler", "rk4"):
+            raise ValueError(f"integrator {self.integrator!r} not in ('euler', 'rk4')")
+        if self.horizon < 1:
+            raise ValueError("horizon must be >= 1")
+        if not self.dt_s > 0.0:
+            raise ValueError("dt_s must be > 0")
+        if self.nmpc_velocity.heading not in HEADING_METHODS:
+            raise ValueError(f"heading {self.nmpc_velocity.heading!r} not in {HEADING_METHODS}")
+        if self.nmpc_velocity.gain_set not in GAIN_SETS:
+            raise ValueError(f"gain_set {self.nmpc_velocity.gain_set!r} not in {tuple(GAIN_SETS)}")
+        if self.nmpc_position.reference not in ("ramp", "next_pose"):
+            raise ValueError("nmpc_position.reference must be 'ramp' or 'next_pose'")
+

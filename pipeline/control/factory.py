@@ -1,0 +1,39 @@
+"""``make_controller``: the one entry point the stack uses (DESIGN §2, §4)."""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+from pipeline.control.bounded_mpc import BoundedMpcController
+from pipeline.control.config import ControlConfig
+from pipeline.control.flatness import FlatnessController
+from pipeline.control.nmpc import NmpcPositionController, NmpcVelocityController
+from pipeline.control.stabilized_feedback import StabilizedFeedbackController
+from pipeline.types import Command, PlannerOutput, RobotState
+
+__all__ = ["Controller", "make_controller"]
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """A low-level controller: PlannerOutput + state estimate → bounded, finite Command."""
+
+    def reset(self) -> None: ...
+
+    def step(self, state: RobotState, plan: PlannerOutput, t_s: float) -> Command: ...
+
+
+def make_controller(config: ControlConfig = ControlConfig()) -> Controller:
+    """Build the controller named by ``config.controller`` (solvers are built here, once)."""
+    kind = config.controller
+    if kind == "nmpc_velocity":
+        return NmpcVelocityController(config)
+    if kind == "nmpc_position":
+        return NmpcPositionController(config)
+    if kind == "bounded_mpc":
+        return BoundedMpcController(config)
+    if kind == "stabilized_feedback":
+        return StabilizedFeedbackController(config)
+    if kind == "flatness":
+        return FlatnessController(config)
+    raise ValueError(f"unknown controller {kind!r}")

@@ -1,0 +1,346 @@
+"""Non-linear MPC of the unicycle: position control (§6.4) and velocity control (§6.5).
+
+Transcription (multiple shooting, built once with CasADi ``nlpsol``):
+
+* stage state ``s_k = (x, y, θ, v_{k-1}, ω_{k-1})`` — the previous command is part of the state —
+  and stage input ``a_k = (lin_acc, ang_acc)``; the command of interval k is
+  ``u_k = (v, ω)_k = s_k[3:5] + h·a_k`` and the pose follows Eq. 6.23 discretised with Euler
+  (Eq. 6.25) or RK4 (Eq. 6.26–6.27) under zero-order hold of ``u_k``;
+* with the previous command in the state, the rate limits of Eq. 6.37–6.38 (|U_k − U_{k−1}| ≤ h·acc)
+  become plain bounds on ``a_k`` and the speed limits of Eq. 6.36 bounds on ``s_{k+1}[3:5]``: every
+  constraint is single-stage, which is what fatrop's structure detection needs (DESIGN §4);
+* ``s_0 = (ξ_0, U_prev)`` is an equality constraint (Eq. 6.41) placed after the stage-0 gap
+  (fatrop's ordering ``[gap0 lincon0 gap1 …]``), the dynamics are equalities (Eq. 6.42);
+* jerk limits (Eq. 6.39–6.40; Table 6.1: 0.1 m/s³, 0.05 rad/s³) are not imposed: at 20 Hz they
+  allow Δa ≤ 0.005 m/s² per step, which makes the ch. 6 scenario infeasible in 25 s (the thesis
+  reports exactly that in §6.4 Test 3).  The returned commands respect the speed and acceleration
+  limits, which is what the guard checks.
+
+Costs:
+
+* position (Eq. 6.30, G_x = Q·Q with Q = diag(10, 10, 0.1), G_u = R·R with R = 0 (Eq. 6.44–6.45)):
+  Σ_{k=0}^{N} (X_k − X_ref,k)ᵀ G_x (X_k − X_ref,k) + Σ_{k=0}^{N−1} u_kᵀ G_u u_k;
+* velocity (Eq. 6.48, G_θ = q_θ², G_V = q_V², G_u = R·R (Eq. 6.62–6.65)):
+  Σ_{k=0}^{N} G_θ (θ_k − θ_ref)² + Σ_{k=0}^{N−1} G_Vx (v_k cos θ_k − V_x)² + G_Vy (v_k sin θ_k − V_y)²
+  + u_kᵀ G_u u_k;
+* both plus ``accel_weight``·‖a_k‖² (tiny; regularises the Hessian).
+
+The heading references are unwrapped to within π of the current heading before they enter the
+quadratic cost (the thesis's plain difference makes the robot spin a full turn at the ±π seam).
+
+Warm start: the whole previous primal solution (all stage states and inputs) shifted by one stage,
+the last stage repeated, stage 0 replaced by the measured state.  All weights and references are
+parameters, so one build serves both gain sets and every heading method.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from typing import Dict, Optional, Tuple
+
+import casadi as ca
+import numpy as np
+
+from pipeline.control.config import GAIN_SETS, ControlConfig
+from pipeline.control.guard import GuardedController, RawSolution
+from pipeline.control.references import heading_reference, reference_positions, unwrap_near
+from pipeline.types import PlannerOutput, RobotLimits, RobotState
+
+__all__ = ["NmpcProblem", "NmpcVelocityController", "NmpcPositionController"]
+
+_LOG = logging.getLogger(__name__)
+
+NX = 5  # x, y, θ, v_prev, ω_prev
+NU = 2  # lin_acc, ang_acc
+
+
+def discrete_dynamics(dt: float, integrator: str) -> ca.Function:
+    """F(s_k, a_k) -> s_{k+1} for the augmented stage state (Eq. 6.23 + 6.25 / 6.26–6.27)."""
+    s = ca.SX.sym("s", NX)
+    a = ca.SX.sym("a", NU)
+    u = s[3:5] + dt * a
+
+    def rhs(pose):
+        return ca.vertcat(u[0] * ca.cos(pose[2]), u[0] * ca.sin(pose[2]), u[1])
+
+    pose = s[0:3]
+    if integrator == "euler":
+        nxt = pose + dt * rhs(pose)
+    elif integrator == "rk4":
+        k1 = rhs(pose)
+        k2 = rhs(pose + 0.5 * dt * k1)
+        k3 = rhs(pose + 0.5 * dt * k2)
+        k4 = rhs(pose + dt * k3)
+        nxt = pose + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    else:
+        raise ValueError(f"unknown integrator {integrator!r}")
+    return ca.Function("F", [s, a], [ca.vertcat(nxt, u)], ["s", "a"], ["s_next"])
+
+
+class NmpcProblem:
+    """The nMPC NLP of kind "velocity" or "position", built once; :meth:`solve` with named inputs.
+
+    Parameters (named, see :meth:`solve`): ``state0`` (x, y, θ, v_prev, ω_prev), ``theta_ref``,
+    ``v_ref`` (velocity form) or ``p_ref`` (N+1 × 2, position form), ``weights``.
+    Outputs: ``states`` (N+1 × 5), ``accels`` (N × 2), ``inputs`` (N × 2: the commands u_k),
+    ``success``, ``status``, ``iterations``.
+    """
+
+    def __init__(
+        self,
+        kind: str,
+        horizon: int,
+        dt_s: float,
+        integrator: str = "rk4",
+        solver: str = "fatrop",
+        limits: RobotLimits = RobotLimits(),
+        max_iter: int = 100,
+        tol: float = 1e-6,
+        jit: bool = False,
+        accel_weight: float = 1e-3,
+    ) -> None:
+        if kind not in ("velocity", "position"):
+            raise ValueError(f"unknown nMPC kind {kind!r}")
+        self.kind, self.N, self.dt, self.solver_name = kind, int(horizon), float(dt_s), solver
+        self.limits = limits
+        N, dt = self.N, self.dt
+        t0 = time.perf_counter()
+        F = discrete_dynamics(dt, integrator)
+
+        S = [ca.SX.sym(f"s{k}", NX) for k in range(N + 1)]
+        A = [ca.SX.sym(f"a{k}", NU) for k in range(N)]
+        s0 = ca.SX.sym("state0", NX)
+        theta_ref = ca.SX.sym("theta_ref")
+        weights = ca.SX.sym("weights", 5)
+        if kind == "velocity":
+            ref = ca.SX.sym("v_ref", 2)
+        else:
+            ref = ca.SX.sym("p_ref", 2 * (N + 1))
+        p = ca.vertcat(s0, theta_ref, ref, weights)
+        self._n_ref = int(ref.numel())
+
+        J = 0
+        for k in range(N + 1):
+            th = S[k][2]
+            if kind == "velocity":
+                J += weights[0] * (th - theta_ref) ** 2
+            else:
+                J += weights[0] * (S[k][0] - ref[2 * k]) ** 2
+                J += weights[1] * (S[k][1] - ref[2 * k + 1]) ** 2
+                J += weights[2] * (th - theta_ref) ** 2
+            if k < N:
+                u = S[k][3:5] + dt * A[k]
+                if kind == "velocity":
+                    J += weights[1] * (u[0] * ca.cos(th) - ref[0]) ** 2
+                    J += weights[2] * (u[0] * ca.sin(th) - ref[1]) ** 2
+                J += weights[3] * u[0] ** 2 + weights[4] * u[1] ** 2
+                J += accel_weight * ca.sumsqr(A[k])
+
+        w, g, eq = [], [], []
+        for k in range(N):
+            w += [S[k], A[k]]
+            g.append(S[k + 1] - F(S[k], A[k]))  # gap_k (Eq. 6.42), fatrop form x_{k+1} - F
+            eq += [True] * NX
+            if k == 0:
+                g.append(S[0] - s0)  # Eq. 6.41 (with U_prev, Eq. 6.37)
+                eq += [True] * NX
+        w.append(S[N])
+        self._w = ca.vertcat(*w)
+        nlp = {"x": self._w, "p": p, "f": J, "g": ca.vertcat(*g)}
+        self.n_w = int(self._w.numel())
+        self.n_g = int(nlp["g"].numel())
+
+        opts: Dict = {"expand": True, "print_time": False, "error_on_fail": False}
+        if jit:
+            opts.update({"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"]}})
+        if solver == "fatrop":
+            opts.update(
+                {
+                    "structure_detection": "auto",
+                    "equality": eq,
+                    "fatrop": {"print_level": -1, "max_iter": int(max_iter), "tol": float(tol)},
+                }
+            )
+        elif solver == "ipopt":
+            opts["ipopt"] = {
+                "print_level": 0,
+                "sb": "yes",
+                "max_iter": int(max_iter),
+                "tol": float(tol),
+            }
+        else:
+            raise ValueError(f"unknown solver {solver!r}")
+        self.solver = ca.nlpsol(f"nmpc_{kind}", solver, nlp, opts)
+
+        # bounds: stage 0 free (fixed by the equality), speeds on s_1..s_N, accelerations on a_k
+        lbx = np.full(self.n_w, -np.inf)
+        ubx = np.full(self.n_w, np.inf)
+        for k in range(N + 1):
+            i = k * (NX + NU)
+            if k >= 1:
+                lbx[i + 3], ubx[i + 3] = limits.v_min_mps, limits.v_max_mps
+                lbx[i + 4], ubx[i + 4] = -limits.omega_max_radps, limits.omega_max_radps
+            if k < N:
+                lbx[i + NX], ubx[i + NX] = -limits.accel_max_mps2, limits.accel_max_mps2
+                lbx[i + NX + 1] = -limits.ang_accel_max_radps2
+                ubx[i + NX + 1] = limits.ang_accel_max_radps2
+        self.lbx, self.ubx = lbx, ubx
+        self.zeros_g = np.zeros(self.n_g)
+        self.build_s = time.perf_counter() - t0
+        _LOG.debug("built %s nMPC N=%d with %s in %.2f s", kind, N, solver, self.build_s)
+
+    # ------------------------------------------------------------------ layout helpers
+    def pack(self, states: np.ndarray, accels: np.ndarray) -> np.ndarray:
+        """Stage-wise decision vector from (N+1 × 5) states and (N × 2) accelerations."""
+        w = np.empty(self.n_w)
+        stride = NX + NU
+        for k in range(self.N + 1):
+            w[k * stride: k * stride + NX] = states[k]
+            if k < self.N:
+                w[k * stride + NX: (k + 1) * stride] = accels[k]
+        return w
+
+    def unpack(self, w: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        stride = NX + NU
+        w = np.asarray(w, dtype=float).ravel()
+        states = np.stack([w[k * stride: k * stride + NX] for k in range(self.N + 1)])
+        accels = np.stack([w[k * stride + NX: (k + 1) * stride] for k in range(self.N)])
+        return states, accels
+
+    def initial_guess(self, state0: np.ndarray) -> np.ndarray:
+        """Cold start: hold the previous command, roll the unicycle out with it, zero accelerations."""
+        states = np.empty((self.N + 1, NX))
+        states[0] = state0
+        v, w = state0[3], state0[4]
+        for k in range(self.N):
+            x, y, th = states[k, :3]
+            states[k + 1] = (x + self.dt * v * np.cos(th), y + self.dt * v * np.sin(th),
+                             th + self.dt * w, v, w)
+        return self.pack(states, np.zeros((self.N, NU)))
+
+    def shift(self, w_prev: np.ndarray, state0: np.ndarray) -> np.ndarray:
+        """Warm start: shift every stage (states and inputs) by one, repeat the last, set stage 0."""
+        states, accels = self.unpack(w_prev)
+        states = np.vstack([states[1:], states[-1:]])
+        accels = np.vstack([accels[1:], accels[-1:]])
+        # keep the guess consistent with the measured stage 0 (translation/rotation offset)
+        offset = state0[:3] - states[0, :3]
+        states[:, :3] += offset
+        states[0] = state0
+        return self.pack(states, accels)
+
+    # ------------------------------------------------------------------ solve
+    def solve(
+        self,
+        state0,
+        theta_ref: float,
+        ref,
+        weights,
+        guess: Optional[np.ndarray] = None,
+    ) -> Dict:
+        """Solve once. ``ref`` is ``v_ref`` (2,) or ``p_ref`` (N+1, 2) depending on the kind."""
+        state0 = np.asarray(state0, dtype=float).ravel()
+        ref = np.asarray(ref, dtype=float).ravel()
+        if ref.size != self._n_ref:
+            raise ValueError(f"ref has {ref.size} values, expected {self._n_ref}")
+        p = np.concatenate([state0, [float(theta_ref)], ref, np.asarray(weights, float)])
+        x0 = guess if guess is not None else self.initial_guess(state0)
+        sol = self.solver(x0=x0, p=p, lbx=self.lbx, ubx=self.ubx, lbg=self.zeros_g,
+                          ubg=self.zeros_g)
+        stats = self.solver.stats()
+        w = np.asarray(sol["x"]).ravel()
+        states, accels = self.unpack(w)
+        inputs = states[:-1, 3:5] + self.dt * accels
+        return {
+            "w": w,
+            "states": states,
+            "accels": accels,
+            "inputs": inputs,
+            "success": bool(stats.get("success", False)),
+            "status": str(stats.get("return_status", "")),
+            "iterations": int(stats.get("iter_count", -1)),
+        }
+
+
+class _NmpcController(GuardedController):
+    kind = ""
+
+    def __init__(self, config: ControlConfig, problem: Optional[NmpcProblem] = None) -> None:
+        accel_weight = (config.nmpc_velocity.accel_weight if self.kind == "velocity"
+                        else config.nmpc_position.accel_weight)
+        self.problem = problem or NmpcProblem(
+            self.kind, config.horizon, config.dt_s, config.integrator, config.solver,
+            config.limits, config.max_iter, config.tol, config.jit, accel_weight,
+        )
+        self._w_prev: Optional[np.ndarray] = None
+        super().__init__(config)
+
+    def _reset_impl(self) -> None:
+        self._w_prev = None
+
+    def _on_failure(self) -> None:
+        self._w_prev = None
+
+    def _weights(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def _references(self, state: RobotState, plan: PlannerOutput) -> Tuple[float, np.ndarray]:
+        raise NotImplementedError
+
+    def _solve(self, state, plan, t_s, prev) -> RawSolution:
+        state0 = np.concatenate([state.pose, prev])
+        theta_ref, ref = self._references(state, plan)
+        theta_ref = unwrap_near(theta_ref, state.pose[2])
+        guess = None
+        if self.config.warm_start and self._w_prev is not None:
+            guess = self.problem.shift(self._w_prev, state0)
+        res = self.problem.solve(state0, theta_ref, ref, self._weights(), guess)
+        if res["success"]:
+            self._w_prev = res["w"]
+        return RawSolution(
+            ok=res["success"],
+            v_mps=float(res["inputs"][0, 0]),
+            omega_radps=float(res["inputs"][0, 1]),
+            horizon_states=res["states"][:, :3],
+            horizon_inputs=res["inputs"],
+            message="" if res["success"] else res["status"],
+        )
+
+
+class NmpcVelocityController(_NmpcController):
+    """nMPC velocity control (§6.5): tracks ``plan.xi_dot`` and a heading reference (Eq. 6.48–6.53)."""
+
+    kind = "velocity"
+    name = "nmpc_velocity"
+
+    def _weights(self) -> np.ndarray:
+        g = GAIN_SETS[self.config.nmpc_velocity.gain_set]
+        return np.array([g.q_theta ** 2, g.q_vx ** 2, g.q_vy ** 2, g.r_v ** 2, g.r_omega ** 2])
+
+    def _references(self, state, plan):
+        c = self.config.nmpc_velocity
+        theta_ref = heading_reference(
+            c.heading, state.pose, plan.xi_dot, plan.attractor_velocity, plan.attractor,
+            c.sigmoid_s, c.sigmoid_n, c.reverse_flip, c.min_speed_for_heading_mps,
+        )
+        return theta_ref, np.asarray(plan.xi_dot, dtype=float)
+
+
+class NmpcPositionController(_NmpcController):
+    """nMPC position control (§6.4, Algorithm 6): tracks the DS integrated along the horizon."""
+
+    kind = "position"
+    name = "nmpc_position"
+
+    def _weights(self) -> np.ndarray:
+        c = self.config.nmpc_position
+        return np.array([c.q_x ** 2, c.q_y ** 2, c.q_theta ** 2, c.r_v ** 2, c.r_omega ** 2])
+
+    def _references(self, state, plan):
+        c = self.config.nmpc_position
+        theta_ref = heading_reference("velocity", state.pose, plan.xi_dot, None, None, 0, 0,
+                                      False, self.config.nmpc_velocity.min_speed_for_heading_mps)
+        p_ref = reference_positions(state.pose, plan.xi_dot, self.config.dt_s,
+                                    self.config.horizon + 1, c.reference, c.lookahead_steps)
+        return theta_ref, p_ref

@@ -1,0 +1,96 @@
+"""References derived from the DS output (thesis §6.4–6.5): heading methods and reference poses."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pipeline.types import wrap_angle
+
+__all__ = [
+    "heading_from_velocity",
+    "heading_from_target",
+    "sigmoid_heading",
+    "heading_reference",
+    "unwrap_near",
+    "reference_positions",
+]
+
+
+def heading_from_velocity(xi_dot, fallback_rad: float, min_speed: float = 1e-3) -> float:
+    """Eq. 6.49 (and 6.32): θ_ref = atan2(ẏ, ẋ); ``fallback_rad`` when the DS velocity is ~0."""
+    xi_dot = np.asarray(xi_dot, dtype=float)
+    if not np.all(np.isfinite(xi_dot)) or np.hypot(*xi_dot) < min_speed:
+        return float(fallback_rad)
+    return float(np.arctan2(xi_dot[1], xi_dot[0]))
+
+
+def heading_from_target(target_velocity, fallback_rad: float, min_speed: float = 1e-3) -> float:
+    """Eq. 6.50: θ_ref = atan2 of the target's velocity (fallback when the target is still)."""
+    return heading_from_velocity(target_velocity, fallback_rad, min_speed)
+
+
+def sigmoid_heading(
+    theta_mod: float,
+    theta_target: float,
+    position,
+    attractor,
+    s: float = 20.0,
+    n: float = 0.5,
+    reverse_flip: bool = True,
+) -> float:
+    """Eq. 6.51–6.53: a sigmoid blend of the modulation angle and the target heading.
+
+    d = ‖p − p_attr‖ − n (Eq. 6.53); far from the attractor (d > 0) θ_mod dominates, near it
+    θ_target.  When |θ_mod − θ_target| > π/2 the thesis "changes the sign" of θ_mod to avoid spinning;
+    with ``reverse_flip`` we take θ_mod + π (drive backwards along the DS), see
+    :class:`~pipeline.control.config.NmpcVelocityConfig`.  The blend is done on the wrapped angle
+    difference (θ_target + σ·wrap(θ_mod − θ_target)) so that it never jumps across ±π.
+    """
+    diff = float(wrap_angle(theta_mod - theta_target))
+    if abs(diff) > np.pi / 2.0:
+        if reverse_flip:
+            theta_mod = float(wrap_angle(theta_mod + np.pi))
+        else:
+            theta_mod = -theta_mod
+        diff = float(wrap_angle(theta_mod - theta_target))
+    d = float(np.linalg.norm(np.asarray(position, float) - np.asarray(attractor, float))) - n
+    z = float(np.clip(s * d, -60.0, 60.0))
+    w_mod = 1.0 / (1.0 + np.exp(-z))  # Eq. 6.52 with +: weight of θ_mod
+    return float(wrap_angle(theta_target + w_mod * diff))
+
+
+def heading_reference(method: str, pose, xi_dot, target_velocity, attractor, s, n, reverse_flip,
+                      min_speed: float = 1e-3) -> float:
+    """Dispatch over the three methods of §6.5 ("velocity" | "target" | "sigmoid")."""
+    theta = float(pose[2])
+    theta_mod = heading_from_velocity(xi_dot, theta, min_speed)
+    if method == "velocity":
+        return theta_mod
+    theta_target = heading_from_target(target_velocity, theta_mod, min_speed)
+    if method == "target":
+        return theta_target
+    if method == "sigmoid":
+        return sigmoid_heading(theta_mod, theta_target, pose[:2], attractor, s, n, reverse_flip)
+    raise ValueError(f"unknown heading method {method!r}")
+
+
+def unwrap_near(angle_rad: float, reference_rad: float) -> float:
+    """``angle`` shifted by 2π·k to lie within π of ``reference`` (makes (θ − θ_ref)² meaningful)."""
+    return float(reference_rad + wrap_angle(angle_rad - reference_rad))
+
+
+def reference_positions(position, xi_dot, dt_s: float, n_stages: int, mode: str = "ramp",
+                        lookahead_steps: int = 1) -> np.ndarray:
+    """Reference positions for stages 0..n_stages-1 (Eq. 6.31).
+
+    "next_pose": every stage gets p + dt·ξ̇ (thesis); "ramp": stage k gets p + (k + lookahead)·dt·ξ̇.
+    """
+    p = np.asarray(position, dtype=float)[:2]
+    v = np.asarray(xi_dot, dtype=float)
+    if mode == "next_pose":
+        steps = np.ones(n_stages)
+    elif mode == "ramp":
+        steps = np.arange(n_stages, dtype=float) + float(lookahead_steps)
+    else:
+        raise ValueError(f"unknown reference mode {mode!r}")
+    return p[None, :] + steps[:, None] * dt_s * v[None, :]

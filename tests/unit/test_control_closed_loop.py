@@ -1,0 +1,108 @@
+"""Closed loop: each controller, fed a DS, drives the ideal unicycle around the ch. 6 ellipses.
+
+Scenario of thesis §6.2.1 Test 4 / §6.4.1 / §6.5.1 / §6.6.1 Test 1: start [0, −0.5, 0], goal
+[10, 0], three static ellipses, 25 s.  The DS is a small self-contained Γ-based modulation of a
+linear DS (thesis §5: M = E D E⁻¹, λ_r = 1 − 1/Γ, λ_e = 1 + 1/Γ; product over the obstacles,
+saturated after modulation) that lives in this test file only: the planner is built elsewhere.
+"""
+
+import numpy as np
+import pytest
+
+from pipeline.control import ControlConfig, NmpcVelocityConfig, make_controller
+from pipeline.control.unicycle import UnicycleSim
+from pipeline.types import CommandStatus, PlannerOutput, RobotState
+
+ELLIPSES = (((3.5, 0.1), (0.3, 0.4)), ((7.0, -1.0), (0.3, 0.7)), ((2.0, 0.0), (0.7, 0.3)))
+START = (0.0, -0.5, 0.0)
+GOAL = np.array([10.0, 0.0])
+DURATION_S = 25.0
+DT_S = 0.05
+
+
+def gamma(p, center, axes, margin=0.0):
+    """Γ of an axis-aligned ellipse: 1 on the boundary, < 1 inside (Eq. 5.5 with 2h = 2)."""
+    d = np.asarray(p, float) - np.asarray(center, float)
+    return (d[0] / (axes[0] + margin)) ** 2 + (d[1] / (axes[1] + margin)) ** 2
+
+
+def modulated_ds(p, margin=0.15, max_speed=0.6, goal=GOAL):
+    """Linear DS −(ξ − ξ_a) (Eq. 5.25) modulated by every ellipse, saturated at ``max_speed``."""
+    p = np.asarray(p, float)
+    f = -(p - goal)
+    for center, axes in ELLIPSES:
+        c = np.asarray(center, float)
+        a, b = axes[0] + margin, axes[1] + margin
+        d = p - c
+        g = (d[0] / a) ** 2 + (d[1] / b) ** 2
+        r = d / max(np.linalg.norm(d), 1e-9)
+        if g <= 1.0:  # inside the enlarged obstacle: repulsion
+            return r * max_speed
+        n = np.array([d[0] / a ** 2, d[1] / b ** 2])
+        n /= np.linalg.norm(n)
+        E = np.column_stack([r, [-n[1], n[0]]])
+        D = np.diag([1.0 - 1.0 / g, 1.0 + 1.0 / g])
+        f = E @ D @ np.linalg.solve(E, f)
+    s = np.linalg.norm(f)
+    return f * (max_speed / s) if s > max_speed else f
+
+
+def run_closed_loop(controller, rng=None, state_noise=None, input_noise=0.0):
+    sim = UnicycleSim(pose=START, dt_s=DT_S, rng=rng, input_noise_fraction=input_noise,
+                      state_noise_sigma=state_noise)
+    controller.reset()
+    poses, cmds = [], []
+    for i in range(int(DURATION_S / DT_S)):
+        meas = sim.measured_pose()
+        plan = PlannerOutput(xi_dot=modulated_ds(meas[:2]), attractor=GOAL)
+        cmd = controller.step(RobotState(i * DT_S, meas, sim.twist), plan, i * DT_S)
+        cmds.append(cmd)
+        sim.apply(cmd.v_mps, cmd.omega_radps)
+        poses.append(sim.pose.copy())
+    return np.array(poses), cmds
+
+
+CASES = {
+    "nmpc_velocity": ControlConfig(controller="nmpc_velocity"),
+    "nmpc_velocity_euler_tuned_sigmoid": ControlConfig(
+        controller="nmpc_velocity", integrator="euler",
+        nmpc_velocity=NmpcVelocityConfig(heading="sigmoid", gain_set="tuned")),
+    "nmpc_position": ControlConfig(controller="nmpc_position"),
+    "bounded_mpc": ControlConfig(controller="bounded_mpc"),
+    "stabilized_feedback": ControlConfig(controller="stabilized_feedback"),
+    "flatness": ControlConfig(controller="flatness"),
+}
+
+
+@pytest.fixture(scope="module")
+def controllers():
+    return {name: make_controller(cfg) for name, cfg in CASES.items()}
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_controller_fed_by_ds_reaches_goal_without_entering_ellipses(controllers, name):
+    poses, cmds = run_closed_loop(controllers[name])
+    min_gamma = min(min(gamma(p[:2], c, ax) for c, ax in ELLIPSES) for p in poses)
+    assert min_gamma > 1.0, f"{name} entered an ellipse (Γ = {min_gamma:.3f})"
+    assert np.hypot(*(poses[-1, :2] - GOAL)) < 0.3
+    assert all(c.status == CommandStatus.OK for c in cmds)
+
+
+def test_velocity_nmpc_with_thesis_noise_avoids_ellipses(controllers):
+    """§6.5.1 Test 1 noise: input ±5 % of the limits, pose N(0.03, 0.03, 0.04)."""
+    poses, cmds = run_closed_loop(controllers["nmpc_velocity"], rng=np.random.default_rng(3),
+                                  state_noise=(0.03, 0.03, 0.04), input_noise=0.05)
+    min_gamma = min(min(gamma(p[:2], c, ax) for c, ax in ELLIPSES) for p in poses)
+    assert min_gamma > 1.0
+    assert np.hypot(*(poses[-1, :2] - GOAL)) < 0.4
+    assert sum(c.status != CommandStatus.OK for c in cmds) == 0
+
+
+def test_commands_carry_horizon_and_timing(controllers):
+    ctl = controllers["nmpc_velocity"]
+    ctl.reset()
+    cmd = ctl.step(RobotState(0.0, START), PlannerOutput(xi_dot=[0.5, 0.0], attractor=GOAL), 0.0)
+    assert cmd.horizon_states.shape == (21, 3) and cmd.horizon_inputs.shape == (20, 2)
+    assert np.allclose(cmd.horizon_states[0], START)
+    assert cmd.horizon_inputs[0, 0] == pytest.approx(cmd.v_mps)
+    assert cmd.solve_ms > 0.0
