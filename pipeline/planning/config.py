@@ -1,0 +1,131 @@
+"""Frozen configuration of the DS planner, with thesis defaults (Coppola 2020, ch. 5 and ch. 8).
+
+Every value that comes from the thesis says where; values the thesis leaves open are marked
+"ours" with the reason.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+__all__ = ["ModulationConfig", "PlannerConfig", "MODES", "ATTRACTORS"]
+
+MODES = ("default", "continuous", "reference_compat")
+ATTRACTORS = ("target", "side", "local", "goal")
+
+
+@dataclass(frozen=True)
+class ModulationConfig:
+    """Parameters of the modulation M = E D E^-1 (Eq. 5.5-5.11, Alg. 2-3).
+
+    ``mode``:
+      * ``"default"``: thesis Alg. 2/3 (proportional Γ of Eq. 5.11/5.30 along the ray from the
+        reference point, weights Eq. 5.17, κ-space averaging Eq. 5.19-5.24 about f), with the
+        deliberate differences listed in ``pipeline/planning/README.md`` (obstacle-velocity decay,
+        per-obstacle influence radius, correct ω×r sign, safe basis when a shared reference point is
+        outside an obstacle, outward repulsion inside).
+      * ``"continuous"``: the same field made continuous (thesis "future work", §5.5/§6): smooth
+        fade at the influence radius instead of a hard cut, inside-repulsion that starts from zero
+        on the boundary, weights regularised so that entering a second obstacle is continuous.
+      * ``"reference_compat"``: only used by :mod:`pipeline.planning.reference_compat`.
+    """
+
+    mode: str = "default"
+    gamma_power_h: int = 1  # h of Eq. 5.11 (Alg. 2 line 52: h = 1)
+    gamma_c: float = 1.0  # c of Eq. 5.30 (c = 1 gives Eq. 5.11)
+    tail_effect: bool = False  # True: λr < 1 also when moving away (library default; thesis figs)
+    influence_radius_m: float = 3.0  # §5.2 last paragraph; value ours (= perception analysis_rad)
+    influence_fade_fraction: float = 0.3  # continuous mode: fade over the last 30 % (ours)
+    obstacle_velocity_decay: bool = True  # scale Eq. 5.14 velocity by exp(-(Γ-1)) (library-like)
+    inside_repulsion_speed_mps: float = 0.5  # speed of the outward push inside an obstacle (ours)
+    min_basis_cos: float = 0.1  # keep r·n ≥ this so E stays invertible (ours)
+    attractor_as_obstacle: bool = False  # §5.2: the attractor as obstacle N+1 with M = I
+    attractor_gamma_scale_m: float = 1.0  # its Γ = 1 + ‖ξ − ξa‖ / scale (ours: thesis gives none)
+    max_speed_mps: float = 0.5  # saturation after modulation (Eq. 8.3, max_ds = 0.5 m/s)
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ValueError(f"ModulationConfig.mode must be one of {MODES}, got {self.mode!r}")
+        if self.gamma_power_h < 1:
+            raise ValueError("ModulationConfig.gamma_power_h must be >= 1 (h ∈ N+, Eq. 5.11)")
+        if not self.gamma_c > 0:
+            raise ValueError("ModulationConfig.gamma_c must be > 0 (Eq. 5.30)")
+        if not self.max_speed_mps > 0:
+            raise ValueError("ModulationConfig.max_speed_mps must be > 0")
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Configuration of :class:`pipeline.planning.DSPlanner` (thesis defaults).
+
+    ``attractor``: ``"target"`` (ξa = target centre), ``"side"`` (fixed moving attractor on the
+    left/right of the target, Alg. 4), ``"local"`` (moving local attractor with angular spring,
+    Alg. 5) or ``"goal"`` (the fixed ``goal_xy``).  ``side_offset_m`` is r_max of Alg. 4, i.e. the
+    enlarged target radius r_target + r_robot + ε_safe = 0.3 + 0.3 + 0.2 (Eq. 8.1, ch. 8 values).
+    """
+
+    mode: str = "default"
+    attractor: str = "side"
+    side: str = "left"
+    side_offset_m: float = 0.8  # r_max of Alg. 4 = 0.3 + 0.3 + 0.2 (Eq. 8.1)
+    max_speed_mps: float = 0.5  # Eq. 8.3
+    influence_radius_m: float = 3.0  # §5.2 (value ours)
+    gain: float = 1.0  # A of Eq. 5.25 (A = 1 throughout ch. 5)
+    # Γ (Eq. 5.11 / 5.30)
+    gamma_power_h: int = 1
+    gamma_c: float = 1.0
+    tail_effect: bool = False
+    # obstacles
+    robot_radius_m: float = 0.3  # r_robot, ch. 8 (Fig. 5.17 used 0.4)
+    safety_margin_m: float = 0.2  # ε_safe, §5.10.1 / ch. 8
+    enlarge_obstacles: bool = False  # add r_robot + ε_safe (Eq. 5.32); perception usually did it
+    target_as_obstacle: bool = True  # §5.10.2: the target is obstacle K+1, radius Eq. 8.1
+    update_reference_points: bool = True  # shared reference point per cluster (§5.8)
+    obstacle_velocity_decay: bool = True
+    inside_repulsion_speed_mps: float = 0.5
+    attractor_as_obstacle: bool = False
+    attractor_gamma_scale_m: float = 1.0
+    attractor_inside_policy: str = "project"  # §5.9: "project" the DS equilibrium out, or "keep"
+    attractor_clearance_m: float = 0.05  # projected equilibrium this far outside (ours)
+    # Alg. 5 (moving local attractor)
+    k_attr: float = 3.0  # Eq. 5.33, ch. 6 / ch. 8
+    k_rep: float = 5.0  # Eq. 5.33: 5 (ch. 6 Test 2) or 6 (ch. 8)
+    max_theta_dot_radps: float = 1.5  # Alg. 5 line 21 (value ours: thesis gives none)
+    max_swing_rad: float = 3.0  # how far behind the rest position the attractor may swing (ours)
+    max_dt_s: float = 0.2  # Alg. 5 integration step is clipped to this (ours)
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("default", "continuous", "reference_compat"):
+            raise ValueError(f"PlannerConfig.mode must be one of {MODES}, got {self.mode!r}")
+        if self.attractor not in ATTRACTORS:
+            raise ValueError(f"PlannerConfig.attractor must be one of {ATTRACTORS}")
+        if self.side not in ("left", "right"):
+            raise ValueError("PlannerConfig.side must be 'left' or 'right'")
+        if self.attractor_inside_policy not in ("project", "keep"):
+            raise ValueError("PlannerConfig.attractor_inside_policy must be 'project' or 'keep'")
+        if not self.gain > 0:
+            raise ValueError("PlannerConfig.gain must be > 0 (A > 0, Eq. 5.25)")
+        if not self.max_speed_mps > 0:
+            raise ValueError("PlannerConfig.max_speed_mps must be > 0")
+
+    def modulation(self) -> ModulationConfig:
+        """The :class:`ModulationConfig` this planner configuration implies.
+
+        In ``"reference_compat"`` mode the planner's velocity comes from
+        :func:`pipeline.planning.reference_compat.compat_field` (library semantics, Euclidean Γ,
+        tail effect on, then saturation); this config is then only used for the diagnostics
+        (Γ, weights) and is the default one with ``tail_effect=True``.
+        """
+        mode = "default" if self.mode == "reference_compat" else self.mode
+        return ModulationConfig(
+            mode=mode,
+            gamma_power_h=self.gamma_power_h,
+            gamma_c=self.gamma_c,
+            tail_effect=True if self.mode == "reference_compat" else self.tail_effect,
+            influence_radius_m=self.influence_radius_m,
+            obstacle_velocity_decay=self.obstacle_velocity_decay,
+            inside_repulsion_speed_mps=self.inside_repulsion_speed_mps,
+            attractor_as_obstacle=self.attractor_as_obstacle,
+            attractor_gamma_scale_m=self.attractor_gamma_scale_m,
+            max_speed_mps=self.max_speed_mps,
+        )
