@@ -30,9 +30,8 @@ import scipy.sparse as sp
 
 from pipeline.control.config import ControlConfig
 from pipeline.control.guard import GuardedController, RawSolution
-from pipeline.control.unicycle import step as unicycle_step
 
-__all__ = ["point_p", "feedback_linearisation", "BoundedMpcQP", "BoundedMpcController"]
+__all__ = ["point_p", "feedback_linearisation", "rollout", "BoundedMpcQP", "BoundedMpcController"]
 
 
 def point_p(pose, epsilon_m: float) -> np.ndarray:
@@ -46,6 +45,16 @@ def feedback_linearisation(theta_rad: float, v_p, epsilon_m: float) -> np.ndarra
     c, s = np.cos(theta_rad), np.sin(theta_rad)
     vx, vy = float(v_p[0]), float(v_p[1])
     return np.array([c * vx + s * vy, (-s * vx + c * vy) / epsilon_m])
+
+
+def rollout(pose, inputs: np.ndarray, dt_s: float) -> np.ndarray:
+    """Predicted poses for a command sequence (vectorised midpoint-heading Euler, Eq. 6.23)."""
+    pose = np.asarray(pose, dtype=float)
+    th = pose[2] + dt_s * np.concatenate([[0.0], np.cumsum(inputs[:, 1])])
+    th_mid = 0.5 * (th[:-1] + th[1:])
+    x = pose[0] + dt_s * np.concatenate([[0.0], np.cumsum(inputs[:, 0] * np.cos(th_mid))])
+    y = pose[1] + dt_s * np.concatenate([[0.0], np.cumsum(inputs[:, 0] * np.sin(th_mid))])
+    return np.stack([x, y, th], axis=1)
 
 
 class BoundedMpcQP:
@@ -101,8 +110,14 @@ class BoundedMpcQP:
             osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE
         ) and res.x is not None and np.all(np.isfinite(res.x))
         z = np.asarray(res.x, dtype=float) if res.x is not None else np.full(2 * self.N, np.nan)
-        U = np.stack([z[: self.N], z[self.N:]], axis=1)
-        X = np.vstack([x0, x0[None, :] + self.L @ U])
+        # ADMM meets the constraints to ~eps only: project onto the exact feasible set (clip the
+        # accelerations, integrate with the speed box; a box clip never increases |ΔX|).
+        U = np.clip(np.stack([z[: self.N], z[self.N:]], axis=1), -self.acc, self.acc)
+        X = np.empty((self.N + 1, 2))
+        X[0] = x0
+        for k in range(self.N):
+            X[k + 1] = np.clip(X[k] + self.h * U[k], self.x_lo, self.x_hi)
+        U = np.diff(X, axis=0) / self.h
         return ok, status, U, X, z
 
 
@@ -136,15 +151,11 @@ class BoundedMpcController(GuardedController):
         if ok:
             self._z_prev = z
         inputs = X[1:]  # the commands of intervals 0..N-1
-        states = [np.asarray(state.pose, float)]
-        for k in range(inputs.shape[0]):
-            states.append(unicycle_step(states[-1], inputs[k, 0], inputs[k, 1], self.dt_s,
-                                        self.config.integrator))
         return RawSolution(
             ok=ok,
             v_mps=float(inputs[0, 0]),
             omega_radps=float(inputs[0, 1]),
-            horizon_states=np.stack(states),
+            horizon_states=rollout(state.pose, inputs, self.dt_s),
             horizon_inputs=inputs,
             message="" if ok else status,
         )

@@ -107,9 +107,9 @@ class BoundedMpcConfig:
     qn_omega: float = 1.0
     r_a: float = 0.1
     r_alpha: float = 0.1
-    eps_abs: float = 1e-5
-    eps_rel: float = 1e-5
-    max_iter: int = 400
+    eps_abs: float = 1e-4
+    eps_rel: float = 1e-4
+    max_iter: int = 4000
 
 
 @dataclass(frozen=True)
