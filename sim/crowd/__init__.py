@@ -13,6 +13,7 @@ from typing import Tuple
 
 import numpy as np
 
+from sim.crowd.replay import ReplayMotion
 from sim.crowd.social_force import SocialForceConfig, SocialForceMotion
 from sim.crowd.spawn import CROWD_LAYOUTS, CROWD_MODELS, CrowdSpec, crowd_count, spawn_crowd
 
@@ -20,6 +21,7 @@ __all__ = [
     "CrowdSpec",
     "CROWD_MODELS",
     "CROWD_LAYOUTS",
+    "ReplayMotion",
     "SocialForceConfig",
     "SocialForceMotion",
     "build_crowd",
@@ -42,4 +44,17 @@ def build_crowd(
             goal_region=spec.goal_region(), rng=rng,
         )
         return model, radii
+    if spec.model == "replay":
+        model = ReplayMotion(
+            None,
+            Path(data_dir) / f"{spec.dataset}.txt",
+            dt_row_s=spec.dt_row_s,
+            time_offset_s=spec.time_offset_s,
+            crop=spec.crop,
+            origin_shift=spec.origin_shift,
+            replace_pedestrian=spec.replace_pedestrian,
+            max_pedestrians=spec.max_pedestrians,
+        )
+        model.indices = first_index + np.arange(model.n_slots, dtype=np.int64)
+        return model, np.full(model.n_slots, spec.radius_m)
     raise ValueError(f"crowd.model: {spec.model!r} is not available yet")

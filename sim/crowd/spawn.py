@@ -55,13 +55,15 @@ class CrowdSpec:
     robot_start: Optional[Tuple[float, float]] = None
     robot_goal: Optional[Tuple[float, float]] = None
     on_goal: str = "stop"
-    # Replay (model = "replay").
+    # Replay (model = "replay"): ``dataset`` is a file stem in the data folder ("zara1", "eth",
+    # ...); ``max_pedestrians`` caps the bodies (None: as many as the data has at once).
     dataset: str = "zara1"
     dt_row_s: Optional[float] = None
     time_offset_s: float = 0.0
     crop: Optional[Tuple[float, float, float, float]] = None
     origin_shift: Tuple[float, float] = (0.0, 0.0)
     replace_pedestrian: Optional[int] = None
+    max_pedestrians: Optional[int] = None
 
     def __post_init__(self) -> None:
         if self.model not in CROWD_MODELS:
