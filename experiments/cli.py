@@ -1,0 +1,152 @@
+"""The ``qolo`` command line: run, demo, scenarios, figures.
+
+Exit codes: 0 success, 2 bad input (scenario/config), 1 anything else.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported anywhere
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import logging  # noqa: E402
+import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import List, Optional  # noqa: E402
+
+from experiments.schema import ScenarioError  # noqa: E402
+
+log = logging.getLogger("qolo")
+
+DEMO_SCENARIO = "demo_crowd_follow"
+
+
+def _summary_lines(m: dict) -> List[str]:
+    t = m.get("target", {})
+    c = m.get("compute", {})
+    step = c.get("step_ms", {})
+    goal = m.get("goal", {})
+    fmt = lambda x, f="{:.3f}": "n/a" if x is None else f.format(x)  # noqa: E731
+    return [
+        f"scenario           {m['scenario']} (seed {m['seed']})",
+        f"simulated          {m['sim_time_s']:.1f} s in {m['wall_time_s']:.1f} s wall "
+        f"({m['realtime_factor']:.1f}x real time)",
+        f"success            {m['success']}",
+        f"collisions         {m['collisions']} (peak contact force {m['max_contact_force_n']:.1f} N)",
+        f"min clearance      {fmt(m['min_clearance_m'])} m (surface to surface)",
+        f"goal               reached={goal.get('reached')} time={fmt(goal.get('time_to_goal_s'), '{:.1f}')} s",
+        f"following error    mean {fmt(t.get('mean_error_m'))} m, p95 {fmt(t.get('p95_error_m'))} m, "
+        f"in band {t.get('time_in_band_s', 0):.1f} s, lost frames {t.get('lost_frames', 0)}",
+        f"path length        {m['motion']['path_length_m']:.2f} m, max jerk {m['motion']['max_jerk']:.2f} m/s³",
+        f"pipeline step      median {step.get('median', 0):.2f} ms, p99 {step.get('p99', 0):.2f} ms, "
+        f"deadline misses {c.get('deadline_misses', 0)}",
+        f"solver fallbacks   {m['solver_failures']}",
+    ]
+
+
+def cmd_run(args: argparse.Namespace, demo: bool = False) -> int:
+    from experiments.config import load_scenario, resolve_scenario
+    from experiments.runner import run_episode
+
+    path = resolve_scenario(args.scenario)
+    scenario = load_scenario(path)
+    seed = scenario.seed if args.seed is None else args.seed
+    out = Path(args.out) / scenario.name / str(seed) if args.out else None
+    res = run_episode(scenario, seed=seed, out_dir=out, video=args.video, rerun=args.rerun,
+                      progress=not args.quiet)
+    m = res.metrics
+    if not args.quiet:
+        for line in _summary_lines(m):
+            print(line)
+        print(f"outputs            {res.out_dir}/")
+        print(f"  metrics.json     {res.out_dir / 'metrics.json'}")
+        print(f"  trajectory.npz   {res.out_dir / 'trajectory.npz'}")
+        if res.recording:
+            print(f"  recording.rrd    {res.recording}  (open with: rerun {res.recording})")
+        if res.video:
+            print(f"  video.mp4        {res.video}")
+        elif args.video:
+            print(f"  video.mp4        not written: {res.video_error}")
+    return 0
+
+
+def cmd_scenarios(args: argparse.Namespace) -> int:
+    from experiments.config import list_scenarios, load_scenario
+
+    for name, path in list_scenarios().items():
+        try:
+            desc = load_scenario(path).description
+        except ScenarioError as exc:
+            desc = f"(invalid: {exc})"
+        print(f"{name}\t{desc}")
+    return 0
+
+
+def cmd_figures(args: argparse.Namespace) -> int:
+    from experiments.figures import write_figures
+
+    paths = write_figures(Path(args.run) if args.run else None, Path(args.out) if args.out else None)
+    for p in paths:
+        print(p)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="qolo", description="Qolo crowd-following testbed")
+    p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    def add_run_args(sp, default_video: bool):
+        sp.add_argument("--seed", type=int, default=None, help="episode seed (default: the scenario's)")
+        sp.add_argument("--video", action=argparse.BooleanOptionalAction, default=default_video,
+                        help="render video.mp4 (EGL)")
+        sp.add_argument("--rerun", action=argparse.BooleanOptionalAction, default=True,
+                        help="write recording.rrd")
+        sp.add_argument("--out", default=None, help="output root (default: runs/)")
+        sp.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+
+    r = sub.add_parser("run", help="run one scenario in closed loop")
+    r.add_argument("scenario", help="a name from `qolo scenarios` or a path to a .toml file")
+    add_run_args(r, default_video=False)
+    d = sub.add_parser("demo", help="run the demo scenario with video and recording")
+    add_run_args(d, default_video=True)
+    sub.add_parser("scenarios", help="list shipped scenarios")
+    f = sub.add_parser("figures", help="thesis-style figures of a run (or of the DS/controllers)")
+    f.add_argument("run", nargs="?", default=None, help="a run directory (runs/<scenario>/<seed>)")
+    f.add_argument("--out", default=None, help="output folder (default: RUN/figures or figures/)")
+    return p
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
+                        format="%(levelname)s %(name)s: %(message)s")
+    try:
+        if args.command == "run":
+            return cmd_run(args)
+        if args.command == "demo":
+            args.scenario = DEMO_SCENARIO
+            return cmd_run(args, demo=True)
+        if args.command == "scenarios":
+            return cmd_scenarios(args)
+        if args.command == "figures":
+            return cmd_figures(args)
+    except ScenarioError as exc:
+        print(f"qolo: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("qolo: interrupted", file=sys.stderr)
+        return 1
+    except Exception as exc:  # noqa: BLE001 - last resort: one line, exit 1
+        log.debug("unhandled", exc_info=True)
+        print(f"qolo: error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 1
+    parser.error(f"unknown command {args.command}")
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,243 @@
+"""Episode metrics (DESIGN §5): recorded every control step, summarised into metrics.json.
+
+Definitions (frames and formulas; the README's metrics table repeats them):
+- Distances to pedestrians are *surface* distances between the robot footprint capsule (axis from
+  x +0.05 to −0.50 m in the robot frame, radius 0.40 m) and the pedestrian's circle (radius r):
+  ``dist(point, segment) − 0.40 − r``; to static obstacles, MuJoCo's ``mj_geomDistance`` between
+  the footprint and the obstacle geom.  Negative = interpenetration.
+- ``collisions``: number of contact *events*: a robot contact with a pedestrian or obstacle that was
+  not in contact at the previous control step (MuJoCo contacts of the footprint geom).
+- ``motion.max_accel`` / ``max_jerk``: from the executed command (v, ω) at 20 Hz, finite differences
+  (Eq. 6.20); ``derivative_cost`` = Σ|a_v| + Σ|a_ω| (Eq. 6.21); ``distance_cost`` = Σ_k ‖p_k − p*‖ with
+  p* the goal or the desired following point (thesis §6.2 grid search).
+- Following: error = ‖p_robot − p_follow‖ with p_follow the target's true position offset by
+  ``follow_offset_m`` to its ``follow_side`` (perpendicular to its velocity); time in band = time
+  with error ≤ ``band_m``; lost frames = steps where perception reports the target not visible.
+- ``discomfort_frequency``: share of steps with a pedestrian surface distance < ``discomfort_m``.
+- Compute: wall-clock ms per stage (median / p99 / max); deadline misses = steps over 50 ms.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Dict, List, Optional
+
+import numpy as np
+
+from experiments.config import MetricsConfig
+
+__all__ = ["MetricsRecorder", "capsule_point_distance", "follow_point"]
+
+FOOTPRINT_FRONT_X_M = 0.05
+FOOTPRINT_REAR_X_M = -0.50
+FOOTPRINT_RADIUS_M = 0.40
+
+
+def capsule_point_distance(pose: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Distance (m) from each point (P, 2) to the footprint capsule's axis segment of ``pose``."""
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    a = np.array([pose[0] + c * FOOTPRINT_FRONT_X_M, pose[1] + s * FOOTPRINT_FRONT_X_M])
+    b = np.array([pose[0] + c * FOOTPRINT_REAR_X_M, pose[1] + s * FOOTPRINT_REAR_X_M])
+    ab = b - a
+    t = np.clip(((points - a) @ ab) / float(ab @ ab), 0.0, 1.0)
+    return np.linalg.norm(points - (a + t[:, None] * ab), axis=1)
+
+
+def follow_point(target_xy: np.ndarray, target_vel: np.ndarray, cfg: MetricsConfig,
+                 last_dir: np.ndarray) -> np.ndarray:
+    """Desired following position: beside the target (left/right of its heading) or behind it."""
+    speed = float(np.hypot(*target_vel))
+    d = target_vel / speed if speed > 0.05 else last_dir
+    if cfg.follow_side == "behind":
+        return target_xy - cfg.follow_offset_m * d
+    n = np.array([-d[1], d[0]])
+    sign = 1.0 if cfg.follow_side == "left" else -1.0
+    return target_xy + sign * cfg.follow_offset_m * n
+
+
+def _stats(x: List[float]) -> Dict[str, float]:
+    a = np.asarray(x, dtype=float)
+    if a.size == 0:
+        return {"median": 0.0, "p99": 0.0, "max": 0.0}
+    return {
+        "median": float(np.median(a)),
+        "p99": float(np.percentile(a, 99)),
+        "max": float(a.max()),
+    }
+
+
+@dataclass
+class MetricsRecorder:
+    """Accumulates one episode; ``summary()`` returns the metrics.json dict."""
+
+    config: MetricsConfig
+    dt_s: float
+    goal: Optional[np.ndarray] = None
+    goal_tolerance_m: float = 0.3
+    deadline_ms: float = 50.0
+    t: List[float] = field(default_factory=list)
+    pose: List[np.ndarray] = field(default_factory=list)
+    cmd: List[tuple] = field(default_factory=list)
+    status: List[str] = field(default_factory=list)
+    ped_clear: List[float] = field(default_factory=list)
+    obs_clear: List[float] = field(default_factory=list)
+    contact_force: List[float] = field(default_factory=list)
+    follow_err: List[float] = field(default_factory=list)
+    target_visible: List[bool] = field(default_factory=list)
+    timings: Dict[str, List[float]] = field(default_factory=lambda: {
+        "perception": [], "planning": [], "control": [], "step": []})
+    solver_failures: int = 0
+    collisions: int = 0
+    ped_collisions: int = 0
+    obstacle_collisions: int = 0
+    goal_time: Optional[float] = None
+    discomfort_steps: int = 0
+    density_25: List[float] = field(default_factory=list)
+    density_5: List[float] = field(default_factory=list)
+    target_dist_cost: float = 0.0
+    _prev_contacts: frozenset = frozenset()
+    _last_dir: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0]))
+    detection: Dict[str, Any] = field(default_factory=dict)
+    extra: Dict[str, Any] = field(default_factory=dict)
+
+    def record(
+        self,
+        t_s: float,
+        pose_true: np.ndarray,
+        command: tuple,
+        status: str,
+        ped_positions: np.ndarray,
+        ped_radii: np.ndarray,
+        ped_active: np.ndarray,
+        target_index: int,
+        target_velocity: Optional[np.ndarray],
+        contacts_peds: np.ndarray,
+        contacts_obs: np.ndarray,
+        contact_force_n: float,
+        obstacle_clearance_m: float,
+        timings_ms: Dict[str, float],
+        target_visible: Optional[bool],
+    ) -> None:
+        self.t.append(float(t_s))
+        pose = np.asarray(pose_true, dtype=float)
+        self.pose.append(pose.copy())
+        self.cmd.append((float(command[0]), float(command[1])))
+        self.status.append(status)
+        act = np.asarray(ped_active, bool)
+        if act.any():
+            pts = ped_positions[act]
+            dist = capsule_point_distance(pose, pts) - FOOTPRINT_RADIUS_M - ped_radii[act]
+            self.ped_clear.append(float(dist.min()))
+            if dist.min() < self.config.discomfort_m:
+                self.discomfort_steps += 1
+            centre_d = np.linalg.norm(pts - pose[:2], axis=1)
+            self.density_25.append(float((centre_d <= 2.5).sum() / (np.pi * 2.5**2)))
+            self.density_5.append(float((centre_d <= 5.0).sum() / (np.pi * 5.0**2)))
+        else:
+            self.ped_clear.append(np.inf)
+        self.obs_clear.append(float(obstacle_clearance_m))
+        self.contact_force.append(float(contact_force_n))
+        now = frozenset([("p", int(i)) for i in contacts_peds] + [("o", int(j)) for j in contacts_obs])
+        new = now - self._prev_contacts
+        self.collisions += len(new)
+        self.ped_collisions += sum(1 for k, _ in new if k == "p")
+        self.obstacle_collisions += sum(1 for k, _ in new if k == "o")
+        self._prev_contacts = now
+        for k in self.timings:
+            if k in timings_ms:
+                self.timings[k].append(float(timings_ms[k]))
+        if status in ("fallback", "brake"):
+            self.solver_failures += 1
+        if target_index >= 0 and target_velocity is not None and act[target_index]:
+            tv = np.asarray(target_velocity, float)
+            sp = float(np.hypot(*tv))
+            if sp > 0.05:
+                self._last_dir = tv / sp
+            fp = follow_point(ped_positions[target_index], tv, self.config, self._last_dir)
+            err = float(np.linalg.norm(pose[:2] - fp))
+            self.follow_err.append(err)
+            self.target_dist_cost += err
+        if target_visible is not None:
+            self.target_visible.append(bool(target_visible))
+        if self.goal is not None and self.goal_time is None:
+            if float(np.linalg.norm(pose[:2] - self.goal)) <= self.goal_tolerance_m:
+                self.goal_time = float(t_s)
+
+    @property
+    def goal_reached(self) -> bool:
+        return self.goal_time is not None
+
+    def summary(self, scenario: str, seed: int, realtime_factor: float, wall_s: float) -> Dict[str, Any]:
+        pose = np.asarray(self.pose).reshape(-1, 3)
+        cmd = np.asarray(self.cmd, float).reshape(-1, 2)
+        dt = self.dt_s
+        path = float(np.linalg.norm(np.diff(pose[:, :2], axis=0), axis=1).sum()) if len(pose) > 1 else 0.0
+        acc = np.diff(cmd, axis=0) / dt if len(cmd) > 1 else np.zeros((0, 2))
+        jerk = np.diff(acc, axis=0) / dt if len(acc) > 1 else np.zeros((0, 2))
+        if self.goal is not None:
+            dist_cost = float(np.linalg.norm(pose[:, :2] - self.goal, axis=1).sum())
+        else:
+            dist_cost = float(self.target_dist_cost)
+        fe = np.asarray(self.follow_err, float)
+        steps = len(self.t)
+        min_ped = float(np.min(self.ped_clear)) if self.ped_clear else float("inf")
+        min_obs = float(np.min(self.obs_clear)) if self.obs_clear else float("inf")
+        step_ms = self.timings["step"]
+        target: Dict[str, Any] = {
+            "mean_error_m": float(fe.mean()) if fe.size else None,
+            "p95_error_m": float(np.percentile(fe, 95)) if fe.size else None,
+            "lost_frames": int(sum(1 for v in self.target_visible if not v)),
+            "time_in_band_s": float((fe <= self.config.band_m).sum() * dt) if fe.size else 0.0,
+            "visibility_ratio": (
+                float(np.mean(self.target_visible)) if self.target_visible else None
+            ),
+        }
+        has_target = fe.size > 0
+        success_parts = [self.collisions == 0]
+        if self.goal is not None:
+            success_parts.append(self.goal_reached)
+        if has_target:
+            success_parts.append(float(np.percentile(fe, 95)) <= 3.0 * self.config.band_m + self.config.follow_offset_m)
+        finite = lambda x: None if not np.isfinite(x) else float(x)  # noqa: E731
+        out: Dict[str, Any] = {
+            "scenario": scenario,
+            "seed": int(seed),
+            "sim_time_s": float(steps * dt),
+            "steps": steps,
+            "success": bool(all(success_parts)),
+            "collisions": int(self.collisions),
+            "collisions_pedestrians": int(self.ped_collisions),
+            "collisions_obstacles": int(self.obstacle_collisions),
+            "max_contact_force_n": float(max(self.contact_force, default=0.0)),
+            "min_clearance_m": finite(min(min_ped, min_obs)),
+            "min_clearance_pedestrians_m": finite(min_ped),
+            "min_clearance_obstacles_m": finite(min_obs),
+            "discomfort_frequency": float(self.discomfort_steps / steps) if steps else 0.0,
+            "crowd_density_2_5m_ppsm": float(np.mean(self.density_25)) if self.density_25 else 0.0,
+            "crowd_density_5m_ppsm": float(np.mean(self.density_5)) if self.density_5 else 0.0,
+            "target": target,
+            "goal": {
+                "reached": bool(self.goal_reached) if self.goal is not None else None,
+                "time_to_goal_s": self.goal_time,
+            },
+            "motion": {
+                "max_accel": float(np.abs(acc[:, 0]).max()) if len(acc) else 0.0,
+                "max_ang_accel": float(np.abs(acc[:, 1]).max()) if len(acc) else 0.0,
+                "max_jerk": float(np.abs(jerk[:, 0]).max()) if len(jerk) else 0.0,
+                "max_ang_jerk": float(np.abs(jerk[:, 1]).max()) if len(jerk) else 0.0,
+                "distance_cost": dist_cost,
+                "derivative_cost": float(np.abs(acc).sum()) if len(acc) else 0.0,
+                "path_length_m": path,
+            },
+            "compute": {
+                **{f"{k}_ms": _stats(v) for k, v in self.timings.items()},
+                "deadline_misses": int(sum(1 for x in step_ms if x > self.deadline_ms)),
+            },
+            "realtime_factor": float(realtime_factor),
+            "wall_time_s": float(wall_s),
+            "solver_failures": int(self.solver_failures),
+            "command_status": {s: self.status.count(s) for s in sorted(set(self.status))},
+            "detection": dict(self.detection),
+        }
+        out.update(self.extra)
+        return out

@@ -1,0 +1,196 @@
+"""Episode runner: physics ≈500 Hz, crowd 100 Hz, pipeline 20 Hz, headless (DESIGN §5).
+
+``run_episode(scenario, seed, out_dir, video=False, rerun=True)`` builds the world, runs the
+policy (the pipeline stack) in closed loop, and writes into ``out_dir``: ``metrics.json``,
+``trajectory.npz``, ``recording.rrd`` (when ``rerun``) and ``video.mp4`` (when ``video``).
+Files are written to a temporary name and renamed, so a crashed run leaves no half-written file.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Dict, Optional
+
+import numpy as np
+
+from experiments.config import ScenarioConfig
+from experiments.metrics import MetricsRecorder
+from experiments.wiring import GroundTruthView, build_detector, build_policy
+from pipeline.types import PeopleDetections
+from sim.world import World
+
+__all__ = ["run_episode", "EpisodeResult", "atomic_write_text"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    out_dir: Path
+    metrics: Dict[str, Any]
+    video: Optional[Path]
+    recording: Optional[Path]
+    video_error: Optional[str] = None
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def _progress(total: int, enabled: bool, desc: str):
+    if not enabled:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit="step", leave=False, mininterval=0.5)
+
+
+def run_episode(
+    scenario: ScenarioConfig,
+    seed: Optional[int] = None,
+    out_dir: Optional[Path] = None,
+    video: bool = False,
+    rerun: bool = True,
+    progress: bool = False,
+    policy: Any = None,
+) -> EpisodeResult:
+    """Run one seeded episode of ``scenario`` and write its outputs into ``out_dir``."""
+    seed = scenario.seed if seed is None else int(seed)
+    out_dir = Path(out_dir) if out_dir is not None else Path("runs") / scenario.name / str(seed)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(seed)
+    world = World(scenario.world_spec(), rng)
+    detector = build_detector(scenario, np.random.default_rng([seed, 1]))
+    policy = policy if policy is not None else build_policy(scenario, seed)
+    dt = scenario.sim.physics.control_dt_s
+    n_steps = int(round(scenario.duration_s / dt))
+    goal = np.asarray(scenario.goal.position, float) if scenario.goal else None
+    metrics = MetricsRecorder(
+        config=scenario.metrics, dt_s=dt, goal=goal,
+        goal_tolerance_m=scenario.goal.tolerance_m if scenario.goal else 0.3,
+    )
+    evaluator = getattr(policy, "make_evaluator", lambda: None)()
+
+    recorder = None
+    rrd_path = out_dir / "recording.rrd"
+    if rerun:
+        from experiments.recording import Recorder
+
+        tmp_rrd = out_dir / ".recording.rrd.tmp"
+        recorder = Recorder(tmp_rrd, scenario.name, f"{scenario.name}-{seed}")
+
+    renderer, frames, video_error = None, [], None
+    if video:
+        from sim.render import Renderer, RenderUnavailable
+
+        try:
+            renderer = Renderer(world.model, scenario.render)
+        except RenderUnavailable as exc:
+            video_error = str(exc)
+            log.warning("video disabled: %s", exc)
+    frame_every = max(1, int(round(1.0 / (scenario.render.fps * dt))))
+
+    traj = {k: [] for k in ("t", "pose", "pose_estimate", "twist", "command", "peds", "target_estimate")}
+    bar = _progress(n_steps, progress, scenario.name)
+    wall0 = time.perf_counter()
+    reached_at = None
+    for k in range(n_steps):
+        truth = world.robot_truth()
+        est = world.robot_estimate(truth)
+        t_s = truth.t_s
+        scans = world.scans(est)
+        peds = world.pedestrians()
+        people = (
+            detector.step(t_s, truth.pose, peds.positions, peds.active)
+            if detector is not None
+            else PeopleDetections.empty(t_s)
+        )
+        gt = GroundTruthView(peds=peds, robot=truth, obstacles=scenario.obstacles)
+        t0 = time.perf_counter()
+        cmd, info = policy.step(scans, est, people, t_s, ground_truth=gt)
+        step_ms = (time.perf_counter() - t0) * 1e3
+        world.set_command(cmd.v_mps, cmd.omega_radps)
+        contacts = world.contacts()
+        tv = peds.velocities[peds.target_index] if peds.target_index >= 0 else None
+        timings = dict(info.get("timings_ms", {}))
+        timings["step"] = step_ms
+        metrics.record(
+            t_s, truth.pose, (cmd.v_mps, cmd.omega_radps), cmd.status.value,
+            peds.positions, peds.radii, peds.active, peds.target_index, tv,
+            contacts.pedestrians, contacts.obstacles, contacts.max_force_n,
+            world.obstacle_clearance() if scenario.obstacles else np.inf,
+            timings, info.get("target_visible"),
+        )
+        if evaluator is not None:
+            evaluator(info, gt)
+        traj["t"].append(t_s)
+        traj["pose"].append(truth.pose)
+        traj["pose_estimate"].append(est.pose)
+        traj["twist"].append(truth.twist)
+        traj["command"].append((cmd.v_mps, cmd.omega_radps))
+        traj["peds"].append(peds.positions)
+        te = info.get("target_position")
+        traj["target_estimate"].append(te if te is not None else (np.nan, np.nan))
+        if recorder is not None:
+            recorder.log_step(
+                t_s, truth.pose, peds.positions, peds.radii, peds.target_index,
+                info.get("scan_points"), (cmd.v_mps, cmd.omega_radps), timings,
+                obstacles=info.get("obstacle_circles"), horizon=cmd.horizon_states,
+                field_points=info.get("field_points"), field_vectors=info.get("field_vectors"),
+                status=cmd.status.value,
+            )
+        if renderer is not None and k % frame_every == 0:
+            frames.append(renderer.render(
+                world.data, points=info.get("scan_points"), circles=info.get("obstacle_circles"),
+                path=cmd.horizon_states,
+            ))
+        world.advance()
+        if bar is not None:
+            bar.update(1)
+        if metrics.goal_reached and reached_at is None:
+            reached_at = k
+            break
+    wall = time.perf_counter() - wall0
+    if bar is not None:
+        bar.close()
+    sim_time = len(metrics.t) * dt
+    summary = metrics.summary(scenario.name, seed, sim_time / max(wall, 1e-9), wall)
+    if evaluator is not None and hasattr(evaluator, "summary"):
+        summary["detection"] = evaluator.summary()
+    summary["pipeline"] = getattr(policy, "describe", lambda: {})()
+
+    video_path = None
+    if renderer is not None:
+        renderer.close()
+        if frames:
+            video_path = _write_video(out_dir / "video.mp4", frames, scenario.render.fps)
+    if recorder is not None:
+        recorder.close()
+        os.replace(out_dir / ".recording.rrd.tmp", rrd_path)
+    tmp_npz = out_dir / ".trajectory.tmp.npz"
+    np.savez_compressed(
+        tmp_npz,
+        **{k: np.asarray(v, dtype=float) for k, v in traj.items()},
+        ped_radii=world.radii, target_index=np.array(world.target_index),
+    )
+    os.replace(tmp_npz, out_dir / "trajectory.npz")
+    atomic_write_text(out_dir / "metrics.json", json.dumps(summary, indent=2, sort_keys=True))
+    return EpisodeResult(out_dir, summary, video_path, rrd_path if rerun else None, video_error)
+
+
+def _write_video(path: Path, frames, fps: int) -> Path:
+    import imageio_ffmpeg
+    import mediapy
+
+    mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
+    tmp = path.with_name(".video.tmp.mp4")
+    mediapy.write_video(str(tmp), frames, fps=fps)
+    os.replace(tmp, path)
+    return path

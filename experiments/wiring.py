@@ -1,0 +1,131 @@
+"""Wires the simulator's outputs into the pipeline: the policy (stack), the people detector and the
+ground-truth view handed to the stack for ablations and to the evaluator for scoring.
+
+The pipeline never reads ground truth by itself: ``GroundTruthView`` is built here, in
+experiments/, and passed explicitly.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Optional, Sequence
+
+import numpy as np
+
+from experiments.config import ScenarioConfig
+from experiments.schema import ScenarioError, parse_dataclass
+from pipeline.types import Obstacles, PeopleDetections, RobotState, Target
+from sim.config import ObstacleSpec
+from sim.world import PedestrianTruth
+
+__all__ = ["GroundTruthView", "build_detector", "build_policy", "PerfectPeopleDetector"]
+
+
+@dataclass(frozen=True)
+class GroundTruthView:
+    """Ground truth at one control step (only experiments/ builds it)."""
+
+    peds: PedestrianTruth
+    robot: RobotState
+    obstacles: Sequence[ObstacleSpec] = ()
+
+    def pedestrian_obstacles(self, exclude_target: bool = True) -> Obstacles:
+        p = self.peds
+        mask = p.active.copy()
+        if exclude_target and p.target_index >= 0:
+            mask[p.target_index] = False
+        idx = np.nonzero(mask)[0]
+        return Obstacles.circles(p.positions[idx], p.radii[idx], velocity=p.velocities[idx],
+                                 track_id=idx)
+
+    def static_obstacles(self) -> Obstacles:
+        """Static circles and ellipses as Obstacles (boxes/walls approximated by ellipses)."""
+        rows = []
+        for ob in self.obstacles:
+            if ob.shape == "circle":
+                rows.append((*ob.center, ob.radius_m, ob.radius_m, 0.0))
+            elif ob.shape == "ellipse":
+                rows.append((*ob.center, *ob.semi_axes, ob.angle_rad))
+            elif ob.shape == "box":
+                rows.append((*ob.center, *(np.asarray(ob.half_extents) * np.sqrt(2)), ob.angle_rad))
+            else:
+                p0, p1 = np.asarray(ob.start), np.asarray(ob.end)
+                mid = 0.5 * (p0 + p1)
+                half = 0.5 * float(np.linalg.norm(p1 - p0))
+                yaw = float(np.arctan2(*(p1 - p0)[::-1]))
+                rows.append((*mid, half * 1.1, ob.thickness_m, yaw))
+        if not rows:
+            return Obstacles.empty()
+        a = np.asarray(rows, float)
+        return Obstacles(center=a[:, :2], axes_m=a[:, 2:4], angle_rad=a[:, 4],
+                         track_id=-(np.arange(len(a)) + 2))
+
+    def target(self) -> Optional[Target]:
+        p = self.peds
+        i = p.target_index
+        if i < 0 or not p.active[i]:
+            return None
+        return Target(position=p.positions[i], velocity=p.velocities[i], track_id=int(i),
+                      confidence=1.0, visible=True, radius_m=float(p.radii[i]), t_s=p.t_s)
+
+
+class PerfectPeopleDetector:
+    """Every active pedestrian within range, exact, at 10 Hz (used when the crowd package's
+    simulated detector is not configured)."""
+
+    def __init__(self, rate_hz: float = 10.0, max_range_m: float = 6.0) -> None:
+        self.period = 1.0 / rate_hz
+        self.max_range_m = max_range_m
+        self._next = 0.0
+        self._last = PeopleDetections.empty()
+
+    def step(self, t_s, robot_pose, positions, visible_mask=None) -> PeopleDetections:
+        if t_s + 1e-9 < self._next:
+            return PeopleDetections(t_s=self._last.t_s, positions=self._last.positions, fresh=False)
+        self._next = t_s + self.period
+        act = np.all(np.isfinite(positions), axis=1)
+        if visible_mask is not None:
+            act &= np.asarray(visible_mask, bool)
+        d = np.linalg.norm(positions - np.asarray(robot_pose)[:2], axis=1)
+        sel = act & (d <= self.max_range_m)
+        self._last = PeopleDetections(t_s=t_s, positions=positions[sel], fresh=True)
+        return self._last
+
+
+def build_detector(scenario: ScenarioConfig, rng: np.random.Generator) -> Any:
+    """The simulated people detector of the scenario (thesis §3.1: 10 Hz, noisy)."""
+    cfg = scenario.sim.people_detector
+    try:
+        from sim.people_detector import PeopleDetectorConfig, SimulatedPeopleDetector
+    except ImportError:
+        if cfg:
+            raise ScenarioError(f"{scenario.source}: sim.people_detector: detector not available")
+        return PerfectPeopleDetector()
+    conf = parse_dataclass(PeopleDetectorConfig, cfg, "sim.people_detector", scenario.source)
+    return SimulatedPeopleDetector(conf, rng)
+
+
+def build_policy(scenario: ScenarioConfig, seed: int) -> Any:
+    """The pipeline stack configured by the scenario's ``[pipeline]`` table."""
+    from pipeline.stack import Stack, StackConfig
+
+    cfg = parse_dataclass(StackConfig, scenario.pipeline, "pipeline", scenario.source)
+    goal = np.asarray(scenario.goal.position, float) if scenario.goal else None
+    return StackPolicy(Stack(cfg, seed=seed, goal_xy=goal))
+
+
+class StackPolicy:
+    """Adapts ``pipeline.stack.Stack`` to the runner (info dict for logging and metrics)."""
+
+    def __init__(self, stack: Any) -> None:
+        self.stack = stack
+
+    def describe(self) -> dict:
+        return self.stack.describe()
+
+    def make_evaluator(self):
+        return self.stack.make_evaluator() if hasattr(self.stack, "make_evaluator") else None
+
+    def step(self, scans, estimate, people, t_s, ground_truth: Optional[GroundTruthView] = None):
+        cmd, info = self.stack.step(scans, estimate, people, t_s, ground_truth=ground_truth)
+        return cmd, info.as_dict()

@@ -1,0 +1,55 @@
+"""A simple proportional unicycle controller that tracks a desired planar velocity (no MPC).
+
+Used as the testbed's baseline controller and by the foundation demo: heading error
+e = atan2(ξ̇_y, ξ̇_x) − θ, ω = k_ω·e, v = ‖ξ̇‖·max(cos e, 0), both clipped to Table 6.1 and
+rate-limited at the acceleration limits (so the command is always feasible).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pipeline.types import Command, CommandStatus, PlannerOutput, RobotLimits, RobotState, wrap_angle
+
+__all__ = ["GoToGoalConfig", "GoToGoalController"]
+
+
+@dataclass(frozen=True)
+class GoToGoalConfig:
+    k_omega: float = 2.0
+    dt_s: float = 0.05
+    limits: RobotLimits = field(default_factory=RobotLimits)
+
+
+class GoToGoalController:
+    """Proportional heading controller over the planner's desired velocity."""
+
+    def __init__(self, config: GoToGoalConfig = GoToGoalConfig()) -> None:
+        self.config = config
+        self._prev = (0.0, 0.0)
+
+    def reset(self) -> None:
+        self._prev = (0.0, 0.0)
+
+    def step(self, state: RobotState, plan: PlannerOutput, t_s: float) -> Command:
+        del t_s
+        cfg, lim = self.config, self.config.limits
+        xd = np.asarray(plan.xi_dot, dtype=float)
+        pose = np.asarray(state.pose, dtype=float)
+        if not (np.all(np.isfinite(xd)) and np.all(np.isfinite(pose))):
+            return Command.brake(*self._prev, dt_s=cfg.dt_s, limits=lim, message="non-finite input")
+        speed = float(np.hypot(*xd))
+        if speed < 1e-6:
+            v_ref, w_ref = 0.0, 0.0
+        else:
+            err = float(wrap_angle(np.arctan2(xd[1], xd[0]) - pose[2]))
+            w_ref = cfg.k_omega * err
+            v_ref = speed * max(np.cos(err), 0.0)
+        v_ref, w_ref = lim.clip(v_ref, w_ref)
+        dv, dw = lim.accel_max_mps2 * cfg.dt_s, lim.ang_accel_max_radps2 * cfg.dt_s
+        v = self._prev[0] + float(np.clip(v_ref - self._prev[0], -dv, dv))
+        w = self._prev[1] + float(np.clip(w_ref - self._prev[1], -dw, dw))
+        self._prev = (v, w)
+        return Command(v_mps=v, omega_radps=w, status=CommandStatus.OK)

@@ -1,0 +1,260 @@
+"""The pipeline stack: perception (ch. 7) → DS planner (ch. 5) → low-level control (ch. 6).
+
+``Stack.step(scans, robot_state, people_detections, t_s) -> (Command, StepInfo)`` composes the
+three stages with per-stage timings and explicit state (tracks, warm starts live in the stage
+objects the stack owns; nothing global).  Any stage is selectable by configuration, and a
+ground-truth perception option exists for ablations: the ground truth is handed in by the caller
+(experiments/) through ``ground_truth=``; the pipeline never reads it by itself.
+
+Safety: whatever a stage does (exception, NaN, overrun), ``step`` returns a finite command within
+Table 6.1 and says in ``Command.status`` / ``StepInfo.status`` what happened.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+from dataclasses import dataclass, field
+from typing import Any, Dict, Optional, Sequence
+
+import numpy as np
+
+from pipeline.control import ControlConfig, make_controller
+from pipeline.control.go_to_goal import GoToGoalConfig, GoToGoalController
+from pipeline.perception import Perception, PerceptionConfig
+from pipeline.perception.enlargement import enlarge_obstacles
+from pipeline.planning import DSPlanner, PlannerConfig
+from pipeline.types import (
+    Command,
+    CommandStatus,
+    Obstacles,
+    PeopleDetections,
+    PlannerOutput,
+    RobotState,
+    Scan,
+    StepTimings,
+    Target,
+)
+
+__all__ = ["Stack", "StackConfig", "StepInfo"]
+
+log = logging.getLogger(__name__)
+
+PERCEPTION_SOURCES = ("lidar", "ground_truth")
+
+
+@dataclass(frozen=True)
+class StackConfig:
+    """Configuration tree of the whole pipeline (thesis defaults beside each stage's code).
+
+    ``perception_source``: "lidar" (the perception stage on the scans) or "ground_truth"
+    (obstacles and target from the simulator, for ablations).  ``controller``: None uses
+    ``control.controller``; "go_to_goal" selects the simple proportional baseline.
+    ``field_grid``: side of the n×n grid of DS-field arrows reported for logging (0 = off).
+    """
+
+    perception_source: str = "lidar"
+    controller: Optional[str] = None
+    perception: PerceptionConfig = field(default_factory=PerceptionConfig)
+    planning: PlannerConfig = field(default_factory=PlannerConfig)
+    control: ControlConfig = field(default_factory=ControlConfig)
+    go_to_goal: GoToGoalConfig = field(default_factory=GoToGoalConfig)
+    deadline_ms: float = 50.0
+    field_grid: int = 0
+    field_half_width_m: float = 3.0
+
+    def __post_init__(self) -> None:
+        if self.perception_source not in PERCEPTION_SOURCES:
+            raise ValueError(
+                f"perception_source: must be one of {', '.join(PERCEPTION_SOURCES)}"
+            )
+        if self.controller not in (None, "go_to_goal"):
+            raise ValueError("controller: must be 'go_to_goal' or omitted (then control.controller)")
+        if not self.deadline_ms > 0:
+            raise ValueError("deadline_ms: must be > 0")
+        if not 0 <= self.field_grid <= 64:
+            raise ValueError("field_grid: must be in [0, 64]")
+
+
+@dataclass(frozen=True)
+class StepInfo:
+    """What one step did: timings, stage outputs for logging, and the overall status."""
+
+    timings: StepTimings
+    obstacles: Obstacles
+    target: Optional[Target]
+    plan: PlannerOutput
+    status: str
+    perception_status: str = "ok"
+    scan_points: Optional[np.ndarray] = None
+    field_points: Optional[np.ndarray] = None
+    field_vectors: Optional[np.ndarray] = None
+    errors: Sequence[str] = ()
+    raw_obstacles: Optional[Obstacles] = None
+
+    def as_dict(self) -> Dict[str, Any]:
+        """Flat view for the runner: timings in ms and arrays for logging/metrics."""
+        ob = self.obstacles
+        circles = np.column_stack([ob.center, ob.radius_m]) if len(ob) else np.zeros((0, 3))
+        return {
+            "timings_ms": {
+                "perception": self.timings.perception_ms,
+                "planning": self.timings.planning_ms,
+                "control": self.timings.control_ms,
+            },
+            "scan_points": self.scan_points,
+            "obstacle_circles": circles,
+            "field_points": self.field_points,
+            "field_vectors": self.field_vectors,
+            "target_visible": None if self.target is None else bool(self.target.visible),
+            "target_position": None if self.target is None else self.target.position,
+            "target_track_id": -1 if self.target is None else self.target.track_id,
+            "status": self.status,
+            "perception_status": self.perception_status,
+            "errors": list(self.errors),
+            "tracks": self.raw_obstacles if self.raw_obstacles is not None else ob,
+            "target": self.target,
+        }
+
+
+class Stack:
+    """Perception → planning → control with a safety net around every stage."""
+
+    def __init__(self, config: StackConfig = StackConfig(), seed: int = 0,
+                 goal_xy: Optional[np.ndarray] = None) -> None:
+        self.config = config
+        self.seed = int(seed)
+        self.goal_xy = None if goal_xy is None else np.asarray(goal_xy, dtype=float)
+        self.perception = Perception(config.perception, seed=self.seed)
+        self.planner = DSPlanner(config.planning)
+        if config.controller == "go_to_goal":
+            self.controller = GoToGoalController(config.go_to_goal)
+        else:
+            self.controller = make_controller(config.control)
+        self._last_cmd = Command(0.0, 0.0)
+        self._logged: set = set()
+        self.fault_counts: Dict[str, int] = {}
+
+    # ------------------------------------------------------------------ helpers
+    def describe(self) -> Dict[str, Any]:
+        c = self.config
+        return {
+            "perception_source": c.perception_source,
+            "perception_method": getattr(c.perception, "method", None),
+            "planner_mode": getattr(c.planning, "mode", None),
+            "attractor": getattr(c.planning, "attractor", None),
+            "controller": c.controller or c.control.controller,
+            "horizon": c.control.horizon,
+            "solver": c.control.solver,
+            "fault_counts": dict(self.fault_counts),
+        }
+
+    def reset(self) -> None:
+        self.perception.reset()
+        self.planner.reset()
+        self.controller.reset()
+        self._last_cmd = Command(0.0, 0.0)
+        self.fault_counts = {}
+
+    def _fault(self, kind: str, exc: BaseException) -> str:
+        self.fault_counts[kind] = self.fault_counts.get(kind, 0) + 1
+        if kind not in self._logged:  # once per episode, not per step
+            self._logged.add(kind)
+            log.warning("pipeline %s failed (%s: %s); using a safe fallback", kind,
+                        type(exc).__name__, exc)
+        return f"{kind}: {type(exc).__name__}: {exc}"
+
+    def _brake(self, message: str) -> Command:
+        lim = self.config.control.limits
+        return Command.brake(self._last_cmd.v_mps, self._last_cmd.omega_radps,
+                             dt_s=self.config.control.dt_s, limits=lim, message=message)
+
+    # ------------------------------------------------------------------ the step
+    def step(
+        self,
+        scans: Sequence[Scan],
+        robot_state: RobotState,
+        people_detections: Optional[PeopleDetections],
+        t_s: float,
+        ground_truth: Any = None,
+    ):
+        cfg = self.config
+        errors = []
+        t0 = time.perf_counter()
+        # -- perception
+        scan_points = None
+        perception_status = "ok"
+        raw = None
+        try:
+            if cfg.perception_source == "ground_truth":
+                if ground_truth is None:
+                    raise ValueError("perception_source = 'ground_truth' needs ground_truth=")
+                obstacles = Obstacles.concatenate(
+                    [ground_truth.pedestrian_obstacles(), ground_truth.static_obstacles()]
+                )
+                pc = cfg.perception
+                obstacles = enlarge_obstacles(obstacles, pc.enlargement, pc.robot_radius_m,
+                                              pc.safety_margin_m)
+                target = ground_truth.target()
+            else:
+                out = self.perception.step(scans, robot_state, people_detections, t_s)
+                obstacles, target = out.obstacles, out.target
+                scan_points = out.points_world
+                perception_status = out.status
+                raw = out.raw_obstacles
+        except Exception as exc:  # a stage bug must not crash the loop
+            errors.append(self._fault("perception", exc))
+            obstacles, target, perception_status = Obstacles.empty(), None, "error"
+        t1 = time.perf_counter()
+        # -- planning
+        try:
+            plan = self.planner.step(robot_state, obstacles, target, self.goal_xy, t_s)
+            if not np.all(np.isfinite(plan.xi_dot)):
+                raise FloatingPointError("non-finite desired velocity")
+        except Exception as exc:
+            errors.append(self._fault("planning", exc))
+            plan = PlannerOutput(xi_dot=np.zeros(2), attractor=robot_state.pose[:2]
+                                 if np.all(np.isfinite(robot_state.pose)) else np.zeros(2),
+                                 status="fallback")
+        t2 = time.perf_counter()
+        # -- control
+        try:
+            cmd = self.controller.step(robot_state, plan, t_s)
+        except Exception as exc:
+            errors.append(self._fault("control", exc))
+            cmd = self._brake(f"controller exception: {exc}")
+        t3 = time.perf_counter()
+        total_ms = (t3 - t0) * 1e3
+        if total_ms > cfg.deadline_ms:
+            self.fault_counts["deadline"] = self.fault_counts.get("deadline", 0) + 1
+        lim = cfg.control.limits
+        v, w = lim.clip(cmd.v_mps, cmd.omega_radps)
+        if (v, w) != (cmd.v_mps, cmd.omega_radps):
+            cmd = dataclasses.replace(cmd, v_mps=v, omega_radps=w)
+        self._last_cmd = cmd
+        status = cmd.status.value if not errors else ("brake" if cmd.status is CommandStatus.BRAKE else "fallback")
+        fp = fv = None
+        if cfg.field_grid > 0 and hasattr(self.planner, "field"):
+            try:
+                g = np.linspace(-cfg.field_half_width_m, cfg.field_half_width_m, cfg.field_grid)
+                gx, gy = np.meshgrid(g, g)
+                fp = np.column_stack([gx.ravel(), gy.ravel()]) + robot_state.pose[:2]
+                fv = self.planner.field(fp, obstacles, plan.attractor, plan.attractor_velocity)
+            except Exception as exc:
+                errors.append(self._fault("field", exc))
+                fp = fv = None
+        info = StepInfo(
+            timings=StepTimings((t1 - t0) * 1e3, (t2 - t1) * 1e3, (t3 - t2) * 1e3, total_ms),
+            obstacles=obstacles,
+            target=target,
+            plan=plan,
+            status=status,
+            perception_status=perception_status,
+            scan_points=scan_points,
+            field_points=fp,
+            field_vectors=fv,
+            errors=tuple(errors),
+            raw_obstacles=raw,
+        )
+        return cmd, info
