@@ -1,0 +1,157 @@
+"""Hypothesis properties of the DS modulation and the planner (DESIGN §6)."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from pipeline.planning import DSPlanner, ModulationConfig, PlannerConfig, linear_ds, modulated_field
+from pipeline.planning.modulation import ellipse_gamma
+from pipeline.types import Obstacles, RobotState, Target
+
+SETTINGS = dict(deadline=None, suppress_health_check=[HealthCheck.too_slow])
+finite = st.floats(-50.0, 50.0, allow_nan=False, allow_infinity=False)
+axis = st.floats(0.05, 3.0)
+angle = st.floats(-4.0, 4.0)
+MODES = st.sampled_from(["default", "continuous"])
+
+
+@settings(max_examples=150, **SETTINGS)
+@given(
+    cx=finite, cy=finite, a=axis, b=axis, th=angle, phi=st.floats(0.0, 2 * np.pi),
+    fx=finite, fy=finite, mode=MODES, tail=st.booleans(),
+)
+def test_boundary_inward_normal_component_is_nonpositive(cx, cy, a, b, th, phi, fx, fy, mode, tail):
+    c = np.array([cx, cy])
+    R = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+    x = c + R @ np.array([a * np.cos(phi), b * np.sin(phi)])
+    cfg = ModulationConfig(mode=mode, tail_effect=tail, max_speed_mps=1e9)
+    res = modulated_field(x[None], np.array([[fx, fy]]), c[None], [[a, b]], [th], config=cfg)
+    _, n, _ = ellipse_gamma(x, c[None], [[a, b]], [th])
+    inward = -(res.velocity[0] @ n[0, 0])
+    assert inward <= 1e-9 * max(1.0, np.hypot(fx, fy))
+
+
+@settings(max_examples=100, **SETTINGS)
+@given(
+    a=axis, b=axis, th=angle, far=st.floats(3.5, 1e3), dir_=st.floats(0, 2 * np.pi),
+    ax_=finite, ay=finite, mode=MODES,
+)
+def test_far_away_field_equals_original_ds(a, b, th, far, dir_, ax_, ay, mode):
+    cfg = ModulationConfig(mode=mode, influence_radius_m=3.0, max_speed_mps=1e9)
+    x = (far + max(a, b)) * np.array([np.cos(dir_), np.sin(dir_)])
+    f = linear_ds(x[None], [ax_, ay])
+    res = modulated_field(x[None], f, [[0.0, 0.0]], [[a, b]], [th], config=cfg)
+    np.testing.assert_allclose(res.velocity, f, rtol=1e-12, atol=1e-12)
+
+
+@settings(max_examples=60, **SETTINGS)
+@given(a=axis, b=axis, th=angle, dist=st.floats(1e3, 1e5), dir_=st.floats(0, 2 * np.pi))
+def test_modulation_vanishes_with_distance_without_influence_cutoff(a, b, th, dist, dir_):
+    cfg = ModulationConfig(influence_radius_m=np.inf, max_speed_mps=1e12)
+    x = dist * np.array([np.cos(dir_), np.sin(dir_)])
+    f = linear_ds(x[None], [0.0, 0.0]) + np.array([0.3 * dist, 0.0])
+    res = modulated_field(x[None], f, [[0.0, 0.0]], [[a, b]], [th], config=cfg)
+    rel = np.hypot(*(res.velocity[0] - f[0])) / np.hypot(*f[0])
+    assert rel < 10.0 * max(a, b) / dist
+
+
+def _separated_scene(rng, n_obs):
+    """n_obs ellipses whose bounding circles are ≥ 0.3 m apart, an attractor and starts outside."""
+    centers, axes = [], []
+    tries = 0
+    while len(centers) < n_obs and tries < 500:
+        tries += 1
+        c = rng.uniform(-3, 3, 2)
+        ax = rng.uniform(0.2, 1.0, 2)
+        if all(np.hypot(*(c - c2)) > ax.max() + a2.max() + 0.3 for c2, a2 in zip(centers, axes)):
+            centers.append(c)
+            axes.append(ax)
+    centers, axes = np.array(centers), np.array(axes)
+    angles = rng.uniform(-np.pi, np.pi, len(centers))
+
+    def clear(p, pad):
+        g, _, _ = ellipse_gamma(p, centers, axes + pad, angles)
+        return np.all(g >= 1.0, axis=1)
+
+    attractor = None
+    for _ in range(200):
+        p = rng.uniform(-4, 4, (1, 2))
+        if clear(p, 0.3)[0]:
+            attractor = p[0]
+            break
+    starts = rng.uniform(-6, 6, (60, 2))
+    starts = starts[clear(starts, 0.05)][:16]
+    return centers, axes, angles, attractor, starts
+
+
+@settings(max_examples=50, **SETTINGS)
+@given(seed=st.integers(0, 2**32 - 1), n_obs=st.integers(1, 3), mode=MODES)
+def test_integrated_field_never_enters_and_converges_to_attractor(seed, n_obs, mode):
+    rng = np.random.default_rng(seed)
+    centers, axes, angles, attractor, x = _separated_scene(rng, n_obs)
+    if attractor is None or len(x) == 0:
+        return
+    cfg = ModulationConfig(mode=mode, max_speed_mps=2.0, influence_radius_m=3.0)
+    dt = 0.02
+    min_gamma = np.inf
+    for _ in range(1500):
+        f = linear_ds(x, attractor)
+        res = modulated_field(x, f, centers, axes, angles, config=cfg)
+        min_gamma = min(min_gamma, float(res.gamma.min()))
+        assert not res.inside.any(), "a trajectory entered an obstacle"
+        x = x + dt * res.velocity
+        if np.max(np.hypot(*(x - attractor).T)) < 0.02:
+            break
+    err = np.hypot(*(x - attractor).T)
+    assert min_gamma >= 1.0
+    assert np.max(err) < 0.05, f"not converged: {np.sort(err)[-3:]}"
+
+
+obstacle_rows = st.lists(
+    st.tuples(finite, finite, st.floats(0.0, 20.0), st.floats(0.0, 20.0), angle,
+              st.floats(-5, 5), st.floats(-5, 5), st.floats(-3, 3), st.floats(0.0, 2.0)),
+    min_size=0, max_size=8,
+)
+
+
+@settings(max_examples=150, **SETTINGS)
+@given(
+    rows=obstacle_rows, rx=finite, ry=finite, tx=finite, ty=finite,
+    tvx=st.floats(-5, 5), tvy=st.floats(-5, 5), use_target=st.booleans(),
+    gx=finite, gy=finite,
+    mode=st.sampled_from(["default", "continuous", "reference_compat"]),
+    attractor=st.sampled_from(["target", "side", "local", "goal"]),
+    vmax=st.floats(0.05, 3.0),
+)
+def test_planner_output_is_finite_and_saturated_for_any_finite_input(
+    rows, rx, ry, tx, ty, tvx, tvy, use_target, gx, gy, mode, attractor, vmax
+):
+    if rows:
+        arr = np.array(rows)
+        obs = Obstacles(center=arr[:, 0:2], axes_m=arr[:, 2:4], angle_rad=arr[:, 4],
+                        velocity=arr[:, 5:7], angular_velocity_radps=arr[:, 7], margin_m=arr[:, 8])
+    else:
+        obs = Obstacles()
+    target = Target(position=[tx, ty], velocity=[tvx, tvy], track_id=1, visible=True) if use_target else None
+    planner = DSPlanner(PlannerConfig(mode=mode, attractor=attractor, max_speed_mps=vmax))
+    for k in range(2):
+        out = planner.step(RobotState(t_s=0.05 * k, pose=[rx, ry, 0.0]), obs, target, np.array([gx, gy]), 0.05 * k)
+        assert np.all(np.isfinite(out.xi_dot))
+        assert np.hypot(*out.xi_dot) <= vmax * (1 + 1e-12)
+        assert out.status in ("ok", "inside", "no_target", "fallback")
+
+
+@settings(max_examples=60, **SETTINGS)
+@given(rows=obstacle_rows, nan_row=st.integers(0, 7), rx=finite, ry=finite)
+def test_nan_obstacles_are_dropped_not_propagated(rows, nan_row, rx, ry):
+    rows = list(rows) + [(np.nan, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0)]
+    arr = np.array(rows, dtype=float)
+    k = nan_row % len(arr)
+    arr[k, 0] = np.nan
+    obs = Obstacles(center=arr[:, 0:2], axes_m=arr[:, 2:4], angle_rad=arr[:, 4],
+                    velocity=arr[:, 5:7], angular_velocity_radps=arr[:, 7], margin_m=arr[:, 8])
+    out = DSPlanner().step(RobotState(t_s=0.0, pose=[rx, ry, 0.0]), obs, None, np.array([1.0, 2.0]), 0.0)
+    assert np.all(np.isfinite(out.xi_dot)) and np.hypot(*out.xi_dot) <= 0.5 + 1e-12
+    assert np.isnan(out.gamma[k]) and out.weights[k] == 0.0
