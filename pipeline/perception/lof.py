@@ -1,0 +1,42 @@
+"""Local Outlier Factor removal of spurious scan points before clustering (thesis §7.2.3, "Outliers exclusion")."""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+from sklearn.neighbors import LocalOutlierFactor
+
+__all__ = ["LOFConfig", "lof_inlier_mask", "remove_outliers"]
+
+
+@dataclass(frozen=True)
+class LOFConfig:
+    """sklearn LocalOutlierFactor parameters of the thesis' Test 1 (§7.2.3); n_jobs = 1."""
+
+    n_neighbors: int = 20
+    contamination: float = 0.1
+    algorithm: str = "ball_tree"
+    leaf_size: int = 30
+    n_jobs: int = 1
+
+
+def lof_inlier_mask(points: np.ndarray, cfg: LOFConfig = LOFConfig()) -> np.ndarray:
+    """Boolean ``[M]``: True for inliers.  Fewer than 3 points are all kept; with M ≤
+    ``n_neighbors`` the neighbourhood shrinks to M − 1 (sklearn would warn and do the same)."""
+    pts = np.asarray(points, float).reshape(-1, 2)
+    m = pts.shape[0]
+    if m < 3:
+        return np.ones(m, bool)
+    lof = LocalOutlierFactor(n_neighbors=min(cfg.n_neighbors, m - 1), contamination=cfg.contamination,
+                             algorithm=cfg.algorithm, leaf_size=cfg.leaf_size, n_jobs=cfg.n_jobs)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return lof.fit_predict(pts) == 1
+
+
+def remove_outliers(points: np.ndarray, cfg: LOFConfig = LOFConfig()) -> np.ndarray:
+    """``points[M,2]`` without the LOF outliers."""
+    pts = np.asarray(points, float).reshape(-1, 2)
+    return pts[lof_inlier_mask(pts, cfg)]

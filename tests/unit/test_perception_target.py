@@ -1,0 +1,101 @@
+"""Target choice (Alg 13): acquisition, robustness to false positives, re-acquisition after occlusion."""
+
+import numpy as np
+
+from pipeline.perception import Perception, PerceptionConfig
+from pipeline.perception.target_choice import thesis_target_choice
+from tests.unit.perception_synth import people, robot_at, synth_scans
+
+DT = 0.05
+POSE = (0.0, 0.0, 0.0)
+OTHERS = np.array([[-1.5, 1.0], [0.5, -2.0], [-1.0, -1.5]])
+
+
+def _target_pos(t):
+    return np.array([1.5 + 0.0 * t, -1.2 + 0.5 * t])
+
+
+def _run(per, n_frames, occluded=lambda k: False, people_fn=None, seed=0):
+    rng = np.random.default_rng(seed)
+    log = []
+    for k in range(n_frames):
+        t = k * DT
+        tp = _target_pos(t)
+        centers = OTHERS if occluded(k) else np.concatenate([tp[None], OTHERS])
+        scans = synth_scans(POSE, centers, 0.25, n_beams=360, t_s=t, noise_sigma_m=0.01, rng=rng)
+        ppl = people_fn(k, tp, rng) if people_fn else None
+        out = per.step(scans, robot_at(POSE, t), ppl, t)
+        log.append((out, tp))
+    return log
+
+
+def test_initial_hint_selects_the_nearest_track_and_excludes_it_from_obstacles():
+    per = Perception(PerceptionConfig(initial_target_hint=(1.4, -1.1)))
+    out, tp = _run(per, 10)[-1]
+    assert out.target.acquired and out.target.visible
+    assert np.hypot(*(out.target.position - tp)) < 0.05
+    assert out.status == "ok"
+    assert out.target.track_id not in out.obstacles.track_id.tolist()
+    assert len(out.obstacles) == 3
+    assert out.target.track_id in out.tracks.track_id.tolist()
+
+
+def test_target_survives_a_one_second_occlusion():
+    per = Perception(PerceptionConfig(initial_target_hint=tuple(_target_pos(0.0))))
+    occl = range(20, 40)  # 1 s at 20 Hz
+    log = _run(per, 70, occluded=lambda k: k in occl)
+    before = log[19][0].target
+    assert before.visible
+    for k in occl:
+        out, tp = log[k]
+        assert not out.target.visible
+        assert out.status in ("target_occluded", "target_lost")
+        assert np.isfinite(out.target.position).all()
+        # The prediction stays near the hidden person.
+        assert np.hypot(*(out.target.position - tp)) < 0.5
+    for out, tp in log[45:]:
+        assert out.target.visible and out.status == "ok"
+        assert np.hypot(*(out.target.position - tp)) < 0.1
+
+
+def test_burst_of_false_positives_does_not_steal_the_target():
+    def ppl(k, tp, rng):
+        pos = [tp + rng.normal(0, 0.05, 2)]
+        if 15 <= k < 35:  # 1 s burst of 15 false positives, some on other people
+            pos += list(rng.uniform(-3, 3, (12, 2))) + list(OTHERS)
+        return people(np.array(pos), k * DT)
+
+    per = Perception(PerceptionConfig(initial_target_hint=tuple(_target_pos(0.0))))
+    log = _run(per, 50, people_fn=ppl)
+    tid = log[10][0].target.track_id
+    assert tid >= 0
+    for out, tp in log[10:]:
+        assert out.target.track_id == tid
+        assert np.hypot(*(out.target.position - tp)) < 0.1
+
+
+def test_without_hint_the_target_is_the_track_the_people_detector_confirms():
+    def ppl(k, tp, rng):
+        fps = rng.uniform(-3, 3, (3, 2))  # fresh false positives every frame
+        return people(np.concatenate([tp[None] + rng.normal(0, 0.05, (1, 2)), fps]), k * DT)
+
+    per = Perception(PerceptionConfig())
+    log = _run(per, 20, people_fn=ppl, seed=3)
+    assert not log[0][0].target.acquired and log[0][0].status == "no_target"
+    out, tp = log[-1]
+    assert out.target.acquired
+    assert np.hypot(*(out.target.position - tp)) < 0.1
+
+
+def test_thesis_rule_picks_minimum_distance_label():
+    tracks = np.array([[0.0, 0.0], [2.0, 0.0]])
+    assert thesis_target_choice(tracks, np.array([7, 9]), np.array([[2.1, 0.0], [5.0, 5.0]])) == 9
+    assert thesis_target_choice(tracks, np.array([7, 9]), np.zeros((0, 2))) == -1
+
+
+def test_reset_with_a_new_hint_reacquires():
+    per = Perception(PerceptionConfig(initial_target_hint=(1.5, -1.2)))
+    _run(per, 10)
+    per.reset(initial_target_hint=tuple(OTHERS[0]))
+    out, _ = _run(per, 10)[-1]
+    assert np.hypot(*(out.target.position - OTHERS[0])) < 0.05
