@@ -106,7 +106,8 @@ class Lidar:
             r = data.sensordata[self._sensor_adr[sensor]].copy()
         else:
             r = self._cast(data, self._sites[sensor])
-        r[(r < 0) | (r > self.config.max_range_m)] = np.inf
+        # No return: multiRay gives -1, a rangefinder with a cutoff may give the cutoff itself.
+        r[(r < 0) | (r >= self.config.max_range_m - 1e-9)] = np.inf
         return r
 
     def scans(
