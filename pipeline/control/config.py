@@ -68,6 +68,7 @@ class NmpcVelocityConfig:
     accel_weight: float = 1e-3
     reverse_flip: bool = True
     min_speed_for_heading_mps: float = 0.02
+    jerk_limits: bool = False  # Eq. 6.58–6.59 (Table 6.1 jerk); off: see nmpc.py
 
 
 @dataclass(frozen=True)
@@ -88,6 +89,7 @@ class NmpcPositionConfig:
     reference: str = "ramp"
     lookahead_steps: int = 1
     accel_weight: float = 1e-3
+    jerk_limits: bool = False  # Eq. 6.39–6.40 (§6.4 Test 3); off: see nmpc.py
 
 
 @dataclass(frozen=True)

@@ -11,10 +11,13 @@ Transcription (multiple shooting, built once with CasADi ``nlpsol``):
   constraint is single-stage, which is what fatrop's structure detection needs (DESIGN §4);
 * ``s_0 = (ξ_0, U_prev)`` is an equality constraint (Eq. 6.41) placed after the stage-0 gap
   (fatrop's ordering ``[gap0 lincon0 gap1 …]``), the dynamics are equalities (Eq. 6.42);
-* jerk limits (Eq. 6.39–6.40; Table 6.1: 0.1 m/s³, 0.05 rad/s³) are not imposed: at 20 Hz they
-  allow Δa ≤ 0.005 m/s² per step, which makes the ch. 6 scenario infeasible in 25 s (the thesis
-  reports exactly that in §6.4 Test 3).  The returned commands respect the speed and acceleration
-  limits, which is what the guard checks.
+* jerk limits (Eq. 6.34, 6.39–6.40; Table 6.1: 0.1 m/s³, 0.05 rad/s³) are optional
+  (``jerk_limits``, off by default): the state then also carries the previous acceleration and
+  |a_k − a_{k−1}| ≤ h·jerk (≡ |U_{k+1} − 2U_k + U_{k−1}| ≤ h²·jerk) is a single-stage inequality.
+  (Eq. 6.40 in the thesis has ``u_{k−1}`` where U_{i−1} is meant; we implement the intended
+  second difference.)  At 20 Hz these limits allow Δa ≤ 0.005 m/s² per step: the robot barely
+  moves in 25 s (the thesis reports that in §6.4 Test 3) and a state the previous acceleration
+  cannot brake from in time is infeasible (the guard then falls back).
 
 Costs:
 
@@ -55,9 +58,11 @@ NX = 5  # x, y, θ, v_prev, ω_prev
 NU = 2  # lin_acc, ang_acc
 
 
-def discrete_dynamics(dt: float, integrator: str) -> ca.Function:
-    """F(s_k, a_k) -> s_{k+1} for the augmented stage state (Eq. 6.23 + 6.25 / 6.26–6.27)."""
-    s = ca.SX.sym("s", NX)
+def discrete_dynamics(dt: float, integrator: str, jerk: bool = False) -> ca.Function:
+    """F(s_k, a_k) -> s_{k+1} for the augmented stage state (Eq. 6.23 + 6.25 / 6.26–6.27).
+
+    With ``jerk`` the state also carries the previous acceleration (7 states)."""
+    s = ca.SX.sym("s", NX + (NU if jerk else 0))
     a = ca.SX.sym("a", NU)
     u = s[3:5] + dt * a
 
@@ -75,7 +80,8 @@ def discrete_dynamics(dt: float, integrator: str) -> ca.Function:
         nxt = pose + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
     else:
         raise ValueError(f"unknown integrator {integrator!r}")
-    return ca.Function("F", [s, a], [ca.vertcat(nxt, u)], ["s", "a"], ["s_next"])
+    out = ca.vertcat(nxt, u, a) if jerk else ca.vertcat(nxt, u)
+    return ca.Function("F", [s, a], [out], ["s", "a"], ["s_next"])
 
 
 class NmpcProblem:
@@ -99,18 +105,21 @@ class NmpcProblem:
         tol: float = 1e-6,
         jit: bool = False,
         accel_weight: float = 1e-3,
+        jerk_limits: bool = False,
     ) -> None:
         if kind not in ("velocity", "position"):
             raise ValueError(f"unknown nMPC kind {kind!r}")
         self.kind, self.N, self.dt, self.solver_name = kind, int(horizon), float(dt_s), solver
         self.limits = limits
+        self.jerk = bool(jerk_limits)
+        self.nx = nx = NX + (NU if self.jerk else 0)
         N, dt = self.N, self.dt
         t0 = time.perf_counter()
-        F = discrete_dynamics(dt, integrator)
+        F = discrete_dynamics(dt, integrator, self.jerk)
 
-        S = [ca.SX.sym(f"s{k}", NX) for k in range(N + 1)]
+        S = [ca.SX.sym(f"s{k}", nx) for k in range(N + 1)]
         A = [ca.SX.sym(f"a{k}", NU) for k in range(N)]
-        s0 = ca.SX.sym("state0", NX)
+        s0 = ca.SX.sym("state0", nx)
         theta_ref = ca.SX.sym("theta_ref")
         weights = ca.SX.sym("weights", 5)
         if kind == "velocity":
@@ -137,14 +146,24 @@ class NmpcProblem:
                 J += weights[3] * u[0] ** 2 + weights[4] * u[1] ** 2
                 J += accel_weight * ca.sumsqr(A[k])
 
-        w, g, eq = [], [], []
+        w, g, eq, lbg, ubg = [], [], [], [], []
+        hj = dt * np.array([limits.jerk_max_mps3, limits.ang_jerk_max_radps3])
         for k in range(N):
             w += [S[k], A[k]]
             g.append(S[k + 1] - F(S[k], A[k]))  # gap_k (Eq. 6.42), fatrop form x_{k+1} - F
-            eq += [True] * NX
+            eq += [True] * nx
+            lbg += [0.0] * nx
+            ubg += [0.0] * nx
             if k == 0:
                 g.append(S[0] - s0)  # Eq. 6.41 (with U_prev, Eq. 6.37)
-                eq += [True] * NX
+                eq += [True] * nx
+                lbg += [0.0] * nx
+                ubg += [0.0] * nx
+            if self.jerk:  # Eq. 6.39–6.40: |a_k − a_{k−1}| ≤ h·jerk (= |ΔΔU| ≤ h²·jerk)
+                g.append(A[k] - S[k][NX:])
+                eq += [False] * NU
+                lbg += list(-hj)
+                ubg += list(hj)
         w.append(S[N])
         self._w = ca.vertcat(*w)
         nlp = {"x": self._w, "p": p, "f": J, "g": ca.vertcat(*g)}
@@ -177,16 +196,16 @@ class NmpcProblem:
         lbx = np.full(self.n_w, -np.inf)
         ubx = np.full(self.n_w, np.inf)
         for k in range(N + 1):
-            i = k * (NX + NU)
+            i = k * (nx + NU)
             if k >= 1:
                 lbx[i + 3], ubx[i + 3] = limits.v_min_mps, limits.v_max_mps
                 lbx[i + 4], ubx[i + 4] = -limits.omega_max_radps, limits.omega_max_radps
             if k < N:
-                lbx[i + NX], ubx[i + NX] = -limits.accel_max_mps2, limits.accel_max_mps2
-                lbx[i + NX + 1] = -limits.ang_accel_max_radps2
-                ubx[i + NX + 1] = limits.ang_accel_max_radps2
+                lbx[i + nx], ubx[i + nx] = -limits.accel_max_mps2, limits.accel_max_mps2
+                lbx[i + nx + 1] = -limits.ang_accel_max_radps2
+                ubx[i + nx + 1] = limits.ang_accel_max_radps2
         self.lbx, self.ubx = lbx, ubx
-        self.zeros_g = np.zeros(self.n_g)
+        self.lbg, self.ubg = np.array(lbg), np.array(ubg)
         self.build_s = time.perf_counter() - t0
         _LOG.debug("built %s nMPC N=%d with %s in %.2f s", kind, N, solver, self.build_s)
 
@@ -194,29 +213,31 @@ class NmpcProblem:
     def pack(self, states: np.ndarray, accels: np.ndarray) -> np.ndarray:
         """Stage-wise decision vector from (N+1 × 5) states and (N × 2) accelerations."""
         w = np.empty(self.n_w)
-        stride = NX + NU
+        nx = self.nx
+        stride = nx + NU
         for k in range(self.N + 1):
-            w[k * stride: k * stride + NX] = states[k]
+            w[k * stride: k * stride + nx] = states[k]
             if k < self.N:
-                w[k * stride + NX: (k + 1) * stride] = accels[k]
+                w[k * stride + nx: (k + 1) * stride] = accels[k]
         return w
 
     def unpack(self, w: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
-        stride = NX + NU
+        nx = self.nx
+        stride = nx + NU
         w = np.asarray(w, dtype=float).ravel()
-        states = np.stack([w[k * stride: k * stride + NX] for k in range(self.N + 1)])
-        accels = np.stack([w[k * stride + NX: (k + 1) * stride] for k in range(self.N)])
+        states = np.stack([w[k * stride: k * stride + nx] for k in range(self.N + 1)])
+        accels = np.stack([w[k * stride + nx: (k + 1) * stride] for k in range(self.N)])
         return states, accels
 
     def initial_guess(self, state0: np.ndarray) -> np.ndarray:
         """Cold start: hold the previous command, roll the unicycle out with it, zero accelerations."""
-        states = np.empty((self.N + 1, NX))
+        states = np.zeros((self.N + 1, self.nx))
         states[0] = state0
         v, w = state0[3], state0[4]
         for k in range(self.N):
             x, y, th = states[k, :3]
-            states[k + 1] = (x + self.dt * v * np.cos(th), y + self.dt * v * np.sin(th),
-                             th + self.dt * w, v, w)
+            states[k + 1, :5] = (x + self.dt * v * np.cos(th), y + self.dt * v * np.sin(th),
+                                 th + self.dt * w, v, w)
         return self.pack(states, np.zeros((self.N, NU)))
 
     def shift(self, w_prev: np.ndarray, state0: np.ndarray) -> np.ndarray:
@@ -246,8 +267,8 @@ class NmpcProblem:
             raise ValueError(f"ref has {ref.size} values, expected {self._n_ref}")
         p = np.concatenate([state0, [float(theta_ref)], ref, np.asarray(weights, float)])
         x0 = guess if guess is not None else self.initial_guess(state0)
-        sol = self.solver(x0=x0, p=p, lbx=self.lbx, ubx=self.ubx, lbg=self.zeros_g,
-                          ubg=self.zeros_g)
+        sol = self.solver(x0=x0, p=p, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg,
+                          ubg=self.ubg)
         stats = self.solver.stats()
         w = np.asarray(sol["x"]).ravel()
         states, accels = self.unpack(w)
@@ -267,17 +288,19 @@ class _NmpcController(GuardedController):
     kind = ""
 
     def __init__(self, config: ControlConfig, problem: Optional[NmpcProblem] = None) -> None:
-        accel_weight = (config.nmpc_velocity.accel_weight if self.kind == "velocity"
-                        else config.nmpc_position.accel_weight)
+        sub = config.nmpc_velocity if self.kind == "velocity" else config.nmpc_position
         self.problem = problem or NmpcProblem(
             self.kind, config.horizon, config.dt_s, config.integrator, config.solver,
-            config.limits, config.max_iter, config.tol, config.jit, accel_weight,
+            config.limits, config.max_iter, config.tol, config.jit, sub.accel_weight,
+            sub.jerk_limits,
         )
         self._w_prev: Optional[np.ndarray] = None
+        self._prev_prev: Optional[np.ndarray] = None
         super().__init__(config)
 
     def _reset_impl(self) -> None:
         self._w_prev = None
+        self._prev_prev = None
 
     def _on_failure(self) -> None:
         self._w_prev = None
@@ -289,7 +312,14 @@ class _NmpcController(GuardedController):
         raise NotImplementedError
 
     def _solve(self, state, plan, t_s, prev) -> RawSolution:
+        prev = np.asarray(prev, dtype=float)
         state0 = np.concatenate([state.pose, prev])
+        if self.problem.jerk:  # previous acceleration from the last two issued commands
+            lim = self.config.limits
+            a_prev = np.zeros(2) if self._prev_prev is None else (prev - self._prev_prev) / self.dt_s
+            a_max = np.array([lim.accel_max_mps2, lim.ang_accel_max_radps2])
+            state0 = np.concatenate([state0, np.clip(a_prev, -a_max, a_max)])
+        self._prev_prev = prev
         theta_ref, ref = self._references(state, plan)
         theta_ref = unwrap_near(theta_ref, state.pose[2])
         guess = None

@@ -208,3 +208,15 @@ def test_warm_start_shifts_every_stage(problems):
     assert np.allclose(g_states[:-1], states[1:]) and np.allclose(g_states[-1], states[-1])
     assert np.allclose(g_accels[:-1], accels[1:]) and np.allclose(g_accels[-1], accels[-1])
     assert isinstance(p.solver, ca.Function)
+
+
+def test_optional_jerk_limits_eq_6_39_hold_in_closed_loop():
+    from pipeline.control import NmpcVelocityConfig, make_controller
+    from pipeline.control.closed_loop import moving_attractor_ds, run_closed_loop
+
+    cfg = ControlConfig(horizon=10, nmpc_velocity=NmpcVelocityConfig(jerk_limits=True))
+    log = run_closed_loop(make_controller(cfg), moving_attractor_ds(), duration_s=5.0)
+    assert np.all(log["status"] == "ok")
+    u = np.stack([log["v"], log["omega"]], axis=1)
+    second_diff = np.abs(np.diff(u, n=2, axis=0)) / 0.05 ** 2
+    assert np.all(second_diff <= np.array([LIM.jerk_max_mps3, LIM.ang_jerk_max_radps3]) + 1e-3)
