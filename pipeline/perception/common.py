@@ -45,11 +45,10 @@ class Detections:
         ang = _ro(self.angle_rad, ()) if np.size(self.angle_rad) else np.zeros(k)
         npt = _ro(self.n_points, (), np.int64) if np.size(self.n_points) else np.zeros(k, np.int64)
         # Drop any row with a non-finite value: downstream stages never see NaN.
-        ok = np.isfinite(c).all(axis=1) & np.isfinite(ax).all(axis=1) & np.isfinite(ang)
+        ok = np.isfinite(c.sum(axis=1) + ax.sum(axis=1) + ang)
         if not ok.all():
             c, ax, ang, npt = c[ok], ax[ok], ang[ok], npt[ok]
         for name, arr in (("center", c), ("axes_m", ax), ("angle_rad", ang), ("n_points", npt)):
-            arr = np.array(arr, copy=True)
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
 

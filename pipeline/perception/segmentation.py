@@ -5,8 +5,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import connected_components
 
 from pipeline.perception.common import Detections
 from pipeline.perception.scan_points import ScanPoints
@@ -52,7 +50,8 @@ class SegmentationConfig:
     line_std_m: float = 0.012
     line_min_width_m: float = 0.3
     max_rms_m: float = 0.08
-    n_iter: int = 4
+    n_iter: int = 2
+    n_iter_first: int = 1
 
 
 def segment_labels(sp: ScanPoints, cfg: SegmentationConfig = SegmentationConfig()):
@@ -105,62 +104,96 @@ def _sorted_groups(labels, n):
     return order, counts, starts
 
 
+def _solve3_sym(a00, a01, a02, a11, a12, a22, b0, b1, b2):
+    """Solve symmetric 3×3 systems row-wise by Cramer's rule (vectorised, no LAPACK overhead)."""
+    c00 = a11 * a22 - a12 * a12
+    c01 = a02 * a12 - a01 * a22
+    c02 = a01 * a12 - a02 * a11
+    det = a00 * c00 + a01 * c01 + a02 * c02
+    c11 = a00 * a22 - a02 * a02
+    c12 = a01 * a02 - a00 * a12
+    c22 = a00 * a11 - a01 * a01
+    ok = np.abs(det) > 1e-18
+    inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+    x0 = (c00 * b0 + c01 * b1 + c02 * b2) * inv
+    x1 = (c01 * b0 + c11 * b1 + c12 * b2) * inv
+    x2 = (c02 * b0 + c12 * b1 + c22 * b2) * inv
+    return x0, x1, x2
+
+
 def fit_circles(
     points: np.ndarray,
     labels: np.ndarray,
     n: int,
     init_center: np.ndarray,
     cfg: SegmentationConfig = SegmentationConfig(),
+    n_iter: int | None = None,
 ):
     """Geometric circle fit per cluster with a radius prior, vectorised over clusters.
 
-    Minimises Σ(‖p − c‖ − ρ)²/σ_n² + (ρ − ρ₀)²/σ_ρ² by a few Gauss–Newton steps from
+    Minimises Σ(‖p − c‖ − ρ)²/σ_n² + (ρ − ρ₀)²/σ_ρ² by ``n_iter`` Gauss–Newton steps from
     ``init_center[n,2]``.  Returns ``center[n,2]``, ``radius[n]``, ``rms[n]``.
     """
     if n == 0:
         return np.zeros((0, 2)), np.zeros(0), np.zeros(0)
-    order, counts, starts = _sorted_groups(labels, n)
+    n_iter = cfg.n_iter if n_iter is None else n_iter
+    order = np.argsort(labels, kind="stable")
+    counts = np.bincount(labels, minlength=n)
+    nz = counts > 0
+    starts_nz = (np.cumsum(counts) - counts)[nz]
     pts = points[order]
     lab = labels[order]
-    nz = counts > 0
-    starts_nz = starts[nz]
-    c = np.array(init_center, dtype=float, copy=True)
+    cx = np.array(init_center[:, 0], dtype=float)
+    cy = np.array(init_center[:, 1], dtype=float)
     rho = np.full(n, cfg.radius_prior_m)
     lam = (cfg.noise_sigma_m / cfg.radius_prior_sigma_m) ** 2
-    eye_reg = np.zeros((n, 3, 3))
-    eye_reg[:, 2, 2] = lam
-    eye_reg[:, 0, 0] = eye_reg[:, 1, 1] = 1e-9
-    for _ in range(cfg.n_iter):
-        dx = pts - c[lab]
-        dist = np.hypot(dx[:, 0], dx[:, 1])
-        dist = np.maximum(dist, 1e-9)
-        ux, uy = dx[:, 0] / dist, dx[:, 1] / dist
+    cnt = counts.astype(float)
+    buf = np.empty((pts.shape[0], 8))
+    s = np.zeros((n, 8))
+    for _ in range(n_iter):
+        dx = pts[:, 0] - cx[lab]
+        dy = pts[:, 1] - cy[lab]
+        dist = np.maximum(np.sqrt(dx * dx + dy * dy), 1e-9)
+        ux = dx / dist
+        uy = dy / dist
         e = dist - rho[lab]
-        # J = [-ux, -uy, -1]; accumulate JᵀJ and Jᵀe per cluster in one reduceat.
-        stack = np.stack([ux * ux, ux * uy, uy * uy, ux, uy, np.ones_like(ux),
-                          -ux * e, -uy * e, -e], axis=1)
-        s = np.zeros((n, 9))
-        s[nz] = np.add.reduceat(stack, starts_nz, axis=0)
-        a = np.empty((n, 3, 3))
-        a[:, 0, 0], a[:, 0, 1], a[:, 1, 1] = s[:, 0], s[:, 1], s[:, 2]
-        a[:, 1, 0] = s[:, 1]
-        a[:, 0, 2] = a[:, 2, 0] = s[:, 3]
-        a[:, 1, 2] = a[:, 2, 1] = s[:, 4]
-        a[:, 2, 2] = s[:, 5]
-        a += eye_reg
-        g = np.stack([s[:, 6], s[:, 7], s[:, 8] - lam * (rho - cfg.radius_prior_m)], axis=1)
-        try:
-            delta = np.linalg.solve(a, g[:, :, None])[:, :, 0]
-        except np.linalg.LinAlgError:
-            delta = np.zeros((n, 3))
-        delta = np.where(np.isfinite(delta), delta, 0.0)
+        # J = [-ux, -uy, -1]: accumulate JᵀJ and Jᵀe per cluster in one reduceat.
+        np.multiply(ux, ux, out=buf[:, 0])
+        np.multiply(ux, uy, out=buf[:, 1])
+        np.multiply(uy, uy, out=buf[:, 2])
+        buf[:, 3] = ux
+        buf[:, 4] = uy
+        np.multiply(ux, e, out=buf[:, 5])
+        np.multiply(uy, e, out=buf[:, 6])
+        buf[:, 7] = e
+        s[nz] = np.add.reduceat(buf, starts_nz, axis=0)
         # g = Jᵀe + Λ(θ − θ₀); the Gauss–Newton step is θ ← θ − A⁻¹g.
-        c = c - delta[:, :2]
-        rho = np.clip(rho - delta[:, 2], cfg.min_radius_m, cfg.max_radius_m)
-    dx = pts - c[lab]
-    e = np.hypot(dx[:, 0], dx[:, 1]) - rho[lab]
-    rms = np.sqrt(np.bincount(lab, weights=e * e, minlength=n) / np.maximum(counts, 1))
-    return c, rho, rms
+        d0, d1, d2 = _solve3_sym(s[:, 0] + 1e-9, s[:, 1], s[:, 3], s[:, 2] + 1e-9, s[:, 4], cnt + lam,
+                                 -s[:, 5], -s[:, 6], -s[:, 7] - lam * (rho - cfg.radius_prior_m))
+        cx = cx - np.where(np.isfinite(d0), d0, 0.0)
+        cy = cy - np.where(np.isfinite(d1), d1, 0.0)
+        rho = np.clip(rho - np.where(np.isfinite(d2), d2, 0.0), cfg.min_radius_m, cfg.max_radius_m)
+    dx = pts[:, 0] - cx[lab]
+    dy = pts[:, 1] - cy[lab]
+    e = np.sqrt(dx * dx + dy * dy) - rho[lab]
+    rms = np.sqrt(np.bincount(lab, weights=e * e, minlength=n) / np.maximum(cnt, 1.0))
+    return np.stack([cx, cy], axis=1), rho, rms
+
+
+def _components(adj: np.ndarray):
+    """Connected components of a small symmetric boolean adjacency matrix (label propagation)."""
+    k = adj.shape[0]
+    lab = np.arange(k)
+    big = k + 1
+    for _ in range(k):
+        new = np.where(adj, lab[None, :], big).min(axis=1)
+        new = np.minimum(new, lab)
+        if np.array_equal(new, lab):
+            break
+        lab = new
+    roots = lab == np.arange(k)
+    remap = np.cumsum(roots) - 1
+    return int(roots.sum()), remap[lab].astype(np.int64)
 
 
 def detect_segments(sp: ScanPoints, cfg: SegmentationConfig = SegmentationConfig()) -> Detections:
@@ -184,9 +217,9 @@ def detect_segments(sp: ScanPoints, cfg: SegmentationConfig = SegmentationConfig
     width = np.sqrt(12.0 * l1)  # length of a straight segment with this spread
     is_line = (cnt >= 5) & (width > cfg.line_min_width_m) & (np.sqrt(l2) < cfg.line_std_m)
     # Segment origin = the sensor of its first point.
-    first = np.full(n, m, np.int64)
-    np.minimum.at(first, labels, np.arange(m))
-    org = sp.origins[sp.sensor[first]]
+    seg_sensor = np.zeros(n, np.int64)
+    seg_sensor[labels] = sp.sensor  # a segment never spans two sensors
+    org = sp.origins[seg_sensor]
     keep = (cnt >= cfg.min_points) & (width <= cfg.max_width_m) & ~is_line
     if not keep.any():
         return Detections.empty()
@@ -202,12 +235,12 @@ def detect_segments(sp: ScanPoints, cfg: SegmentationConfig = SegmentationConfig
     use = plab >= 0
     pts, plab = p[use], plab[use]
     w = cnt[kept]
-    center, radius, rms = fit_circles(pts, plab, nk, c0[kept], cfg)
+    center, radius, rms = fit_circles(pts, plab, nk, c0[kept], cfg, n_iter=cfg.n_iter_first)
     # Merge pieces whose fitted circles coincide (same person seen by both LIDARs, or split by
     # an occluder), then refit them together.
     if nk > 1:
         dd = np.hypot(center[:, None, 0] - center[None, :, 0], center[:, None, 1] - center[None, :, 1])
-        ncomp, comp = connected_components(csr_matrix(dd < cfg.merge_m), directed=False)
+        ncomp, comp = _components(dd < cfg.merge_m)
         if ncomp < nk:
             ccount = np.bincount(comp, weights=w, minlength=ncomp)
             cinit = np.stack([np.bincount(comp, weights=w * center[:, 0], minlength=ncomp),

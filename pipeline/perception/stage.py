@@ -188,8 +188,8 @@ class Perception:
         target, tstatus = self.chooser.step(tracks, people, t)
         show = tracks.output_mask(self._tracker_cfg.output_max_misses)
         all_obs = tracks.to_obstacles(show)
-        is_target = (all_obs.track_id == target.track_id) & (target.track_id >= 0)
-        raw = all_obs.select(~is_target) if cfg.exclude_target else all_obs
+        is_target = show & (tracks.track_id == target.track_id) & (target.track_id >= 0)
+        raw = tracks.to_obstacles(show & ~is_target) if cfg.exclude_target and is_target.any() else all_obs
         enlarged = enlarge_obstacles(raw, cfg.enlargement, cfg.robot_radius_m, cfg.safety_margin_m)
         if status == "ok":
             status = {"ok": "ok", "coasting": "target_occluded", "target_lost": "target_lost",
