@@ -93,6 +93,24 @@ def cmd_figures(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from experiments.sweep import run_sweep_cli
+
+    return run_sweep_cli(args)
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from experiments.bench import run_bench_cli
+
+    return run_bench_cli(args)
+
+
+def cmd_soak(args: argparse.Namespace) -> int:
+    from experiments.soak import run_soak_cli
+
+    return run_soak_cli(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="qolo", description="Qolo crowd-following testbed")
     p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
@@ -116,6 +134,21 @@ def build_parser() -> argparse.ArgumentParser:
     f = sub.add_parser("figures", help="thesis-style figures of a run (or of the DS/controllers)")
     f.add_argument("run", nargs="?", default=None, help="a run directory (runs/<scenario>/<seed>)")
     f.add_argument("--out", default=None, help="output folder (default: RUN/figures or figures/)")
+    sw = sub.add_parser("sweep", help="seeds x scenarios x parameters, resumable, aggregated")
+    sw.add_argument("spec", help="a sweep file (.toml) or a name from experiments/sweeps/")
+    sw.add_argument("--out", default=None, help="output folder (default: runs/sweeps/<name>)")
+    sw.add_argument("--backend", choices=("local", "ray"), default="local")
+    sw.add_argument("--address", default=None, help="Ray cluster address (backend ray)")
+    sw.add_argument("--workers", type=int, default=None, help="local workers (default: cores)")
+    sw.add_argument("--quiet", action="store_true")
+    b = sub.add_parser("bench", help="time every stage and the full step against thesis baselines")
+    b.add_argument("--quick", action="store_true", help="fewer repeats (< 2 minutes)")
+    b.add_argument("--json", default=None, help="write the results as JSON to this file")
+    b.add_argument("--markdown", default=None, help="write a Markdown table to this file")
+    so = sub.add_parser("soak", help="long run in a dense crowd with every fault injector on")
+    so.add_argument("--steps", type=int, default=10000)
+    so.add_argument("--seed", type=int, default=0)
+    so.add_argument("--out", default=None)
     return p
 
 
@@ -134,6 +167,12 @@ def main(argv: Optional[List[str]] = None) -> int:
             return cmd_scenarios(args)
         if args.command == "figures":
             return cmd_figures(args)
+        if args.command == "sweep":
+            return cmd_sweep(args)
+        if args.command == "bench":
+            return cmd_bench(args)
+        if args.command == "soak":
+            return cmd_soak(args)
     except ScenarioError as exc:
         print(f"qolo: error: {exc}", file=sys.stderr)
         return 2
