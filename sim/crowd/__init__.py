@@ -9,10 +9,11 @@ from __future__ import annotations
 
 from dataclasses import replace
 from pathlib import Path
-from typing import Tuple
+from typing import Optional, Tuple
 
 import numpy as np
 
+from sim.crowd.orca import OrcaConfig, OrcaMotion
 from sim.crowd.replay import ReplayMotion
 from sim.crowd.social_force import SocialForceConfig, SocialForceMotion
 from sim.crowd.spawn import CROWD_LAYOUTS, CROWD_MODELS, CrowdSpec, crowd_count, spawn_crowd
@@ -21,6 +22,8 @@ __all__ = [
     "CrowdSpec",
     "CROWD_MODELS",
     "CROWD_LAYOUTS",
+    "OrcaConfig",
+    "OrcaMotion",
     "ReplayMotion",
     "SocialForceConfig",
     "SocialForceMotion",
@@ -31,16 +34,41 @@ __all__ = [
 
 
 def build_crowd(
-    spec: CrowdSpec, first_index: int, rng: np.random.Generator, data_dir: Path
+    spec: CrowdSpec,
+    first_index: int,
+    rng: np.random.Generator,
+    data_dir: Path,
+    *,
+    social_force: Optional[SocialForceConfig] = None,
+    orca: Optional[OrcaConfig] = None,
 ) -> Tuple[object, np.ndarray]:
-    """The crowd's motion model (pedestrian rows ``first_index …``) and its radii (P,)."""
+    """The crowd's motion model (pedestrian rows ``first_index …``) and its radii (P,).
+
+    ``spec`` picks the model and the layout (spawned with ``rng``, which the model keeps for
+    ``new_goal`` draws and RVO2's symmetry-breaking perturbation).  ``data_dir`` holds the replay
+    files (``<spec.dataset>.txt``).  ``social_force`` / ``orca`` override the model parameters;
+    ``spec.preferred_speed_mps`` and ``spec.on_goal`` always win.  The robot's visibility is not
+    part of the model: the world passes ``spec.robot_visible`` in every ``CrowdContext``.
+    """
     if spec.model == "social_force":
         starts, goals = spawn_crowd(spec, rng)
         p = starts.shape[0]
-        cfg = SocialForceConfig(preferred_speed_mps=spec.preferred_speed_mps, on_goal=spec.on_goal)
+        cfg = replace(social_force or SocialForceConfig(),
+                      preferred_speed_mps=spec.preferred_speed_mps, on_goal=spec.on_goal)
         radii = np.full(p, spec.radius_m)
         model = SocialForceMotion(
             first_index + np.arange(p), starts, goals, cfg, radii,
+            goal_region=spec.goal_region(), rng=rng,
+        )
+        return model, radii
+    if spec.model == "orca":
+        starts, goals = spawn_crowd(spec, rng)
+        p = starts.shape[0]
+        ocfg = replace(orca or OrcaConfig(),
+                       preferred_speed_mps=spec.preferred_speed_mps, on_goal=spec.on_goal)
+        radii = np.full(p, spec.radius_m)
+        model = OrcaMotion(
+            first_index + np.arange(p), starts, goals, ocfg, radii,
             goal_region=spec.goal_region(), rng=rng,
         )
         return model, radii
@@ -57,4 +85,4 @@ def build_crowd(
         )
         model.indices = first_index + np.arange(model.n_slots, dtype=np.int64)
         return model, np.full(model.n_slots, spec.radius_m)
-    raise ValueError(f"crowd.model: {spec.model!r} is not available yet")
+    raise ValueError(f"crowd.model: {spec.model!r}; expected one of {CROWD_MODELS}")

@@ -71,3 +71,33 @@ def test_bad_spec_is_rejected():
         CrowdSpec(layout="spiral")
     with pytest.raises(ValueError, match="model"):
         CrowdSpec(model="boids")
+
+
+@pytest.mark.parametrize("model", ["social_force", "orca", "replay"])
+def test_build_crowd_gives_a_motion_model_with_its_rows(model):
+    from pathlib import Path
+
+    from sim.crowd import build_crowd
+    from sim.pedestrians import CrowdContext
+
+    data = Path(__file__).resolve().parents[3] / "shared" / "data" / "pedestrians"
+    if not data.is_dir():
+        data = Path("/work/shared/data/pedestrians")
+    if model == "replay" and not (data / "zara1.txt").is_file():
+        pytest.skip(f"ETH/UCY data not found in {data}")
+    spec = CrowdSpec(model=model, count=6, robot_start=(0.0, -4.0), max_pedestrians=8)
+    m, radii = build_crowd(spec, 2, np.random.default_rng(0), data)
+    p = len(radii)
+    assert p == (8 if model == "replay" else 6)
+    np.testing.assert_array_equal(m.indices, 2 + np.arange(p))
+    pos0 = m.initial_positions()
+    assert pos0.shape == (p, 2)
+    allpos = np.vstack([np.zeros((2, 2)), pos0])
+    ctx = CrowdContext(t_s=0.0, dt_s=0.01, positions=allpos, velocities=np.zeros_like(allpos),
+                       radii=np.r_[0.25, 0.25, radii], robot_pose=np.array([0.0, -4.0, 0.0]),
+                       robot_velocity=np.zeros(2),
+                       robot_segment=np.array([[0.05, -4.0], [-0.5, -4.0]]),
+                       robot_radius_m=0.4, robot_visible=True)
+    pos, vel = m.step(ctx)
+    assert pos.shape == vel.shape == (p, 2)
+    m.reset(np.random.default_rng(1))
