@@ -91,6 +91,9 @@ class NmpcProblem:
     ``v_ref`` (velocity form) or ``p_ref`` (N+1 × 2, position form), ``weights``.
     Outputs: ``states`` (N+1 × 5), ``accels`` (N × 2), ``inputs`` (N × 2: the commands u_k),
     ``success``, ``status``, ``iterations``.
+
+    The solver's work is bounded by ``max_iter``; IPOPT additionally gets ``max_wall_time`` =
+    ``time_limit_s`` (fatrop 1.1.8 has no wall-time option).
     """
 
     def __init__(
@@ -106,6 +109,7 @@ class NmpcProblem:
         jit: bool = False,
         accel_weight: float = 1e-3,
         jerk_limits: bool = False,
+        time_limit_s: Optional[float] = None,
     ) -> None:
         if kind not in ("velocity", "position"):
             raise ValueError(f"unknown nMPC kind {kind!r}")
@@ -188,6 +192,8 @@ class NmpcProblem:
                 "max_iter": int(max_iter),
                 "tol": float(tol),
             }
+            if time_limit_s is not None and 0.0 < time_limit_s < 1e6:
+                opts["ipopt"]["max_wall_time"] = float(time_limit_s)
         else:
             raise ValueError(f"unknown solver {solver!r}")
         self.solver = ca.nlpsol(f"nmpc_{kind}", solver, nlp, opts)
@@ -292,7 +298,7 @@ class _NmpcController(GuardedController):
         self.problem = problem or NmpcProblem(
             self.kind, config.horizon, config.dt_s, config.integrator, config.solver,
             config.limits, config.max_iter, config.tol, config.jit, sub.accel_weight,
-            sub.jerk_limits,
+            sub.jerk_limits, config.deadline_ms / 1000.0,
         )
         self._w_prev: Optional[np.ndarray] = None
         self._prev_prev: Optional[np.ndarray] = None

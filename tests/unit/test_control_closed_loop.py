@@ -47,8 +47,8 @@ def modulated_ds(p, margin=0.15, max_speed=0.6, goal=GOAL):
     return f * (max_speed / s) if s > max_speed else f
 
 
-def run_closed_loop(controller, rng=None, state_noise=None, input_noise=0.0):
-    sim = UnicycleSim(pose=START, dt_s=DT_S, rng=rng, input_noise_fraction=input_noise,
+def run_closed_loop(controller, rng=None, state_noise=None, input_noise=0.0, start=START):
+    sim = UnicycleSim(pose=start, dt_s=DT_S, rng=rng, input_noise_fraction=input_noise,
                       state_noise_sigma=state_noise)
     controller.reset()
     poses, cmds = [], []
@@ -79,9 +79,12 @@ def controllers():
     return {name: make_controller(cfg) for name, cfg in CASES.items()}
 
 
+@pytest.mark.parametrize("start", [START, (0.0, 0.2, 0.0)], ids=["thesis_start", "between"])
 @pytest.mark.parametrize("name", sorted(CASES))
-def test_controller_fed_by_ds_reaches_goal_without_entering_ellipses(controllers, name):
-    poses, cmds = run_closed_loop(controllers[name])
+def test_controller_fed_by_ds_reaches_goal_without_entering_ellipses(controllers, name, start):
+    """The margin of the DS (0.15 m) alone keeps Γ ≥ ≈1.9 on the original ellipses; the
+    second start threads between ellipses 1 and 3."""
+    poses, cmds = run_closed_loop(controllers[name], start=start)
     min_gamma = min(min(gamma(p[:2], c, ax) for c, ax in ELLIPSES) for p in poses)
     assert min_gamma > 1.0, f"{name} entered an ellipse (Γ = {min_gamma:.3f})"
     assert np.hypot(*(poses[-1, :2] - GOAL)) < 0.3
