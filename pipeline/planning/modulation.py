@@ -351,6 +351,11 @@ def modulated_velocity(
     attractor: Optional[np.ndarray] = None,
 ) -> ModulationResult:
     """:func:`modulated_field` for one point: ``velocity`` (2,), ``gamma``/``weights`` (N,)."""
+    if np.asarray(centers).size:
+        return _modulate_point(
+            x, f, centers, axes, angles, ref_points, velocities, angular_velocities, config,
+            attractor,
+        )
     res = modulated_field(
         np.asarray(x, float).reshape(1, 2),
         np.asarray(f, float).reshape(1, 2),
@@ -366,3 +371,132 @@ def modulated_velocity(
     return ModulationResult(
         res.velocity[0], res.gamma[0], res.weights[0], bool(res.inside[0]), res.active[0]
     )
+
+
+def _modulate_point(x, f, centers, axes, angles, ref_points, velocities, angular_velocities, config, attractor):
+    """Fast path of :func:`modulated_field` for one point (same numbers, fewer numpy calls).
+
+    Complex numbers stand for planar vectors (rotation = multiplication by e^{iθ}); arrays are
+    (N,).  Tested against :func:`modulated_field` for equality.
+    """
+    x = np.asarray(x, float).reshape(2)
+    f = np.asarray(f, float).reshape(2)
+    xz = complex(x[0], x[1])
+    fz = complex(f[0], f[1])
+    c = np.asarray(centers, float).reshape(-1, 2)
+    n_obs = c.shape[0]
+    ax = np.asarray(axes, float).reshape(-1, 2)
+    cz = c[:, 0] + 1j * c[:, 1]
+    rot = np.exp(1j * np.asarray(angles, float).reshape(-1))
+    crot = rot.conjugate()
+    ia = 1.0 / ax[:, 0] ** 2
+    ib = 1.0 / ax[:, 1] ** 2
+    d = xz - cz
+    xl = d * crot
+    if ref_points is None:
+        refz = cz
+        pl = np.zeros(n_obs, complex)
+    else:
+        rp = np.asarray(ref_points, float).reshape(-1, 2)
+        refz = rp[:, 0] + 1j * rp[:, 1]
+        pl = (refz - cz) * crot
+        plr, pli = pl.real, pl.imag
+        pl = np.where(plr * plr * ia + pli * pli * ib < 1.0 - 1e-6, pl, 0.0)
+    dl = xl - pl
+    dr, di, pr, pi = dl.real, dl.imag, pl.real, pl.imag
+    qa = dr * dr * ia + di * di * ib
+    qb = 2.0 * (pr * dr * ia + pi * di * ib)
+    qc = pr * pr * ia + pi * pi * ib - 1.0
+    disc = np.sqrt(np.maximum(qb * qb - 4.0 * qa * qc, 0.0))
+    t_star = np.where(qb >= 0.0, -2.0 * qc / np.maximum(qb + disc, _TINY), (disc - qb) / np.maximum(2.0 * qa, _TINY))
+    at_ref = qa <= _TINY
+    inv_t = np.where(at_ref, 0.0, 1.0 / np.maximum(t_star, _TINY))
+    h = config.gamma_power_h
+    gamma = inv_t * inv_t if h == 1 else inv_t ** (2 * h)
+    if config.gamma_c != 1.0:
+        gamma = (gamma - 1.0) / config.gamma_c + 1.0
+    s = pl + t_star * dl
+    s = np.where(at_ref, 1.0 / np.sqrt(ia), s)
+    g = (s.real * ia + 1j * s.imag * ib) * rot
+    nz = g / np.abs(g)  # outward unit normal (world)
+    dist = np.abs(dl) * (1.0 - t_star)
+
+    rv = xz - refz
+    rn = np.abs(rv)
+    good = rn > _TINY
+    rz = np.where(good, rv / np.where(good, rn, 1.0), nz)
+    cos_rn = rz.real * nz.real + rz.imag * nz.imag
+    bend = np.maximum(0.0, config.min_basis_cos - cos_rn) * 2.0
+    if np.any(bend):
+        rz = rz + bend * nz
+        rz = rz / np.abs(rz)
+    ez = 1j * nz  # tangent
+    det = rz.real * nz.real + rz.imag * nz.imag
+
+    if velocities is None and angular_velocities is None:
+        uz = None
+        gz = fz
+    else:
+        vel = np.zeros((n_obs, 2)) if velocities is None else np.asarray(velocities, float).reshape(-1, 2)
+        om = np.zeros(n_obs) if angular_velocities is None else np.asarray(angular_velocities, float).reshape(-1)
+        uz = (vel[:, 0] + 1j * vel[:, 1]) + 1j * om * d
+        if config.obstacle_velocity_decay:
+            uz = uz * np.exp(-(np.maximum(gamma, 1.0) - 1.0))
+        gz = fz - uz
+    # coordinates in E = [r, e]:  α = cross(g, e)/det,  β = cross(r, g)/det
+    alpha = (gz.real * ez.imag - gz.imag * ez.real) / det
+    beta = (rz.real * gz.imag - rz.imag * gz.real) / det
+    inside_k = gamma < 1.0
+    inv_g = 1.0 / np.maximum(gamma, 1.0)
+    lam_r = 1.0 - inv_g
+    if not config.tail_effect:
+        lam_r = np.where(alpha > 0.0, 1.0, lam_r)
+    vz = (lam_r * alpha) * rz + ((1.0 + inv_g) * beta) * ez
+    if uz is not None:
+        vz = vz + uz
+    radius = config.influence_radius_m
+    if config.mode == "continuous":
+        fade = _smoothstep((radius - dist) / max(radius * config.influence_fade_fraction, 1e-9))
+        vz = fade * vz + (1.0 - fade) * fz
+        vz = vz + (config.inside_repulsion_speed_mps * np.clip(1.0 - gamma, 0.0, 1.0)) * rz
+        w = fade / (np.maximum(gamma - 1.0, 0.0) + _W_EPS)
+        active = fade > 0.0
+    else:
+        active = dist <= radius
+        w = np.where(active, 1.0 / np.maximum(gamma - 1.0, _TINY), 0.0)
+        w = np.where(inside_k, 1.0 / _TINY, w)
+    mags = np.abs(vz)
+    if config.attractor_as_obstacle and attractor is not None and np.any(active):
+        ga = 1.0 + abs(xz - complex(*np.asarray(attractor, float)))
+        ga = ga / config.attractor_gamma_scale_m + (1.0 - 1.0 / config.attractor_gamma_scale_m)
+        vz = np.append(vz, fz)
+        mags = np.append(mags, abs(fz))
+        w = np.append(w, 1.0 / max(ga - 1.0, _TINY))
+    wsum = w.sum()
+    inside = bool(inside_k.any())
+    if wsum <= 0.0 and not inside:
+        out = fz
+        wn = w
+    else:
+        wn = w / wsum if wsum > 0.0 else w
+        if abs(fz) > _TINY:
+            nf = fz / abs(fz)
+        else:
+            sm = complex(np.dot(wn, vz))
+            nf = sm / abs(sm) if abs(sm) > _TINY else 1.0 + 0.0j
+        kappa = np.angle(vz * nf.conjugate())  # Eq. 5.21
+        kbar = float(np.dot(wn, kappa))  # Eq. 5.22
+        out = float(np.dot(wn, mags)) * nf * complex(np.cos(kbar), np.sin(kbar))  # Eq. 5.23-5.24
+        if inside:
+            if config.mode != "continuous":
+                k = int(np.argmin(np.where(inside_k, gamma, np.inf)))
+                out = complex(rz[k]) * config.inside_repulsion_speed_mps
+                if uz is not None:
+                    out = out + complex(uz[k])
+    speed = abs(out)
+    if speed > config.max_speed_mps:
+        out = out * (config.max_speed_mps / speed)
+    v = np.array([out.real, out.imag])
+    if not np.all(np.isfinite(v)):
+        v = np.zeros(2)
+    return ModulationResult(v, gamma, wn[:n_obs], inside, active)

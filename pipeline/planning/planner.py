@@ -31,7 +31,13 @@ from pipeline.planning.attractor import (
     side_attractor,
 )
 from pipeline.planning.config import PlannerConfig
-from pipeline.planning.modulation import linear_ds, modulated_field, saturate
+from pipeline.planning.modulation import (
+    ModulationResult,
+    linear_ds,
+    modulated_field,
+    modulated_velocity,
+    saturate,
+)
 from pipeline.planning.reference_points import cluster_reference_points
 from pipeline.types import Obstacles, PlannerOutput, RobotState, Target
 
@@ -269,6 +275,15 @@ class DSPlanner:
             )
             v = saturate(np.where(np.isfinite(v), v, 0.0), self.config.max_speed_mps)
             return res._replace(velocity=v)
+        if pts.shape[0] == 1 and arr.n:
+            one = modulated_velocity(
+                pts[0], f[0], arr.centers, arr.axes, arr.angles, refs, arr.velocities,
+                arr.angular_velocities, self._mod_cfg, xa,
+            )
+            return ModulationResult(
+                one.velocity[None], one.gamma[None], one.weights[None],
+                np.array([one.inside]), one.active[None],
+            )
         return modulated_field(
             pts, f, arr.centers, arr.axes, arr.angles, refs, arr.velocities,
             arr.angular_velocities, self._mod_cfg, xa,

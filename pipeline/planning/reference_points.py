@@ -132,6 +132,33 @@ def pairwise_overlap(centers, axes, angles) -> Tuple[np.ndarray, np.ndarray, np.
     return ii, jj, overlaps
 
 
+def _components(n: int, ei: np.ndarray, ej: np.ndarray) -> np.ndarray:
+    """Connected-component labels (0..K-1, ordered by smallest member) of an undirected graph.
+
+    Small graphs: transitive closure by repeated boolean squaring of the adjacency matrix
+    (⌈log2 n⌉ tiny matmuls, no Python loop over nodes or edges); large graphs:
+    ``scipy.sparse.csgraph.connected_components``.
+    """
+    if n > _CLOSURE_MAX_N:
+        graph = coo_matrix((np.ones(ei.size), (ei, ej)), shape=(n, n))
+        _, labels = connected_components(graph, directed=False)
+        return labels.astype(np.int64)
+    reach = np.eye(n)
+    reach[ei, ej] = 1.0
+    reach[ej, ei] = 1.0
+    for _ in range(int(np.ceil(np.log2(max(n, 2)))) + 1):
+        nxt = np.minimum(reach @ reach, 1.0)
+        if np.array_equal(nxt, reach):
+            break
+        reach = nxt
+    root = np.argmax(reach > 0.0, axis=1)  # smallest member of the component
+    _, labels = np.unique(root, return_inverse=True)
+    return labels.astype(np.int64)
+
+
+_CLOSURE_MAX_N = 96
+
+
 def cluster_reference_points(centers, axes, angles) -> Tuple[np.ndarray, np.ndarray]:
     """Shared reference point per cluster of overlapping ellipses (see module docstring).
 
@@ -150,34 +177,34 @@ def cluster_reference_points(centers, axes, angles) -> Tuple[np.ndarray, np.ndar
     if not np.any(ov):
         return refs, np.arange(n, dtype=np.int64)
     ei, ej = ii[ov], jj[ov]
-    graph = coo_matrix((np.ones(ei.size), (ei, ej)), shape=(n, n))
-    _, labels = connected_components(graph, directed=False)
-    labels = labels.astype(np.int64)
+    labels = _components(n, ei, ej)
 
     # candidate point per overlapping edge on the centre-to-centre segment
     A = ellipse_matrices(axes, angles)
-    dc = centers[ej] - centers[ei]
-    qa = np.einsum("pi,pij,pj->p", dc, A[ei], dc)
-    qb = np.einsum("pi,pij,pj->p", dc, A[ej], dc)
-    t1 = 1.0 / np.sqrt(np.maximum(qa, 1e-300))  # exit of ellipse i along c_i + t dc
-    t2 = 1.0 - 1.0 / np.sqrt(np.maximum(qb, 1e-300))  # entry of ellipse j
-    t1 = np.minimum(t1, 1.0)
-    t2 = np.maximum(t2, 0.0)
+    a00, a01, a11 = A[:, 0, 0], A[:, 0, 1], A[:, 1, 1]
+    dx, dy = (centers[ej] - centers[ei]).T
+    qa = a00[ei] * dx * dx + 2.0 * a01[ei] * dx * dy + a11[ei] * dy * dy
+    qb = a00[ej] * dx * dx + 2.0 * a01[ej] * dx * dy + a11[ej] * dy * dy
+    t1 = np.minimum(1.0 / np.sqrt(np.maximum(qa, 1e-300)), 1.0)  # exit of ellipse i
+    t2 = np.maximum(1.0 - 1.0 / np.sqrt(np.maximum(qb, 1e-300)), 0.0)  # entry of ellipse j
     crosses = t2 <= t1
     t = np.where(crosses, 0.5 * (t1 + t2), 0.999 * t1)
-    cand = centers[ei] + t[:, None] * dc
+    cand = centers[ei] + t[:, None] * np.stack([dx, dy], 1)
     depth = np.where(crosses, t1 - t2, -1.0)
-    inside = points_in_ellipses(cand, centers, axes, angles, tol=1e-9)  # (P, N)
-    same = labels[None, :] == labels[ei][:, None]
-    count = np.sum(inside & same, axis=1)
-    # best candidate per cluster: max count, then max depth (lexsort: last key primary)
+    px = cand[:, 0:1] - centers[:, 0]
+    py = cand[:, 1:2] - centers[:, 1]
+    inside = a00 * px * px + 2.0 * a01 * px * py + a11 * py * py <= 1.0 + 1e-9  # (P, N)
     lab_e = labels[ei]
+    count = np.sum(inside & (labels[None, :] == lab_e[:, None]), axis=1)
+    # best candidate per cluster: max count, then max depth (lexsort: last key primary)
     order = np.lexsort((depth, count, lab_e))
-    last = np.r_[lab_e[order][1:] != lab_e[order][:-1], True]
+    lo = lab_e[order]
+    last = np.r_[lo[1:] != lo[:-1], True]
     best = order[last]
-    cluster_point = np.empty((labels.max() + 1, 2))
+    k = labels.max() + 1
+    cluster_point = np.zeros((k, 2))
+    has = np.zeros(k, dtype=bool)
     cluster_point[lab_e[best]] = cand[best]
-    has = np.zeros(labels.max() + 1, dtype=bool)
     has[lab_e[best]] = True
     member = has[labels]
     refs[member] = cluster_point[labels[member]]

@@ -153,3 +153,56 @@ def test_field_matches_single_point_evaluation():
     for k in range(30):
         one = modulated_velocity(pts[k], f[k], centers, axes, ang, None, vel, om)
         np.testing.assert_allclose(one.velocity, res.velocity[k], atol=1e-14)
+
+
+@pytest.mark.parametrize("mode", ["default", "continuous"])
+@pytest.mark.parametrize("tail", [True, False])
+@pytest.mark.parametrize("att_obs", [True, False])
+def test_single_point_fast_path_equals_batched_field(mode, tail, att_obs):
+    rng = np.random.default_rng(5)
+    cfg = ModulationConfig(mode=mode, tail_effect=tail, attractor_as_obstacle=att_obs, gamma_c=2.0,
+                           influence_radius_m=2.5, max_speed_mps=0.7)
+    for trial in range(40):
+        n = int(rng.integers(1, 8))
+        centers = rng.uniform(-3, 3, (n, 2))
+        axes = rng.uniform(0.2, 1.2, (n, 2))
+        ang = rng.uniform(-3, 3, n)
+        refs = centers + rng.uniform(-0.5, 0.5, (n, 2))
+        vel = rng.normal(size=(n, 2))
+        om = rng.normal(size=n)
+        pts = rng.uniform(-4, 4, (10, 2))
+        xa = rng.uniform(-2, 2, 2)
+        f = linear_ds(pts, xa, [0.2, 0.0])
+        res = modulated_field(pts, f, centers, axes, ang, refs, vel, om, cfg, xa)
+        for k in range(10):
+            one = modulated_velocity(pts[k], f[k], centers, axes, ang, refs, vel, om, cfg, xa)
+            np.testing.assert_allclose(one.velocity, res.velocity[k], atol=1e-12)
+            np.testing.assert_allclose(one.gamma, res.gamma[k], rtol=1e-12)
+            np.testing.assert_allclose(one.weights, res.weights[k], atol=1e-12)
+            assert one.inside == res.inside[k]
+
+
+def test_thesis_loop_baseline_equals_vectorised_default_in_thesis_settings():
+    from pipeline.planning.baseline import loop_modulated_velocity
+
+    rng = np.random.default_rng(0)
+    cfg = ModulationConfig(tail_effect=True, obstacle_velocity_decay=False, influence_radius_m=np.inf,
+                           max_speed_mps=1e9, min_basis_cos=0.0)
+    checked = 0
+    for _ in range(60):
+        n = int(rng.integers(1, 6))
+        c = rng.uniform(-5, 5, (n, 2))
+        a = rng.uniform(0.2, 1, (n, 2))
+        th = rng.uniform(-3, 3, n)
+        vel = rng.normal(size=(n, 2))
+        om = rng.normal(size=n)
+        x = rng.uniform(-7, 7, 2)
+        g, _, _ = ellipse_gamma(x, c, a, th)
+        if g.min() < 1.05:
+            continue
+        f = -(x - rng.uniform(-1, 1, 2))
+        v1 = modulated_velocity(x, f, c, a, th, None, vel, om, config=cfg).velocity
+        obs = [dict(center=c[k], axes=a[k], angle=th[k], lin_vel=vel[k], ang_vel=om[k]) for k in range(n)]
+        np.testing.assert_allclose(v1, loop_modulated_velocity(x, f, obs), atol=1e-8)
+        checked += 1
+    assert checked > 30

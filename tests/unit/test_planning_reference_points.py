@@ -98,3 +98,29 @@ def test_pair_reference_point_is_inside_both_when_segment_crosses_intersection()
     assert labels[0] == labels[1] != labels[2]
     assert points_in_ellipses(refs[:1], c[:2], ax[:2], np.zeros(2)).all()
     np.testing.assert_array_equal(refs[2], c[2])
+
+
+def test_connected_components_match_scipy_csgraph():
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    from pipeline.planning.reference_points import _components
+
+    rng = np.random.default_rng(0)
+    for n in (2, 5, 17, 60, 120):
+        for _ in range(10):
+            m = int(rng.integers(0, 2 * n))
+            ei, ej = rng.integers(0, n, m), rng.integers(0, n, m)
+            _, ref = connected_components(coo_matrix((np.ones(m), (ei, ej)), shape=(n, n)), directed=False)
+            np.testing.assert_array_equal(_components(n, ei, ej), ref)
+
+
+def test_baseline_sampling_search_finds_same_clusters_on_clear_cases():
+    from pipeline.planning.baseline import sampling_reference_points
+
+    c = np.array([[0.0, 0.0], [0.8, 0.0], [5.0, 5.0], [5.5, 5.2], [9.0, 0.0]])
+    ax = np.full((5, 2), 0.5)
+    _, lab_ours = cluster_reference_points(c, ax, np.zeros(5))
+    _, lab_base = sampling_reference_points(c, ax, np.zeros(5))
+    # same partition (labels may be permuted)
+    assert len({(a, b) for a, b in zip(lab_ours, lab_base)}) == len(set(lab_ours)) == 3
