@@ -37,7 +37,8 @@ def _check(cmd, prev):
 
 
 @pytest.mark.parametrize("kind", KINDS)
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=25, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(x=coord, y=coord, th=angle, v=twist_v, w=twist_w, vx=speed, vy=speed, vx2=speed, vy2=speed,
        ax=coord, ay=coord)
 def test_every_command_respects_table_6_1_bounds(controllers, kind, x, y, th, v, w, vx, vy, vx2,
@@ -52,3 +53,26 @@ def test_every_command_respects_table_6_1_bounds(controllers, kind, x, y, th, v,
     state2 = RobotState(DT, [x + 0.01, y, th + 0.01], [-v, -w])
     cmd2 = ctl.step(state2, PlannerOutput(xi_dot=[vx2, vy2], attractor=[ax, ay]), DT)
     _check(cmd2, (cmd1.v_mps, cmd1.omega_radps))
+
+
+@pytest.mark.parametrize("kind", ["nmpc_velocity", "bounded_mpc"])
+@settings(max_examples=15, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(faults=st.lists(st.sampled_from(["", "failure", "nan", "exception"]), min_size=5,
+                       max_size=40),
+       vx=speed, vy=speed)
+def test_random_fault_sequences_never_break_the_bounds(controllers, kind, faults, vx, vy):
+    """Whatever fails when, every command is finite and within the limits w.r.t. the last one."""
+    ctl = controllers[kind]
+    ctl.reset()
+    pose = np.array([0.0, 0.0, 0.0])
+    prev = (0.0, 0.0)
+    for i, fault in enumerate(faults):
+        if fault:
+            getattr(ctl, f"inject_{fault}")()
+        cmd = ctl.step(RobotState(i * DT, pose, prev), PlannerOutput(xi_dot=[vx, vy],
+                                                                      attractor=[5.0, 0.0]), i * DT)
+        _check(cmd, prev)
+        assert (cmd.status.value == "ok") == (fault == "")
+        prev = (cmd.v_mps, cmd.omega_radps)
+        pose = pose + DT * np.array([prev[0] * np.cos(pose[2]), prev[0] * np.sin(pose[2]), prev[1]])
