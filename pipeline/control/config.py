@@ -1,4 +1,4 @@
-"""Configuration of the low-level controllers (thesis ch. 6), frozen dataclasses with thesis defaults.
+"""Configuration of the low-level controllers (thesis ch. 6): frozen dataclasses, thesis defaults.
 
 Where a default deliberately differs from the thesis the field's comment says so and why.
 """
@@ -52,13 +52,13 @@ GAIN_SETS = {
 class NmpcVelocityConfig:
     """nMPC velocity control (§6.5, Eq. 6.46–6.61).
 
-    ``heading``: "velocity" (Eq. 6.49), "target" (Eq. 6.50, uses ``PlannerOutput.attractor_velocity``
-    as the target's velocity) or "sigmoid" (Eq. 6.51–6.53, slope ``sigmoid_s``, half distance
-    ``sigmoid_n``).  ``gain_set`` names an entry of :data:`GAIN_SETS` ("thesis" | "tuned").
-    ``accel_weight`` is a small penalty on the accelerations (not in the thesis) that keeps the
-    Hessian of the decision variables regular; it barely changes the solution.
-    ``reverse_flip``: the thesis text says "θ_mod = −θ_mod" when |θ_mod − θ_target| > π/2; negating an
-    angle has no geometric meaning, we read it as "drive backwards" (θ_mod + π) and do that.
+    ``heading``: "velocity" (Eq. 6.49), "target" (Eq. 6.50, uses
+    ``PlannerOutput.attractor_velocity`` as the target's velocity) or "sigmoid" (Eq. 6.51–6.53,
+    slope ``sigmoid_s``, half distance ``sigmoid_n``).  ``gain_set`` names an entry of
+    :data:`GAIN_SETS` ("thesis" | "tuned").  ``accel_weight`` is a small penalty on the
+    accelerations (not in the thesis) that keeps the Hessian regular; it barely changes the
+    solution.  ``reverse_flip``: the thesis says "θ_mod = −θ_mod" when |θ_mod − θ_target| > π/2;
+    negating an angle has no geometric meaning, we read it as "drive backwards" (θ_mod + π).
     """
 
     heading: str = "velocity"
@@ -96,10 +96,10 @@ class NmpcPositionConfig:
 class BoundedMpcConfig:
     """MPC with input bounding via feedback linearisation of a point P (§6.6, Eq. 6.70–6.79).
 
-    ``epsilon_m`` is the distance of P ahead of the centre (thesis: 0.2 = ε_safe; 0.05 / 0.1 tested).
+    ``epsilon_m``: distance of P ahead of the centre (thesis: 0.2 = ε_safe; 0.05 / 0.1 tested).
     Q = Q_N = I, R = 0.1·I (Eq. 6.79).  The DS is evaluated at the robot centre by the stack, so
-    ``plan.xi_dot`` is used as V_P (an approximation; :func:`point_p` gives P for a caller that wants
-    to evaluate the DS at P itself).
+    ``plan.xi_dot`` is used as V_P (an approximation; :func:`point_p` gives P for a caller that
+    wants to evaluate the DS at P itself).
     """
 
     epsilon_m: float = 0.2

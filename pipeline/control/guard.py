@@ -1,10 +1,10 @@
-"""Real-time guard shared by every controller (DESIGN §4: "returns within its deadline or falls back").
+"""Real-time guard shared by every controller (DESIGN §4: "within its deadline or falls back").
 
 :class:`GuardedController` owns everything that is not the control law itself:
 
 * the previous command ``U_prev`` (Eq. 6.37): the controllers rate-limit against the last command
-  they *issued*, not the measured twist (which is noisy); after :meth:`reset` the first step uses the
-  measured twist, clipped to the limits;
+  they *issued*, not the measured twist (which is noisy); after :meth:`reset` the first step uses
+  the measured twist, clipped to the limits;
 * validation of the inputs (non-finite state or DS velocity → fallback);
 * the deadline: the solve is timed; a result that arrives after ``deadline_ms`` is discarded
   (the solver cannot be pre-empted, its work is bounded by ``max_iter``) — the robot then uses
@@ -50,7 +50,7 @@ class RawSolution:
 def rate_limit(
     v: float, w: float, prev: Tuple[float, float], dt_s: float, limits: RobotLimits
 ) -> Tuple[float, float]:
-    """Clip (v, ω) to the speed limits and to |u − u_prev| ≤ dt·acc (Eq. 6.33 / 6.37); NaN → prev."""
+    """Clip (v, ω) to the speed limits and |u − u_prev| ≤ dt·acc (Eq. 6.33 / 6.37); NaN → prev."""
     pv, pw = limits.clip(*prev)
     v = float(v) if np.isfinite(v) else pv
     w = float(w) if np.isfinite(w) else pw
@@ -107,7 +107,7 @@ class GuardedController:
         return self._prev
 
     def step(self, state: RobotState, plan: PlannerOutput, t_s: float) -> Command:
-        """One control step: a finite, bounded :class:`Command` within the deadline or a fallback."""
+        """One control step: a finite, bounded :class:`Command` in time, or a fallback."""
         t0 = time.perf_counter()
         prev = self._prev if self._prev is not None else self.limits.clip(*state.twist)
         fault, delay_ms = self._fault_for_step()

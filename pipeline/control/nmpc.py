@@ -24,7 +24,8 @@ Costs:
 * position (Eq. 6.30, G_x = Q·Q with Q = diag(10, 10, 0.1), G_u = R·R with R = 0 (Eq. 6.44–6.45)):
   Σ_{k=0}^{N} (X_k − X_ref,k)ᵀ G_x (X_k − X_ref,k) + Σ_{k=0}^{N−1} u_kᵀ G_u u_k;
 * velocity (Eq. 6.48, G_θ = q_θ², G_V = q_V², G_u = R·R (Eq. 6.62–6.65)):
-  Σ_{k=0}^{N} G_θ (θ_k − θ_ref)² + Σ_{k=0}^{N−1} G_Vx (v_k cos θ_k − V_x)² + G_Vy (v_k sin θ_k − V_y)²
+  Σ_{k=0}^{N} G_θ (θ_k − θ_ref)²
+  + Σ_{k=0}^{N−1} G_Vx (v_k cos θ_k − V_x)² + G_Vy (v_k sin θ_k − V_y)²
   + u_kᵀ G_u u_k;
 * both plus ``accel_weight``·‖a_k‖² (tiny; regularises the Hessian).
 
@@ -236,7 +237,7 @@ class NmpcProblem:
         return states, accels
 
     def initial_guess(self, state0: np.ndarray) -> np.ndarray:
-        """Cold start: hold the previous command, roll the unicycle out with it, zero accelerations."""
+        """Cold start: hold the previous command, roll the unicycle out, zero accelerations."""
         states = np.zeros((self.N + 1, self.nx))
         states[0] = state0
         v, w = state0[3], state0[4]
@@ -247,7 +248,7 @@ class NmpcProblem:
         return self.pack(states, np.zeros((self.N, NU)))
 
     def shift(self, w_prev: np.ndarray, state0: np.ndarray) -> np.ndarray:
-        """Warm start: shift every stage (states and inputs) by one, repeat the last, set stage 0."""
+        """Warm start: shift all stages (states and inputs) by one, repeat the last, set stage 0."""
         states, accels = self.unpack(w_prev)
         states = np.vstack([states[1:], states[-1:]])
         accels = np.vstack([accels[1:], accels[-1:]])
@@ -322,7 +323,8 @@ class _NmpcController(GuardedController):
         state0 = np.concatenate([state.pose, prev])
         if self.problem.jerk:  # previous acceleration from the last two issued commands
             lim = self.config.limits
-            a_prev = np.zeros(2) if self._prev_prev is None else (prev - self._prev_prev) / self.dt_s
+            a_prev = (np.zeros(2) if self._prev_prev is None
+                      else (prev - self._prev_prev) / self.dt_s)
             a_max = np.array([lim.accel_max_mps2, lim.ang_accel_max_radps2])
             state0 = np.concatenate([state0, np.clip(a_prev, -a_max, a_max)])
         self._prev_prev = prev
@@ -345,7 +347,7 @@ class _NmpcController(GuardedController):
 
 
 class NmpcVelocityController(_NmpcController):
-    """nMPC velocity control (§6.5): tracks ``plan.xi_dot`` and a heading reference (Eq. 6.48–6.53)."""
+    """nMPC velocity control (§6.5): tracks ``plan.xi_dot`` and a heading (Eq. 6.48–6.53)."""
 
     kind = "velocity"
     name = "nmpc_velocity"

@@ -41,8 +41,8 @@ def sigmoid_heading(
     """Eq. 6.51–6.53: a sigmoid blend of the modulation angle and the target heading.
 
     d = ‖p − p_attr‖ − n (Eq. 6.53); far from the attractor (d > 0) θ_mod dominates, near it
-    θ_target.  When |θ_mod − θ_target| > π/2 the thesis "changes the sign" of θ_mod to avoid spinning;
-    with ``reverse_flip`` we take θ_mod + π (drive backwards along the DS), see
+    θ_target.  When |θ_mod − θ_target| > π/2 the thesis "changes the sign" of θ_mod to avoid
+    spinning; with ``reverse_flip`` we take θ_mod + π (drive backwards along the DS), see
     :class:`~pipeline.control.config.NmpcVelocityConfig`.  The blend is done on the wrapped angle
     difference (θ_target + σ·wrap(θ_mod − θ_target)) so that it never jumps across ±π.
     """
@@ -75,7 +75,7 @@ def heading_reference(method: str, pose, xi_dot, target_velocity, attractor, s, 
 
 
 def unwrap_near(angle_rad: float, reference_rad: float) -> float:
-    """``angle`` shifted by 2π·k to lie within π of ``reference`` (makes (θ − θ_ref)² meaningful)."""
+    """``angle`` + 2πk within π of ``reference`` (makes (θ − θ_ref)² meaningful)."""
     return float(reference_rad + wrap_angle(angle_rad - reference_rad))
 
 
@@ -83,7 +83,8 @@ def reference_positions(position, xi_dot, dt_s: float, n_stages: int, mode: str 
                         lookahead_steps: int = 1) -> np.ndarray:
     """Reference positions for stages 0..n_stages-1 (Eq. 6.31).
 
-    "next_pose": every stage gets p + dt·ξ̇ (thesis); "ramp": stage k gets p + (k + lookahead)·dt·ξ̇.
+    "next_pose": every stage gets p + dt·ξ̇ (thesis);
+    "ramp": stage k gets p + (k + lookahead)·dt·ξ̇.
     """
     p = np.asarray(position, dtype=float)[:2]
     v = np.asarray(xi_dot, dtype=float)

@@ -1,4 +1,4 @@
-"""Unit tests of the control laws: unicycle models, flatness, stabilized feedback, references, MPCs."""
+"""Control laws: unicycle models, flatness, stabilized feedback, references, MPCs."""
 
 import casadi as ca
 import numpy as np
