@@ -23,8 +23,8 @@ Published defaults and where they come from:
 - Moussaïd et al. (Proc. R. Soc. B 276, 2009) calibrate a velocity-dependent interaction instead;
   we keep the simpler HM/HFV form, whose parameters are more widely reused (pedsim, PySocialForce).
 
-Integration: semi-implicit Euler with ``ceil(dt / max_substep_s)`` sub-steps (default 5 ms, so two
-per 10 ms crowd step), the friction gain capped at 0.5/dt_sub for unconditional stability, speed
+Integration: semi-implicit Euler with ``ceil(dt / max_substep_s)`` sub-steps (default 10 ms: one per
+10 ms crowd step; stable since h·√(2k/m) ≈ 0.55 < 2), the friction gain capped at 0.5/dt_sub for unconditional stability, speed
 capped at v_max, then (``resolve_overlaps``) a few vectorised projection passes that push
 overlapping discs apart (each side by half the penetration; fully out of walls, circles and the
 visible robot).  Other models' pedestrians in the context are treated as moving obstacles.
@@ -83,10 +83,11 @@ class SocialForceConfig:
     # (pedestrians' right-side preference, Moussaïd et al. 2009).  0 disables it.
     evasion_gain: float = 0.7
     right_bias: float = 0.1
-    interaction_cutoff_m: float = 5.0
+    # Pairs further apart (surface distance) are skipped: social forces there < 4e-3 m/s².
+    interaction_cutoff_m: float = 3.0
     goal_tolerance_m: float = 0.3
     on_goal: str = "stop"
-    max_substep_s: float = 0.005
+    max_substep_s: float = 0.01
     resolve_overlaps: bool = True
     overlap_passes: int = 3
 
@@ -102,6 +103,7 @@ class SocialForceConfig:
 
 
 def _repulsion(
+    rows: np.ndarray,
     s: np.ndarray,
     n: np.ndarray,
     dv: np.ndarray,
@@ -111,34 +113,40 @@ def _repulsion(
     rng_m: float,
     cfg: SocialForceConfig,
     fric_cap: float,
-    mask: np.ndarray,
+    n_rows: int,
 ) -> np.ndarray:
-    """Sum over axis 1 of social + body + friction accelerations.
+    """Social + body + friction accelerations (n_rows, 2) summed over interacting pairs.
 
-    s (N, K) surface distances, n (N, K, 2) unit normals away from the other body, dv (N, K, 2)
-    other's velocity minus own velocity, heading (N, 2) unit, mask (N, K) valid pairs.
+    Pairs are flat: ``rows`` (M,) the pedestrian each pair acts on, ``s`` (M,) surface distances,
+    ``n`` (M, 2) unit normals away from the other body, ``dv`` (M, 2) the other's velocity minus
+    the pedestrian's; ``heading`` / ``desired`` (n_rows, 2) unit vectors per pedestrian.
     """
+    if rows.shape[0] == 0:
+        return np.zeros((n_rows, 2))
+    hd = heading[rows]
+    de = desired[rows]
+    nx, ny = n[:, 0], n[:, 1]
     # Visual field: cos of the angle between own heading and the direction to the other (-n).
-    cos_phi = -np.einsum("nkd,nd->nk", n, heading)
+    cos_phi = -(nx * hd[:, 0] + ny * hd[:, 1])
     w = np.where(cos_phi >= math.cos(cfg.fov_half_angle_rad), 1.0, cfg.behind_weight)
     pen = np.maximum(-s, 0.0)
-    social = np.where(mask, w * strength * np.exp(-np.maximum(s, -rng_m) / rng_m), 0.0)
-    mag = social + np.where(mask, cfg.body_stiffness_ps2 * pen, 0.0)
-    acc = np.sum(mag[..., None] * n, axis=1)
-    t = np.stack([-n[..., 1], n[..., 0]], axis=-1)
+    social = w * strength * np.exp(-np.maximum(s, -rng_m) / rng_m)
+    mag_n = social + cfg.body_stiffness_ps2 * pen
+    # Tangent t = (-ny, nx): sliding friction (HFV 2000) and the side-step (own addition).
+    gain = np.minimum(cfg.friction_coeff_pmps * pen, fric_cap)
+    mag_t = gain * (-dv[:, 0] * ny + dv[:, 1] * nx)
     if cfg.evasion_gain > 0.0:
         # Side-step around what lies ahead on the desired path; ties go to the right.
-        right = np.stack([desired[:, 1], -desired[:, 0]], axis=-1)
-        side = np.einsum("nkd,nd->nk", t, desired) + cfg.right_bias * np.einsum(
-            "nkd,nd->nk", t, right
-        )
-        sign = np.where(side >= 0.0, 1.0, -1.0)
-        ahead = np.maximum(-np.einsum("nkd,nd->nk", n, desired), 0.0)
-        acc += np.sum((cfg.evasion_gain * social * ahead * sign)[..., None] * t, axis=1)
-    gain = np.minimum(cfg.friction_coeff_pmps * pen, fric_cap)
-    gain = np.where(mask, gain, 0.0)
-    acc += np.sum((gain * np.einsum("nkd,nkd->nk", dv, t))[..., None] * t, axis=1)
-    return acc
+        t_de = -ny * de[:, 0] + nx * de[:, 1]
+        t_right = -ny * de[:, 1] - nx * de[:, 0]
+        sign = np.where(t_de + cfg.right_bias * t_right >= 0.0, 1.0, -1.0)
+        ahead = np.maximum(-(nx * de[:, 0] + ny * de[:, 1]), 0.0)
+        mag_t = mag_t + cfg.evasion_gain * social * ahead * sign
+    ax = mag_n * nx - mag_t * ny
+    ay = mag_n * ny + mag_t * nx
+    return np.stack(
+        [np.bincount(rows, ax, minlength=n_rows), np.bincount(rows, ay, minlength=n_rows)], axis=1
+    )
 
 
 def _unit(d: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
@@ -275,18 +283,19 @@ class SocialForceMotion:
         v_des = np.where(self._arrived, 0.0, v_des)
         acc = (v_des[:, None] * e - vel) / cfg.relaxation_time_s
 
-        # Pedestrians: own group plus the others from the context.
+        # Pedestrians: own group plus the others from the context (pairs within the cut-off).
         all_pos = np.vstack([pos, env["o_pos"]])
         all_vel = np.vstack([vel, env["o_vel"]])
         all_rad = np.concatenate([self.radii, env["o_rad"]])
         d = pos[:, None, :] - all_pos[None, :, :]
-        nrm, dist = _unit(d)
+        dist = np.sqrt(np.sum(d * d, axis=-1))
         s = dist - self.radii[:, None] - all_rad[None, :]
         mask = s < cfg.interaction_cutoff_m
         mask[np.arange(n), np.arange(n)] = False
-        dv = all_vel[None, :, :] - vel[:, None, :]
-        acc += _repulsion(s, nrm, dv, heading, e, cfg.ped_strength_mps2, cfg.ped_range_m,
-                          cfg, fric_cap, mask)
+        rows, cols = np.nonzero(mask)
+        nrm, _ = _unit(d[rows, cols])
+        acc += _repulsion(rows, s[rows, cols], nrm, all_vel[cols] - vel[rows], heading, e,
+                          cfg.ped_strength_mps2, cfg.ped_range_m, cfg, fric_cap, n)
 
         # Robot capsule.
         if env["robot"] is not None:
@@ -294,64 +303,75 @@ class SocialForceMotion:
             c = closest_point_on_segment(pos, seg[0], seg[1])
             nrm, dist = _unit(pos - c)
             s = dist - self.radii - rr
-            dv = (rv[None, :] - vel)
-            acc += _repulsion(s[:, None], nrm[:, None], dv[:, None], heading, e,
-                              cfg.robot_strength_mps2, cfg.robot_range_m, cfg, fric_cap,
-                              (s < cfg.interaction_cutoff_m)[:, None])
+            rows = np.flatnonzero(s < cfg.interaction_cutoff_m)
+            acc += _repulsion(rows, s[rows], nrm[rows], rv[None, :] - vel[rows], heading, e,
+                              cfg.robot_strength_mps2, cfg.robot_range_m, cfg, fric_cap, n)
 
         # Walls (segments) and static circles.
         walls = env["walls"]
-        if walls.shape[0]:
-            c = closest_point_on_segment(pos[:, None, :], walls[None, :, 0], walls[None, :, 1])
-            nrm, dist = _unit(pos[:, None, :] - c)
-            s = dist - self.radii[:, None]
-            acc += _repulsion(s, nrm, -vel[:, None, :] + 0 * nrm, heading, e,
-                              cfg.wall_strength_mps2, cfg.wall_range_m, cfg, fric_cap,
-                              s < cfg.interaction_cutoff_m)
         circles = env["circles"]
-        if circles.shape[0]:
-            nrm, dist = _unit(pos[:, None, :] - circles[None, :, :2])
-            s = dist - self.radii[:, None] - circles[None, :, 2]
-            acc += _repulsion(s, nrm, -vel[:, None, :] + 0 * nrm, heading, e,
-                              cfg.wall_strength_mps2, cfg.wall_range_m, cfg, fric_cap,
-                              s < cfg.interaction_cutoff_m)
+        if walls.shape[0] or circles.shape[0]:
+            c = closest_point_on_segment(pos[:, None, :], walls[None, :, 0], walls[None, :, 1])
+            dw = np.concatenate([pos[:, None, :] - c, pos[:, None, :] - circles[None, :, :2]],
+                                axis=1)
+            ro = np.concatenate([np.zeros(walls.shape[0]), circles[:, 2]])
+            dist = np.sqrt(np.sum(dw * dw, axis=-1))
+            s = dist - self.radii[:, None] - ro[None, :]
+            rows, cols = np.nonzero(s < cfg.interaction_cutoff_m)
+            nrm, _ = _unit(dw[rows, cols])
+            acc += _repulsion(rows, s[rows, cols], nrm, -vel[rows], heading, e,
+                              cfg.wall_strength_mps2, cfg.wall_range_m, cfg, fric_cap, n)
         return acc
 
     def _project(self, x: np.ndarray, env: dict) -> np.ndarray:
-        """Remove residual penetration (Jacobi passes, vectorised)."""
+        """Remove residual penetration (Jacobi passes over the overlapping pairs only)."""
         n = x.shape[0]
         x = x.copy()
+        walls = env["walls"]
+        circles = env["circles"]
+        o_pos, o_rad = env["o_pos"], env["o_rad"]
+        diag = np.arange(n)
         for _ in range(self.config.overlap_passes):
             disp = np.zeros_like(x)
-            # Own pedestrians: split the correction.
+            moved = False
+            # Own pedestrians: each side takes half the correction.
             d = x[:, None, :] - x[None, :, :]
-            nrm, dist = _unit(d)
-            pen = self.radii[:, None] + self.radii[None, :] - dist
-            pen[np.arange(n), np.arange(n)] = 0.0
-            pen = np.maximum(pen, 0.0)
-            disp += np.sum(0.5 * pen[..., None] * nrm, axis=1)
-            # Others and obstacles do not move: take the full correction.
-            if env["o_pos"].shape[0]:
-                nrm, dist = _unit(x[:, None, :] - env["o_pos"][None])
-                pen = np.maximum(self.radii[:, None] + env["o_rad"][None] - dist, 0.0)
-                disp += np.sum(0.5 * pen[..., None] * nrm, axis=1)
+            dist2 = np.sum(d * d, axis=-1)
+            rsum = self.radii[:, None] + self.radii[None, :]
+            over = dist2 < rsum**2
+            over[diag, diag] = False
+            rows, cols = np.nonzero(over)
+            if rows.shape[0]:
+                nrm, dist = _unit(d[rows, cols])
+                pen = 0.5 * (rsum[rows, cols] - dist)
+                disp[:, 0] += np.bincount(rows, pen * nrm[:, 0], minlength=n)
+                disp[:, 1] += np.bincount(rows, pen * nrm[:, 1], minlength=n)
+                moved = True
+            # Everything else does not yield: full correction.
+            parts = []
+            if o_pos.shape[0]:
+                parts.append((x[:, None, :] - o_pos[None], o_rad[None, :]))
+            if circles.shape[0]:
+                parts.append((x[:, None, :] - circles[None, :, :2], circles[None, :, 2]))
+            if walls.shape[0]:
+                c = closest_point_on_segment(x[:, None, :], walls[None, :, 0], walls[None, :, 1])
+                parts.append((x[:, None, :] - c, np.zeros((1, walls.shape[0]))))
             if env["robot"] is not None:
                 seg, rr, _ = env["robot"]
                 c = closest_point_on_segment(x, seg[0], seg[1])
-                nrm, dist = _unit(x - c)
-                disp += np.maximum(self.radii + rr - dist, 0.0)[:, None] * nrm
-            walls = env["walls"]
-            if walls.shape[0]:
-                c = closest_point_on_segment(x[:, None, :], walls[None, :, 0], walls[None, :, 1])
-                nrm, dist = _unit(x[:, None, :] - c)
-                pen = np.maximum(self.radii[:, None] - dist, 0.0)
-                disp += np.sum(pen[..., None] * nrm, axis=1)
-            circles = env["circles"]
-            if circles.shape[0]:
-                nrm, dist = _unit(x[:, None, :] - circles[None, :, :2])
-                pen = np.maximum(self.radii[:, None] + circles[None, :, 2] - dist, 0.0)
-                disp += np.sum(pen[..., None] * nrm, axis=1)
-            if not np.any(disp):
+                parts.append(((x - c)[:, None, :], np.full((1, 1), rr)))
+            for dd, rad in parts:
+                lim = self.radii[:, None] + rad
+                over = np.sum(dd * dd, axis=-1) < lim**2
+                if not np.any(over):
+                    continue
+                rows, cols = np.nonzero(over)
+                nrm, dist = _unit(dd[rows, cols])
+                pen = np.broadcast_to(lim, over.shape)[rows, cols] - dist
+                disp[:, 0] += np.bincount(rows, pen * nrm[:, 0], minlength=n)
+                disp[:, 1] += np.bincount(rows, pen * nrm[:, 1], minlength=n)
+                moved = True
+            if not moved:
                 break
             x += disp
         return x
