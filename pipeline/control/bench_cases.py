@@ -47,6 +47,9 @@ def _cases() -> Dict[str, BenchCase]:
         add(f"bounded_mpc_N{n}", controller="bounded_mpc", horizon=n)
     add("nmpc_velocity_N20_euler", controller="nmpc_velocity", horizon=20, integrator="euler")
     add("nmpc_velocity_N20_ipopt_warm", controller="nmpc_velocity", horizon=20, solver="ipopt")
+    # JIT-compiled NLP functions (build 2–7 s, once): opt-in, not run by the tests
+    add("nmpc_velocity_N20_jit", controller="nmpc_velocity", horizon=20, jit=True)
+    add("nmpc_position_N20_jit", controller="nmpc_position", horizon=20, jit=True)
     add("stabilized_feedback", controller="stabilized_feedback")
     add("flatness", controller="flatness")
     # thesis-like: IPOPT (exact Hessian), cold start, N = 15 (§6.5.1 Test 4)

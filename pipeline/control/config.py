@@ -208,4 +208,8 @@ class ControlConfig:
             raise ValueError(f"gain_set {self.nmpc_velocity.gain_set!r} not in {tuple(GAIN_SETS)}")
         if self.nmpc_position.reference not in ("ramp", "next_pose"):
             raise ValueError("nmpc_position.reference must be 'ramp' or 'next_pose'")
+        if not self.bounded_mpc.epsilon_m > 0.0:
+            raise ValueError("bounded_mpc.epsilon_m must be > 0")
+        if self.flatness.n_step < 1:
+            raise ValueError("flatness.n_step must be >= 1")
 

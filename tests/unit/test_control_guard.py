@@ -125,3 +125,14 @@ def test_reset_clears_previous_command(controllers):
     _warm_up(ctl)
     ctl.reset()
     assert ctl.previous_command is None
+
+
+def test_make_controller_builds_every_kind_behind_the_protocol(controllers):
+    from pipeline.control import Controller
+
+    assert isinstance(make_controller(), Controller)
+    assert all(isinstance(c, Controller) for c in controllers.values())
+    with pytest.raises(ValueError):
+        ControlConfig(controller="pid")
+    with pytest.raises(ValueError):
+        ControlConfig(solver="snopt")
