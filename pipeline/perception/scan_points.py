@@ -109,8 +109,10 @@ def scans_to_points(
         rng = np.asarray(scan.ranges_m, dtype=float)
         n = ang.shape[0]
         finite_ang = np.isfinite(ang)
-        order = np.argsort(np.where(finite_ang, ang, np.inf), kind="stable")
-        ang, rng = ang[order], rng[order]
+        if n > 1 and not (finite_ang.all() and np.all(ang[1:] > ang[:-1])):
+            order = np.argsort(np.where(finite_ang, ang, np.inf), kind="stable")
+            ang, rng = ang[order], rng[order]
+            finite_ang = finite_ang[order]
         n_beams.append(n)
         origins.append(sp[:2])
         if n >= 2 and finite_ang.all():
@@ -122,8 +124,7 @@ def scans_to_points(
             steps.append(np.deg2rad(1.0))
             full.append(False)
         max_r = min(float(max_view_rad_m), float(scan.max_range_m) if np.isfinite(scan.max_range_m) else np.inf)
-        with np.errstate(invalid="ignore"):
-            ok = np.isfinite(rng) & np.isfinite(ang) & (rng > min_range_m) & (rng <= max_r)
+        ok = (rng > min_range_m) & (rng <= max_r) & finite_ang  # NaN compares False
         if not ok.any():
             continue
         idx = np.nonzero(ok)[0]

@@ -32,7 +32,8 @@ class SegmentationConfig:
     (``radius_prior_m`` ± ``radius_prior_sigma_m``): a LIDAR only sees the near side of a person,
     so a free fit of a short arc is ill-conditioned; the prior puts the centre *behind* the arc.
     Segments longer than ``max_width_m`` or straight (minor std < ``line_std_m`` over at least
-    ``line_min_width_m``) are walls, not people, and are dropped.
+    ``line_min_width_m``) are walls, not people: dropped, or with ``emit_walls`` passed on to
+    the planner as static, untracked ellipses (track_id −1, zero velocity).
     """
 
     jump_abs_m: float = 0.12
@@ -50,6 +51,8 @@ class SegmentationConfig:
     line_std_m: float = 0.012
     line_min_width_m: float = 0.3
     max_rms_m: float = 0.08
+    wall_min_axis_m: float = 0.05
+    emit_walls: bool = False
     n_iter: int = 2
     n_iter_first: int = 1
 
@@ -97,6 +100,13 @@ def segment_labels(sp: ScanPoints, cfg: SegmentationConfig = SegmentationConfig(
     return labels.astype(np.int64), n
 
 
+def _contiguous(labels: np.ndarray):
+    """Permutation making ``labels`` non-decreasing (None if they already are)."""
+    if labels.shape[0] < 2 or np.all(labels[1:] >= labels[:-1]):
+        return None
+    return np.argsort(labels, kind="stable")
+
+
 def _sorted_groups(labels, n):
     order = np.argsort(labels, kind="stable")
     counts = np.bincount(labels, minlength=n)
@@ -137,12 +147,12 @@ def fit_circles(
     if n == 0:
         return np.zeros((0, 2)), np.zeros(0), np.zeros(0)
     n_iter = cfg.n_iter if n_iter is None else n_iter
-    order = np.argsort(labels, kind="stable")
+    order = _contiguous(labels)
     counts = np.bincount(labels, minlength=n)
     nz = counts > 0
     starts_nz = (np.cumsum(counts) - counts)[nz]
-    pts = points[order]
-    lab = labels[order]
+    pts = points if order is None else points[order]
+    lab = labels if order is None else labels[order]
     cx = np.array(init_center[:, 0], dtype=float)
     cy = np.array(init_center[:, 1], dtype=float)
     rho = np.full(n, cfg.radius_prior_m)
@@ -196,31 +206,55 @@ def _components(adj: np.ndarray):
     return int(roots.sum()), remap[lab].astype(np.int64)
 
 
-def detect_segments(sp: ScanPoints, cfg: SegmentationConfig = SegmentationConfig()) -> Detections:
-    """Detect round obstacles (people) in ``sp``: segment, reject walls, merge, fit circles."""
+def detect_segments(sp: ScanPoints, cfg: SegmentationConfig = SegmentationConfig(),
+                    walls_out: list | None = None) -> Detections:
+    """Detect round obstacles (people) in ``sp``: segment, reject walls, merge, fit circles.
+
+    If ``walls_out`` is a list, the rejected long/straight segments (walls, furniture) are
+    appended to it as one ``Detections`` of ellipses (centre = mean, semi-axes √3·σ along the
+    principal axes, at least ``wall_min_axis_m``), so a caller can avoid them untracked.
+    """
     m = len(sp)
     if m == 0:
+        if walls_out is not None:
+            walls_out.append(Detections.empty())
         return Detections.empty()
     labels, n = segment_labels(sp, cfg)
     p = sp.points
-    cnt = np.bincount(labels, minlength=n).astype(float)
-    sx = np.bincount(labels, weights=p[:, 0], minlength=n)
-    sy = np.bincount(labels, weights=p[:, 1], minlength=n)
-    mx, my = sx / cnt, sy / cnt
-    dx, dy = p[:, 0] - mx[labels], p[:, 1] - my[labels]
-    cxx = np.bincount(labels, weights=dx * dx, minlength=n) / cnt
-    cxy = np.bincount(labels, weights=dx * dy, minlength=n) / cnt
-    cyy = np.bincount(labels, weights=dy * dy, minlength=n) / cnt
+    sensor = sp.sensor
+    order = _contiguous(labels)  # only when a segment wraps around ±π
+    if order is not None:
+        p, labels, sensor = p[order], labels[order], sensor[order]
+    starts = np.concatenate([[0], np.nonzero(labels[1:] != labels[:-1])[0] + 1])
+    cnt = np.diff(np.append(starts, m)).astype(float)
+    # Per-segment moments in one pass (centred on the first point for conditioning).
+    ref = p[0]
+    q = p - ref
+    mom = np.empty((m, 5))
+    mom[:, 0], mom[:, 1] = q[:, 0], q[:, 1]
+    np.multiply(q[:, 0], q[:, 0], out=mom[:, 2])
+    np.multiply(q[:, 0], q[:, 1], out=mom[:, 3])
+    np.multiply(q[:, 1], q[:, 1], out=mom[:, 4])
+    sm = np.add.reduceat(mom, starts, axis=0) / cnt[:, None]
+    qx, qy = sm[:, 0], sm[:, 1]
+    cxx = np.maximum(sm[:, 2] - qx * qx, 0.0)
+    cxy = sm[:, 3] - qx * qy
+    cyy = np.maximum(sm[:, 4] - qy * qy, 0.0)
+    mx, my = qx + ref[0], qy + ref[1]
     half = 0.5 * (cxx + cyy)
     rad = np.sqrt(np.maximum(0.25 * (cxx - cyy) ** 2 + cxy * cxy, 0.0))
     l1, l2 = half + rad, np.maximum(half - rad, 0.0)
     width = np.sqrt(12.0 * l1)  # length of a straight segment with this spread
     is_line = (cnt >= 5) & (width > cfg.line_min_width_m) & (np.sqrt(l2) < cfg.line_std_m)
     # Segment origin = the sensor of its first point.
-    seg_sensor = np.zeros(n, np.int64)
-    seg_sensor[labels] = sp.sensor  # a segment never spans two sensors
-    org = sp.origins[seg_sensor]
+    org = sp.origins[sensor[starts]]  # a segment never spans two sensors
     keep = (cnt >= cfg.min_points) & (width <= cfg.max_width_m) & ~is_line
+    if walls_out is not None:
+        wall = (cnt >= cfg.min_points) & ~keep
+        ang = 0.5 * np.arctan2(2.0 * cxy[wall], cxx[wall] - cyy[wall])
+        ax = np.maximum(np.sqrt(3.0 * np.stack([l1[wall], l2[wall]], axis=1)), cfg.wall_min_axis_m)
+        walls_out.append(Detections(center=np.stack([mx[wall], my[wall]], axis=1), axes_m=ax,
+                                    angle_rad=ang, n_points=cnt[wall].astype(np.int64)))
     if not keep.any():
         return Detections.empty()
     # Initial centre: the arc's mean pushed away from the sensor by the prior radius.

@@ -96,12 +96,19 @@ class PerceptionOutput:
 class _SegmentsDetector:
     def __init__(self, cfg: SegmentationConfig):
         self.cfg = cfg
+        self.reset()
 
     def reset(self) -> None:
-        pass
+
+        self.walls = Detections.empty()
 
     def detect(self, sp: ScanPoints, t_s: float, people) -> Detections:
-        return detect_segments(sp, self.cfg)
+        if not self.cfg.emit_walls:
+            return detect_segments(sp, self.cfg)
+        out: list = []
+        det = detect_segments(sp, self.cfg, walls_out=out)
+        self.walls = out[0] if out else Detections.empty()
+        return det
 
 
 class _DBSCANDetector:
@@ -176,24 +183,29 @@ class Perception:
         shrink = cfg.robot_radius_m + cfg.safety_margin_m if cfg.method == "gmm_approach1" else 0.0
         sp = scans_to_points(scans, pose, cfg.max_view_rad_m, cfg.analysis_rad_m, shrink_m=shrink)
         status = sp.status
-        det = Detections.empty()
+        det = None
         if len(sp):
             try:
                 det = self.detector.detect(sp, t, people)
             except (ValueError, FloatingPointError, np.linalg.LinAlgError, IndexError) as exc:
                 _LOG.warning("perception: detector %s failed: %s", cfg.method, exc)
-                det = Detections.empty()
                 status = "detector_error"
+        if det is None:
+            det = Detections.empty()
         tracks = self.tracker.step(det, t)
         target, tstatus = self.chooser.step(tracks, people, t)
         show = tracks.output_mask(self._tracker_cfg.output_max_misses)
         all_obs = tracks.to_obstacles(show)
         is_target = show & (tracks.track_id == target.track_id) & (target.track_id >= 0)
         raw = tracks.to_obstacles(show & ~is_target) if cfg.exclude_target and is_target.any() else all_obs
+        walls = getattr(self.detector, "walls", None) if len(sp) else None
+        if walls is not None and len(walls):  # static, untracked (emit_walls)
+            raw = Obstacles.concatenate([raw, Obstacles(center=walls.center, axes_m=walls.axes_m,
+                                                        angle_rad=walls.angle_rad)])
         enlarged = enlarge_obstacles(raw, cfg.enlargement, cfg.robot_radius_m, cfg.safety_margin_m)
         if status == "ok":
             status = {"ok": "ok", "coasting": "target_occluded", "target_lost": "target_lost",
                       "searching": "no_target"}[tstatus]
         return PerceptionOutput(obstacles=enlarged, target=target, raw_obstacles=raw,
-                                points_world=np.array(sp.points, copy=True), n_detections=len(det),
+                                points_world=sp.points, n_detections=len(det),
                                 status=status, tracks=all_obs, detections=det)

@@ -164,3 +164,25 @@ def test_default_detector_tracker_precision_recall_in_a_crowd():
     assert s["precision"] >= 0.95, s
     assert s["recall"] >= 0.95, s
     assert s["centroid_error_m"] < 0.05, s
+
+
+def test_walls_can_be_passed_on_as_static_untracked_ellipses():
+    from pipeline.perception.segmentation import SegmentationConfig
+
+    walls = np.array([[-2.5, 2.0, 2.5, 2.0]])
+    centers = np.array([[1.5, 0.0]])
+    scans, robot = scene(centers, walls=walls)
+    cfg = PerceptionConfig(segmentation=SegmentationConfig(emit_walls=True), enlargement="none")
+    per = Perception(cfg)
+    for k in range(4):
+        out = per.step(scans, RobotState(t_s=k * DT, pose=robot.pose), None, k * DT)
+    static = out.raw_obstacles.track_id == -1
+    assert static.sum() >= 1
+    assert np.all(np.abs(out.raw_obstacles.center[static, 1] - 2.0) < 0.05)
+    assert np.all(out.raw_obstacles.axes_m[static, 0] > 0.5)
+    assert len(out.tracks) == 1  # walls are not tracks
+    # Default: walls are dropped.
+    per = Perception(PerceptionConfig())
+    for k in range(4):
+        out = per.step(scans, RobotState(t_s=k * DT, pose=robot.pose), None, k * DT)
+    assert np.all(out.raw_obstacles.track_id >= 0)
