@@ -54,7 +54,9 @@ class PeopleDetectorConfig:
         if not 0.0 <= self.min_range_m < self.max_range_m:
             raise ValueError("PeopleDetectorConfig: need 0 <= min_range_m < max_range_m")
         if not 0.0 <= self.miss_rate <= 1.0:
-            raise ValueError(f"PeopleDetectorConfig.miss_rate must be in [0, 1], got {self.miss_rate}")
+            raise ValueError(
+                f"PeopleDetectorConfig.miss_rate must be in [0, 1], got {self.miss_rate}"
+            )
         if not self.false_positive_rate >= 0.0:
             raise ValueError("PeopleDetectorConfig.false_positive_rate must be >= 0")
         if not self.position_noise_m >= 0.0:

@@ -180,7 +180,8 @@ def _orca_lines(pos, vel, radii, n_pos, n_vel, n_rad, resp, inv_tau, inv_dt):
     rx, ry = rel_pos[..., 0], rel_pos[..., 1]
     ds = np.maximum(dist_sq, 1e-18)
     dir_left = np.stack([rx * leg - ry * comb_r, rx * comb_r + ry * leg], axis=-1) / ds[..., None]
-    dir_right = -np.stack([rx * leg + ry * comb_r, -rx * comb_r + ry * leg], axis=-1) / ds[..., None]
+    dir_right = -np.stack([rx * leg + ry * comb_r, -rx * comb_r + ry * leg], axis=-1)
+    dir_right = dir_right / ds[..., None]
     dir_leg = np.where(left[..., None], dir_left, dir_right)
     u_leg = np.sum(rel_vel * dir_leg, axis=-1)[..., None] * dir_leg - rel_vel
 
@@ -343,7 +344,9 @@ class OrcaMotion:
             s_rad.append(np.broadcast_to(circles[:, 2], (n, circles.shape[0])))
         walls = np.asarray(ctx.walls, dtype=float).reshape(-1, 2, 2)
         if walls.shape[0]:
-            c = closest_point_on_segment(self._pos[:, None, :], walls[None, :, 0], walls[None, :, 1])
+            c = closest_point_on_segment(
+                self._pos[:, None, :], walls[None, :, 0], walls[None, :, 1]
+            )
             s_pos.append(c)
             s_rad.append(np.zeros((n, walls.shape[0])))
         statics = (np.concatenate(s_pos, axis=1), np.concatenate(s_rad, axis=1))

@@ -103,7 +103,8 @@ class ReplayMotion:
 
         if crop is not None:
             xmin, ymin, xmax, ymax = crop
-            inside = (xy[:, 0] >= xmin) & (xy[:, 0] <= xmax) & (xy[:, 1] >= ymin) & (xy[:, 1] <= ymax)
+            inside = (xy[:, 0] >= xmin) & (xy[:, 0] <= xmax)
+            inside &= (xy[:, 1] >= ymin) & (xy[:, 1] <= ymax)
         else:
             inside = np.ones(t.shape[0], dtype=bool)
         # Track breaks: new person, a dropped (cropped) row, or a gap longer than 1.5 rows.
@@ -224,7 +225,7 @@ class ReplayMotion:
         return self._evaluate(t_s)[0]
 
     def ground_truth_ids(self, t_s: Optional[float] = None) -> np.ndarray:
-        """Dataset person id in each slot at ``t_s`` (default: the last stepped time), −1 = absent."""
+        """Dataset person id per slot at ``t_s`` (default: the last stepped time); −1 = absent."""
         t = self._t_last if t_s is None else t_s
         _, rows, k0, _, same, at_end = self._lookup(t)
         if self.n_slots == 0:

@@ -21,19 +21,21 @@ Published defaults and where they come from:
   κ/m = 3000 m⁻¹s⁻¹): Helbing, Farkas & Vicsek, Nature 407, 487 (2000).  These stop overlaps.
 - Desired speed 1.34 m/s (HM 1995, Weidmann 1993); CrowdNav scenarios pass 1.0 m/s.
 - Moussaïd et al. (Proc. R. Soc. B 276, 2009) calibrate a velocity-dependent interaction instead;
-  we keep the simpler HM/HFV form, whose parameters are more widely reused (pedsim, PySocialForce).
+  we keep the simpler HM/HFV form, whose parameters are widely reused (pedsim, PySocialForce).
 
-Integration: semi-implicit Euler with ``ceil(dt / max_substep_s)`` sub-steps (default 10 ms: one per
-10 ms crowd step; stable since h·√(2k/m) ≈ 0.55 < 2), the friction gain capped at 0.5/dt_sub for unconditional stability, speed
-capped at v_max, then (``resolve_overlaps``) a few vectorised projection passes that push
-overlapping discs apart (each side by half the penetration; fully out of walls, circles and the
-visible robot).  Other models' pedestrians in the context are treated as moving obstacles.
+Integration: semi-implicit Euler with ``ceil(dt / max_substep_s)`` sub-steps (default 10 ms: one
+per 10 ms crowd step; stable since h·√(2k/m) ≈ 0.55 < 2 for the body force), the friction gain
+capped at 0.5/h for unconditional stability, speed capped at v_max, then (``resolve_overlaps``)
+a few vectorised projection passes that push overlapping discs apart (each side by half the
+penetration; fully out of walls, circles, other models' pedestrians and the visible robot).
+Other models' pedestrians in the context are moving obstacles; forces are computed on the
+sparse set of pairs closer than ``interaction_cutoff_m`` (accumulated with ``np.bincount``).
 
 On reaching its goal (within ``goal_tolerance_m``) a pedestrian ``stop``s (desired speed 0, still
 pushed by others), picks a ``new_goal`` uniformly in ``goal_region`` (from the model's Generator),
 or ``swap``s start and goal (walks back and forth: a continuous crowd).
 
-Groups are not modelled (see the module report).  ``ctx.robot_velocity`` is read as the robot's
+Groups (Moussaïd et al. 2010) are not modelled.  ``ctx.robot_velocity`` is read as the robot's
 world-frame linear velocity (first two components); its rotation is ignored for friction.
 """
 

@@ -143,3 +143,30 @@ def test_other_models_pedestrians_are_obstacles():
 def test_bad_on_goal_is_rejected():
     with pytest.raises(ValueError, match="on_goal"):
         SocialForceConfig(on_goal="teleport")
+
+
+def test_pedestrian_spawned_inside_a_visible_robot_is_pushed_out_at_once():
+    m = SocialForceMotion([0], np.array([[0.1, 0.05]]), np.array([[5.0, 0.0]]),
+                          SocialForceConfig(preferred_speed_mps=1.0), np.array([0.3]))
+    pos, vel = m.step(_ctx(0.0, m.initial_positions(), np.zeros((1, 2)), m.radii, (0.0, 0.0)))
+    seg = np.array([[0.05, 0.0], [-0.5, 0.0]])
+    assert capsule_surface_distance(pos, m.radii, seg, 0.4)[0] >= -1e-9
+    assert np.all(np.isfinite(vel))
+    # An invisible robot is ignored: no push.
+    m.reset(np.random.default_rng(0))
+    pos, _ = m.step(_ctx(0.0, m.initial_positions(), np.zeros((1, 2)), m.radii, (0.0, 0.0),
+                         visible=False))
+    assert capsule_surface_distance(pos, m.radii, seg, 0.4)[0] < -0.5
+
+
+def test_same_seed_same_crowd_motion():
+    spec = CrowdSpec(layout="random_crossing", count=15, region=(-3.0, -3.0, 3.0, 3.0))
+
+    def run(seed):
+        rng = np.random.default_rng(seed)
+        s, g = spawn_crowd(spec, rng)
+        m = SocialForceMotion(np.arange(15), s, g, SocialForceConfig(on_goal="new_goal"),
+                              np.full(15, 0.3), goal_region=spec.region, rng=rng)
+        return _run(m, 500)
+
+    np.testing.assert_array_equal(run(5), run(5))
