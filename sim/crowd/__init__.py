@@ -16,7 +16,14 @@ import numpy as np
 from sim.crowd.orca import OrcaConfig, OrcaMotion
 from sim.crowd.replay import ReplayMotion
 from sim.crowd.social_force import SocialForceConfig, SocialForceMotion
-from sim.crowd.spawn import CROWD_LAYOUTS, CROWD_MODELS, CrowdSpec, crowd_count, spawn_crowd
+from sim.crowd.spawn import (
+    CROWD_LAYOUTS,
+    CROWD_MODELS,
+    CrowdSpec,
+    corridor_walls,
+    crowd_count,
+    spawn_crowd,
+)
 
 __all__ = [
     "CrowdSpec",
@@ -28,6 +35,7 @@ __all__ = [
     "SocialForceConfig",
     "SocialForceMotion",
     "build_crowd",
+    "corridor_walls",
     "crowd_count",
     "spawn_crowd",
 ]

@@ -27,7 +27,14 @@ from typing import Optional, Tuple
 
 import numpy as np
 
-__all__ = ["CrowdSpec", "spawn_crowd", "CROWD_MODELS", "CROWD_LAYOUTS", "crowd_count"]
+__all__ = [
+    "CrowdSpec",
+    "spawn_crowd",
+    "corridor_walls",
+    "CROWD_MODELS",
+    "CROWD_LAYOUTS",
+    "crowd_count",
+]
 
 CROWD_MODELS = ("social_force", "orca", "replay")
 CROWD_LAYOUTS = ("circle_crossing", "corridor", "random_crossing")
@@ -115,6 +122,21 @@ def crowd_count(spec: CrowdSpec) -> int:
     if spec.density_ppsm is not None:
         return int(round(spec.density_ppsm * spec.layout_area_m2()))
     return int(spec.count)
+
+
+def corridor_walls(spec: CrowdSpec) -> np.ndarray:
+    """The two side walls (2, 2, 2) of a ``corridor`` layout (none for other layouts).
+
+    The world adds them to the static map so that pedestrians and LIDAR see the corridor.
+    """
+    if spec.layout != "corridor":
+        return np.zeros((0, 2, 2))
+    cx, cy = spec.center
+    hl, hw = 0.5 * spec.corridor_length_m, 0.5 * spec.corridor_width_m
+    return np.array([
+        [[cx - hl, cy - hw], [cx + hl, cy - hw]],
+        [[cx - hl, cy + hw], [cx + hl, cy + hw]],
+    ])
 
 
 def _far_enough(cands: np.ndarray, placed: np.ndarray, sep: float) -> np.ndarray:

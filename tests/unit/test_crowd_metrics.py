@@ -37,3 +37,22 @@ def test_path_efficiency_is_one_for_straight_paths_and_splits_reused_bodies():
     ids = np.zeros((11, 3), dtype=int)
     ids[6:, 0] = 7  # the first body is a second person from step 6 on
     assert len(path_efficiency(traj, ids)) == 3
+
+
+def test_closest_point_on_segment_properties():
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    from sim.crowd.geometry import closest_point_on_segment
+
+    coord = st.floats(-10, 10, allow_nan=False)
+
+    @settings(max_examples=200, deadline=None)
+    @given(coord, coord, coord, coord, coord, coord, st.floats(0, 1))
+    def check(px, py, ax, ay, bx, by, u):
+        p, a, b = np.array([px, py]), np.array([ax, ay]), np.array([bx, by])
+        c = closest_point_on_segment(p, a, b)
+        q = a + u * (b - a)  # any point of the segment is at least as far
+        assert np.linalg.norm(p - c) <= np.linalg.norm(p - q) + 1e-9
+
+    check()

@@ -101,3 +101,26 @@ def test_build_crowd_gives_a_motion_model_with_its_rows(model):
     pos, vel = m.step(ctx)
     assert pos.shape == vel.shape == (p, 2)
     m.reset(np.random.default_rng(1))
+
+
+def test_corridor_crowd_stays_between_its_walls_and_keeps_flowing():
+    from sim.crowd import SocialForceConfig, SocialForceMotion, corridor_walls
+    from sim.pedestrians import CrowdContext
+
+    spec = CrowdSpec(layout="corridor", count=16, corridor_width_m=3.0, corridor_length_m=10.0,
+                     on_goal="swap")
+    walls = corridor_walls(spec)
+    assert walls.shape == (2, 2, 2)
+    s, g = spawn_crowd(spec, np.random.default_rng(4))
+    m = SocialForceMotion(np.arange(16), s, g, SocialForceConfig(on_goal="swap"),
+                          np.full(16, 0.3))
+    pos, vel = m.initial_positions(), np.zeros((16, 2))
+    for k in range(2000):
+        ctx = CrowdContext(t_s=k * 0.01, dt_s=0.01, positions=pos, velocities=vel,
+                           radii=m.radii, robot_pose=np.array([50.0, 50.0, 0.0]),
+                           robot_velocity=np.zeros(2),
+                           robot_segment=np.array([[50.05, 50.0], [49.5, 50.0]]),
+                           robot_radius_m=0.4, robot_visible=True, walls=walls)
+        pos, vel = m.step(ctx)
+        assert np.all(np.abs(pos[:, 1]) <= 1.5 - 0.3 + 1e-9)
+    assert m.goals_reached.sum() >= 8
