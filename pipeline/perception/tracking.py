@@ -40,8 +40,8 @@ class TrackerConfig:
     """
 
     gate_m: float = 0.6
-    gate_growth_mps: float = 1.0
-    max_gate_m: float = 1.2
+    gate_growth_mps: float = 0.5
+    max_gate_m: float = 1.0
     confirm_hits: int = 3
     tentative_max_misses: int = 1
     max_misses: int = 20

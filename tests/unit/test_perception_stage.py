@@ -186,3 +186,17 @@ def test_walls_can_be_passed_on_as_static_untracked_ellipses():
     for k in range(4):
         out = per.step(scans, RobotState(t_s=k * DT, pose=robot.pose), None, k * DT)
     assert np.all(out.raw_obstacles.track_id >= 0)
+
+
+def test_bench_cases_give_timings_and_quality_per_method():
+    from pipeline.perception.bench_cases import detector_callables, make_case, run_bench
+
+    case = make_case(n_beams=90, n_frames=6)
+    calls = detector_callables(case)
+    assert {"segments", "dbscan", "kmeans", "lof", "gmm_cold", "gmm_approach2"} <= set(calls)
+    for fn in calls.values():
+        fn()
+    rows = run_bench(beams=(90,), methods=("segments", "kmeans"), n_frames=6, n_calls=2)
+    stage = [r for r in rows if r["name"].startswith("stage:")]
+    assert [r["name"] for r in stage] == ["stage:segments", "stage:kmeans"]
+    assert all(r["median_ms"] > 0 and 0.0 <= r["precision"] <= 1.0 for r in stage)
