@@ -22,6 +22,9 @@ axis (≤ 2.5 cm under the true outline for Qolo); static circles are discs and 
 point of each segment (a disc of radius 0), both with ``time_horizon_obst_s`` — RVO2's exact
 polygon obstacles are not ported.  The robot velocity is read as world-frame (vx, vy).
 
+A perfectly symmetric start (people exactly evenly spaced on a circle) can still deadlock, as in
+RVO2 itself: the spawner's jitter (CrowdNav's ±0.5 m) avoids it.
+
 Velocities are recomputed every ``update_period_s`` (RVO2's time step; CrowdNav uses 0.25 s) and
 held in between; positions integrate every crowd step.  Defaults (CrowdNav's RVO2 setup):
 neighbour distance 10 m, 10 neighbours, time horizons 5 s, max speed = preferred speed 1 m/s,

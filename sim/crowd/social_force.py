@@ -280,8 +280,10 @@ class SocialForceMotion:
         n = pos.shape[0]
         fric_cap = 0.5 / h
         e, gdist, heading = self._heading(pos, vel)
-        # Slow down over the last metre so that "stop" does not oscillate around the goal.
-        v_des = self._v0 * np.clip(gdist / 1.0, 0.0, 1.0)
+        # "stop": slow down over the last metre so as not to oscillate around the goal.
+        v_des = self._v0
+        if cfg.on_goal == "stop":
+            v_des = v_des * np.clip(gdist / 1.0, 0.0, 1.0)
         v_des = np.where(self._arrived, 0.0, v_des)
         acc = (v_des[:, None] * e - vel) / cfg.relaxation_time_s
 
