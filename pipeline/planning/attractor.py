@@ -139,6 +139,10 @@ def project_equilibrium_outside(
         return xa, False
     moved = False
     grown = np.asarray(axes, float) + clearance
+    # cheap exit: the equilibrium is outside every bounding circle
+    dc = centers - eq
+    if np.all(dc[:, 0] ** 2 + dc[:, 1] ** 2 > np.max(grown, axis=1) ** 2):
+        return xa, False
     for _ in range(iterations):
         gamma, _, _ = ellipse_gamma(eq, centers, grown, angles, ref_points)
         gamma = gamma[0]

@@ -41,7 +41,7 @@ from pipeline.planning.modulation import (
 from pipeline.planning.reference_points import cluster_reference_points
 from pipeline.types import Obstacles, PlannerOutput, RobotState, Target
 
-__all__ = ["DSPlanner", "ObstacleArrays", "obstacle_arrays"]
+__all__ = ["DSPlanner", "ObstacleArrays", "obstacle_arrays", "enlarged_axes"]
 
 _log = logging.getLogger(__name__)
 
@@ -87,6 +87,11 @@ def obstacle_arrays(obstacles: Optional[Obstacles], extra_m: float = 0.0) -> Obs
     return ObstacleArrays(
         obstacles.center[idx].copy(), axes[idx], obstacles.angle_rad[idx].copy(), vel, om, idx
     )
+
+
+def enlarged_axes(axes, robot_radius_m: float, safety_margin_m: float = 0.0) -> np.ndarray:
+    """new r = r + r_robot (Eq. 5.31) + ε_safe (Eq. 5.32), per semi-axis."""
+    return np.asarray(axes, float) + robot_radius_m + safety_margin_m
 
 
 def _finite_vec(v) -> bool:
@@ -157,20 +162,17 @@ class DSPlanner:
             _log.warning("DSPlanner: non-finite robot position; commanding zero velocity")
             return self._zero(n_in, "fallback", np.zeros(2))
 
-        target_ok = (
-            target is not None
-            and target.acquired
-            and _finite_vec(target.position)
-            and cfg.attractor != "goal"
+        target_usable = (
+            target is not None and target.acquired and _finite_vec(target.position)
         )
         goal_ok = _finite_vec(goal_xy)
-        if target is not None and target.acquired and cfg.attractor == "goal" and not goal_ok:
-            target_ok = _finite_vec(target.position)  # goal mode without goal: follow target
-        if not target_ok and not goal_ok:
+        # follow the target unless the goal mode has a goal (then the target is only an obstacle)
+        target_ok = target_usable and (cfg.attractor != "goal" or not goal_ok)
+        if not target_usable and not goal_ok:
             return self._zero(n_in, "no_target", x)
 
         # obstacles, minus a perception copy of the target (same track id)
-        if obstacles is not None and target_ok and target.track_id >= 0 and n_in:
+        if obstacles is not None and target_usable and target.track_id >= 0 and n_in:
             keep_mask = obstacles.track_id != target.track_id
         else:
             keep_mask = None
@@ -180,10 +182,11 @@ class DSPlanner:
         if keep_mask is not None:
             arr.index = np.flatnonzero(keep_mask)[arr.index]
 
-        if target_ok:
+        if target_usable:
             xt = np.asarray(target.position, float)
             vt = np.asarray(target.velocity, float)
             vt = vt if _finite_vec(vt) else np.zeros(2)
+        if target_ok:
             heading = heading_of(vt, self._heading if self._heading is not None else xt - x)
             self._heading = heading
             r_max = cfg.side_offset_m
@@ -194,20 +197,20 @@ class DSPlanner:
             else:
                 xa = xt.copy()
             va = vt.copy()
-            if cfg.target_as_obstacle:
-                r_t = target.radius_m if np.isfinite(target.radius_m) else 0.3
-                r_t = max(r_t, 0.0) + cfg.robot_radius_m + cfg.safety_margin_m  # Eq. 8.1
-                arr = ObstacleArrays(
-                    np.vstack([arr.centers, xt]),
-                    np.vstack([arr.axes, [r_t, r_t]]),
-                    np.r_[arr.angles, 0.0],
-                    np.vstack([arr.velocities, vt]),
-                    np.r_[arr.angular_velocities, 0.0],
-                    np.r_[arr.index, -1],
-                )
         else:
             xa = np.asarray(goal_xy, float).reshape(2).copy()
             va = np.zeros(2)
+        if target_usable and cfg.target_as_obstacle:
+            r_t = target.radius_m if np.isfinite(target.radius_m) else 0.3
+            r_t = max(r_t, 0.0) + cfg.robot_radius_m + cfg.safety_margin_m  # Eq. 8.1
+            arr = ObstacleArrays(
+                np.vstack([arr.centers, xt]),
+                np.vstack([arr.axes, [r_t, r_t]]),
+                np.r_[arr.angles, 0.0],
+                np.vstack([arr.velocities, vt]),
+                np.r_[arr.angular_velocities, 0.0],
+                np.r_[arr.index, -1],
+            )
 
         refs = self._reference_points(arr, None)
         moved = False
@@ -252,7 +255,9 @@ class DSPlanner:
     # ------------------------------------------------------------------ helpers
     def _extra_m(self) -> float:
         cfg = self.config
-        return cfg.robot_radius_m + cfg.safety_margin_m if cfg.enlarge_obstacles else 0.0
+        if not cfg.enlarge_obstacles:
+            return 0.0
+        return float(enlarged_axes(0.0, cfg.robot_radius_m, cfg.safety_margin_m))  # Eq. 5.32
 
     def _reference_points(self, arr: ObstacleArrays, update: Optional[bool]) -> np.ndarray:
         update = self.config.update_reference_points if update is None else update

@@ -155,3 +155,49 @@ def test_nan_obstacles_are_dropped_not_propagated(rows, nan_row, rx, ry):
     out = DSPlanner().step(RobotState(t_s=0.0, pose=[rx, ry, 0.0]), obs, None, np.array([1.0, 2.0]), 0.0)
     assert np.all(np.isfinite(out.xi_dot)) and np.hypot(*out.xi_dot) <= 0.5 + 1e-12
     assert np.isnan(out.gamma[k]) and out.weights[k] == 0.0
+
+
+@settings(max_examples=150, **SETTINGS)
+@given(
+    c1=st.tuples(st.floats(-3, 3), st.floats(-3, 3)), c2=st.tuples(st.floats(-3, 3), st.floats(-3, 3)),
+    a1=st.tuples(st.floats(0.05, 2.0), st.floats(0.05, 2.0)), a2=st.tuples(st.floats(0.05, 2.0), st.floats(0.05, 2.0)),
+    t1=angle, t2=angle,
+)
+def test_exact_ellipse_overlap_agrees_with_dense_sampling(c1, c2, a1, a2, t1, t2):
+    from pipeline.planning.reference_points import _pair_overlap_exact, ellipse_matrices
+
+    c1, c2, a1, a2 = map(np.asarray, (c1, c2, a1, a2))
+    exact = _pair_overlap_exact(c1[None], a1[None], np.array([t1]), c2[None], a2[None], np.array([t2]))[0]
+    th = np.linspace(0, 2 * np.pi, 20000, endpoint=False)
+    R = np.array([[np.cos(t1), -np.sin(t1)], [np.sin(t1), np.cos(t1)]])
+    A1, A2 = ellipse_matrices([a1, a2], [t1, t2])
+    boundary = np.stack([a1[0] * np.cos(th), a1[1] * np.sin(th)], 1) @ R.T + c1
+    d = boundary - c2
+    qmin = np.min(np.einsum("ni,ij,nj->n", d, A2, d))
+    contained = (c1 - c2) @ A2 @ (c1 - c2) <= 1 or (c2 - c1) @ A1 @ (c2 - c1) <= 1
+    if contained or qmin < 0.995:
+        assert exact
+    elif qmin > 1.005:
+        assert not exact
+
+
+@settings(max_examples=80, **SETTINGS)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(2, 30), spread=st.floats(0.5, 6.0))
+def test_shared_reference_point_inside_union_of_each_cluster(seed, n, spread):
+    from pipeline.planning import cluster_reference_points, pairwise_overlap
+    from pipeline.planning.reference_points import points_in_ellipses
+
+    rng = np.random.default_rng(seed)
+    c = rng.uniform(-spread, spread, (n, 2))
+    ax = rng.uniform(0.05, 1.5, (n, 2))
+    ang = rng.uniform(-np.pi, np.pi, n)
+    refs, labels = cluster_reference_points(c, ax, ang)
+    inside = points_in_ellipses(refs, c, ax, ang, tol=1e-9)
+    for lab in np.unique(labels):
+        members = np.flatnonzero(labels == lab)
+        assert np.all(refs[members] == refs[members[0]])
+        assert inside[members[0], members].any()
+    i, j, ov = pairwise_overlap(c, ax, ang)
+    assert np.all(labels[i[ov]] == labels[j[ov]])
+    # members of different clusters never overlap
+    assert not np.any(ov & (labels[i] != labels[j]))

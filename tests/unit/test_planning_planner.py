@@ -157,3 +157,20 @@ def test_config_validation():
         PlannerConfig(attractor="nowhere")
     with pytest.raises(ValueError):
         PlannerConfig(side="up")
+
+
+def test_goal_mode_keeps_target_as_obstacle():
+    p = DSPlanner(PlannerConfig(attractor="goal"))
+    out = p.step(_robot(), Obstacles(), _target(pos=(3.0, 0.0)), np.array([8.0, 0.0]), 0.0)
+    np.testing.assert_allclose(out.attractor, [8.0, 0.0])
+    assert out.gamma.shape == (1,) and np.isfinite(out.gamma[0])
+
+
+def test_enlarge_obstacles_adds_robot_radius_and_safety_margin():
+    from pipeline.planning.planner import enlarged_axes
+
+    np.testing.assert_allclose(enlarged_axes([[0.3, 0.4]], 0.3, 0.2), [[0.8, 0.9]])  # Eq. 5.32
+    obs = Obstacles.circles([[0.9, 0.0]], 0.5)
+    plain = DSPlanner().step(_robot(), obs, None, np.array([6.0, 0.0]), 0.0)
+    grown = DSPlanner(PlannerConfig(enlarge_obstacles=True)).step(_robot(), obs, None, np.array([6.0, 0.0]), 0.0)
+    assert plain.status == "ok" and grown.status == "inside"  # 0.9 < 0.5 + 0.3 + 0.2
