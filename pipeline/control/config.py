@@ -55,9 +55,10 @@ class NmpcVelocityConfig:
     ``heading``: "velocity" (Eq. 6.49), "target" (Eq. 6.50, uses
     ``PlannerOutput.attractor_velocity`` as the target's velocity) or "sigmoid" (Eq. 6.51–6.53,
     slope ``sigmoid_s``, half distance ``sigmoid_n``).  ``gain_set`` names an entry of
-    :data:`GAIN_SETS` ("thesis" | "tuned").  ``accel_weight`` is a small penalty on the
-    accelerations (not in the thesis) that keeps the Hessian regular; it barely changes the
-    solution.  ``reverse_flip``: the thesis says "θ_mod = −θ_mod" when |θ_mod − θ_target| > π/2;
+    :data:`GAIN_SETS` ("thesis" | "tuned").  ``accel_weight`` penalises the accelerations
+    ‖a_k‖² (not in the thesis, whose R weighs the commands, not their rate): 0.5 cuts the
+    derivative cost of Eq. 6.21 ≈4× under the thesis noise in the ch. 6 ellipse scenario (1519 →
+    349) with the same path and goal; 0 gives the literal thesis cost.  ``reverse_flip``: the thesis says "θ_mod = −θ_mod" when |θ_mod − θ_target| > π/2;
     negating an angle has no geometric meaning, we read it as "drive backwards" (θ_mod + π).
     """
 
@@ -65,7 +66,7 @@ class NmpcVelocityConfig:
     gain_set: str = "thesis"
     sigmoid_s: float = 20.0
     sigmoid_n: float = 0.5
-    accel_weight: float = 1e-3
+    accel_weight: float = 0.5
     reverse_flip: bool = True
     min_speed_for_heading_mps: float = 0.02
     jerk_limits: bool = False  # Eq. 6.58–6.59 (Table 6.1 jerk); off: see nmpc.py
@@ -79,6 +80,8 @@ class NmpcPositionConfig:
     ``reference = "ramp"`` (default) stage k gets ``ξ + (k + lookahead_steps)·dt·ξ̇``: the DS
     integrated along the horizon, which tracks the DS speed instead of creeping towards a point
     2.5 cm ahead.  ``reference = "next_pose"`` is the thesis's literal choice.
+    ``accel_weight``: see :class:`NmpcVelocityConfig` (here 0.5 cuts the Eq. 6.21 derivative cost
+    under noise from ≈1550 to ≈240; 0 = the thesis cost).
     """
 
     q_x: float = 10.0
@@ -88,7 +91,7 @@ class NmpcPositionConfig:
     r_omega: float = 0.0
     reference: str = "ramp"
     lookahead_steps: int = 1
-    accel_weight: float = 1e-3
+    accel_weight: float = 0.5
     jerk_limits: bool = False  # Eq. 6.39–6.40 (§6.4 Test 3); off: see nmpc.py
 
 

@@ -27,7 +27,8 @@ Costs:
   Σ_{k=0}^{N} G_θ (θ_k − θ_ref)²
   + Σ_{k=0}^{N−1} G_Vx (v_k cos θ_k − V_x)² + G_Vy (v_k sin θ_k − V_y)²
   + u_kᵀ G_u u_k;
-* both plus ``accel_weight``·‖a_k‖² (tiny; regularises the Hessian).
+* both plus ``accel_weight``·‖a_k‖² (not in the thesis; smooths the commands under noise,
+  see :class:`~pipeline.control.config.NmpcVelocityConfig`).
 
 The heading references are unwrapped to within π of the current heading before they enter the
 quadratic cost (the thesis's plain difference makes the robot spin a full turn at the ±π seam).
@@ -108,7 +109,7 @@ class NmpcProblem:
         max_iter: int = 100,
         tol: float = 1e-6,
         jit: bool = False,
-        accel_weight: float = 1e-3,
+        accel_weight: float = 0.5,
         jerk_limits: bool = False,
         time_limit_s: Optional[float] = None,
     ) -> None:
