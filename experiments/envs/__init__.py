@@ -1,0 +1,43 @@
+"""Learning-environment interfaces over the testbed's scenarios (issue J).
+
+- ``experiments.envs.dm.QoloEnv``: a ``dm_env.Environment``;
+- ``experiments.envs.gym.QoloGymEnv``: a ``gymnasium.Env``, registered as ``Qolo/Follow-v0``;
+- ``experiments.envs.core``: the shared episode logic and ``EnvConfig``;
+- ``experiments.envs.rewards``: the documented reward and terminations.
+
+Importing this package registers ``Qolo/Follow-v0`` with gymnasium when gymnasium is installed
+(gymnasium's convention; ``register_envs()`` does it explicitly and is idempotent).  Both
+adapters are optional dependencies (extra ``envs``): this package imports neither at import time.
+
+    import gymnasium, experiments.envs
+    env = gymnasium.make("Qolo/Follow-v0", scenario="demo_crowd_follow", crowd_count=5)
+"""
+
+from __future__ import annotations
+
+import logging
+
+from experiments.envs.core import ACTION_MODES, OBSERVATION_KEYS, EnvConfig, QoloCore
+from experiments.envs.rewards import RewardConfig
+
+__all__ = ["EnvConfig", "RewardConfig", "QoloCore", "register_envs", "ENV_ID",
+           "OBSERVATION_KEYS", "ACTION_MODES"]
+
+log = logging.getLogger(__name__)
+
+ENV_ID = "Qolo/Follow-v0"
+
+
+def register_envs() -> bool:
+    """Register ``Qolo/Follow-v0`` with gymnasium (idempotent); False if gymnasium is missing."""
+    try:
+        import gymnasium
+    except ImportError:
+        return False
+    if ENV_ID not in gymnasium.registry:
+        gymnasium.register(id=ENV_ID, entry_point="experiments.envs.gym:QoloGymEnv",
+                           disable_env_checker=False)
+    return True
+
+
+register_envs()

@@ -1,0 +1,487 @@
+"""Episode logic shared by the dm_env and gymnasium environments (one implementation, two APIs).
+
+``QoloCore`` steps the same ``World`` / people detector / pipeline ``Stack`` as
+``experiments.runner.run_episode``; per control step (20 Hz):
+
+1. the agent's action becomes a command (``direct``: the action *is* (v, ω); ``residual``: the
+   action is added to the pipeline's command computed on the current observation), clipped to the
+   robot's Table 6.1 limits (|v| ≤ 1.5 m/s, |ω| ≤ 3 rad/s by default); non-finite entries are 0;
+   with ``normalize_actions`` the action in [-1, 1]² is first mapped onto the bounds;
+2. the world advances one control period (physics ≈500 Hz, crowd 100 Hz);
+3. the reward and terminations are computed from the ground truth (``experiments.envs.rewards``);
+4. the next observation is sensed: scans, the noisy pose estimate, people detections and, when an
+   observation or the action mode needs it, one step of the pipeline stack.
+
+Observations (a dict; the keys are chosen with ``EnvConfig.observations``; everything float32,
+positions and velocities in the *robot frame* of the pose estimate, x forward, y left):
+
+- ``lidar`` (B,): front then rear ranges in metres, ``inf``/NaN → max range; ``lidar_bins``
+  min-pools each sensor's beams into that many bins (None: every beam).
+- ``twist`` (2,): the estimated (v, ω) of the robot.
+- ``target`` (5,): (x, y, vx, vy, visible) of the target, from the pipeline's perception
+  (``target_source = "perception"``) or the ground truth; zeros with visible = 0 when unknown.
+- ``obstacles`` (K, 5) and ``obstacles_mask`` (K,): the K nearest obstacles (x, y, vx, vy, radius),
+  tracked by the perception (``obstacle_source = "perception"``) or ground-truth pedestrians and
+  static obstacles, padded with zeros, mask 1 for real rows.
+- ``ds_velocity`` (2,): the DS planner's desired velocity ξ̇.
+- ``pipeline_command`` (2,): the pipeline's command (v, ω) for this observation.
+- ``goal`` (3,): (x, y, present) of the scenario goal.
+
+Seeding: ``reset(seed)`` rebuilds the world with ``numpy.random.default_rng(seed)`` and the
+detector with ``default_rng([seed, 1])``, exactly as the runner does, so an episode of the env
+with seed s sees the same crowd as ``qolo run SCENARIO --seed s``.  The pipeline stack is built
+once (its solver build takes ≈0.5 s) with ``pipeline_seed`` and ``reset()`` every episode.  With
+``deterministic_pipeline`` (default) the controller's wall-clock deadline is disabled so that
+results do not depend on machine load; the runner keeps the 50 ms deadline.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Dict, Optional, Tuple, Union
+
+import numpy as np
+
+from experiments.config import ScenarioConfig, load_scenario, resolve_scenario
+from experiments.envs.rewards import RewardConfig, RewardTracker, StepOutcome
+from experiments.wiring import GroundTruthView, build_detector, build_policy
+from pipeline.types import Obstacles, PeopleDetections, RobotState
+from sim.world import World
+
+__all__ = ["EnvConfig", "QoloCore", "ArraySpec", "make_config", "load_env_scenario",
+           "OBSERVATION_KEYS", "ACTION_MODES"]
+
+log = logging.getLogger(__name__)
+
+OBSERVATION_KEYS = ("lidar", "twist", "target", "obstacles", "ds_velocity", "pipeline_command",
+                    "goal")
+ACTION_MODES = ("direct", "residual")
+SOURCES = ("perception", "ground_truth")
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Configuration of a Qolo learning environment (frozen; every field has a default).
+
+    ``scenario``: a shipped scenario name, a path to a .toml file, or a ``ScenarioConfig``.
+    ``crowd_count`` overrides the scenario crowd's size; ``max_episode_s`` its duration.
+    ``residual_scale``: bounds (Δv m/s, Δω rad/s) of a residual action.  ``normalize_actions``:
+    the action space is [-1, 1]² and is mapped linearly onto those bounds (RL libraries prefer it).
+    ``position_bound_m`` / ``velocity_bound_mps``: observation bounds (values are clipped).
+    ``pipeline_seed``: seed of the stack (None: the scenario's seed).  ``run_pipeline`` runs the
+    stack every step even when no observation needs it (``info["pipeline_command"]`` is then the
+    pipeline's command; otherwise zeros).
+    ``render_width`` / ``render_height`` / ``render_camera`` override the scenario's ``[render]``.
+    """
+
+    scenario: Union[str, Path, ScenarioConfig] = "demo_crowd_follow"
+    action_mode: str = "direct"
+    observations: Tuple[str, ...] = ("lidar", "twist", "target", "obstacles", "ds_velocity")
+    target_source: str = "perception"
+    obstacle_source: str = "perception"
+    max_obstacles: int = 8
+    lidar_bins: Optional[int] = None
+    residual_scale: Tuple[float, float] = (0.5, 1.0)
+    crowd_count: Optional[int] = None
+    max_episode_s: Optional[float] = None
+    pipeline_seed: Optional[int] = None
+    deterministic_pipeline: bool = True
+    run_pipeline: bool = False
+    normalize_actions: bool = False
+    position_bound_m: float = 20.0
+    velocity_bound_mps: float = 5.0
+    rewards: RewardConfig = field(default_factory=RewardConfig)
+    render_width: Optional[int] = None
+    render_height: Optional[int] = None
+    render_camera: Optional[str] = None
+
+    def __post_init__(self) -> None:
+        if self.action_mode not in ACTION_MODES:
+            raise ValueError(f"action_mode: must be one of {ACTION_MODES}, got {self.action_mode!r}")
+        obs = tuple(self.observations)
+        object.__setattr__(self, "observations", obs)
+        bad = [k for k in obs if k not in OBSERVATION_KEYS]
+        if bad or not obs or len(set(obs)) != len(obs):
+            raise ValueError(f"observations: a non-empty list of distinct keys from {OBSERVATION_KEYS}")
+        if self.target_source not in SOURCES or self.obstacle_source not in SOURCES:
+            raise ValueError(f"target_source / obstacle_source: must be one of {SOURCES}")
+        if not 1 <= self.max_obstacles <= 256:
+            raise ValueError("max_obstacles: must be in [1, 256]")
+        if self.lidar_bins is not None and not 1 <= self.lidar_bins <= 8192:
+            raise ValueError("lidar_bins: must be None or in [1, 8192]")
+        if len(self.residual_scale) != 2 or min(self.residual_scale) <= 0:
+            raise ValueError("residual_scale: two values > 0 (m/s, rad/s)")
+        if self.crowd_count is not None and self.crowd_count < 0:
+            raise ValueError("crowd_count: must be >= 0")
+        if self.max_episode_s is not None and not self.max_episode_s > 0:
+            raise ValueError("max_episode_s: must be > 0 s")
+        if not (self.position_bound_m > 0 and self.velocity_bound_mps > 0):
+            raise ValueError("position_bound_m / velocity_bound_mps: must be > 0")
+
+
+def make_config(config: Optional[EnvConfig] = None, **overrides: Any) -> EnvConfig:
+    """``config`` (or the defaults) with ``overrides`` of its fields; ``rewards`` may be a dict."""
+    base = config if config is not None else EnvConfig()
+    if isinstance(overrides.get("rewards"), dict):
+        overrides["rewards"] = dataclasses.replace(base.rewards, **overrides["rewards"])
+    names = {f.name for f in dataclasses.fields(EnvConfig)}
+    unknown = sorted(set(overrides) - names)
+    if unknown:
+        raise TypeError(f"unknown environment option(s) {unknown}; options: {sorted(names)}")
+    for key in ("observations", "residual_scale"):
+        if key in overrides:
+            overrides[key] = tuple(overrides[key])
+    return dataclasses.replace(base, **overrides) if overrides else base
+
+
+@dataclass(frozen=True)
+class ArraySpec:
+    """Shape, dtype and bounds of one observation/action entry (converted by each adapter)."""
+
+    shape: Tuple[int, ...]
+    low: np.ndarray
+    high: np.ndarray
+    dtype: Any = np.float32
+
+
+def _spec(shape, low, high) -> ArraySpec:
+    lo = np.broadcast_to(np.asarray(low, np.float32), shape).copy()
+    hi = np.broadcast_to(np.asarray(high, np.float32), shape).copy()
+    return ArraySpec(tuple(shape), lo, hi)
+
+
+def load_env_scenario(config: EnvConfig) -> ScenarioConfig:
+    """The scenario of ``config`` with the environment's overrides applied."""
+    sc = config.scenario
+    if not isinstance(sc, ScenarioConfig):
+        sc = load_scenario(resolve_scenario(str(sc)))
+    if config.crowd_count is not None:
+        if sc.crowd is None:
+            raise ValueError(f"crowd_count: scenario {sc.name!r} has no [crowd] table")
+        sc = dataclasses.replace(sc, crowd=dataclasses.replace(
+            sc.crowd, count=int(config.crowd_count), density_ppsm=None))
+    if config.max_episode_s is not None:
+        sc = dataclasses.replace(sc, duration_s=float(config.max_episode_s))
+    if config.deterministic_pipeline:
+        pipe = copy.deepcopy(dict(sc.pipeline))
+        control = dict(pipe.get("control", {}))
+        control["deadline_ms"] = 1e9  # no wall-clock fallback: results independent of load
+        pipe["control"] = control
+        sc = dataclasses.replace(sc, pipeline=pipe)
+    rc = sc.render
+    over = {k: v for k, v in (("width", config.render_width), ("height", config.render_height),
+                              ("camera", config.render_camera)) if v is not None}
+    if over:
+        sc = dataclasses.replace(sc, render=dataclasses.replace(rc, **over))
+    return sc
+
+
+def _to_robot(pose: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    d = np.asarray(xy, float).reshape(-1, 2) - pose[:2]
+    return np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]], axis=1)
+
+
+def _rot_to_robot(pose: np.ndarray, v: np.ndarray) -> np.ndarray:
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    v = np.asarray(v, float).reshape(-1, 2)
+    return np.stack([c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1]], axis=1)
+
+
+class QoloCore:
+    """One environment instance: builds the stack once, a new seeded world every ``reset``."""
+
+    def __init__(self, config: EnvConfig = EnvConfig()) -> None:
+        self.config = config
+        self.scenario = load_env_scenario(config)
+        sc = self.scenario
+        self.dt_s = float(sc.sim.physics.control_dt_s)
+        self.max_steps = max(1, int(round(sc.duration_s / self.dt_s)))
+        r = sc.robot
+        self.v_limits = (float(r.v_min_mps), float(r.v_max_mps))
+        self.omega_max = float(r.omega_max_radps)
+        obs = config.observations
+        self.needs_stack = (
+            config.run_pipeline or config.action_mode == "residual"
+            or "ds_velocity" in obs or "pipeline_command" in obs
+            or ("target" in obs and config.target_source == "perception")
+            or ("obstacles" in obs and config.obstacle_source == "perception")
+        )
+        self._policy = None  # the StackPolicy, built lazily (solver build ≈0.5 s)
+        self.goal = np.asarray(sc.goal.position, float) if sc.goal else None
+        self._lidar_n = self._lidar_sizes()
+        self.world: Optional[World] = None
+        self._detector = None
+        self._renderer = None
+        self._renderer_model = None
+        self._tracker = RewardTracker(
+            config.rewards, sc.metrics, self.dt_s, self.goal,
+            sc.goal.tolerance_m if sc.goal else 0.3,
+            (float(r.accel_max_mps2), float(r.ang_accel_max_radps2)),
+        )
+        self._steps = 0
+        self._info: Dict[str, Any] = {}
+        self._pipeline_cmd = np.zeros(2)
+        self.episode_seed: Optional[int] = None
+
+    # ------------------------------------------------------------------ specs
+    def _lidar_sizes(self) -> Tuple[int, ...]:
+        lc = self.scenario.sim.lidar
+        n = lc.beams if self.config.lidar_bins is None else min(self.config.lidar_bins, lc.beams)
+        return tuple(n for _ in lc.enabled)
+
+    def observation_specs(self) -> Dict[str, ArraySpec]:
+        c = self.config
+        P, V = c.position_bound_m, c.velocity_bound_mps
+        K = c.max_obstacles
+        lim_v = max(abs(self.v_limits[0]), abs(self.v_limits[1]))
+        specs: Dict[str, ArraySpec] = {}
+        for key in c.observations:
+            if key == "lidar":
+                specs[key] = _spec((sum(self._lidar_n),), 0.0, self.scenario.sim.lidar.max_range_m)
+            elif key == "twist":
+                specs[key] = _spec((2,), [-2 * lim_v, -2 * self.omega_max], [2 * lim_v, 2 * self.omega_max])
+            elif key == "target":
+                specs[key] = _spec((5,), [-P, -P, -V, -V, 0.0], [P, P, V, V, 1.0])
+            elif key == "obstacles":
+                specs[key] = _spec((K, 5), [-P, -P, -V, -V, 0.0], [P, P, V, V, P])
+                specs["obstacles_mask"] = _spec((K,), 0.0, 1.0)
+            elif key == "ds_velocity":
+                specs[key] = _spec((2,), -V, V)
+            elif key == "pipeline_command":
+                specs[key] = _spec((2,), [self.v_limits[0], -self.omega_max],
+                                   [self.v_limits[1], self.omega_max])
+            elif key == "goal":
+                specs[key] = _spec((3,), [-P, -P, 0.0], [P, P, 1.0])
+        return specs
+
+    def action_spec(self) -> ArraySpec:
+        """Bounds of the action: [-1, 1]² when ``normalize_actions``, else the physical ones."""
+        if self.config.normalize_actions:
+            return _spec((2,), -1.0, 1.0)
+        return self.physical_action_spec()
+
+    def physical_action_spec(self) -> ArraySpec:
+        if self.config.action_mode == "residual":
+            dv, dw = self.config.residual_scale
+            return _spec((2,), [-dv, -dw], [dv, dw])
+        return _spec((2,), [self.v_limits[0], -self.omega_max], [self.v_limits[1], self.omega_max])
+
+    # ------------------------------------------------------------------ episode
+    @property
+    def policy(self):
+        if self._policy is None:
+            seed = self.scenario.seed if self.config.pipeline_seed is None else self.config.pipeline_seed
+            self._policy = build_policy(self.scenario, int(seed))
+        return self._policy
+
+    def reset(self, seed: int) -> Dict[str, np.ndarray]:
+        """Start an episode with a world seeded by ``seed``; returns the first observation."""
+        seed = int(seed)
+        self.episode_seed = seed
+        self.world = World(self.scenario.world_spec(), np.random.default_rng(seed))
+        self._detector = build_detector(self.scenario, np.random.default_rng([seed, 1]))
+        if self.needs_stack:
+            self.policy.stack.reset()
+        self._tracker.reset(self.world.robot_truth().pose)
+        self._steps = 0
+        self._last_cmd = np.zeros(2)
+        self._pipeline_cmd = np.zeros(2)
+        self._outcome: Optional[StepOutcome] = None
+        self._collisions = 0
+        return self._sense()
+
+    def command_from_action(self, action) -> np.ndarray:
+        a = np.asarray(action, dtype=float).reshape(-1)
+        if a.shape != (2,):
+            raise ValueError(f"action: expected shape (2,), got {np.shape(action)}")
+        a = np.where(np.isfinite(a), a, 0.0)
+        phys = self.physical_action_spec()
+        if self.config.normalize_actions:
+            a = phys.low + (np.clip(a, -1.0, 1.0) + 1.0) * 0.5 * (phys.high - phys.low)
+        if self.config.action_mode == "residual":
+            a = self._pipeline_cmd + np.clip(a, phys.low, phys.high)
+        return np.array([np.clip(a[0], *self.v_limits), np.clip(a[1], -self.omega_max, self.omega_max)])
+
+    def step(self, action) -> Tuple[Dict[str, np.ndarray], float, bool, bool, Dict[str, Any]]:
+        """Apply ``action`` for one control period: (obs, reward, terminated, truncated, info)."""
+        if self.world is None:
+            raise RuntimeError("step() before reset()")
+        w = self.world
+        cmd = self.command_from_action(action)
+        w.set_command(float(cmd[0]), float(cmd[1]))
+        failed = False
+        try:
+            w.advance()
+        except FloatingPointError as exc:
+            log.warning("episode seed %s: %s; terminating", self.episode_seed, exc)
+            failed = True
+        self._steps += 1
+        truth = w.robot_truth()
+        peds = w.pedestrians()
+        contacts = w.contacts()
+        out = self._tracker.step(truth.pose, (cmd[0], cmd[1]), peds.positions, peds.velocities,
+                                 peds.radii, peds.active, peds.target_index,
+                                 contacts.pedestrians, contacts.obstacles, physics_failed=failed)
+        self._outcome = out
+        self._collisions += out.new_collisions
+        self._last_cmd = cmd
+        truncated = (not out.terminated) and self._steps >= self.max_steps
+        obs = self._sense(truth) if not failed else self._zero_obs()
+        info = self.step_info(out)
+        return obs, out.reward, out.terminated, truncated, info
+
+    def step_info(self, out: Optional[StepOutcome]) -> Dict[str, Any]:
+        """Deterministic per-step info (no wall-clock timings), same keys every step."""
+        return {
+            "pipeline_command": self._pipeline_cmd.copy(),
+            "command": np.asarray(self._last_cmd, float).copy(),
+            "follow_error_m": float(out.follow_error_m) if out else float("nan"),
+            "min_clearance_m": float(out.min_clearance_m) if out else float("inf"),
+            "collisions": int(self._collisions),
+            "goal_reached": bool(out.goal_reached) if out else False,
+            "termination": out.reason if out else "",
+            "sim_time_s": float(self.world.time_s) if self.world else 0.0,
+            "episode_seed": int(self.episode_seed if self.episode_seed is not None else -1),
+        }
+
+    # ------------------------------------------------------------------ sensing
+    def _sense(self, truth: Optional[RobotState] = None) -> Dict[str, np.ndarray]:
+        w = self.world
+        truth = truth or w.robot_truth()
+        est = w.robot_estimate(truth)
+        scans = w.scans(est)
+        peds = w.pedestrians()
+        gt = GroundTruthView(peds=peds, robot=truth, obstacles=self.scenario.obstacles)
+        info = None
+        if self.needs_stack:
+            people = (self._detector.step(truth.t_s, truth.pose, peds.positions, peds.active)
+                      if self._detector is not None else PeopleDetections.empty(truth.t_s))
+            cmd, info = self.policy.stack.step(scans, est, people, truth.t_s, ground_truth=gt)
+            self._pipeline_cmd = np.array([cmd.v_mps, cmd.omega_radps], float)
+        self._stack_info = info
+        self._scans = scans
+        return self._observe(scans, est, truth, gt, info)
+
+    def _observe(self, scans, est: RobotState, truth: RobotState, gt: GroundTruthView,
+                 info) -> Dict[str, np.ndarray]:
+        c = self.config
+        specs = self.observation_specs()
+        obs: Dict[str, np.ndarray] = {}
+        for key in c.observations:
+            if key == "lidar":
+                obs[key] = self._lidar(scans)
+            elif key == "twist":
+                obs[key] = np.asarray(est.twist, float)
+            elif key == "target":
+                obs[key] = self._target(est, truth, gt, info)
+            elif key == "obstacles":
+                obs[key], obs["obstacles_mask"] = self._obstacles(est, truth, gt, info)
+            elif key == "ds_velocity":
+                obs[key] = _rot_to_robot(est.pose, info.plan.xi_dot)[0]
+            elif key == "pipeline_command":
+                obs[key] = self._pipeline_cmd.copy()
+            elif key == "goal":
+                if self.goal is None:
+                    obs[key] = np.zeros(3)
+                else:
+                    obs[key] = np.concatenate([_to_robot(est.pose, self.goal)[0], [1.0]])
+        out = {}
+        for k, v in obs.items():
+            s = specs[k]
+            a = np.nan_to_num(np.asarray(v, float), nan=0.0)
+            out[k] = np.clip(a, s.low, s.high).astype(np.float32)
+        return out
+
+    def _zero_obs(self) -> Dict[str, np.ndarray]:
+        return {k: np.clip(np.zeros(s.shape, np.float32), s.low, s.high)
+                for k, s in self.observation_specs().items()}
+
+    def _lidar(self, scans) -> np.ndarray:
+        parts = []
+        by_n = iter(self._lidar_n)
+        for scan in scans:
+            r = np.asarray(scan.ranges_m, float)
+            r = np.where(np.isfinite(r), np.minimum(r, scan.max_range_m), scan.max_range_m)
+            n = next(by_n, len(r))
+            if n < len(r):  # min-pool into n bins (the nearest return of each bin)
+                edges = np.linspace(0, len(r), n + 1).astype(int)
+                r = np.minimum.reduceat(r, edges[:-1])
+            parts.append(r)
+        want = sum(self._lidar_n)
+        out = np.concatenate(parts) if parts else np.zeros(0)
+        if out.size != want:  # a sensor missing from this step's scans: pad with max range
+            pad = np.full(want, self.scenario.sim.lidar.max_range_m)
+            pad[: min(want, out.size)] = out[:want]
+            out = pad
+        return out
+
+    def _target(self, est, truth, gt, info) -> np.ndarray:
+        if self.config.target_source == "ground_truth":
+            tgt, pose = gt.target(), truth.pose
+        else:
+            tgt, pose = (info.target if info is not None else None), est.pose
+        if tgt is None or not tgt.visible or not np.all(np.isfinite(tgt.position)):
+            return np.zeros(5)
+        p = _to_robot(pose, tgt.position)[0]
+        v = _rot_to_robot(pose, tgt.velocity)[0]
+        return np.array([p[0], p[1], v[0], v[1], 1.0])
+
+    def _obstacles(self, est, truth, gt, info) -> Tuple[np.ndarray, np.ndarray]:
+        K = self.config.max_obstacles
+        if self.config.obstacle_source == "ground_truth":
+            obs = Obstacles.concatenate([gt.pedestrian_obstacles(), gt.static_obstacles()])
+            pose = truth.pose
+        else:
+            obs = Obstacles.empty() if info is None else (
+                info.raw_obstacles if info.raw_obstacles is not None else info.obstacles)
+            pose = est.pose
+        rows = np.zeros((K, 5))
+        mask = np.zeros(K)
+        if len(obs):
+            ok = np.all(np.isfinite(obs.center), axis=1)
+            p = _to_robot(pose, obs.center[ok])
+            v = _rot_to_robot(pose, np.nan_to_num(obs.velocity[ok]))
+            r = np.asarray(obs.radius_m, float)[ok]
+            order = np.argsort(np.hypot(p[:, 0], p[:, 1]) - r, kind="stable")[:K]
+            n = len(order)
+            rows[:n] = np.column_stack([p[order], v[order], r[order]])
+            mask[:n] = 1.0
+        return rows, mask
+
+    # ------------------------------------------------------------------ rendering
+    def render(self) -> np.ndarray:
+        """An RGB frame (H, W, 3) uint8 through the EGL renderer (``sim.render``)."""
+        from sim.render import Renderer
+
+        if self.world is None:
+            raise RuntimeError("render() before reset()")
+        if self._renderer is None or self._renderer_model is not self.world.model:
+            self.close_renderer()
+            self._renderer = Renderer(self.world.model, self.scenario.render)
+            self._renderer_model = self.world.model
+        info = self._stack_info
+        circles = None
+        points = None
+        path = None
+        if info is not None:
+            ob = info.obstacles
+            circles = np.column_stack([ob.center, ob.radius_m]) if len(ob) else None
+            points = info.scan_points
+        return self._renderer.render(self.world.data, points=points, circles=circles, path=path)
+
+    def close_renderer(self) -> None:
+        if self._renderer is not None:
+            try:
+                self._renderer.close()
+            finally:
+                self._renderer = None
+                self._renderer_model = None
+
+    def close(self) -> None:
+        self.close_renderer()
+        self.world = None

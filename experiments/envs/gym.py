@@ -1,0 +1,74 @@
+"""Gymnasium adapter of the Qolo environment (``gymnasium.make("Qolo/Follow-v0", ...)``).
+
+Spaces: ``observation_space`` is a ``Dict`` of float32 ``Box`` es (keys and bounds in
+``experiments.envs.core``); ``action_space`` a float32 ``Box`` (2,): (v m/s, ω rad/s) within the
+robot's Table 6.1 limits, or a residual (Δv, Δω) within ``residual_scale`` in ``residual`` mode.
+The reward and terminations are documented in ``experiments.envs.rewards``.
+
+Seeding follows gymnasium: ``reset(seed=s)`` seeds ``np_random`` and builds the world with seed
+``s``; ``reset()`` without a seed draws the next episode seed from ``np_random``.  ``render()``
+with ``render_mode="rgb_array"`` returns an RGB frame from the EGL renderer (set
+``MUJOCO_GL=egl`` before mujoco is imported).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Dict, Optional, Tuple
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+
+from experiments.envs.core import ArraySpec, EnvConfig, QoloCore, make_config
+
+__all__ = ["QoloGymEnv", "make_config"]
+
+
+def _box(s: ArraySpec) -> spaces.Box:
+    return spaces.Box(low=s.low, high=s.high, shape=s.shape, dtype=np.float32)
+
+
+class QoloGymEnv(gymnasium.Env):
+    """Qolo following a target through a crowd (or reaching a goal), as a ``gymnasium.Env``."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
+
+    def __init__(self, config: Optional[EnvConfig] = None, render_mode: Optional[str] = None,
+                 **overrides: Any) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode: must be None or one of {self.metadata['render_modes']}")
+        self.config = make_config(config, **overrides)
+        self.render_mode = render_mode
+        self.core = QoloCore(self.config)
+        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.core.dt_s))}
+        self.observation_space = spaces.Dict(
+            {k: _box(s) for k, s in self.core.observation_specs().items()})
+        self.action_space = _box(self.core.action_spec())
+        self._needs_reset = True
+
+    def reset(self, *, seed: Optional[int] = None,
+              options: Optional[Dict[str, Any]] = None) -> Tuple[Dict[str, np.ndarray], Dict[str, Any]]:
+        super().reset(seed=seed)
+        episode_seed = int(seed) if seed is not None else int(self.np_random.integers(0, 2**31 - 1))
+        obs = self.core.reset(episode_seed)
+        self._needs_reset = False
+        return obs, self.core.step_info(None)
+
+    def step(self, action):
+        if self._needs_reset:
+            raise RuntimeError("call reset() before step() (and after an episode ends)")
+        obs, reward, terminated, truncated, info = self.core.step(action)
+        if terminated or truncated:
+            self._needs_reset = True
+        return obs, reward, terminated, truncated, info
+
+    def render(self):
+        if self.render_mode is None:
+            gymnasium.logger.warn("render() called without render_mode; pass render_mode='rgb_array'")
+            return None
+        return self.core.render()
+
+    def close(self) -> None:
+        self.core.close()
+        super().close()
+

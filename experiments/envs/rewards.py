@@ -1,0 +1,185 @@
+"""Rewards and terminations of the Qolo learning environments, built on the episode metrics.
+
+Every quantity below is the one ``experiments.metrics`` reports (same follow point, same surface
+distances, same contact events), evaluated on the ground truth *after* the physics has advanced
+one control period (Δt = 0.05 s) under the agent's command.
+
+Reward of one step (weights from :class:`RewardConfig`, all ≥ 0)::
+
+    r = w_band     · 1[e ≤ band_m]                        following band (target scenarios)
+      − w_error    · min(e, error_clip_m) / error_clip_m  following error, normalised to [0, 1]
+      + w_progress · (d_prev − d)                         progress towards the goal (goal scenarios)
+      + w_goal     · 1[goal reached]                      once, the step the goal is reached
+      − w_collision· n_new                                new contact events (pedestrians + obstacles)
+      − w_discomfort · 1[c_ped < discomfort_m]            pedestrian closer than the discomfort distance
+      − w_smooth   · ((Δv / (a_max Δt))² + (Δω / (α_max Δt))²) / 2   command smoothness
+      − w_lost     · 1[terminated because the target was lost or the physics failed]
+
+with ``e = ‖p_robot − p_follow‖`` the following error (``metrics.follow_point``: the target's
+true position offset by ``follow_offset_m`` to its ``follow_side``), ``band_m`` and
+``discomfort_m`` from the scenario's ``[metrics]``, ``d`` the distance of the robot centre to the
+goal, ``c_ped`` the smallest footprint-capsule-to-pedestrian surface distance, ``n_new`` the
+contacts that were not present at the previous step (``metrics.collisions`` counts the same
+events), and Δv, Δω the change of the executed command, scaled by the Table 6.1 acceleration
+limits (a_max = 1.5 m/s², α_max = 3.5 rad/s²).
+
+Terminations (``terminated``, discount 0):
+
+- ``goal``: the robot centre is within the goal tolerance (goal scenarios);
+- ``target_lost``: the following error stayed above ``lost_error_m`` for ``lost_patience_s``;
+- ``collision``: any new contact, only when ``terminate_on_collision`` (off by default: in the
+  testbed a collision is a metric, not a crash);
+- ``physics``: the MuJoCo state became non-finite.
+
+Truncation (``truncated``, discount 1): the episode reached its time limit (the scenario's
+``duration_s`` unless the environment config overrides it).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Dict, Optional, Tuple
+
+import numpy as np
+
+from experiments.config import MetricsConfig
+from experiments.metrics import FOOTPRINT_RADIUS_M, capsule_point_distance, follow_point
+
+__all__ = ["RewardConfig", "RewardTracker", "StepOutcome"]
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Weights and thresholds of the reward (see the module docstring for the formula)."""
+
+    w_band: float = 1.0
+    w_error: float = 0.5
+    error_clip_m: float = 5.0
+    w_progress: float = 1.0
+    w_goal: float = 10.0
+    w_collision: float = 5.0
+    w_discomfort: float = 0.1
+    w_smooth: float = 0.01
+    w_lost: float = 5.0
+    lost_error_m: float = 5.0
+    lost_patience_s: float = 2.0
+    terminate_on_collision: bool = False
+
+    def __post_init__(self) -> None:
+        for name in ("w_band", "w_error", "w_progress", "w_goal", "w_collision", "w_discomfort",
+                     "w_smooth", "w_lost", "lost_patience_s"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"rewards.{name}: must be >= 0")
+        if not self.error_clip_m > 0:
+            raise ValueError("rewards.error_clip_m: must be > 0 m")
+        if not self.lost_error_m > 0:
+            raise ValueError("rewards.lost_error_m: must be > 0 m")
+
+
+@dataclass(frozen=True)
+class StepOutcome:
+    """Reward of one step, its named terms, and whether (and why) the episode terminated."""
+
+    reward: float
+    terms: Dict[str, float]
+    terminated: bool
+    reason: str  # "" | "goal" | "target_lost" | "collision" | "physics"
+    follow_error_m: float  # NaN when the scenario has no (active) target
+    new_collisions: int
+    min_clearance_m: float
+    goal_reached: bool
+
+
+class RewardTracker:
+    """Per-episode state of the reward (previous contacts, goal distance, lost timer)."""
+
+    def __init__(self, config: RewardConfig, metrics: MetricsConfig, dt_s: float,
+                 goal_xy: Optional[np.ndarray], goal_tolerance_m: float,
+                 accel_limits: Tuple[float, float]) -> None:
+        self.config = config
+        self.metrics = metrics
+        self.dt_s = float(dt_s)
+        self.goal_xy = None if goal_xy is None else np.asarray(goal_xy, float)
+        self.goal_tolerance_m = float(goal_tolerance_m)
+        self.accel_limits = (float(accel_limits[0]), float(accel_limits[1]))
+        self.reset(np.zeros(3))
+
+    def reset(self, robot_pose: np.ndarray) -> None:
+        self._prev_contacts: frozenset = frozenset()
+        self._last_dir = np.array([1.0, 0.0])
+        self._prev_cmd = np.zeros(2)
+        self._lost_s = 0.0
+        self._goal_done = False
+        self._prev_goal_d = (
+            float(np.linalg.norm(np.asarray(robot_pose, float)[:2] - self.goal_xy))
+            if self.goal_xy is not None else 0.0
+        )
+
+    def follow_error(self, pose: np.ndarray, positions: np.ndarray, velocities: np.ndarray,
+                     active: np.ndarray, target_index: int) -> float:
+        """Following error (m) as in ``experiments.metrics``; NaN without an active target."""
+        if target_index < 0 or not bool(active[target_index]):
+            return float("nan")
+        tv = np.asarray(velocities[target_index], float)
+        sp = float(np.hypot(*tv))
+        if sp > 0.05:
+            self._last_dir = tv / sp
+        fp = follow_point(positions[target_index], tv, self.metrics, self._last_dir)
+        return float(np.linalg.norm(np.asarray(pose, float)[:2] - fp))
+
+    def step(self, pose: np.ndarray, command: Tuple[float, float], positions: np.ndarray,
+             velocities: np.ndarray, radii: np.ndarray, active: np.ndarray, target_index: int,
+             contact_peds: np.ndarray, contact_obs: np.ndarray,
+             physics_failed: bool = False) -> StepOutcome:
+        c = self.config
+        pose = np.asarray(pose, float)
+        terms: Dict[str, float] = {}
+        # following
+        e = self.follow_error(pose, positions, velocities, active, target_index)
+        if np.isfinite(e):
+            terms["band"] = c.w_band * float(e <= self.metrics.band_m)
+            terms["error"] = -c.w_error * min(e, c.error_clip_m) / c.error_clip_m
+            self._lost_s = self._lost_s + self.dt_s if e > c.lost_error_m else 0.0
+        # goal
+        reached = False
+        if self.goal_xy is not None:
+            d = float(np.linalg.norm(pose[:2] - self.goal_xy))
+            terms["progress"] = c.w_progress * (self._prev_goal_d - d)
+            self._prev_goal_d = d
+            if not self._goal_done and d <= self.goal_tolerance_m:
+                reached = self._goal_done = True
+                terms["goal"] = c.w_goal
+        # collisions (events, as metrics.collisions)
+        now = frozenset([("p", int(i)) for i in contact_peds] + [("o", int(j)) for j in contact_obs])
+        n_new = len(now - self._prev_contacts)
+        self._prev_contacts = now
+        terms["collision"] = -c.w_collision * n_new
+        # discomfort (surface distance to the nearest pedestrian, target included as in metrics)
+        act = np.asarray(active, bool)
+        clearance = float("inf")
+        if act.any():
+            dist = capsule_point_distance(pose, positions[act]) - FOOTPRINT_RADIUS_M - radii[act]
+            clearance = float(dist.min())
+        terms["discomfort"] = -c.w_discomfort * float(clearance < self.metrics.discomfort_m)
+        # smoothness of the executed command
+        cmd = np.asarray(command, float)
+        dv, dw = (cmd - self._prev_cmd) / (np.asarray(self.accel_limits) * self.dt_s)
+        self._prev_cmd = cmd
+        terms["smooth"] = -c.w_smooth * 0.5 * float(dv * dv + dw * dw)
+        # terminations
+        reason = ""
+        if physics_failed:
+            reason = "physics"
+        elif reached:
+            reason = "goal"
+        elif c.lost_patience_s >= 0 and np.isfinite(e) and self._lost_s >= c.lost_patience_s - 1e-9 \
+                and e > c.lost_error_m:
+            reason = "target_lost"
+        elif c.terminate_on_collision and n_new > 0:
+            reason = "collision"
+        if reason in ("target_lost", "physics"):
+            terms["lost"] = -c.w_lost
+        reward = float(sum(terms.values()))
+        return StepOutcome(reward=reward, terms=terms, terminated=bool(reason), reason=reason,
+                           follow_error_m=e, new_collisions=n_new, min_clearance_m=clearance,
+                           goal_reached=reached)
