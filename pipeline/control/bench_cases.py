@@ -63,15 +63,38 @@ def _cases() -> Dict[str, BenchCase]:
 CASES: Dict[str, BenchCase] = _cases()
 
 
+class _CpuTimed:
+    """Proxy recording the thread CPU time of every ``step`` (immune to preemption by other
+    processes, unlike the wall-clock ``solve_ms`` on a shared machine)."""
+
+    def __init__(self, controller) -> None:
+        self.controller = controller
+        self.cpu_ms: List[float] = []
+
+    def reset(self) -> None:
+        self.controller.reset()
+
+    def step(self, state, plan, t_s):
+        t0 = time.thread_time()
+        cmd = self.controller.step(state, plan, t_s)
+        self.cpu_ms.append((time.thread_time() - t0) * 1000.0)
+        return cmd
+
+
 def run_case(case: BenchCase, n_steps: Optional[int] = None) -> Dict[str, float]:
-    """Build the controller, run the closed loop, return timing and failure statistics."""
+    """Build the controller, run the closed loop, return timing and failure statistics.
+
+    ``median_ms``/``p99_ms``/``max_ms``: wall clock per step (``Command.solve_ms``);
+    ``cpu_median_ms``/``cpu_p99_ms``: thread CPU time per step.
+    """
     t0 = time.perf_counter()
-    ctl = make_controller(case.config)
+    ctl = _CpuTimed(make_controller(case.config))
     build_s = time.perf_counter() - t0
     n = int(n_steps or case.n_steps)
     log = run_closed_loop(ctl, moving_attractor_ds(), start=case.start,
                           duration_s=n * case.config.dt_s, dt_s=case.config.dt_s)
     ms = np.asarray(log["solve_ms"], dtype=float)
+    cpu = np.asarray(ctl.cpu_ms, dtype=float)
     not_ok = log["status"] != "ok"
     return {
         "name": case.name,
@@ -83,6 +106,8 @@ def run_case(case: BenchCase, n_steps: Optional[int] = None) -> Dict[str, float]
         "median_ms": float(np.median(ms)),
         "p99_ms": float(np.percentile(ms, 99)),
         "max_ms": float(ms.max()),
+        "cpu_median_ms": float(np.median(cpu)),
+        "cpu_p99_ms": float(np.percentile(cpu, 99)),
         "failures": int(not_ok.sum()),
         "failure_rate": float(not_ok.mean()),
         "build_s": build_s,
