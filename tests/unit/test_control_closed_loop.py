@@ -9,7 +9,13 @@ saturated after modulation) that lives in this test file only: the planner is bu
 import numpy as np
 import pytest
 
-from pipeline.control import ControlConfig, NmpcVelocityConfig, make_controller
+from pipeline.control import (
+    BoundedMpcConfig,
+    ControlConfig,
+    FlatnessConfig,
+    NmpcVelocityConfig,
+    make_controller,
+)
 from pipeline.control.unicycle import UnicycleSim
 from pipeline.types import CommandStatus, PlannerOutput, RobotState
 
@@ -69,8 +75,15 @@ CASES = {
         nmpc_velocity=NmpcVelocityConfig(heading="sigmoid", gain_set="tuned")),
     "nmpc_position": ControlConfig(controller="nmpc_position"),
     "bounded_mpc": ControlConfig(controller="bounded_mpc"),
+    "bounded_mpc_eps0.05_N10": ControlConfig(controller="bounded_mpc", horizon=10,
+                                             bounded_mpc=BoundedMpcConfig(epsilon_m=0.05)),
+    "bounded_mpc_eps0.1_N10": ControlConfig(controller="bounded_mpc", horizon=10,
+                                            bounded_mpc=BoundedMpcConfig(epsilon_m=0.1)),
     "stabilized_feedback": ControlConfig(controller="stabilized_feedback"),
     "flatness": ControlConfig(controller="flatness"),
+    "flatness_n_step1": ControlConfig(controller="flatness", flatness=FlatnessConfig(n_step=1)),
+    "flatness_n_step100": ControlConfig(controller="flatness",
+                                        flatness=FlatnessConfig(n_step=100)),
 }
 
 
@@ -87,7 +100,9 @@ def test_controller_fed_by_ds_reaches_goal_without_entering_ellipses(controllers
     poses, cmds = run_closed_loop(controllers[name], start=start)
     min_gamma = min(min(gamma(p[:2], c, ax) for c, ax in ELLIPSES) for p in poses)
     assert min_gamma > 1.0, f"{name} entered an ellipse (Γ = {min_gamma:.3f})"
-    assert np.hypot(*(poses[-1, :2] - GOAL)) < 0.3
+    # n_step = 1 plans over a single period: rough inputs (thesis Fig. 6.3), slower progress
+    tol = 1.5 if name == "flatness_n_step1" else 0.3
+    assert np.hypot(*(poses[-1, :2] - GOAL)) < tol
     assert all(c.status == CommandStatus.OK for c in cmds)
 
 
