@@ -54,7 +54,6 @@ class SegmentationConfig:
     wall_min_axis_m: float = 0.05
     emit_walls: bool = False
     n_iter: int = 2
-    n_iter_first: int = 1
 
 
 def segment_labels(sp: ScanPoints, cfg: SegmentationConfig = SegmentationConfig()):
@@ -180,9 +179,9 @@ def fit_circles(
         # g = Jᵀe + Λ(θ − θ₀); the Gauss–Newton step is θ ← θ − A⁻¹g.
         d0, d1, d2 = _solve3_sym(s[:, 0] + 1e-9, s[:, 1], s[:, 3], s[:, 2] + 1e-9, s[:, 4], cnt + lam,
                                  -s[:, 5], -s[:, 6], -s[:, 7] - lam * (rho - cfg.radius_prior_m))
-        cx = cx - np.where(np.isfinite(d0), d0, 0.0)
-        cy = cy - np.where(np.isfinite(d1), d1, 0.0)
-        rho = np.clip(rho - np.where(np.isfinite(d2), d2, 0.0), cfg.min_radius_m, cfg.max_radius_m)
+        cx = cx - d0
+        cy = cy - d1
+        rho = np.clip(rho - d2, cfg.min_radius_m, cfg.max_radius_m)
     dx = pts[:, 0] - cx[lab]
     dy = pts[:, 1] - cy[lab]
     e = np.sqrt(dx * dx + dy * dy) - rho[lab]
@@ -194,7 +193,14 @@ def _components(adj: np.ndarray):
     """Connected components of a small symmetric boolean adjacency matrix (label propagation)."""
     k = adj.shape[0]
     lab = np.arange(k)
+    deg = adj.sum(axis=1)
+    if np.all(deg <= 1):  # nothing to merge
+        return k, lab
     big = k + 1
+    if np.all(deg <= 2):  # only pairs (the usual front/rear duplicates): one step is exact
+        lab = np.minimum(np.where(adj, lab[None, :], big).min(axis=1), lab)
+        roots = lab == np.arange(k)
+        return int(roots.sum()), (np.cumsum(roots) - 1)[lab].astype(np.int64)
     for _ in range(k):
         new = np.where(adj, lab[None, :], big).min(axis=1)
         new = np.minimum(new, lab)
@@ -269,20 +275,32 @@ def detect_segments(sp: ScanPoints, cfg: SegmentationConfig = SegmentationConfig
     use = plab >= 0
     pts, plab = p[use], plab[use]
     w = cnt[kept]
-    center, radius, rms = fit_circles(pts, plab, nk, c0[kept], cfg, n_iter=cfg.n_iter_first)
-    # Merge pieces whose fitted circles coincide (same person seen by both LIDARs, or split by
-    # an occluder), then refit them together.
-    if nk > 1:
-        dd = np.hypot(center[:, None, 0] - center[None, :, 0], center[:, None, 1] - center[None, :, 1])
-        ncomp, comp = _components(dd < cfg.merge_m)
-        if ncomp < nk:
+    centers = c0[kept]
+    # Merge pieces of the same object (seen by both LIDARs, or split by an occluder) and fit
+    # them together.  Pass 1 merges on the initial guesses (the LIDAR duplicates), pass 2 on
+    # the fitted centres (occlusion splits, whose guesses are off sideways); we refit only if
+    # pass 2 merged something.
+    center = radius = rms = None
+    for _pass in range(2):
+        k = centers.shape[0]
+        if k > 1:
+            dd = np.hypot(centers[:, None, 0] - centers[None, :, 0], centers[:, None, 1] - centers[None, :, 1])
+            ncomp, comp = _components(dd < cfg.merge_m)
+        else:
+            ncomp, comp = k, np.zeros(k, np.int64)
+        if center is not None and ncomp == k:
+            break
+        if ncomp < k:
             ccount = np.bincount(comp, weights=w, minlength=ncomp)
-            cinit = np.stack([np.bincount(comp, weights=w * center[:, 0], minlength=ncomp),
-                              np.bincount(comp, weights=w * center[:, 1], minlength=ncomp)], axis=1)
+            cinit = np.stack([np.bincount(comp, weights=w * centers[:, 0], minlength=ncomp),
+                              np.bincount(comp, weights=w * centers[:, 1], minlength=ncomp)], axis=1)
             cinit /= ccount[:, None]
             plab = comp[plab]
-            center, radius, rms = fit_circles(pts, plab, ncomp, cinit, cfg)
             w = ccount
+        else:
+            cinit = centers
+        center, radius, rms = fit_circles(pts, plab, ncomp, cinit, cfg)
+        centers = center
     ccount = w
     ok = (rms <= cfg.max_rms_m) & np.isfinite(center).all(axis=1) & np.isfinite(radius)
     return Detections.circles(center[ok], radius[ok], n_points=ccount[ok].astype(np.int64))
