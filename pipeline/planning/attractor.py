@@ -122,49 +122,56 @@ def project_equilibrium_outside(
     toward,
     clearance: float = 0.05,
     iterations: int = 4,
+    velocities=None,
 ) -> Tuple[np.ndarray, bool]:
-    """§5.9: shift ξa so that the equilibrium ξ* = ξa + ξ̇a/A is outside every obstacle.
+    """§5.9: shift ξa so that the DS equilibrium is outside every obstacle (cases c, d).
 
-    The equilibrium is pushed out along the ray from the obstacle's reference point to ξ*
-    (towards ``toward`` — the robot — in case (d), ξ* = ξr) to ``clearance`` beyond the boundary;
-    a few passes handle clusters.  Returns (new attractor, moved?).
+    Seen from obstacle k (moving with v_k), the modulated relative field −A(ξ − ξa) + ξ̇a − v_k
+    has its equilibrium at ξ*_k = ξa + (ξ̇a − v_k)/A: for a static obstacle the thesis's point
+    ξa + ξ̇a/A, for the target obstacle (v_k = ξ̇a) the attractor itself.  Each ξ*_k inside its
+    obstacle (grown by ``clearance``) is pushed out along the ray from the obstacle's reference
+    point (towards ``toward`` — the robot — in case (d), ξ*_k = ξr), and ξa moves by the same
+    amount; a few passes handle clusters.  Returns (new attractor, moved?).
     """
     from pipeline.planning.modulation import ellipse_gamma
 
-    xa = np.asarray(attractor, float)
-    shift = np.asarray(attractor_velocity, float) / gain
-    eq = xa + shift
+    xa = np.asarray(attractor, float).copy()
     centers = np.asarray(centers, float).reshape(-1, 2)
-    if centers.shape[0] == 0:
+    n = centers.shape[0]
+    if n == 0:
         return xa, False
-    moved = False
+    va = np.asarray(attractor_velocity, float)
+    vel = np.zeros((n, 2)) if velocities is None else np.asarray(velocities, float).reshape(-1, 2)
+    offsets = (va - vel) / gain  # ξ*_k − ξa
     grown = np.asarray(axes, float) + clearance
-    # cheap exit: the equilibrium is outside every bounding circle
-    dc = centers - eq
-    if np.all(dc[:, 0] ** 2 + dc[:, 1] ** 2 > np.max(grown, axis=1) ** 2):
-        return xa, False
+    angles = np.asarray(angles, float).reshape(-1)
+    refs = np.asarray(ref_points, float).reshape(-1, 2)
+    moved = False
     for _ in range(iterations):
-        gamma, _, _ = ellipse_gamma(eq, centers, grown, angles, ref_points)
-        gamma = gamma[0]
+        eq = xa + offsets  # (N, 2): obstacle k's own equilibrium
+        dc = centers - eq
+        if np.all(dc[:, 0] ** 2 + dc[:, 1] ** 2 > np.max(grown, axis=1) ** 2):
+            break  # cheap exit: outside every bounding circle
+        # Γ of ξ*_k w.r.t. obstacle k only (the diagonal of the (N, N) evaluation)
+        gamma = np.array([np.inf] * n)
+        cand = np.flatnonzero(dc[:, 0] ** 2 + dc[:, 1] ** 2 <= np.max(grown, axis=1) ** 2)
+        for_k = ellipse_gamma(eq[cand], centers[cand], grown[cand], angles[cand], refs[cand])[0]
+        gamma[cand] = for_k[np.arange(cand.size), np.arange(cand.size)]
         k = int(np.argmin(gamma))
         if not gamma[k] < 1.0:
             break
         moved = True
-        ref = np.asarray(ref_points, float).reshape(-1, 2)[k]
-        # ray origin actually used by ellipse_gamma: the ref point if inside, else the centre
-        g_ref, _, _ = ellipse_gamma(ref, centers[k : k + 1], grown[k : k + 1], angles[k : k + 1])
-        origin = ref if g_ref[0, 0] < 1.0 - 1e-6 else centers[k]
-        ray = eq - origin
+        sl = slice(k, k + 1)
+        g_ref = ellipse_gamma(refs[k], centers[sl], grown[sl], angles[sl])[0]
+        origin = refs[k] if g_ref[0, 0] < 1.0 - 1e-6 else centers[k]
+        ray = eq[k] - origin
         if float(np.hypot(*ray)) < 1e-9:  # case (d): equilibrium on the reference point
             ray = np.asarray(toward, float) - origin
             if float(np.hypot(*ray)) < 1e-9:
                 ray = np.array([1.0, 0.0])
-            eq = origin + 1e-6 * ray / np.hypot(*ray)
-            gamma1, _, _ = ellipse_gamma(eq, centers[k : k + 1], grown[k : k + 1], angles[k : k + 1], ref[None])
-            ray = eq - origin
-        else:
-            gamma1 = gamma[k : k + 1][None]
-        # Γ = (|x−p|/R)^2  →  R = |x−p| / sqrt(Γ)
-        scale = 1.0 / np.sqrt(max(float(gamma1[0, 0]), 1e-30))
-        eq = origin + ray * scale * (1.0 + 1e-6)
-    return eq - shift, moved
+            ray = 1e-6 * ray / np.hypot(*ray)
+        g1 = ellipse_gamma(origin + ray, centers[sl], grown[sl], angles[sl], refs[sl])[0][0, 0]
+        # Γ = (|x − p|/R)^2  →  the boundary along the ray is at p + ray / sqrt(Γ)
+        new_eq = origin + ray / np.sqrt(max(float(g1), 1e-30)) * (1.0 + 1e-6)
+        xa = xa + (new_eq - eq[k])
+    return xa, moved

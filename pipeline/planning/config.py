@@ -38,6 +38,7 @@ class ModulationConfig:
     influence_fade_fraction: float = 0.3  # continuous mode: fade over the last 30 % (ours)
     obstacle_velocity_decay: bool = True  # scale Eq. 5.14 velocity by exp(-(Γ-1)) (library-like)
     inside_repulsion_speed_mps: float = 0.5  # speed of the outward push inside an obstacle (ours)
+    inside_ramp_gamma: float = 0.2  # continuous mode: push ramps 0 → full for Γ from 1 to 0.8
     min_basis_cos: float = 0.1  # keep r·n ≥ this so E stays invertible (ours)
     attractor_as_obstacle: bool = False  # §5.2: the attractor as obstacle N+1 with M = I
     attractor_gamma_scale_m: float = 1.0  # its Γ = 1 + ‖ξ − ξa‖ / scale (ours: thesis gives none)
@@ -52,6 +53,8 @@ class ModulationConfig:
             raise ValueError("ModulationConfig.gamma_c must be > 0 (Eq. 5.30)")
         if not self.max_speed_mps > 0:
             raise ValueError("ModulationConfig.max_speed_mps must be > 0")
+        if not self.inside_ramp_gamma > 0:
+            raise ValueError("ModulationConfig.inside_ramp_gamma must be > 0")
 
 
 @dataclass(frozen=True)
@@ -83,6 +86,7 @@ class PlannerConfig:
     update_reference_points: bool = True  # shared reference point per cluster (§5.8)
     obstacle_velocity_decay: bool = True
     inside_repulsion_speed_mps: float = 0.5
+    inside_ramp_gamma: float = 0.2
     attractor_as_obstacle: bool = False
     attractor_gamma_scale_m: float = 1.0
     attractor_inside_policy: str = "project"  # §5.9: "project" the DS equilibrium out, or "keep"
@@ -125,6 +129,7 @@ class PlannerConfig:
             influence_radius_m=self.influence_radius_m,
             obstacle_velocity_decay=self.obstacle_velocity_decay,
             inside_repulsion_speed_mps=self.inside_repulsion_speed_mps,
+            inside_ramp_gamma=self.inside_ramp_gamma,
             attractor_as_obstacle=self.attractor_as_obstacle,
             attractor_gamma_scale_m=self.attractor_gamma_scale_m,
             max_speed_mps=self.max_speed_mps,

@@ -34,8 +34,9 @@ Deliberate differences from the thesis (also in the README of this package):
    but Γ and n use the obstacle's own centre, and r is bent towards n so that r·n ≥ 0.1
    (E stays invertible; the thesis's Alg. 2 l. 10 would drop the shared point altogether).
 5. Inside an obstacle the output is an outward push along r at ``inside_repulsion_speed_mps``
-   (default) or, in the continuous mode, the boundary field plus a push that grows from zero
-   with depth, so the field is continuous across the boundary.
+   (plus the obstacle velocity) in the default mode; in the continuous mode the boundary field is
+   blended smoothly into that push (blend 0 at Γ = 1, 1 at Γ = 1 − ``inside_ramp_gamma``), so the
+   field is continuous across the boundary.
 """
 
 from __future__ import annotations
@@ -275,11 +276,14 @@ def modulated_field(
         fade = _smoothstep((radius - dist) / max(radius * config.influence_fade_fraction, 1e-9))
         v0 = fade * v0 + (1.0 - fade) * fx
         v1 = fade * v1 + (1.0 - fade) * fy
-        # inside: push that grows from 0 on the boundary (continuous across it)
-        depth = np.clip(1.0 - gamma, 0.0, 1.0)
-        push = config.inside_repulsion_speed_mps * depth
-        v0 = v0 + push * r0
-        v1 = v1 + push * r1
+        # inside: blend from the boundary field (s = 0 at Γ = 1) to the default mode's outward
+        # push (s = 1 for Γ ≤ 1 − inside_ramp_gamma): continuous across the boundary
+        blend = _smoothstep((1.0 - gamma) / config.inside_ramp_gamma)
+        speed = config.inside_repulsion_speed_mps
+        rep0 = speed * r0 + (0.0 if u0 is None else u0)
+        rep1 = speed * r1 + (0.0 if u0 is None else u1)
+        v0 = (1.0 - blend) * v0 + blend * rep0
+        v1 = (1.0 - blend) * v1 + blend * rep1
         w = fade / (np.maximum(gamma - 1.0, 0.0) + _W_EPS)
         active = fade > 0.0
     else:
@@ -458,7 +462,11 @@ def _modulate_point(x, f, centers, axes, angles, ref_points, velocities, angular
     if config.mode == "continuous":
         fade = _smoothstep((radius - dist) / max(radius * config.influence_fade_fraction, 1e-9))
         vz = fade * vz + (1.0 - fade) * fz
-        vz = vz + (config.inside_repulsion_speed_mps * np.clip(1.0 - gamma, 0.0, 1.0)) * rz
+        blend = _smoothstep((1.0 - gamma) / config.inside_ramp_gamma)
+        rep = config.inside_repulsion_speed_mps * rz
+        if uz is not None:
+            rep = rep + uz
+        vz = (1.0 - blend) * vz + blend * rep
         w = fade / (np.maximum(gamma - 1.0, 0.0) + _W_EPS)
         active = fade > 0.0
     else:

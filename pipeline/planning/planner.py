@@ -217,7 +217,7 @@ class DSPlanner:
         if cfg.attractor_inside_policy == "project" and arr.n:
             xa, moved = project_equilibrium_outside(
                 xa, va, cfg.gain, arr.centers, arr.axes, arr.angles, refs, x,
-                cfg.attractor_clearance_m,
+                cfg.attractor_clearance_m, velocities=arr.velocities,
             )
         f = linear_ds(x, xa, va, cfg.gain).reshape(1, 2)
         res = self._modulate(x.reshape(1, 2), f, arr, refs, xa)
@@ -279,6 +279,9 @@ class DSPlanner:
                 arr.angular_velocities, self._mod_cfg, xa,
             )
             v = saturate(np.where(np.isfinite(v), v, 0.0), self.config.max_speed_mps)
+            # the library leaves a point inside an obstacle with λr = 0 (no way out); in closed
+            # loop we use the default mode's outward repulsion there (documented difference)
+            v = np.where(res.inside[:, None], res.velocity, v)
             return res._replace(velocity=v)
         if pts.shape[0] == 1 and arr.n:
             one = modulated_velocity(

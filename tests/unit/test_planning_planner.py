@@ -43,8 +43,12 @@ def test_side_attractor_is_on_geometric_left_of_target_heading():
 def test_planner_side_mode_targets_the_side_point_with_target_velocity():
     p = DSPlanner(PlannerConfig(attractor="side", side="right"))
     out = p.step(_robot(0.0, -3.0), Obstacles(), _target(), None, 0.0)
-    np.testing.assert_allclose(out.attractor, [5.0, -0.8])
+    # Alg. 4 puts ξa on the enlarged target (r_max = 0.8, Eq. 8.1); seen from the target (moving
+    # with ξ̇a) that is the DS equilibrium, so §5.9 pushes it out by the clearance (0.05 m)
+    np.testing.assert_allclose(out.attractor, [5.0, -0.85], atol=1e-5)
     np.testing.assert_allclose(out.attractor_velocity, [0.3, 0.0])
+    far = DSPlanner(PlannerConfig(attractor="side", side="right", side_offset_m=1.2))
+    np.testing.assert_allclose(far.step(_robot(0.0, -3.0), Obstacles(), _target(), None, 0.0).attractor, [5.0, -1.2])
     assert out.gamma.shape == (1,)  # the target obstacle (Eq. 8.1)
     assert out.status == "ok"
 
@@ -174,3 +178,15 @@ def test_enlarge_obstacles_adds_robot_radius_and_safety_margin():
     plain = DSPlanner().step(_robot(), obs, None, np.array([6.0, 0.0]), 0.0)
     grown = DSPlanner(PlannerConfig(enlarge_obstacles=True)).step(_robot(), obs, None, np.array([6.0, 0.0]), 0.0)
     assert plain.status == "ok" and grown.status == "inside"  # 0.9 < 0.5 + 0.3 + 0.2
+
+
+def test_planner_tracks_constant_velocity_target_on_its_side_without_touching_it():
+    p = DSPlanner(PlannerConfig(attractor="side", side="left"))
+    x, xt, vt, dt = np.array([-5.0, -4.0]), np.array([-6.0, -4.0]), np.array([0.3, 0.0]), 0.05
+    for k in range(400):
+        tgt = Target(position=xt, velocity=vt, track_id=1, visible=True, radius_m=0.3)
+        out = p.step(RobotState(t_s=k * dt, pose=[x[0], x[1], 0.0]), Obstacles(), tgt, None, k * dt)
+        x, xt = x + dt * out.xi_dot, xt + dt * vt
+        if k > 20:
+            assert np.hypot(*(x - xt)) > 0.6  # target radius 0.3 + robot radius 0.3
+    np.testing.assert_allclose(x - xt, [0.0, 0.85], atol=0.05)  # on the geometric left
