@@ -1,6 +1,8 @@
 """Episode metrics (DESIGN §5): recorded every control step, summarised into metrics.json.
 
 Definitions (frames and formulas; the README's metrics table repeats them):
+- ``min_clearance_m`` covers pedestrians other than the target and static obstacles; the target's
+  own clearance is ``min_clearance_target_m`` (following keeps the robot close to it on purpose).
 - Distances to pedestrians are *surface* distances between the robot footprint capsule (axis from
   x +0.05 to −0.50 m in the robot frame, radius 0.40 m) and the pedestrian's circle (radius r):
   ``dist(point, segment) − 0.40 − r``; to static obstacles, MuJoCo's ``mj_geomDistance`` between
@@ -80,6 +82,7 @@ class MetricsRecorder:
     cmd: List[tuple] = field(default_factory=list)
     status: List[str] = field(default_factory=list)
     ped_clear: List[float] = field(default_factory=list)
+    target_clear: List[float] = field(default_factory=list)
     obs_clear: List[float] = field(default_factory=list)
     contact_force: List[float] = field(default_factory=list)
     follow_err: List[float] = field(default_factory=list)
@@ -124,17 +127,25 @@ class MetricsRecorder:
         self.cmd.append((float(command[0]), float(command[1])))
         self.status.append(status)
         act = np.asarray(ped_active, bool)
-        if act.any():
-            pts = ped_positions[act]
-            dist = capsule_point_distance(pose, pts) - FOOTPRINT_RADIUS_M - ped_radii[act]
+        if 0 <= target_index < len(act) and act[target_index]:
+            td = capsule_point_distance(pose, ped_positions[target_index][None])[0]
+            self.target_clear.append(float(td - FOOTPRINT_RADIUS_M - ped_radii[target_index]))
+        others = act.copy()
+        if 0 <= target_index < len(act):
+            others[target_index] = False
+        if others.any():
+            pts = ped_positions[others]
+            dist = capsule_point_distance(pose, pts) - FOOTPRINT_RADIUS_M - ped_radii[others]
             self.ped_clear.append(float(dist.min()))
             if dist.min() < self.config.discomfort_m:
                 self.discomfort_steps += 1
+        else:
+            self.ped_clear.append(np.inf)
+        if act.any():
+            pts = ped_positions[act]
             centre_d = np.linalg.norm(pts - pose[:2], axis=1)
             self.density_25.append(float((centre_d <= 2.5).sum() / (np.pi * 2.5**2)))
             self.density_5.append(float((centre_d <= 5.0).sum() / (np.pi * 5.0**2)))
-        else:
-            self.ped_clear.append(np.inf)
         self.obs_clear.append(float(obstacle_clearance_m))
         self.contact_force.append(float(contact_force_n))
         now = frozenset([("p", int(i)) for i in contacts_peds] + [("o", int(j)) for j in contacts_obs])
@@ -212,6 +223,7 @@ class MetricsRecorder:
             "min_clearance_m": finite(min(min_ped, min_obs)),
             "min_clearance_pedestrians_m": finite(min_ped),
             "min_clearance_obstacles_m": finite(min_obs),
+            "min_clearance_target_m": finite(min(self.target_clear)) if self.target_clear else None,
             "discomfort_frequency": float(self.discomfort_steps / steps) if steps else 0.0,
             "crowd_density_2_5m_ppsm": float(np.mean(self.density_25)) if self.density_25 else 0.0,
             "crowd_density_5m_ppsm": float(np.mean(self.density_5)) if self.density_5 else 0.0,

@@ -42,6 +42,7 @@ __all__ = ["Stack", "StackConfig", "StepInfo"]
 log = logging.getLogger(__name__)
 
 PERCEPTION_SOURCES = ("lidar", "ground_truth")
+TARGET_SOURCES = ("perception", "ground_truth")
 
 
 @dataclass(frozen=True)
@@ -51,10 +52,15 @@ class StackConfig:
     ``perception_source``: "lidar" (the perception stage on the scans) or "ground_truth"
     (obstacles and target from the simulator, for ablations).  ``controller``: None uses
     ``control.controller``; "go_to_goal" selects the simple proportional baseline.
+    ``target_source``: "perception" (Alg. 13 on the people detections) or "ground_truth" (the
+    thesis §8.1 "simulated target": known exactly; the LIDAR track on it is dropped from the
+    obstacles within ``target_exclusion_m`` of its centre).
     ``field_grid``: side of the n×n grid of DS-field arrows reported for logging (0 = off).
     """
 
     perception_source: str = "lidar"
+    target_source: str = "perception"
+    target_exclusion_m: float = 0.6
     controller: Optional[str] = None
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
     planning: PlannerConfig = field(default_factory=PlannerConfig)
@@ -69,6 +75,8 @@ class StackConfig:
             raise ValueError(
                 f"perception_source: must be one of {', '.join(PERCEPTION_SOURCES)}"
             )
+        if self.target_source not in TARGET_SOURCES:
+            raise ValueError(f"target_source: must be one of {', '.join(TARGET_SOURCES)}")
         if self.controller not in (None, "go_to_goal"):
             raise ValueError("controller: must be 'go_to_goal' or omitted (then control.controller)")
         if not self.deadline_ms > 0:
@@ -203,6 +211,13 @@ class Stack:
                 scan_points = out.points_world
                 perception_status = out.status
                 raw = out.raw_obstacles
+            if cfg.target_source == "ground_truth" and cfg.perception_source == "lidar":
+                if ground_truth is None:
+                    raise ValueError("target_source = 'ground_truth' needs ground_truth=")
+                target = ground_truth.target()
+                if target is not None and len(obstacles):
+                    d = np.linalg.norm(obstacles.center - target.position, axis=1)
+                    obstacles = obstacles.select(d > target.radius_m + cfg.target_exclusion_m)
         except Exception as exc:  # a stage bug must not crash the loop
             errors.append(self._fault("perception", exc))
             obstacles, target, perception_status = Obstacles.empty(), None, "error"

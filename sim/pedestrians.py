@@ -85,6 +85,8 @@ class PedestrianSpec:
     - ``sinusoidal`` (thesis Eq. 8.2 family): v(t) = base + amplitude ⊙ (cos ωt, sin ωt), saturated
       at ``max_speed_mps``: ``base_velocity``, ``amplitude``, ``frequency_radps``, ``phase_rad``.
     ``is_target`` marks the person the robot must follow (at most one per scenario).
+    ``collides`` False makes the body contact-free (the LIDAR still sees it): the thesis §8.1
+    "simulated target" is a known virtual obstacle, not a body the robot can bump into.
     """
 
     start: Tuple[float, float]
@@ -101,6 +103,7 @@ class PedestrianSpec:
     phase_rad: float = 0.0
     max_speed_mps: float = 0.5
     is_target: bool = False
+    collides: bool = True
     name: str = ""
 
 

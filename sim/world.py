@@ -107,7 +107,8 @@ def _add_obstacle(spec: mujoco.MjSpec, i: int, ob: ObstacleSpec) -> None:
         g.alt.euler = [0.0, 0.0, yaw]
 
 
-def _add_pedestrian(spec: mujoco.MjSpec, i: int, radius: float, height: float, target: bool) -> None:
+def _add_pedestrian(spec: mujoco.MjSpec, i: int, radius: float, height: float, target: bool,
+                    collides: bool = True) -> None:
     body = spec.worldbody.add_body()
     body.name = f"pedestrian_{i:03d}"
     body.mocap = True
@@ -118,8 +119,8 @@ def _add_pedestrian(spec: mujoco.MjSpec, i: int, radius: float, height: float, t
     half = max(height / 2 - radius, 0.01)
     g.size = [radius, half, 0]
     g.pos = [0, 0, 0]
-    g.contype = C.PEDESTRIAN_CONTYPE
-    g.conaffinity = C.PEDESTRIAN_CONAFFINITY
+    g.contype = C.PEDESTRIAN_CONTYPE if collides else 0
+    g.conaffinity = C.PEDESTRIAN_CONAFFINITY if collides else 0
     g.group = C.LIDAR_VISIBLE_GROUP
     g.material = "target" if target else "pedestrian"
 
@@ -138,7 +139,7 @@ def _scene_extent(spec: WorldSpec, starts: np.ndarray) -> Tuple[np.ndarray, floa
 
 def build_model(
     spec: WorldSpec, radii: np.ndarray, heights: np.ndarray, target_index: int,
-    starts: np.ndarray,
+    starts: np.ndarray, collides: Optional[np.ndarray] = None,
 ) -> mujoco.MjModel:
     """Compile the scene for ``spec`` with ``len(radii)`` pedestrians; refuse compile warnings."""
     ms = mujoco.MjSpec.from_file(str(C.SCENE_XML))
@@ -154,7 +155,8 @@ def build_model(
     for i, ob in enumerate(spec.obstacles):
         _add_obstacle(ms, i, ob)
     for i, r in enumerate(radii):
-        _add_pedestrian(ms, i, float(r), float(heights[i]), i == target_index)
+        _add_pedestrian(ms, i, float(r), float(heights[i]), i == target_index,
+                        True if collides is None else bool(collides[i]))
     if spec.lidar.backend == "rangefinder":
         add_rangefinder_ring(ms, spec.lidar)
     centre, extent = _scene_extent(spec, starts)
@@ -197,7 +199,9 @@ class World:
         self._vel = np.zeros((self.n_peds, 2))
         for m in self.models:
             self._pos[m.indices] = m.initial_positions()
-        self.model = build_model(spec, self.radii, self._heights, self.target_index, self._pos)
+        collides = [p.collides for p in scripted] + [True] * (self.n_peds - len(scripted))
+        self.model = build_model(spec, self.radii, self._heights, self.target_index, self._pos,
+                                 np.asarray(collides, dtype=bool))
         self.data = mujoco.MjData(self.model)
         self.drive = DiffDrive(self.model, spec.robot, spec.noise)
         self.lidar = Lidar(self.model, spec.lidar)
