@@ -36,7 +36,8 @@ class TargetChoiceConfig:
     """Target acquisition and re-acquisition.
 
     With ``initial_target_hint`` (world xy) the target is the confirmed track nearest to it
-    within ``hint_radius_m``.  Without a hint we use Alg 13 (the track closest to a people
+    within ``hint_radius_m`` (growing by ``search_speed_mps`` while nothing is found, up to
+    ``max_reacquire_radius_m``: the target may walk before it enters the analysis radius).  Without a hint we use Alg 13 (the track closest to a people
     detection) made robust to the detector's false positives: a track must be within
     ``people_match_radius_m`` of a fresh people detection in ``confirm_detections`` detector
     frames before it is chosen (``robust=False`` gives the literal Alg 13: first frame, minimum
@@ -85,6 +86,7 @@ class TargetChooser:
         self._t_seen = 0.0
         self._support: dict = {}
         self._hint_radius = self.config.hint_radius_m
+        self._t_search = None
 
     @property
     def mode(self) -> str:
@@ -101,9 +103,14 @@ class TargetChooser:
             return -1
         pos = tracks.position[conf]
         if self._hint is not None:
+            if self._t_search is None and np.isfinite(t_s):
+                self._t_search = t_s
+            waited = t_s - self._t_search if self._t_search is not None and np.isfinite(t_s) else 0.0
+            radius = min(self._hint_radius + cfg.search_speed_mps * max(waited, 0.0),
+                         max(self._hint_radius, cfg.max_reacquire_radius_m))
             d = np.hypot(pos[:, 0] - self._hint[0], pos[:, 1] - self._hint[1])
             i = int(np.argmin(d))
-            return int(tracks.track_id[conf[i]]) if d[i] <= self._hint_radius else -1
+            return int(tracks.track_id[conf[i]]) if d[i] <= radius else -1
         if people is None or len(people) == 0 or not people.fresh:
             return -1
         pp = people.positions[np.isfinite(people.positions).all(axis=1)]
@@ -149,6 +156,7 @@ class TargetChooser:
                 self._mode = "searching"
                 self._hint = pred
                 self._hint_radius = cfg.max_reacquire_radius_m
+                self._t_search = None
                 self._track_id = -1
             else:
                 radius = min(cfg.reacquire_radius_m + cfg.search_speed_mps * dt, cfg.max_reacquire_radius_m)

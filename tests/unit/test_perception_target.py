@@ -99,3 +99,17 @@ def test_reset_with_a_new_hint_reacquires():
     per.reset(initial_target_hint=tuple(OTHERS[0]))
     out, _ = _run(per, 10)[-1]
     assert np.hypot(*(out.target.position - OTHERS[0])) < 0.05
+
+
+def test_hint_search_radius_grows_while_the_target_is_out_of_range():
+    """The target starts 4 m away (beyond analysis_rad) and walks into range, away from the hint."""
+    per = Perception(PerceptionConfig(initial_target_hint=(4.0, 0.0)))
+    rng = np.random.default_rng(0)
+    out = None
+    for k in range(60):
+        t = k * DT
+        tp = np.array([4.0 - 0.8 * t, 0.6 * t])
+        scans = synth_scans(POSE, np.concatenate([tp[None], OTHERS]), 0.25, t_s=t, noise_sigma_m=0.01, rng=rng)
+        out = per.step(scans, robot_at(POSE, t), None, t)
+    assert out.target.acquired and out.target.visible
+    assert np.hypot(*(out.target.position - tp)) < 0.1
