@@ -1,0 +1,373 @@
+"""Aggregation of a sweep's cells: one table, per-group statistics, the best cell, a figure.
+
+Written into the sweep's output folder (see :mod:`experiments.sweep`):
+
+- ``results.csv`` (and ``results.parquet`` when pyarrow is importable): one row per cell, columns
+  ``id, dir, scenario, seed, status, error``, the cell's parameters as ``param.<dotted key>`` and
+  every metric flattened to dotted names (``motion.distance_cost``, ``compute.step_ms.p99`` ...).
+- ``groups.csv`` (and ``.parquet``): one row per group = all parameters except the seed
+  (scenario + overrides): ``n`` (finished cells), ``n_failed``, and for every numeric metric
+  ``<m>.mean``, ``<m>.std`` (ddof 1) and ``<m>.ci95`` = t₀.₉₇₅,ₙ₋₁ · std / √n (scipy.stats;
+  NaN when n < 2).  Booleans count as 0/1 (``success.mean`` is the success rate).
+- ``best.json`` / ``pareto.csv`` when the sweep has an ``[objective]``: the group minimising
+  Σ wᵢ · meanᵢ (each mean divided by the median over groups of |meanᵢ| when ``normalize``, so the
+  weights are unit-free: λ = 1 weighs a doubling of either cost equally), and the non-dominated
+  groups over the objective's terms (each minimised for w > 0, maximised for w < 0).
+- ``summary.txt`` (the printed summary) and ``summary.png`` (matplotlib, Agg): one panel per
+  summary metric (group means with 95 % CI bars, or a histogram of group means when there are
+  many groups) and, with ≥ 2 objective terms, their scatter with the Pareto front and the best.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
+
+import numpy as np
+
+__all__ = ["Aggregate", "aggregate_sweep", "flatten_metrics", "summary_lines", "write_table",
+           "read_csv_table", "group_stats"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Aggregate:
+    results: Tuple[Dict[str, Any], ...]
+    groups: Tuple[Dict[str, Any], ...]
+    summary_metrics: Tuple[str, ...]
+    best: Optional[Dict[str, Any]]
+    pareto: Tuple[Dict[str, Any], ...]
+    files: Tuple[Path, ...]
+
+
+def flatten_metrics(m: Mapping[str, Any], prefix: str = "") -> Dict[str, Any]:
+    """Nested metrics dict → {dotted key: scalar}; lists are JSON-encoded strings."""
+    out: Dict[str, Any] = {}
+    for k, v in m.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, Mapping):
+            out.update(flatten_metrics(v, key + "."))
+        elif isinstance(v, (list, tuple)):
+            out[key] = json.dumps(v)
+        else:
+            out[key] = v.item() if isinstance(v, np.generic) else v
+    return out
+
+
+def _num(v: Any) -> Optional[float]:
+    if isinstance(v, bool):
+        return float(v)
+    if isinstance(v, (int, float)) and not isinstance(v, bool):
+        return float(v)
+    return None
+
+
+def group_stats(values: Sequence[float]) -> Tuple[float, float, float]:
+    """(mean, std (ddof 1), 95 % CI half-width with Student's t); NaN where undefined."""
+    from scipy import stats
+
+    a = np.asarray([v for v in values if v is not None and math.isfinite(v)], float)
+    n = a.size
+    if n == 0:
+        return math.nan, math.nan, math.nan
+    mean = float(a.mean())
+    if n < 2:
+        return mean, math.nan, math.nan
+    std = float(a.std(ddof=1))
+    return mean, std, float(stats.t.ppf(0.975, n - 1) * std / math.sqrt(n))
+
+
+def _columns(rows: Sequence[Mapping[str, Any]], first: Sequence[str]) -> List[str]:
+    seen = dict.fromkeys(first)
+    rest = sorted({k for r in rows for k in r} - set(seen))
+    params = [k for k in rest if k.startswith("param.")]
+    return list(seen) + params + [k for k in rest if not k.startswith("param.")]
+
+
+def _cell_str(v: Any) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return repr(v)
+    return str(v)
+
+
+def write_table(rows: Sequence[Mapping[str, Any]], path_csv: Path, first: Sequence[str]) -> List[Path]:
+    """CSV (stdlib) and, when pyarrow imports, Parquet next to it; both written atomically."""
+    cols = _columns(rows, first)
+    tmp = path_csv.with_name(f".{path_csv.name}.tmp")
+    with open(tmp, "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(cols)
+        for r in rows:
+            w.writerow([_cell_str(r.get(c)) for c in cols])
+    os.replace(tmp, path_csv)
+    written = [path_csv]
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        return written
+    try:
+        arrays = {}
+        for c in cols:
+            vals = [r.get(c) for r in rows]
+            present = [v for v in vals if v is not None]
+            if present and all(isinstance(v, bool) for v in present):
+                arrays[c] = pa.array(vals, pa.bool_())
+            elif present and all(isinstance(v, int) and not isinstance(v, bool) for v in present):
+                arrays[c] = pa.array(vals, pa.int64())
+            elif present and all(_num(v) is not None for v in present):
+                arrays[c] = pa.array([None if v is None else float(v) for v in vals], pa.float64())
+            else:
+                arrays[c] = pa.array([None if v is None else str(v) for v in vals], pa.string())
+        pq_path = path_csv.with_suffix(".parquet")
+        tmpq = pq_path.with_name(f".{pq_path.name}.tmp")
+        pq.write_table(pa.table(arrays), tmpq)
+        os.replace(tmpq, pq_path)
+        written.append(pq_path)
+    except Exception as exc:  # noqa: BLE001 - Parquet is optional, the CSV is the table
+        log.warning("parquet not written: %s", exc)
+    return written
+
+
+def read_csv_table(path: Path) -> List[Dict[str, str]]:
+    with open(path, newline="", encoding="utf-8") as fh:
+        return list(csv.DictReader(fh))
+
+
+def _objective(groups: List[Dict[str, Any]], terms, normalize: bool):
+    """Scores each group in place; returns (best group, Pareto front)."""
+    if not terms:
+        return None, []
+    means = {k: np.array([g.get(f"{k}.mean", math.nan) for g in groups], float) for k, _ in terms}
+    scale = {}
+    for k, _ in terms:
+        finite = np.abs(means[k][np.isfinite(means[k])])
+        med = float(np.median(finite)) if finite.size else 1.0
+        scale[k] = med if (normalize and med > 0) else 1.0
+    score = np.zeros(len(groups))
+    for k, w in terms:
+        score += w * means[k] / scale[k]
+    for g, s in zip(groups, score):
+        g["objective"] = float(s) if math.isfinite(s) else None
+    ok = np.isfinite(score)
+    if not ok.any():
+        return None, []
+    best = groups[int(np.nanargmin(np.where(ok, score, np.nan)))]
+    pareto = []
+    if len(terms) >= 2:
+        pts = np.stack([np.sign(w) * means[k] for k, w in terms], axis=1)
+        idx = np.nonzero(ok & np.all(np.isfinite(pts), axis=1))[0]
+        for i in idx:
+            dominated = np.any(np.all(pts[idx] <= pts[i], axis=1) & np.any(pts[idx] < pts[i], axis=1))
+            if not dominated:
+                groups[i]["pareto"] = True
+                pareto.append(groups[i])
+        pareto.sort(key=lambda g: g.get(f"{terms[0][0]}.mean", math.inf))
+    return best, pareto
+
+
+def aggregate_sweep(spec: Any, cells: Sequence[Any], out_dir: Path) -> Aggregate:
+    """Read every cell's cell.json / metrics.json and write the tables, best, summary and figure."""
+    out_dir = Path(out_dir)
+    cells_dir = out_dir / "cells"
+    rows: List[Dict[str, Any]] = []
+    gkeys: Dict[str, Dict[str, Any]] = {}
+    members: Dict[str, List[Dict[str, Any]]] = {}
+    for c in cells:
+        d = cells_dir / c.dirname
+        row: Dict[str, Any] = {"id": c.cell_id, "dir": c.dirname, "scenario": c.scenario,
+                               "seed": c.seed, "status": "missing", "error": None}
+        for k, v in c.params.items():
+            row[f"param.{k}"] = json.dumps(v) if isinstance(v, (list, dict)) else v
+        try:
+            meta = json.loads((d / "cell.json").read_text(encoding="utf-8"))
+            row["status"], row["error"] = meta.get("status", "missing"), meta.get("error")
+        except (OSError, ValueError):
+            pass
+        if row["status"] == "ok":
+            try:
+                m = json.loads((d / "metrics.json").read_text(encoding="utf-8"))
+                for k, v in flatten_metrics(m).items():
+                    if k in ("scenario", "seed"):
+                        continue
+                    row[k] = v
+            except (OSError, ValueError) as exc:
+                row["status"], row["error"] = "failed", f"unreadable metrics.json: {exc}"
+        rows.append(row)
+        gk = json.dumps([c.scenario, c.params_json])
+        gkeys.setdefault(gk, {"scenario": c.scenario,
+                              **{k: v for k, v in row.items() if k.startswith("param.")}})
+        members.setdefault(gk, []).append(row)
+    meta_cols = {"id", "dir", "scenario", "seed", "status", "error"}
+    groups: List[Dict[str, Any]] = []
+    for gk, g in gkeys.items():
+        ok = [r for r in members[gk] if r["status"] == "ok"]
+        grp = dict(g)
+        grp.update(n=len(ok), n_failed=len(members[gk]) - len(ok),
+                   seeds=" ".join(str(r["seed"]) for r in ok))
+        metric_keys = sorted({k for r in ok for k in r} - meta_cols - set(g))
+        for k in metric_keys:
+            vals = [_num(r.get(k)) for r in ok]
+            if all(v is None for v in vals):
+                continue
+            mean, std, ci = group_stats([v for v in vals if v is not None])
+            grp[f"{k}.mean"], grp[f"{k}.std"], grp[f"{k}.ci95"] = mean, std, ci
+        groups.append(grp)
+    best, pareto = _objective(groups, spec.objective.terms, spec.objective.normalize)
+    files: List[Path] = []
+    files += write_table(rows, out_dir / "results.csv", ["id", "dir", "scenario", "seed", "status", "error"])
+    files += write_table(groups, out_dir / "groups.csv", ["scenario", "n", "n_failed", "seeds"])
+    if spec.objective.terms:
+        best_doc = {"objective": {"terms": dict(spec.objective.terms),
+                                  "normalize": spec.objective.normalize,
+                                  "definition": "argmin over groups of sum(w * mean / median(|mean|))"
+                                  if spec.objective.normalize else "argmin over groups of sum(w * mean)"},
+                    "best": best, "pareto_size": len(pareto)}
+        _atomic_text(out_dir / "best.json", json.dumps(best_doc, indent=2, default=str, allow_nan=True))
+        files.append(out_dir / "best.json")
+        if pareto:
+            files += write_table(pareto, out_dir / "pareto.csv", ["scenario", "n", "objective"])[:1]
+    agg = Aggregate(tuple(rows), tuple(groups), tuple(spec.summary_metrics), best, tuple(pareto), ())
+    _atomic_text(out_dir / "summary.txt", "\n".join(summary_lines(agg)) + "\n")
+    files.append(out_dir / "summary.txt")
+    try:
+        files.append(plot_summary(agg, spec.objective.terms, out_dir / "summary.png", spec.name))
+    except Exception as exc:  # noqa: BLE001 - a figure never fails the sweep
+        log.warning("summary.png not written: %s", exc)
+    return Aggregate(agg.results, agg.groups, agg.summary_metrics, best, tuple(pareto), tuple(files))
+
+
+def _atomic_text(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def _varying(groups: Sequence[Mapping[str, Any]]) -> List[str]:
+    """Keys (scenario, param.*) whose value differs between groups: what labels show."""
+    keys = sorted({k for g in groups for k in g if k == "scenario" or k.startswith("param.")})
+    out = [k for k in keys if len({json.dumps(g.get(k), default=str) for g in groups}) > 1]
+    return out or ["scenario"]
+
+
+def _label(g: Mapping[str, Any], varying: Sequence[str] = ()) -> str:
+    keys = varying or ["scenario"] + sorted(k for k in g if k.startswith("param."))
+    parts = []
+    for k in keys:
+        if k == "scenario":
+            parts.append(str(g["scenario"]))
+        else:
+            v = g.get(k)
+            parts.append(f"{k[6:].split('.')[-1]}={v:.4g}" if isinstance(v, float) else
+                         f"{k[6:].split('.')[-1]}={v}")
+    return " ".join(parts)
+
+
+def _fmt(mean: Any, ci: Any) -> str:
+    if mean is None or not isinstance(mean, float) or not math.isfinite(mean):
+        return "n/a"
+    s = f"{mean:.4g}"
+    if isinstance(ci, float) and math.isfinite(ci):
+        s += f" ± {ci:.2g}"
+    return s
+
+
+def summary_lines(agg: Optional[Aggregate], max_groups: int = 20) -> List[str]:
+    """Human-readable summary: per group n and mean ± 95 % CI of the summary metrics, the best."""
+    if agg is None:
+        return []
+    groups = list(agg.groups)
+    varying = _varying(groups)
+    if any(g.get("objective") is not None for g in groups):
+        groups.sort(key=lambda g: (g.get("objective") is None, g.get("objective") or 0.0))
+    ok = sum(1 for r in agg.results if r["status"] == "ok")
+    lines = [f"groups             {len(groups)} ({ok} finished cells; mean ± 95 % CI over seeds)"]
+    for g in groups[:max_groups]:
+        vals = ", ".join(f"{m} {_fmt(g.get(f'{m}.mean'), g.get(f'{m}.ci95'))}" for m in agg.summary_metrics)
+        fail = f", {g['n_failed']} failed" if g["n_failed"] else ""
+        lines.append(f"  {_label(g, varying)} [n={g['n']}{fail}]: {vals}")
+    if len(groups) > max_groups:
+        lines.append(f"  ... {len(groups) - max_groups} more groups in groups.csv")
+    failed = [r for r in agg.results if r["status"] != "ok"]
+    for r in failed[:10]:
+        lines.append(f"  FAILED {r['dir']}: {r['error']} (see cells/{r['dir']}/traceback.txt)")
+    if len(failed) > 10:
+        lines.append(f"  ... {len(failed) - 10} more failed cells in results.csv")
+    if agg.best is not None:
+        b = agg.best
+        lines.append(f"best               {_label(b, varying)}: objective {b['objective']:.4g}; "
+                     + ", ".join(f"{m} {_fmt(b.get(f'{m}.mean'), b.get(f'{m}.ci95'))}"
+                                 for m in agg.summary_metrics))
+        lines.append(f"pareto front       {len(agg.pareto)} groups (pareto.csv)")
+    return lines
+
+
+def plot_summary(agg: Aggregate, terms, path: Path, title: str) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    groups = [g for g in agg.groups if g["n"] > 0]
+    metrics = [m for m in agg.summary_metrics if any(f"{m}.mean" in g for g in groups)]
+    scatter = len(terms) >= 2 and groups
+    n_pan = len(metrics) + (1 if scatter else 0)
+    ncols = min(3, max(1, n_pan))
+    nrows = max(1, math.ceil(n_pan / ncols))
+    many = len(groups) > 30
+    fig, axes = plt.subplots(nrows, ncols, figsize=(5.0 * ncols, 3.6 * nrows + (0 if many else 1.0)),
+                             squeeze=False)
+    flat = list(axes.ravel())
+    varying = _varying(groups)
+    labels = [_label(g, varying) for g in groups]
+    for ax, m in zip(flat, metrics):
+        mean = np.array([g.get(f"{m}.mean", math.nan) for g in groups], float)
+        if many:
+            ax.hist(mean[np.isfinite(mean)], bins=30, color="tab:blue")
+            ax.set_xlabel(f"{m} (group mean)")
+            ax.set_ylabel("groups")
+        else:
+            ci = np.array([g.get(f"{m}.ci95", math.nan) for g in groups], float)
+            x = np.arange(len(groups))
+            ax.bar(x, mean, yerr=np.where(np.isfinite(ci), ci, 0.0), capsize=3, color="tab:blue")
+            ax.set_xticks(x)
+            ax.set_xticklabels(labels, rotation=60, ha="right", fontsize=6)
+            ax.set_ylabel(m)
+        ax.set_title(m, fontsize=9)
+    if scatter:
+        ax = flat[len(metrics)]
+        (kx, _), (ky, _) = terms[0], terms[1]
+        xs = np.array([g.get(f"{kx}.mean", math.nan) for g in groups], float)
+        ys = np.array([g.get(f"{ky}.mean", math.nan) for g in groups], float)
+        sc = np.array([g.get("objective") if g.get("objective") is not None else math.nan for g in groups])
+        pts = ax.scatter(xs, ys, c=sc, s=10, cmap="viridis")
+        fig.colorbar(pts, ax=ax, label="objective")
+        par = [g for g in groups if g.get("pareto")]
+        if par:
+            par.sort(key=lambda g: g[f"{kx}.mean"])
+            ax.plot([g[f"{kx}.mean"] for g in par], [g[f"{ky}.mean"] for g in par], "r.-", lw=1,
+                    label="Pareto front")
+        if agg.best is not None:
+            ax.plot(agg.best.get(f"{kx}.mean"), agg.best.get(f"{ky}.mean"), "r*", ms=14, label="best")
+        ax.set_xlabel(kx)
+        ax.set_ylabel(ky)
+        ax.legend(fontsize=7)
+        ax.set_title(f"{kx} vs {ky}", fontsize=9)
+    for ax in flat[n_pan:]:
+        ax.axis("off")
+    fig.suptitle(f"sweep {title}: group means ± 95 % CI", fontsize=10)
+    fig.tight_layout()
+    tmp = path.with_name(f".{path.stem}.tmp.png")
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    os.replace(tmp, path)
+    return path
