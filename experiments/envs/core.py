@@ -221,7 +221,7 @@ class QoloCore:
         self._tracker = RewardTracker(
             config.rewards, sc.metrics, self.dt_s, self.goal,
             sc.goal.tolerance_m if sc.goal else 0.3,
-            (float(r.accel_max_mps2), float(r.ang_accel_max_radps2)),
+            (float(r.v_max_mps - r.v_min_mps), float(2.0 * r.omega_max_radps)),
         )
         self._steps = 0
         self._info: Dict[str, Any] = {}

@@ -12,7 +12,7 @@ Reward of one step (weights from :class:`RewardConfig`, all ≥ 0)::
       + w_goal     · 1[goal reached]                      once, the step the goal is reached
       − w_collision· n_new                                new contact events (pedestrians + obstacles)
       − w_discomfort · 1[c_ped < discomfort_m]            pedestrian closer than the discomfort distance
-      − w_smooth   · ((Δv / (a_max Δt))² + (Δω / (α_max Δt))²) / 2   command smoothness
+      − w_smooth   · ((Δv / span_v)² + (Δω / span_ω)²) / 2     command smoothness, in [0, w_smooth]
       − w_lost     · 1[terminated because the target was lost or the physics failed]
 
 with ``e = ‖p_robot − p_follow‖`` the following error (``metrics.follow_point``: the target's
@@ -20,8 +20,10 @@ true position offset by ``follow_offset_m`` to its ``follow_side``), ``band_m`` 
 ``discomfort_m`` from the scenario's ``[metrics]``, ``d`` the distance of the robot centre to the
 goal, ``c_ped`` the smallest footprint-capsule-to-pedestrian surface distance, ``n_new`` the
 contacts that were not present at the previous step (``metrics.collisions`` counts the same
-events), and Δv, Δω the change of the executed command, scaled by the Table 6.1 acceleration
-limits (a_max = 1.5 m/s², α_max = 3.5 rad/s²).
+events), and Δv, Δω the change of the executed (clipped) command between two steps, scaled by
+the span of the command box (span_v = v_max − v_min = 3 m/s, span_ω = 2 ω_max = 6 rad/s with the
+Table 6.1 limits).  The drive itself rate-limits commands at 1.5 m/s² and 3.5 rad/s², as the
+real robot does; the term only discourages chattering commands.
 
 Terminations (``terminated``, discount 0):
 
@@ -59,7 +61,7 @@ class RewardConfig:
     w_goal: float = 10.0
     w_collision: float = 5.0
     w_discomfort: float = 0.1
-    w_smooth: float = 0.01
+    w_smooth: float = 0.1
     w_lost: float = 5.0
     lost_error_m: float = 5.0
     lost_patience_s: float = 2.0
@@ -95,13 +97,15 @@ class RewardTracker:
 
     def __init__(self, config: RewardConfig, metrics: MetricsConfig, dt_s: float,
                  goal_xy: Optional[np.ndarray], goal_tolerance_m: float,
-                 accel_limits: Tuple[float, float]) -> None:
+                 command_span: Tuple[float, float]) -> None:
         self.config = config
         self.metrics = metrics
         self.dt_s = float(dt_s)
         self.goal_xy = None if goal_xy is None else np.asarray(goal_xy, float)
         self.goal_tolerance_m = float(goal_tolerance_m)
-        self.accel_limits = (float(accel_limits[0]), float(accel_limits[1]))
+        self.command_span = np.array([float(command_span[0]), float(command_span[1])])
+        if not np.all(self.command_span > 0):
+            raise ValueError("command_span: two values > 0")
         self.reset(np.zeros(3))
 
     def reset(self, robot_pose: np.ndarray) -> None:
@@ -163,7 +167,7 @@ class RewardTracker:
         terms["discomfort"] = -c.w_discomfort * float(clearance < self.metrics.discomfort_m)
         # smoothness of the executed command
         cmd = np.asarray(command, float)
-        dv, dw = (cmd - self._prev_cmd) / (np.asarray(self.accel_limits) * self.dt_s)
+        dv, dw = (cmd - self._prev_cmd) / self.command_span
         self._prev_cmd = cmd
         terms["smooth"] = -c.w_smooth * 0.5 * float(dv * dv + dw * dw)
         # terminations
