@@ -111,6 +111,14 @@ class LocalAttractor:
         return target_xy + r_max * (_rot(theta) @ rest_dir), theta
 
 
+def _diagonal_gamma(points, centers, axes, angles, refs) -> np.ndarray:
+    """Γ of points[k] w.r.t. ellipse k only (K,), via the shared Alg. 2 geometry."""
+    from pipeline.planning.modulation import _ray_geometry
+
+    d = (points - centers)[None]
+    return _ray_geometry(d, np.cos(angles), np.sin(angles), axes, centers, refs, 1, 1.0)[0][0]
+
+
 def project_equilibrium_outside(
     attractor,
     attractor_velocity,
@@ -133,8 +141,6 @@ def project_equilibrium_outside(
     point (towards ``toward`` — the robot — in case (d), ξ*_k = ξr), and ξa moves by the same
     amount; a few passes handle clusters.  Returns (new attractor, moved?).
     """
-    from pipeline.planning.modulation import ellipse_gamma
-
     xa = np.asarray(attractor, float).copy()
     centers = np.asarray(centers, float).reshape(-1, 2)
     n = centers.shape[0]
@@ -155,23 +161,28 @@ def project_equilibrium_outside(
         # Γ of ξ*_k w.r.t. obstacle k only (the diagonal of the (N, N) evaluation)
         gamma = np.array([np.inf] * n)
         cand = np.flatnonzero(dc[:, 0] ** 2 + dc[:, 1] ** 2 <= np.max(grown, axis=1) ** 2)
-        for_k = ellipse_gamma(eq[cand], centers[cand], grown[cand], angles[cand], refs[cand])[0]
-        gamma[cand] = for_k[np.arange(cand.size), np.arange(cand.size)]
+        gamma[cand] = _diagonal_gamma(eq[cand], centers[cand], grown[cand], angles[cand], refs[cand])
         k = int(np.argmin(gamma))
         if not gamma[k] < 1.0:
             break
         moved = True
-        sl = slice(k, k + 1)
-        g_ref = ellipse_gamma(refs[k], centers[sl], grown[sl], angles[sl])[0]
-        origin = refs[k] if g_ref[0, 0] < 1.0 - 1e-6 else centers[k]
+        # the ray origin _ray_geometry used: the reference point if strictly inside, else the centre
+        c_k, s_k = np.cos(angles[k]), np.sin(angles[k])
+        rl = refs[k] - centers[k]
+        loc = np.array([c_k * rl[0] + s_k * rl[1], -s_k * rl[0] + c_k * rl[1]]) / grown[k]
+        origin = refs[k] if float(loc @ loc) < 1.0 - 1e-6 else centers[k]
         ray = eq[k] - origin
-        if float(np.hypot(*ray)) < 1e-9:  # case (d): equilibrium on the reference point
+        g_k = float(gamma[k])
+        if float(np.hypot(*ray)) < 1e-9 or g_k <= 0.0:  # case (d): equilibrium on the reference
             ray = np.asarray(toward, float) - origin
             if float(np.hypot(*ray)) < 1e-9:
                 ray = np.array([1.0, 0.0])
             ray = 1e-6 * ray / np.hypot(*ray)
-        g1 = ellipse_gamma(origin + ray, centers[sl], grown[sl], angles[sl], refs[sl])[0][0, 0]
+            g_k = float(
+                _diagonal_gamma((origin + ray)[None], centers[k : k + 1], grown[k : k + 1],
+                                angles[k : k + 1], refs[k : k + 1])[0]
+            )
         # Γ = (|x − p|/R)^2  →  the boundary along the ray is at p + ray / sqrt(Γ)
-        new_eq = origin + ray / np.sqrt(max(float(g1), 1e-30)) * (1.0 + 1e-6)
+        new_eq = origin + ray / np.sqrt(max(g_k, 1e-30)) * (1.0 + 1e-6)
         xa = xa + (new_eq - eq[k])
     return xa, moved
