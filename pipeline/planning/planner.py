@@ -44,6 +44,7 @@ from pipeline.types import Obstacles, PlannerOutput, RobotState, Target
 __all__ = ["DSPlanner", "ObstacleArrays", "obstacle_arrays", "enlarged_axes"]
 
 _log = logging.getLogger(__name__)
+_F_CAP = 1e6  # cap of ‖f‖ before modulation (the output is saturated to ≤ a few m/s anyway)
 
 
 class ObstacleArrays:
@@ -219,7 +220,17 @@ class DSPlanner:
                 xa, va, cfg.gain, arr.centers, arr.axes, arr.angles, refs, x,
                 cfg.attractor_clearance_m, velocities=arr.velocities,
             )
-        f = linear_ds(x, xa, va, cfg.gain).reshape(1, 2)
+        with np.errstate(over="ignore", invalid="ignore"):
+            f = linear_ds(x, xa, va, cfg.gain).reshape(1, 2)
+            # the output is saturated anyway: cap ‖f‖ (direction kept) so that absurd distances
+            # cannot overflow; M is linear in f, so the result is unchanged for static obstacles
+            f_norm = float(np.hypot(*f[0]))
+            if not np.isfinite(f_norm):
+                f = np.where(np.isfinite(f), f, 0.0)
+                f = np.sign(f) * np.minimum(np.abs(f), _F_CAP)
+                f_norm = float(np.hypot(*f[0]))
+            if f_norm > _F_CAP:
+                f = f * (_F_CAP / f_norm)
         res = self._modulate(x.reshape(1, 2), f, arr, refs, xa)
         xi_dot = res.velocity[0]
         if not _finite_vec(xi_dot):

@@ -201,3 +201,25 @@ def test_shared_reference_point_inside_union_of_each_cluster(seed, n, spread):
     assert np.all(labels[i[ov]] == labels[j[ov]])
     # members of different clusters never overlap
     assert not np.any(ov & (labels[i] != labels[j]))
+
+
+wide = st.floats(allow_nan=False, allow_infinity=False, min_value=-1e300, max_value=1e300)
+
+
+@settings(max_examples=120, **SETTINGS)
+@given(rx=wide, ry=wide, tx=wide, ty=wide, tvx=wide, tvy=wide, gx=wide, gy=wide,
+       cx=wide, cy=wide, a=st.floats(1e-300, 1e300), use_target=st.booleans(),
+       mode=st.sampled_from(["default", "continuous", "reference_compat"]),
+       attractor=st.sampled_from(["target", "side", "local", "goal"]))
+def test_planner_output_finite_and_bounded_for_extreme_finite_values(
+    rx, ry, tx, ty, tvx, tvy, gx, gy, cx, cy, a, use_target, mode, attractor
+):
+    import warnings
+
+    obs = Obstacles(center=[[cx, cy]], axes_m=[[a, a]], velocity=[[tvy, tvx]])
+    target = Target(position=[tx, ty], velocity=[tvx, tvy], track_id=2, visible=True) if use_target else None
+    planner = DSPlanner(PlannerConfig(mode=mode, attractor=attractor))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        out = planner.step(RobotState(t_s=0.0, pose=[rx, ry, 0.0]), obs, target, np.array([gx, gy]), 0.0)
+    assert np.all(np.isfinite(out.xi_dot)) and np.hypot(*out.xi_dot) <= 0.5 * (1 + 1e-12)

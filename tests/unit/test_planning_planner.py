@@ -190,3 +190,13 @@ def test_planner_tracks_constant_velocity_target_on_its_side_without_touching_it
         if k > 20:
             assert np.hypot(*(x - xt)) > 0.6  # target radius 0.3 + robot radius 0.3
     np.testing.assert_allclose(x - xt, [0.0, 0.85], atol=0.05)  # on the geometric left
+
+
+def test_nan_robot_pose_or_target_velocity_is_handled():
+    out = DSPlanner().step(RobotState(t_s=0.0, pose=[np.nan, 0.0, 0.0]), Obstacles(), _target(), None, 0.0)
+    assert out.status == "fallback"
+    np.testing.assert_array_equal(out.xi_dot, 0.0)
+    out = DSPlanner().step(_robot(), Obstacles(), _target(vel=(np.nan, 0.0)), None, 0.0)
+    assert out.status == "ok" and np.all(np.isfinite(out.xi_dot))
+    nan_target = Target(position=[np.nan, 0.0], track_id=1, visible=True)
+    assert DSPlanner().step(_robot(), Obstacles(), nan_target, None, 0.0).status == "no_target"
