@@ -56,9 +56,11 @@ class NmpcVelocityConfig:
     ``PlannerOutput.attractor_velocity`` as the target's velocity) or "sigmoid" (Eq. 6.51–6.53,
     slope ``sigmoid_s``, half distance ``sigmoid_n``).  ``gain_set`` names an entry of
     :data:`GAIN_SETS` ("thesis" | "tuned").  ``accel_weight`` penalises the accelerations
-    ‖a_k‖² (not in the thesis, whose R weighs the commands, not their rate): 0.5 cuts the
-    derivative cost of Eq. 6.21 ≈4× under the thesis noise in the ch. 6 ellipse scenario (1519 →
-    349) with the same path and goal; 0 gives the literal thesis cost.  ``reverse_flip``: the thesis says "θ_mod = −θ_mod" when |θ_mod − θ_target| > π/2;
+    ‖a_k‖² (not in the thesis, whose R weighs the commands, not their rate): 0.1 halves the
+    derivative cost of Eq. 6.21 under the thesis noise in the ch. 6 ellipse scenario (1519 → 664
+    at N = 20, 906 → 440 at N = 7) with the same path and goal; from ≈0.2 the short horizon
+    N = 7 starts to oscillate on a moving target (0.5: ω std 1.1 rad/s), so keep it ≤ 0.1;
+    0 gives the literal thesis cost.  ``reverse_flip``: the thesis says "θ_mod = −θ_mod" when |θ_mod − θ_target| > π/2;
     negating an angle has no geometric meaning, we read it as "drive backwards" (θ_mod + π).
     """
 
@@ -66,7 +68,7 @@ class NmpcVelocityConfig:
     gain_set: str = "thesis"
     sigmoid_s: float = 20.0
     sigmoid_n: float = 0.5
-    accel_weight: float = 0.5
+    accel_weight: float = 0.1
     reverse_flip: bool = True
     min_speed_for_heading_mps: float = 0.02
     jerk_limits: bool = False  # Eq. 6.58–6.59 (Table 6.1 jerk); off: see nmpc.py
@@ -80,8 +82,9 @@ class NmpcPositionConfig:
     ``reference = "ramp"`` (default) stage k gets ``ξ + (k + lookahead_steps)·dt·ξ̇``: the DS
     integrated along the horizon, which tracks the DS speed instead of creeping towards a point
     2.5 cm ahead.  ``reference = "next_pose"`` is the thesis's literal choice.
-    ``accel_weight``: see :class:`NmpcVelocityConfig` (here 0.5 cuts the Eq. 6.21 derivative cost
-    under noise from ≈1550 to ≈240; 0 = the thesis cost).
+    ``accel_weight``: see :class:`NmpcVelocityConfig`; ≈0 (R = 0 in the thesis) by default: 0.05
+    cuts the Eq. 6.21 derivative cost under noise from ≈1550 to ≈420 at N = 20, but any value
+    ≥ 0.01 makes N = 7 oscillate on a moving target (measured), so it is opt-in here.
     """
 
     q_x: float = 10.0
@@ -91,7 +94,7 @@ class NmpcPositionConfig:
     r_omega: float = 0.0
     reference: str = "ramp"
     lookahead_steps: int = 1
-    accel_weight: float = 0.5
+    accel_weight: float = 1e-3
     jerk_limits: bool = False  # Eq. 6.39–6.40 (§6.4 Test 3); off: see nmpc.py
 
 

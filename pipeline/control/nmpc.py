@@ -109,7 +109,7 @@ class NmpcProblem:
         max_iter: int = 100,
         tol: float = 1e-6,
         jit: bool = False,
-        accel_weight: float = 0.5,
+        accel_weight: float = 0.1,
         jerk_limits: bool = False,
         time_limit_s: Optional[float] = None,
     ) -> None:
@@ -216,6 +216,31 @@ class NmpcProblem:
         self.lbg, self.ubg = np.array(lbg), np.array(ubg)
         self.build_s = time.perf_counter() - t0
         _LOG.debug("built %s nMPC N=%d with %s in %.2f s", kind, N, solver, self.build_s)
+
+    def as_function(self) -> ca.Function:
+        """The solver as a CasADi Function with named inputs and outputs.
+
+        Inputs ``state0, theta_ref, ref, weights, guess``; outputs ``inputs`` (2 × N commands),
+        ``states`` (nx × N+1), ``accels`` (2 × N).  For code generation or embedding in a larger
+        CasADi graph; the Python API (:meth:`solve`) adds status and warm-start handling.
+        """
+        nx, N = self.nx, self.N
+        s0 = ca.MX.sym("state0", nx)
+        th = ca.MX.sym("theta_ref")
+        ref = ca.MX.sym("ref", self._n_ref)
+        wts = ca.MX.sym("weights", 5)
+        guess = ca.MX.sym("guess", self.n_w)
+        sol = self.solver(x0=guess, p=ca.vertcat(s0, th, ref, wts), lbx=self.lbx, ubx=self.ubx,
+                          lbg=self.lbg, ubg=self.ubg)
+        stride = nx + NU
+        w = sol["x"]
+        states = ca.horzcat(*[w[k * stride: k * stride + nx] for k in range(N + 1)])
+        accels = ca.horzcat(*[w[k * stride + nx: (k + 1) * stride] for k in range(N)])
+        inputs = states[3:5, :N] + self.dt * accels
+        return ca.Function(
+            f"nmpc_{self.kind}_N{N}", [s0, th, ref, wts, guess], [inputs, states, accels],
+            ["state0", "theta_ref", "ref", "weights", "guess"], ["inputs", "states", "accels"],
+        )
 
     # ------------------------------------------------------------------ layout helpers
     def pack(self, states: np.ndarray, accels: np.ndarray) -> np.ndarray:

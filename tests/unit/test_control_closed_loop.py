@@ -124,3 +124,21 @@ def test_commands_carry_horizon_and_timing(controllers):
     assert np.allclose(cmd.horizon_states[0], START)
     assert cmd.horizon_inputs[0, 0] == pytest.approx(cmd.v_mps)
     assert cmd.solve_ms > 0.0
+
+
+@pytest.mark.parametrize("horizon", [7, 20])
+@pytest.mark.parametrize("gain_set", ["thesis", "tuned"])
+@pytest.mark.parametrize("heading", ["velocity", "target", "sigmoid"])
+def test_velocity_nmpc_follows_a_moving_attractor_without_oscillating(heading, gain_set, horizon):
+    """§6.5.1 Tests 2–4 analogue: a moving attractor (target + feed-forward velocity, Eq. 5.29),
+    heading methods Eq. 6.49 / 6.50 / 6.51–6.53, both gain sets, N = 7 and 20."""
+    from pipeline.control.closed_loop import moving_attractor_ds
+    from pipeline.control.closed_loop import run_closed_loop as run
+
+    cfg = ControlConfig(horizon=horizon,
+                        nmpc_velocity=NmpcVelocityConfig(heading=heading, gain_set=gain_set))
+    log = run(make_controller(cfg), moving_attractor_ds(), duration_s=30.0)
+    dist = np.linalg.norm(log["pose"][:, :2] - log["attractor"], axis=1)
+    assert dist[-200:].mean() < 0.2
+    assert log["omega"][-200:].std() < 0.05
+    assert np.all(log["status"] == "ok")

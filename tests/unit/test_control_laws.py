@@ -220,3 +220,15 @@ def test_optional_jerk_limits_eq_6_39_hold_in_closed_loop():
     u = np.stack([log["v"], log["omega"]], axis=1)
     second_diff = np.abs(np.diff(u, n=2, axis=0)) / 0.05 ** 2
     assert np.all(second_diff <= np.array([LIM.jerk_max_mps3, LIM.ang_jerk_max_radps3]) + 1e-3)
+
+
+def test_nmpc_as_named_casadi_function(problems):
+    p = problems["fatrop"]
+    fn = p.as_function()
+    assert fn.name_in() == ["state0", "theta_ref", "ref", "weights", "guess"]
+    assert fn.name_out() == ["inputs", "states", "accels"]
+    s0 = np.array([0.0, 0.0, 0.2, 0.3, 0.0])
+    out = fn(state0=s0, theta_ref=0.6, ref=[0.4, 0.3], weights=_weights(),
+             guess=p.initial_guess(s0))
+    ref = p.solve(s0, 0.6, [0.4, 0.3], _weights())
+    assert np.allclose(np.asarray(out["inputs"]).T, ref["inputs"], atol=1e-6)
