@@ -112,7 +112,7 @@ def run_episode(
             if detector is not None
             else PeopleDetections.empty(t_s)
         )
-        gt = GroundTruthView(peds=peds, robot=truth, obstacles=scenario.obstacles)
+        gt = GroundTruthView(peds=peds, robot=truth, obstacles=world.spec.obstacles)
         t0 = time.perf_counter()
         cmd, info = policy.step(scans, est, people, t_s, ground_truth=gt)
         step_ms = (time.perf_counter() - t0) * 1e3
@@ -125,7 +125,7 @@ def run_episode(
             t_s, truth.pose, (cmd.v_mps, cmd.omega_radps), cmd.status.value,
             peds.positions, peds.radii, peds.active, peds.target_index, tv,
             contacts.pedestrians, contacts.obstacles, contacts.max_force_n,
-            world.obstacle_clearance() if scenario.obstacles else np.inf,
+            world.obstacle_clearance() if world.spec.obstacles else np.inf,
             timings, info.get("target_visible"),
         )
         if evaluator is not None:

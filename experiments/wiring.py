@@ -124,8 +124,40 @@ class StackPolicy:
         return self.stack.describe()
 
     def make_evaluator(self):
-        return self.stack.make_evaluator() if hasattr(self.stack, "make_evaluator") else None
+        if self.stack.config.perception_source != "lidar":
+            return None
+        return PerceptionScorer(self.stack.config.perception.analysis_rad_m)
 
     def step(self, scans, estimate, people, t_s, ground_truth: Optional[GroundTruthView] = None):
         cmd, info = self.stack.step(scans, estimate, people, t_s, ground_truth=ground_truth)
         return cmd, info.as_dict()
+
+
+class PerceptionScorer:
+    """Scores the stack's tracks against ground truth every control step.
+
+    A pedestrian counts as *visible* when a LIDAR return lies within its radius + 0.15 m of its
+    centre (occluded people are not expected to be detected); precision and recall are computed
+    within ``analysis_rad_m`` of the robot (DESIGN §4, pipeline.perception.evaluation).
+    """
+
+    def __init__(self, analysis_rad_m: float) -> None:
+        from pipeline.perception import DetectionEvaluator
+
+        self.ev = DetectionEvaluator(match_radius_m=0.5, analysis_rad_m=analysis_rad_m)
+
+    def __call__(self, info: dict, gt: GroundTruthView) -> None:
+        p = gt.peds
+        pts = info.get("scan_points")
+        vis = np.zeros(len(p.radii), bool)
+        if pts is not None and len(pts) and len(p.radii):
+            act = p.active
+            if act.any():
+                c = p.positions[act]
+                d = np.linalg.norm(np.asarray(pts)[None, :, :] - c[:, None, :], axis=2).min(axis=1)
+                vis[act] = d <= p.radii[act] + 0.15
+        self.ev.update(gt.robot.pose, info.get("tracks"), p.positions, np.arange(len(p.radii)),
+                       vis, info.get("target"), p.target_index if p.target_index >= 0 else None)
+
+    def summary(self) -> dict:
+        return self.ev.summary()

@@ -100,6 +100,7 @@ class StepInfo:
     field_vectors: Optional[np.ndarray] = None
     errors: Sequence[str] = ()
     raw_obstacles: Optional[Obstacles] = None
+    tracks: Optional[Obstacles] = None
 
     def as_dict(self) -> Dict[str, Any]:
         """Flat view for the runner: timings in ms and arrays for logging/metrics."""
@@ -121,7 +122,7 @@ class StepInfo:
             "status": self.status,
             "perception_status": self.perception_status,
             "errors": list(self.errors),
-            "tracks": self.raw_obstacles if self.raw_obstacles is not None else ob,
+            "tracks": self.tracks if self.tracks is not None else ob,
             "target": self.target,
         }
 
@@ -194,6 +195,7 @@ class Stack:
         scan_points = None
         perception_status = "ok"
         raw = None
+        tracks = None
         try:
             if cfg.perception_source == "ground_truth":
                 if ground_truth is None:
@@ -211,6 +213,7 @@ class Stack:
                 scan_points = out.points_world
                 perception_status = out.status
                 raw = out.raw_obstacles
+                tracks = getattr(out, "tracks", None)
             if cfg.target_source == "ground_truth" and cfg.perception_source == "lidar":
                 if ground_truth is None:
                     raise ValueError("target_source = 'ground_truth' needs ground_truth=")
@@ -271,5 +274,6 @@ class Stack:
             field_vectors=fv,
             errors=tuple(errors),
             raw_obstacles=raw,
+            tracks=tracks,
         )
         return cmd, info

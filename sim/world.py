@@ -8,6 +8,7 @@ bodies moved by motion models (sim.pedestrians, sim.crowd); a collision is a met
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from dataclasses import dataclass
 from pathlib import Path
@@ -174,6 +175,15 @@ class World:
     """One seeded simulated episode."""
 
     def __init__(self, spec: WorldSpec, rng: np.random.Generator) -> None:
+        if spec.crowd is not None and getattr(spec.crowd, "layout", "") == "corridor":
+            from sim.crowd import corridor_walls
+
+            walls = tuple(
+                ObstacleSpec(shape="wall", start=tuple(w[0]), end=tuple(w[1]), thickness_m=0.1,
+                             height_m=1.5, name=f"corridor_wall_{i}")
+                for i, w in enumerate(corridor_walls(spec.crowd))
+            )
+            spec = dataclasses.replace(spec, obstacles=tuple(spec.obstacles) + walls)
         self.spec = spec
         self.rng = rng
         scripted: Sequence[PedestrianSpec] = spec.pedestrians
