@@ -214,6 +214,7 @@ class QoloCore:
         self._policy = None  # the StackPolicy, built lazily (solver build ≈0.5 s)
         self.goal = np.asarray(sc.goal.position, float) if sc.goal else None
         self._lidar_n = self._lidar_sizes()
+        self._obs_specs = self._build_observation_specs()
         self.world: Optional[World] = None
         self._detector = None
         self._renderer = None
@@ -235,6 +236,10 @@ class QoloCore:
         return tuple(n for _ in lc.enabled)
 
     def observation_specs(self) -> Dict[str, ArraySpec]:
+        """Shape and bounds of every observation entry (``obstacles`` adds ``obstacles_mask``)."""
+        return dict(self._obs_specs)
+
+    def _build_observation_specs(self) -> Dict[str, ArraySpec]:
         c = self.config
         P, V = c.position_bound_m, c.velocity_bound_mps
         K = c.max_obstacles
@@ -370,7 +375,7 @@ class QoloCore:
     def _observe(self, scans, est: RobotState, truth: RobotState, gt: GroundTruthView,
                  info) -> Dict[str, np.ndarray]:
         c = self.config
-        specs = self.observation_specs()
+        specs = self._obs_specs
         obs: Dict[str, np.ndarray] = {}
         for key in c.observations:
             if key == "lidar":

@@ -6,28 +6,45 @@ on 2 shared cores.  Skips when the optional ``envs`` extra (gymnasium, dm-env) i
 
 from __future__ import annotations
 
+import subprocess
+import sys
 import warnings
 
 import numpy as np
 import pytest
 
-gymnasium = pytest.importorskip("gymnasium")
+from experiments.envs import ENV_ID, EnvConfig, RewardConfig, register_envs
+from experiments.envs.core import QoloCore
 
-from experiments.envs import ENV_ID, EnvConfig, RewardConfig, register_envs  # noqa: E402
-from experiments.envs.core import QoloCore  # noqa: E402
+try:  # dm_env's contract tests are a unittest mixin: the class exists only with dm-env installed
+    from absl.testing import absltest
+    from dm_env import test_utils
+except ImportError:  # pragma: no cover - optional extra missing
+    absltest = test_utils = None
 
 SCENARIO = "demo_crowd_follow"
 CHEAP = dict(scenario=SCENARIO, crowd_count=3)
 
 
+@pytest.fixture()
+def gymnasium():
+    return pytest.importorskip("gymnasium")
+
+
+@pytest.fixture()
+def dm_env():
+    return pytest.importorskip("dm_env")
+
+
 def _gym(**kw):
+    pytest.importorskip("gymnasium")
     from experiments.envs.gym import QoloGymEnv
 
     return QoloGymEnv(**{**CHEAP, **kw})
 
 
 # ---------------------------------------------------------------------------- gymnasium
-def test_registered_and_made_by_id():
+def test_registered_and_made_by_id(gymnasium):
     assert register_envs()
     assert register_envs()  # idempotent
     env = gymnasium.make(ENV_ID, max_episode_s=0.5, **CHEAP)
@@ -39,7 +56,7 @@ def test_registered_and_made_by_id():
     env.close()
 
 
-def test_gymnasium_check_env_direct():
+def test_gymnasium_check_env_direct(gymnasium):
     from gymnasium.utils.env_checker import check_env
 
     env = gymnasium.make(ENV_ID, max_episode_s=1.0, **CHEAP)
@@ -52,7 +69,7 @@ def test_gymnasium_check_env_direct():
     env.close()
 
 
-def test_gymnasium_check_env_residual_normalized_no_warnings():
+def test_gymnasium_check_env_residual_normalized_no_warnings(gymnasium):
     from gymnasium.utils.env_checker import check_env
 
     env = gymnasium.make(
@@ -171,7 +188,7 @@ def test_random_vs_pipeline_1000_steps():
 
 # ---------------------------------------------------------------------------- vector envs
 @pytest.mark.parametrize("kind", ["sync", "async"])
-def test_vector_env(kind):
+def test_vector_env(kind, gymnasium):
     from gymnasium.vector import AsyncVectorEnv, SyncVectorEnv
 
     register_envs()
@@ -194,27 +211,28 @@ def test_vector_env(kind):
 
 
 # ---------------------------------------------------------------------------- dm_env
-dm_env = pytest.importorskip("dm_env")
-test_utils = pytest.importorskip("dm_env.test_utils")
-absltest = pytest.importorskip("absl.testing.absltest")
+if test_utils is not None:
+
+    class TestQoloDmEnv(test_utils.EnvironmentTestMixin, absltest.TestCase):
+        """dm_env's own contract tests; the action sequence reaches the end of an episode."""
+
+        def make_object_under_test(self):
+            from experiments.envs.dm import QoloEnv
+
+            return QoloEnv(seed=0, max_episode_s=0.5, lidar_bins=30, **CHEAP)
+
+        def make_action_sequence(self):
+            spec = self.environment.action_spec()
+            rng = np.random.default_rng(0)
+            for _ in range(25):  # 10 steps per episode: two episode ends
+                yield rng.uniform(spec.minimum, spec.maximum).astype(np.float32)
 
 
-class TestQoloDmEnv(test_utils.EnvironmentTestMixin, absltest.TestCase):
-    """dm_env's own contract tests; the action sequence reaches the end of an episode."""
-
-    def make_object_under_test(self):
-        from experiments.envs.dm import QoloEnv
-
-        return QoloEnv(seed=0, max_episode_s=0.5, lidar_bins=30, **CHEAP)
-
-    def make_action_sequence(self):
-        spec = self.environment.action_spec()
-        rng = np.random.default_rng(0)
-        for _ in range(25):  # 10 steps per episode: two episode ends
-            yield rng.uniform(spec.minimum, spec.maximum).astype(np.float32)
+def test_dm_env_mixin_available(dm_env):
+    assert test_utils is not None, "dm_env.test_utils needs absl-py"
 
 
-def test_dm_env_seed_and_discount():
+def test_dm_env_seed_and_discount(dm_env):
     from experiments.envs.dm import QoloEnv
 
     env = QoloEnv(seed=0, max_episode_s=0.2, observations=("twist", "target"),
@@ -227,7 +245,7 @@ def test_dm_env_seed_and_discount():
     env.close()
 
 
-def test_lost_target_terminates_with_discount_zero():
+def test_lost_target_terminates_with_discount_zero(dm_env):
     from experiments.envs.dm import QoloEnv
 
     env = QoloEnv(seed=0, observations=("twist",), rewards={"lost_error_m": 0.5,
@@ -258,6 +276,17 @@ def test_render_rgb_array():
     env.step(np.zeros(2, np.float32))
     assert env.render().shape == (48, 64, 3)
     env.close()
+
+
+def test_package_imports_without_the_optional_dependencies():
+    code = (
+        "import sys; sys.modules['gymnasium'] = None; sys.modules['dm_env'] = None\n"
+        "import experiments.envs as E\n"
+        "assert E.register_envs() is False\n"
+        "from experiments.envs.core import QoloCore\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
 
 
 def test_core_without_adapters():
