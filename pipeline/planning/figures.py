@@ -19,7 +19,7 @@ from pipeline.planning.config import ModulationConfig
 from pipeline.planning.modulation import ellipse_gamma, linear_ds, modulated_field
 from pipeline.planning.reference_points import cluster_reference_points
 
-__all__ = ["plot_thesis_figures", "FIGURES"]
+__all__ = ["plot_thesis_figures", "figure_specs"]
 
 _log = logging.getLogger(__name__)
 
@@ -198,31 +198,33 @@ def _fig_side_attractor(plt):
     return fig
 
 
-FIGURES: Dict[str, Callable] = {
-    "fig5_02_ds_attractor_origin": _fig_ds([0.0, 0.0], 1.0, title="A = 1, ξa = (0, 0)"),
-    "fig5_03_ds_attractor_3_3": _fig_ds([3.0, 3.0], 1.0, title="A = 1, ξa = (3, 3)"),
-    "fig5_04a_ds_gain_3": _fig_ds([0.0, 0.0], 3.0, title="A = 3"),
-    "fig5_04b_ds_gain_10": _fig_ds([0.0, 0.0], 10.0, title="A = 10"),
-    "fig5_05_moving_attractor": _fig_ds([0.0, 0.0], 1.0, (1.0, 0.0), title="ξ̇a = (1, 0) (Eq. 5.29)"),
-    "fig5_06_single_obstacle": _fig_single(None, title="single obstacle, ξr = C"),
-    "fig5_07_single_obstacle_ref_offset": _fig_single([1.5, 2.0], title="single obstacle, ξr = (1.5, 2)"),
-    "fig5_08_gamma_c1": _fig_gamma_c(1.0),
-    "fig5_09_gamma_c3": _fig_gamma_c(3.0),
-    "fig5_10_gamma_c10": _fig_gamma_c(10.0),
-    "fig5_11_moving_obstacle_fixed_target": _fig_moving_obstacle((0.0, 0.0)),
-    "fig5_12_moving_obstacle_moving_target": _fig_moving_obstacle((1.0, 0.0)),
-    "fig5_13_multiple_obstacles": _fig_multi,
-    "fig5_14_overlapping_obstacles": _fig_overlap,
-    "fig5_15_attractor_inside_obstacle": _fig_attractor_inside,
-    "fig5_16_robot_shape": _fig_robot_shape,
-    "fig5_17_side_attractor": _fig_side_attractor,
-}
+def figure_specs() -> Dict[str, Callable]:
+    """Name → figure builder (a fresh dict each call; no module-level registry)."""
+    return {
+        "fig5_02_ds_attractor_origin": _fig_ds([0.0, 0.0], 1.0, title="A = 1, ξa = (0, 0)"),
+        "fig5_03_ds_attractor_3_3": _fig_ds([3.0, 3.0], 1.0, title="A = 1, ξa = (3, 3)"),
+        "fig5_04a_ds_gain_3": _fig_ds([0.0, 0.0], 3.0, title="A = 3"),
+        "fig5_04b_ds_gain_10": _fig_ds([0.0, 0.0], 10.0, title="A = 10"),
+        "fig5_05_moving_attractor": _fig_ds([0.0, 0.0], 1.0, (1.0, 0.0), title="ξ̇a = (1, 0) (Eq. 5.29)"),
+        "fig5_06_single_obstacle": _fig_single(None, title="single obstacle, ξr = C"),
+        "fig5_07_single_obstacle_ref_offset": _fig_single([1.5, 2.0], title="single obstacle, ξr = (1.5, 2)"),
+        "fig5_08_gamma_c1": _fig_gamma_c(1.0),
+        "fig5_09_gamma_c3": _fig_gamma_c(3.0),
+        "fig5_10_gamma_c10": _fig_gamma_c(10.0),
+        "fig5_11_moving_obstacle_fixed_target": _fig_moving_obstacle((0.0, 0.0)),
+        "fig5_12_moving_obstacle_moving_target": _fig_moving_obstacle((1.0, 0.0)),
+        "fig5_13_multiple_obstacles": _fig_multi,
+        "fig5_14_overlapping_obstacles": _fig_overlap,
+        "fig5_15_attractor_inside_obstacle": _fig_attractor_inside,
+        "fig5_16_robot_shape": _fig_robot_shape,
+        "fig5_17_side_attractor": _fig_side_attractor,
+    }
 
 
 def plot_thesis_figures(out_dir, only: Optional[Iterable[str]] = None, dpi: int = 90) -> List[Path]:
     """Render the ch. 5 figures as PNG files in ``out_dir``; returns their paths.
 
-    ``only``: names (keys of :data:`FIGURES`, or prefixes such as ``"fig5_06"``) to render.
+    ``only``: names (keys of :func:`figure_specs`, or prefixes such as ``"fig5_06"``) to render.
     """
     import matplotlib
 
@@ -231,13 +233,14 @@ def plot_thesis_figures(out_dir, only: Optional[Iterable[str]] = None, dpi: int 
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    names = list(FIGURES)
+    specs = figure_specs()
+    names = list(specs)
     if only is not None:
         wanted = list(only)
         names = [n for n in names if any(n.startswith(w) for w in wanted)]
     paths: List[Path] = []
     for name in names:
-        fig = FIGURES[name](plt)
+        fig = specs[name](plt)
         path = out / f"{name}.png"
         fig.tight_layout()
         fig.savefig(path, dpi=dpi)

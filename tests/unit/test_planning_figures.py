@@ -19,9 +19,9 @@ def test_importing_planning_does_not_import_matplotlib():
 
 def test_plot_thesis_figures_writes_png_files(tmp_path):
     pytest.importorskip("matplotlib")
-    from pipeline.planning.figures import FIGURES, plot_thesis_figures
+    from pipeline.planning.figures import figure_specs, plot_thesis_figures
 
-    assert len(FIGURES) >= 16
+    assert len(figure_specs()) >= 16
     paths = plot_thesis_figures(tmp_path, only=["fig5_06", "fig5_15"])
     assert [p.name for p in paths] == ["fig5_06_single_obstacle.png", "fig5_15_attractor_inside_obstacle.png"]
     for p in paths:
