@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import importlib
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -11,6 +13,7 @@ __all__ = [
     "cov_to_ellipse",
     "group_sums",
     "SQRT3",
+    "SingleThread",
 ]
 
 SQRT3 = float(np.sqrt(3.0))
@@ -100,3 +103,23 @@ def group_sums(labels: np.ndarray, values: np.ndarray, n_groups: int) -> np.ndar
     for j in range(values.shape[1]):
         out[:, j] = np.bincount(labels, weights=values[:, j], minlength=n_groups)
     return out
+
+
+class SingleThread:
+    """Reusable context limiting the BLAS/OpenMP pools to one thread around sklearn calls.
+
+    sklearn's KMeans/GMM use OpenMP; on a shared 2-core machine the default thread count makes
+    KMeans(10) ≈ 10× slower (45 ms instead of 4 ms measured here).  Uses threadpoolctl (a
+    scikit-learn dependency); the controller is built once, entering the limit costs ≈ 10 µs.
+    """
+
+    def __init__(self, enabled: bool = True):
+        self._ctl = None
+        if enabled:
+            try:
+                self._ctl = importlib.import_module("threadpoolctl").ThreadpoolController()
+            except (ImportError, AttributeError):  # pragma: no cover - old threadpoolctl
+                self._ctl = None
+
+    def __call__(self):
+        return self._ctl.limit(limits=1) if self._ctl is not None else contextlib.nullcontext()

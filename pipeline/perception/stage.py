@@ -9,7 +9,7 @@ from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
-from pipeline.perception.common import Detections
+from pipeline.perception.common import Detections, SingleThread
 from pipeline.perception.dbscan import DBSCANConfig, detect_dbscan
 from pipeline.perception.enlargement import ENLARGEMENTS, enlarge_obstacles
 from pipeline.perception.gmm import GMMApproachConfig, GMMConfig, GMMDetector, detect_gmm_approach
@@ -42,6 +42,8 @@ class PerceptionConfig:
     enlargement (``enlargement`` "linear" Eq 8.4, "sqrt" Eq 8.11, "none").  ``max_view_rad_m`` /
     ``analysis_rad_m`` are the thesis' max_view_rad / analysis_rad (§7.2.3).  The top-level
     ``velocity_filter`` and ``initial_target_hint`` override the ones in ``tracker``/``target``.
+    ``limit_threads`` runs the sklearn-based detectors with one BLAS/OpenMP thread (see
+    :class:`~pipeline.perception.common.SingleThread`); our "segments" detector needs none.
     """
 
     method: str = "segments"
@@ -53,6 +55,7 @@ class PerceptionConfig:
     analysis_rad_m: float = 3.0
     initial_target_hint: Optional[Tuple[float, float]] = None
     exclude_target: bool = True
+    limit_threads: bool = True
     segmentation: SegmentationConfig = SegmentationConfig()
     dbscan: DBSCANConfig = DBSCANConfig()
     kmeans: KMeansConfig = KMeansConfig()
@@ -165,6 +168,7 @@ class Perception:
         self._tracker_cfg = dataclasses.replace(config.tracker, velocity_filter=config.velocity_filter)
         self._target_cfg = dataclasses.replace(config.target, initial_target_hint=config.initial_target_hint)
         self.detector = make_detector(config, self.seed)
+        self._threads = SingleThread(config.limit_threads and config.method != "segments")
         self.tracker = MultiTargetTracker(self._tracker_cfg)
         self.chooser = TargetChooser(self._target_cfg)
 
@@ -186,7 +190,8 @@ class Perception:
         det = None
         if len(sp):
             try:
-                det = self.detector.detect(sp, t, people)
+                with self._threads():
+                    det = self.detector.detect(sp, t, people)
             except (ValueError, FloatingPointError, np.linalg.LinAlgError, IndexError) as exc:
                 _LOG.warning("perception: detector %s failed: %s", cfg.method, exc)
                 status = "detector_error"

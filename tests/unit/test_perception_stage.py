@@ -200,3 +200,14 @@ def test_bench_cases_give_timings_and_quality_per_method():
     stage = [r for r in rows if r["name"].startswith("stage:")]
     assert [r["name"] for r in stage] == ["stage:segments", "stage:kmeans"]
     assert all(r["median_ms"] > 0 and 0.0 <= r["precision"] <= 1.0 for r in stage)
+
+
+def test_single_thread_context_is_reusable():
+    from pipeline.perception.common import SingleThread
+
+    st = SingleThread(True)
+    for _ in range(2):
+        with st():
+            pass
+    with SingleThread(False)():
+        pass
