@@ -142,7 +142,7 @@ def plot_grid_search(rows: Sequence[Dict[str, float]], out_dir, prefix: str = "g
         fig = plt.figure(figsize=(6, 5))
         ax = fig.add_subplot(projection="3d")
         sc = ax.scatter(k[:, 0], k[:, 1], k[:, 2], c=c, cmap="viridis", s=18)
-        fig.colorbar(sc, ax=ax, shrink=0.7)
+        fig.colorbar(sc, ax=ax, shrink=0.7, pad=0.12)
         ax.set_xlabel("k1")
         ax.set_ylabel("k2")
         ax.set_zlabel("k3")
