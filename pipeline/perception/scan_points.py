@@ -99,24 +99,26 @@ def scans_to_points(
         return ScanPoints(status="bad_pose")
     if not scans:
         return ScanPoints(status="empty_scan")
-    pts_l, sen_l, beam_l, rng_l = [], [], [], []
-    n_beams, full, origins, steps = [], [], [], []
-    for si, scan in enumerate(scans):
+    # Per-scan metadata (scalar work), then one vectorised pass over all beams of all scans.
+    ang_l, rng_l, ok_l = [], [], []
+    n_beams, full, poses, steps = [], [], [], []
+    for scan in scans:
         sp = sensor_world_pose(pose, scan.mount_pose)
         if not np.isfinite(sp).all():
             sp = pose.copy()
-        ang = np.asarray(scan.angles_rad, dtype=float)
-        rng = np.asarray(scan.ranges_m, dtype=float)
+        ang = scan.angles_rad
+        rng = scan.ranges_m
         n = ang.shape[0]
         finite_ang = np.isfinite(ang)
-        if n > 1 and not (finite_ang.all() and np.all(ang[1:] > ang[:-1])):
+        all_finite = bool(finite_ang.all())
+        if n > 1 and not (all_finite and np.all(ang[1:] > ang[:-1])):
             order = np.argsort(np.where(finite_ang, ang, np.inf), kind="stable")
             ang, rng = ang[order], rng[order]
             finite_ang = finite_ang[order]
         n_beams.append(n)
-        origins.append(sp[:2])
-        if n >= 2 and finite_ang.all():
-            span = ang[-1] - ang[0]
+        poses.append(sp)
+        if n >= 2 and all_finite:
+            span = float(ang[-1] - ang[0])
             step = span / (n - 1)
             steps.append(step if step > 0 else np.deg2rad(1.0))
             full.append(bool(span + 1.5 * step >= 2.0 * np.pi))
@@ -124,30 +126,38 @@ def scans_to_points(
             steps.append(np.deg2rad(1.0))
             full.append(False)
         max_r = min(float(max_view_rad_m), float(scan.max_range_m) if np.isfinite(scan.max_range_m) else np.inf)
-        ok = (rng > min_range_m) & (rng <= max_r) & finite_ang  # NaN compares False
-        if not ok.any():
-            continue
-        idx = np.nonzero(ok)[0]
-        r = rng[idx] - shrink_m
-        a = ang[idx] + sp[2]
-        keep = r > 0.0
-        idx, r, a = idx[keep], r[keep], a[keep]
-        p = np.stack([sp[0] + r * np.cos(a), sp[1] + r * np.sin(a)], axis=1)
-        d2 = (p[:, 0] - pose[0]) ** 2 + (p[:, 1] - pose[1]) ** 2
-        inside = d2 <= analysis_rad_m * analysis_rad_m
-        pts_l.append(p[inside])
-        sen_l.append(np.full(int(inside.sum()), si, np.int64))
-        beam_l.append(idx[inside].astype(np.int64))
-        rng_l.append(rng[idx[inside]])
+        ok = (rng > max(min_range_m, shrink_m)) & (rng <= max_r)  # NaN compares False
+        if not all_finite:
+            ok &= finite_ang
+        ang_l.append(ang)
+        rng_l.append(rng)
+        ok_l.append(ok)
+    poses_a = np.asarray(poses, float).reshape(-1, 3)
     common = dict(
         n_beams=_ro(np.asarray(n_beams, np.int64)), full_circle=_ro(np.asarray(full, bool)),
-        origins=_ro(np.asarray(origins, float).reshape(-1, 2)),
-        beam_step_rad=_ro(np.asarray(steps, float)),
+        origins=_ro(poses_a[:, :2].copy()), beam_step_rad=_ro(np.asarray(steps, float)),
     )
-    if not pts_l or sum(len(p) for p in pts_l) == 0:
+    nb = np.asarray(n_beams, np.int64)
+    ok = np.concatenate(ok_l) if len(ok_l) > 1 else ok_l[0]
+    idx = np.nonzero(ok)[0]
+    if idx.size == 0:
         return ScanPoints(status="empty_scan", **common)
+    offs = np.cumsum(nb) - nb
+    sensor = np.repeat(np.arange(len(scans), dtype=np.int64), nb)[idx]
+    rng_all = (np.concatenate(rng_l) if len(rng_l) > 1 else rng_l[0])[idx]
+    ang_all = (np.concatenate(ang_l) if len(ang_l) > 1 else ang_l[0])[idx]
+    sp = poses_a[sensor]
+    r = rng_all - shrink_m
+    a = ang_all + sp[:, 2]
+    px = sp[:, 0] + r * np.cos(a)
+    py = sp[:, 1] + r * np.sin(a)
+    inside = (px - pose[0]) ** 2 + (py - pose[1]) ** 2 <= analysis_rad_m * analysis_rad_m
+    if not inside.any():
+        return ScanPoints(status="empty_scan", **common)
+    sel = np.nonzero(inside)[0]
+    sensor = sensor[sel]
     return ScanPoints(
-        points=_ro(np.concatenate(pts_l)), sensor=_ro(np.concatenate(sen_l)),
-        beam=_ro(np.concatenate(beam_l)), ranges_m=_ro(np.concatenate(rng_l)),
+        points=_ro(np.stack([px[sel], py[sel]], axis=1)), sensor=_ro(sensor),
+        beam=_ro(idx[sel] - offs[sensor]), ranges_m=_ro(rng_all[sel]),
         status="ok", **common,
     )
