@@ -15,15 +15,11 @@ adapters are optional dependencies (extra ``envs``): this package imports neithe
 
 from __future__ import annotations
 
-import logging
-
 from experiments.envs.core import ACTION_MODES, OBSERVATION_KEYS, EnvConfig, QoloCore
 from experiments.envs.rewards import RewardConfig
 
 __all__ = ["EnvConfig", "RewardConfig", "QoloCore", "register_envs", "ENV_ID",
            "OBSERVATION_KEYS", "ACTION_MODES"]
-
-log = logging.getLogger(__name__)
 
 ENV_ID = "Qolo/Follow-v0"
 

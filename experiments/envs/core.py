@@ -17,7 +17,8 @@ positions and velocities in the *robot frame* of the pose estimate, x forward, y
 
 - ``lidar`` (B,): front then rear ranges in metres, ``inf``/NaN → max range; ``lidar_bins``
   min-pools each sensor's beams into that many bins (None: every beam).
-- ``twist`` (2,): the estimated (v, ω) of the robot.
+- ``twist`` (2,): the estimated (v, ω) of the robot (bounds: twice the command limits, to
+  leave room for estimate noise; every entry is clipped into its bounds, NaN → 0).
 - ``target`` (5,): (x, y, vx, vy, visible) of the target, from the pipeline's perception
   (``target_source = "perception"``) or the ground truth; zeros with visible = 0 when unknown.
 - ``obstacles`` (K, 5) and ``obstacles_mask`` (K,): the K nearest obstacles (x, y, vx, vy, radius),
@@ -225,7 +226,6 @@ class QoloCore:
             (float(r.v_max_mps - r.v_min_mps), float(2.0 * r.omega_max_radps)),
         )
         self._steps = 0
-        self._info: Dict[str, Any] = {}
         self._pipeline_cmd = np.zeros(2)
         self.episode_seed: Optional[int] = None
 
