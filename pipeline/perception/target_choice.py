@@ -84,6 +84,8 @@ class TargetChooser:
         self._vel = np.zeros(2)
         self._radius = self.config.default_radius_m
         self._t_seen = 0.0
+        self._t_pos = 0.0
+        self._t_now = 0.0
         self._support: dict = {}
         self._hint_radius = self.config.hint_radius_m
         self._t_search = None
@@ -133,9 +135,12 @@ class TargetChooser:
     def step(self, tracks: TrackSet, people: Optional[PeopleDetections], t_s: float) -> Tuple[Target, str]:
         """Update the choice; returns the ``Target`` and a status ("ok", "coasting",
         "target_lost", "searching")."""
+        if t_s is not None and np.isfinite(t_s):
+            self._t_now = float(t_s)
+        t = self._t_now  # a NaN clock is replaced by the last finite one
         cfg = self.config
         ids = tracks.track_id
-        if self._mode in ("tracking",):
+        if self._mode == "tracking":
             idx = np.nonzero(ids == self._track_id)[0]
             if idx.size == 0:
                 self._mode = "lost"
@@ -143,23 +148,26 @@ class TargetChooser:
                 i = int(idx[0])
                 self._pos = tracks.position[i].copy()
                 self._vel = tracks.velocity[i].copy()
-                self._radius = float(np.max(tracks.axes_m[i])) if np.isfinite(tracks.axes_m[i]).all() else cfg.default_radius_m
+                self._t_pos = t
+                ax = tracks.axes_m[i]
+                self._radius = float(np.max(ax)) if np.isfinite(ax).all() else cfg.default_radius_m
                 if tracks.misses[i] == 0:
-                    self._t_seen = t_s
-                    return self._target(t_s, visible=True, conf=1.0), "ok"
+                    self._t_seen = t
+                    return self._target(t, self._pos, True, 1.0), "ok"
                 conf = max(0.0, 1.0 - tracks.misses[i] / 20.0)
-                return self._target(t_s, visible=False, conf=conf), "coasting"
+                return self._target(t, self._pos, False, conf), "coasting"
         if self._mode == "lost":
-            dt = float(np.clip(t_s - self._t_seen, 0.0, None)) if np.isfinite(t_s) else 0.0
-            pred = self._pos + self._vel * min(dt, cfg.predict_horizon_s)
-            if dt > cfg.lost_timeout_s:
+            dt_lost = max(t - self._t_seen, 0.0)
+            dt_pred = min(max(t - self._t_pos, 0.0), max(cfg.predict_horizon_s - (self._t_pos - self._t_seen), 0.0))
+            pred = self._pos + self._vel * dt_pred
+            if dt_lost > cfg.lost_timeout_s:
                 self._mode = "searching"
                 self._hint = pred
                 self._hint_radius = cfg.max_reacquire_radius_m
                 self._t_search = None
                 self._track_id = -1
             else:
-                radius = min(cfg.reacquire_radius_m + cfg.search_speed_mps * dt, cfg.max_reacquire_radius_m)
+                radius = min(cfg.reacquire_radius_m + cfg.search_speed_mps * dt_lost, cfg.max_reacquire_radius_m)
                 cand = np.nonzero(tracks.confirmed & (tracks.misses == 0))[0]
                 if cand.size:
                     d = np.hypot(tracks.position[cand, 0] - pred[0], tracks.position[cand, 1] - pred[1])
@@ -167,23 +175,22 @@ class TargetChooser:
                     if d[j] <= radius:
                         self._track_id = int(ids[cand[j]])
                         self._mode = "tracking"
-                        return self.step(tracks, None, t_s)
-                t = Target(position=pred, velocity=self._vel, track_id=self._track_id, confidence=0.5 * max(0.0, 1.0 - dt / cfg.lost_timeout_s),
-                           visible=False, radius_m=self._radius, t_s=t_s)
-                return t, "target_lost"
+                        return self.step(tracks, None, t)
+                conf = 0.5 * max(0.0, 1.0 - dt_lost / cfg.lost_timeout_s)
+                return self._target(t, pred, False, conf), "target_lost"
         # Searching.
-        tid = self._acquire(tracks, t_s, people)
+        tid = self._acquire(tracks, t, people)
         if tid >= 0:
             self._track_id = tid
             self._ever_id = tid
             self._mode = "tracking"
             self._support = {}
-            return self.step(tracks, None, t_s)
-        return Target(position=self._pos, velocity=np.zeros(2), track_id=self._track_id,
-                      confidence=0.0, visible=False, radius_m=self._radius, t_s=t_s), "searching"
+            return self.step(tracks, None, t)
+        return self._target(t, self._pos, False, 0.0, moving=False), "searching"
 
-    def _target(self, t_s: float, visible: bool, conf: float) -> Target:
-        pos = np.where(np.isfinite(self._pos), self._pos, 0.0)
-        vel = np.where(np.isfinite(self._vel), self._vel, 0.0)
+    def _target(self, t_s: float, pos, visible: bool, conf: float, moving: bool = True) -> Target:
+        pos = np.where(np.isfinite(pos), pos, 0.0)
+        vel = np.where(np.isfinite(self._vel), self._vel, 0.0) if moving else np.zeros(2)
         return Target(position=pos, velocity=vel, track_id=self._track_id, confidence=conf,
-                      visible=visible, radius_m=self._radius, t_s=t_s)
+                      visible=visible, radius_m=self._radius if np.isfinite(self._radius) else
+                      self.config.default_radius_m, t_s=t_s)

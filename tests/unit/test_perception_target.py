@@ -1,6 +1,7 @@
 """Target choice (Alg 13): acquisition, robustness to false positives, re-acquisition after occlusion."""
 
 import numpy as np
+import pytest
 
 from pipeline.perception import Perception, PerceptionConfig
 from pipeline.perception.target_choice import thesis_target_choice
@@ -113,3 +114,30 @@ def test_hint_search_radius_grows_while_the_target_is_out_of_range():
         out = per.step(scans, robot_at(POSE, t), None, t)
     assert out.target.acquired and out.target.visible
     assert np.hypot(*(out.target.position - tp)) < 0.1
+
+
+def test_lost_target_prediction_is_not_extrapolated_twice():
+    """After the track dies the prediction continues from the coasted estimate, not from the
+    last sighting plus the whole time since (which would double the coasting displacement)."""
+    from pipeline.perception.target_choice import TargetChooser
+    from pipeline.perception.tracking import TrackSet
+
+    def ts(pos, misses):
+        n = len(pos)
+        return TrackSet(track_id=np.arange(n), position=np.asarray(pos, float).reshape(-1, 2),
+                        velocity=np.tile([1.0, 0.0], (n, 1)), axes_m=np.full((n, 2), 0.25),
+                        angle_rad=np.zeros(n), hits=np.full(n, 5), misses=np.full(n, misses),
+                        confirmed=np.ones(n, bool), updated=np.full(n, misses == 0))
+
+    ch = TargetChooser()
+    ch.reset((0.0, 0.0))
+    tgt, st = ch.step(ts([[0.0, 0.0]], 0), None, 0.0)
+    assert st == "ok"
+    tgt, st = ch.step(ts([[0.5, 0.0]], 10), None, 0.5)  # coasted 0.5 s at 1 m/s
+    assert st == "coasting"
+    empty = ts(np.zeros((0, 2)), 0)
+    tgt, st = ch.step(empty, None, 0.6)
+    assert st == "target_lost"
+    assert tgt.position[0] == pytest.approx(0.6, abs=1e-9)
+    tgt, st = ch.step(empty, None, float("nan"))
+    assert np.isfinite(tgt.position).all()
