@@ -6,7 +6,9 @@ robot's Table 6.1 limits, or a residual (Δv, Δω) within ``residual_scale`` in
 The reward and terminations are documented in ``experiments.envs.rewards``.
 
 Seeding follows gymnasium: ``reset(seed=s)`` seeds ``np_random`` and builds the world with seed
-``s``; ``reset()`` without a seed draws the next episode seed from ``np_random``.  ``render()``
+``s``; ``reset()`` without a seed draws the next episode seed from ``np_random`` (``options`` is
+accepted and ignored).  ``step()`` after a terminal step raises until ``reset()``; the vector
+envs' autoreset handles this.  ``render()``
 with ``render_mode="rgb_array"`` returns an RGB frame from the EGL renderer (set
 ``MUJOCO_GL=egl`` before mujoco is imported).
 """
