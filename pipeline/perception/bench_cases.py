@@ -110,7 +110,8 @@ def quality(case: BenchCase, method: str = "segments", seed: int = 0, warmup: in
     for k, fr in enumerate(case.frames):
         out = per.step(fr.scans, fr.robot, fr.people, k * DT)
         if k >= warmup:
-            ev.update(fr.robot.pose, out.tracks, fr.gt_positions, fr.gt_ids, fr.gt_visible, out.target, None)
+            ev.update(fr.robot.pose, out.tracks, fr.gt_positions, fr.gt_ids, fr.gt_visible, out.target, None,
+                      gt_velocities=fr.gt_velocities)
     return ev.summary()
 
 
@@ -154,7 +155,8 @@ def run_bench(beams: Sequence[int] = (360, 720), methods: Sequence[str] = METHOD
             for name, fn in stage_callables(case, methods, seed).items():
                 row = {"case": case.name, "name": name, **time_callable(fn, n_calls)}
                 q = quality(case, name.split(":", 1)[1], seed)
-                row.update({k: q[k] for k in ("precision", "recall", "centroid_error_m", "id_switches")})
+                row.update({k: q[k] for k in ("precision", "recall", "centroid_error_m", "velocity_error_mps",
+                                              "id_switches")})
                 rows.append(row)
                 _LOG.info("bench %s %s: %.3f ms", case.name, name, row["median_ms"])
     return rows

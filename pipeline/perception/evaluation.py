@@ -41,6 +41,8 @@ class DetectionEvaluator:
         self.n_gt = 0
         self.err_sum = 0.0
         self.err_n = 0
+        self.vel_err_sum = 0.0
+        self.vel_err_n = 0
         self.id_switches = 0
         self.target_frames = 0
         self.target_lost_frames = 0
@@ -49,7 +51,9 @@ class DetectionEvaluator:
         self._last_track_of: Dict[int, int] = {}
 
     def update(self, robot_pose, tracks: Obstacles, gt_positions, gt_ids, gt_visible=None,
-               target_estimate: Optional[Target] = None, gt_target_id: Optional[int] = None) -> None:
+               target_estimate: Optional[Target] = None, gt_target_id: Optional[int] = None,
+               gt_velocities=None) -> None:
+        """Add one frame.  ``gt_velocities[P,2]`` (optional) adds the velocity error of matches."""
         self.frames += 1
         rp = np.asarray(robot_pose, float).reshape(-1)[:2]
         gt = np.asarray(gt_positions, float).reshape(-1, 2)
@@ -64,6 +68,11 @@ class DetectionEvaluator:
             tid = np.concatenate([tid, [target_estimate.track_id]])
         okt = np.isfinite(tc).all(axis=1)
         tc, tid = tc[okt], tid[okt]
+        gv = None if gt_velocities is None else np.asarray(gt_velocities, float).reshape(-1, 2)[okg]
+        tv = tracks.velocity if tracks is not None else np.zeros((0, 2))
+        if tv.shape[0] < tc.shape[0]:  # the target estimate appended above
+            tv = np.concatenate([tv, target_estimate.velocity[None]])
+        tv = tv[okt]
         gt, gid, vis = gt[okg], gid[okg], vis[okg]
         if not np.isfinite(rp).all():
             rp = np.zeros(2)
@@ -89,6 +98,9 @@ class DetectionEvaluator:
             if relevant[c]:
                 self.err_sum += float(d[r, c])
                 self.err_n += 1
+                if gv is not None and np.isfinite(gv[c]).all():
+                    self.vel_err_sum += float(np.hypot(*(tv[r] - gv[c])))
+                    self.vel_err_n += 1
             g = int(gid[c])
             t = int(tid[r])
             if t >= 0:
@@ -115,6 +127,7 @@ class DetectionEvaluator:
             "precision": self.tp_tracks / self.n_tracks if self.n_tracks else 1.0,
             "recall": self.tp_gt / self.n_gt if self.n_gt else 1.0,
             "centroid_error_m": self.err_sum / self.err_n if self.err_n else 0.0,
+            "velocity_error_mps": self.vel_err_sum / self.vel_err_n if self.vel_err_n else 0.0,
             "id_switches": int(self.id_switches),
             "target_lost_frames": int(self.target_lost_frames),
             "target_frames": int(self.target_frames),

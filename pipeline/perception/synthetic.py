@@ -108,6 +108,7 @@ class CrowdFrame:
     gt_positions: np.ndarray
     gt_ids: np.ndarray
     gt_visible: np.ndarray
+    gt_velocities: np.ndarray = None
 
 
 class SyntheticCrowd:
@@ -173,7 +174,7 @@ class SyntheticCrowd:
         return CrowdFrame(t_s=t_s, scans=tuple(scans),
                           robot=RobotState(t_s=t_s, pose=pose, twist=np.array([np.hypot(*self.robot_vel), 0.0])),
                           people=people, gt_positions=self.pos.copy(), gt_ids=self.ids.copy(),
-                          gt_visible=visible)
+                          gt_visible=visible, gt_velocities=self.vel.copy())
 
 
 def synth_people_detections(positions, t_s, rng: np.random.Generator, noise_m=0.05,
