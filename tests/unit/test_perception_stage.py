@@ -211,3 +211,10 @@ def test_single_thread_context_is_reusable():
             pass
     with SingleThread(False)():
         pass
+
+
+def test_evaluator_velocity_error_when_ground_truth_velocities_are_given():
+    ev = DetectionEvaluator()
+    tracks = Obstacles.circles([[1.0, 0.0]], 0.25, velocity=[[1.0, 0.0]], track_id=[0])
+    ev.update((0.0, 0.0, 0.0), tracks, [[1.0, 0.0]], [3], None, None, None, gt_velocities=[[1.0, 0.5]])
+    assert ev.summary()["velocity_error_mps"] == pytest.approx(0.5)
