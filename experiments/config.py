@@ -124,6 +124,7 @@ class ScenarioConfig:
     sim: SimSection = field(default_factory=SimSection)
     render: RenderConfig = field(default_factory=RenderConfig)
     metrics: MetricsConfig = field(default_factory=MetricsConfig)
+    faults: Dict[str, Any] = field(default_factory=dict)
     source: str = "<memory>"
 
     def world_spec(self) -> WorldSpec:
@@ -145,7 +146,7 @@ class ScenarioConfig:
 
 _TOP_KEYS = {
     "name", "description", "duration_s", "seed", "robot", "target", "goal", "pedestrians",
-    "obstacles", "crowd", "pipeline", "sim", "render", "metrics",
+    "obstacles", "crowd", "pipeline", "sim", "render", "metrics", "faults",
 }
 
 
@@ -227,6 +228,10 @@ def parse_scenario(data: Dict[str, Any], source: str) -> ScenarioConfig:
         kw["render"] = parse_dataclass(RenderConfig, data["render"], "render", source)
     if "metrics" in data:
         kw["metrics"] = parse_dataclass(MetricsConfig, data["metrics"], "metrics", source)
+    if "faults" in data:
+        if not isinstance(data["faults"], dict):
+            raise ScenarioError(f"{source}: faults: expected a table")
+        kw["faults"] = data["faults"]
     if kw.get("goal") is None and kw.get("target") is None:
         raise ScenarioError(f"{source}: goal: a scenario needs a [goal] or a [target] table")
     return ScenarioConfig(**kw)

@@ -77,6 +77,11 @@ def run_episode(
         goal_tolerance_m=scenario.goal.tolerance_m if scenario.goal else 0.3,
     )
     evaluator = getattr(policy, "make_evaluator", lambda: None)()
+    injector = None
+    if scenario.faults:
+        from experiments.faults import build_fault_injector  # fault injection (robustness)
+
+        injector = build_fault_injector(scenario, np.random.default_rng([seed, 2]), policy)
 
     recorder = None
     rrd_path = out_dir / "recording.rrd"
@@ -113,6 +118,8 @@ def run_episode(
             else PeopleDetections.empty(t_s)
         )
         gt = GroundTruthView(peds=peds, robot=truth, obstacles=world.spec.obstacles)
+        if injector is not None:
+            scans, people, est = injector.apply(k, t_s, scans, people, est)
         t0 = time.perf_counter()
         cmd, info = policy.step(scans, est, people, t_s, ground_truth=gt)
         step_ms = (time.perf_counter() - t0) * 1e3
@@ -165,6 +172,8 @@ def run_episode(
     if evaluator is not None and hasattr(evaluator, "summary"):
         summary["detection"] = evaluator.summary()
     summary["pipeline"] = getattr(policy, "describe", lambda: {})()
+    if injector is not None:
+        summary["faults"] = injector.summary()
 
     video_path = None
     if renderer is not None:
