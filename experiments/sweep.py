@@ -655,7 +655,7 @@ def _progress(total: int, initial: int, enabled: bool, desc: str):
 
 
 def _run_local(todo: List[Dict[str, Any]], cells_dir: Path, workers: int, bar,
-               max_pool_restarts: int = 3) -> List[Dict[str, Any]]:
+               max_pool_restarts: int = 20) -> List[Dict[str, Any]]:
     import multiprocessing
 
     results: List[Dict[str, Any]] = []
@@ -667,8 +667,29 @@ def _run_local(todo: List[Dict[str, Any]], cells_dir: Path, workers: int, bar,
     ctx = multiprocessing.get_context("spawn")
     pending = list(todo)
     restarts = 0
+    suspects: set = set()
     while pending:
-        ex = ProcessPoolExecutor(max_workers=min(workers, len(pending)), mp_context=ctx)
+        # Cells in flight when a worker died run alone first, each in its own one-worker pool:
+        # if that pool breaks too, the cell killed its worker and is recorded as failed.
+        for c in [c for c in pending if c["id"] in suspects]:
+            ex = ProcessPoolExecutor(max_workers=1, mp_context=ctx, initializer=_worker_init)
+            try:
+                meta = ex.submit(execute_cell, c, str(cells_dir), "local").result()
+            except BrokenProcessPool:
+                _clean_stale(cells_dir)
+                meta = _record_crash(c, cells_dir)
+            except BaseException:
+                _terminate_pool(ex)
+                raise
+            ex.shutdown(wait=True)
+            results.append(meta)
+            pending.remove(c)
+            suspects.discard(c["id"])
+            bar.update(1)
+        if not pending:
+            break
+        ex = ProcessPoolExecutor(max_workers=min(workers, len(pending)), mp_context=ctx,
+                                 initializer=_worker_init)
         futs = {ex.submit(execute_cell, c, str(cells_dir), "local"): c for c in pending}
         broken = False
         try:
@@ -688,22 +709,59 @@ def _run_local(todo: List[Dict[str, Any]], cells_dir: Path, workers: int, bar,
                         results.append({**c, "status": "failed", "error": f"worker: {exc}"})
                         pending.remove(c)
                         bar.update(1)
-        except BaseException:
-            ex.shutdown(wait=False, cancel_futures=True)
+        except BaseException:  # Ctrl-C: stop now; finished cells are already on disk
+            _terminate_pool(ex)
             raise
         ex.shutdown(wait=True, cancel_futures=True)
         if broken:
             restarts += 1
-            # a worker died (killed, segfault, OOM): finished cells are on disk; retry the rest
+            # A worker died (killed, segfault, OOM).  Finished cells are on disk; the cells that
+            # were in flight left a .tmp-<id>-* dir: they become suspects, the others are retried.
             pending = [c for c in pending if not cell_done(cells_dir, _cell_from_desc(c))]
+            suspects |= {c["id"] for c in pending if any(cells_dir.glob(f".tmp-{c['id']}-*"))}
+            _clean_stale(cells_dir)
             if restarts > max_pool_restarts:
                 log.error("process pool broke %d times; %d cells left for the next run",
                           restarts, len(pending))
-                for c in pending:
-                    results.append({**c, "status": "failed", "error": "worker process died"})
                 break
-            log.warning("a worker process died; restarting the pool for %d cells", len(pending))
+            if pending:
+                log.warning("a worker process died; %d cells left (%d run alone first)",
+                            len(pending), len(suspects))
     return results
+
+
+def _record_crash(c: Dict[str, Any], cells_dir: Path) -> Dict[str, Any]:
+    """Write a failed cell whose worker process died twice while running it."""
+    final = cells_dir / c["dir"]
+    prev = _read_cell_json(final) or {}
+    tmp = cells_dir / f".tmp-{c['id']}-{os.getpid()}-{time.monotonic_ns()}"
+    tmp.mkdir(parents=True)
+    meta = {k: c[k] for k in ("id", "dir", "kind", "scenario", "params", "seed")}
+    meta.update(status="failed", attempt=int(prev.get("attempt", 0)) + 1, backend="local",
+                error="worker process died while running this cell (alone, after dying once with it in flight): "
+                          "killed, crashed or out of memory")
+    (tmp / "traceback.txt").write_text(meta["error"] + "\n", encoding="utf-8")
+    _atomic_json(tmp / "cell.json", meta)
+    _publish(tmp, final)
+    log.warning("cell %s: %s", c["dir"], meta["error"])
+    return meta
+
+
+def _worker_init() -> None:
+    """Workers ignore SIGINT: Ctrl-C is handled once, by the driver, which stops the pool."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _terminate_pool(ex: ProcessPoolExecutor) -> None:
+    procs = list((getattr(ex, "_processes", None) or {}).values())
+    ex.shutdown(wait=False, cancel_futures=True)
+    for p in procs:  # in-flight cells are abandoned (their temp dirs are removed next run)
+        if p.is_alive():
+            p.terminate()
+    for p in procs:
+        p.join(timeout=5)
 
 
 def _cell_from_desc(c: Dict[str, Any]) -> Cell:

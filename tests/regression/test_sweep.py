@@ -55,6 +55,8 @@ def slow_cell(params, seed):
     with open(marker, "a") as fh:
         fh.write(f"{os.getpid()}\n")
     time.sleep(float(params.get("sleep", 0.0)))
+    if params["x"] == params.get("kill_on", -1):
+        os.kill(os.getpid(), signal.SIGKILL)  # the worker process dies (segfault, OOM killer)
     if params["x"] == params.get("fail_on", -1):
         raise RuntimeError(f"cell x={params['x']} exploded on purpose")
     return {"value": params["x"] * 10 + seed, "nested": {"square": params["x"] ** 2}, "ok": True}
@@ -66,7 +68,7 @@ def _write(tmp: Path, name: str, text: str) -> Path:
     return p
 
 
-def _function_spec(tmp: Path, xs, seeds, sleep=0.0, fail_on=-1) -> Path:
+def _function_spec(tmp: Path, xs, seeds, sleep=0.0, fail_on=-1, kill_on=-1) -> Path:
     marks = tmp / "marks"
     marks.mkdir(exist_ok=True)
     return _write(tmp, "fn.toml", f"""
@@ -78,6 +80,7 @@ def _function_spec(tmp: Path, xs, seeds, sleep=0.0, fail_on=-1) -> Path:
         dir = "{marks}"
         sleep = {sleep}
         fail_on = {fail_on}
+        kill_on = {kill_on}
         [grid]
         x = {list(xs)}
         [objective]
@@ -216,6 +219,15 @@ def test_failing_cell_recorded_others_finish(tmp_path):
     assert len(res2.executed) == 1 and len(res2.skipped) == 3
     assert json.loads((failed_dir / "cell.json").read_text())["attempt"] == 2
     assert _runs(tmp_path)["ran_x2_s0"] == 2 and _runs(tmp_path)["ran_x0_s0"] == 1
+
+
+def test_cell_killing_its_worker_is_recorded_others_finish(tmp_path):
+    spec = load_sweep(_function_spec(tmp_path, xs=[0, 1, 2, 3], seeds=[0], kill_on=1))
+    res = run_sweep(spec, tmp_path / "out", workers=2)
+    rows = {r["param.x"]: r for r in read_csv_table(res.out_dir / "results.csv")}
+    assert rows["1"]["status"] == "failed" and "worker process died" in rows["1"]["error"]
+    assert all(rows[x]["status"] == "ok" for x in ("0", "2", "3"))
+    assert _runs(tmp_path)["ran_x1_s0"] == 2  # retried once after the first crash
 
 
 def test_killed_sweep_resumes_only_missing_cells(tmp_path):
