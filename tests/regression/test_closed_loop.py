@@ -1,0 +1,70 @@
+"""Physics-in-the-loop regressions: thesis and crowd scenarios in closed loop, with thresholds.
+
+Each scenario runs once (seed 0) through the whole stack in MuJoCo.  Thresholds come from runs
+measured on the development machine (seed 0, 2026-12-13) with margin; the measured value is in
+the comment beside each.  The controllers' 50 ms wall-clock deadline is lifted here so that a
+loaded CI machine cannot change the trajectory (deadline misses are still counted from the step
+timings, and asserted loosely: timing belongs to `qolo bench`).
+
+Where the thesis reports a failure we reproduce it and say so rather than hide it:
+- ch. 8 Test 4: the thesis's robot "enters into one of the obstacles" (§8.1); ours meets a walker
+  head-on once (surface clearance −0.02 m) — one contact event is allowed.
+"""
+
+import tomllib
+
+import pytest
+
+from experiments.config import list_scenarios, parse_scenario
+from experiments.runner import run_episode
+
+# scenario: (max collisions, max mean following error, max p95 error, max |jerk|, goal by [s] or None)
+CASES = {
+    # measured: goal 21.3–21.5 s, jerk 16.3–18.9, 0 collisions
+    "thesis_ch6_static_ellipses": dict(collisions=0, jerk=30.0, goal_by_s=24.0),
+    # measured: mean 0.37, p95 1.58, jerk 28–33
+    "thesis_ch6_moving_target": dict(collisions=0, mean=0.6, p95=2.0, jerk=45.0),
+    # measured (Tests 1–3): mean 1.09–1.17, p95 1.60, jerk ≈33
+    "thesis_ch8_sim_target_test1": dict(collisions=0, mean=1.5, p95=2.2, jerk=45.0),
+    "thesis_ch8_sim_target_test2": dict(collisions=0, mean=1.5, p95=2.2, jerk=45.0),
+    "thesis_ch8_sim_target_test3": dict(collisions=0, mean=1.5, p95=2.2, jerk=45.0),
+    # measured: 1 collision (head-on walker), mean 1.84, p95 2.83, jerk 31
+    "thesis_ch8_sim_target_test4": dict(collisions=1, mean=2.3, p95=3.4, jerk=45.0),
+    # measured: mean 1.14, p95 1.86, jerk 32
+    "thesis_ch8_sim_target_test5": dict(collisions=0, mean=1.5, p95=2.4, jerk=45.0),
+    # measured: mean 1.16–1.18, p95 1.97, jerk 51–60 (60 = ±1.5 m/s² reversal in one step)
+    "thesis_ch8_detected_target_test1": dict(collisions=0, mean=1.6, p95=2.5, jerk=61.0),
+    "thesis_ch8_detected_target_test2": dict(collisions=0, mean=1.6, p95=2.5, jerk=61.0),
+    # measured: goal 32.2–32.4 s, jerk 15
+    "crowd_corridor": dict(collisions=0, jerk=61.0, goal_by_s=40.0),
+    # measured: goal 21.0–21.2 s, jerk 30–50
+    "crowd_density_0.15": dict(collisions=0, jerk=61.0, goal_by_s=30.0),
+    # measured: mean 0.72, p95 1.86
+    "demo_crowd_follow": dict(collisions=0, mean=1.0, p95=2.4, jerk=61.0),
+}
+
+
+def _run(name, tmp_path):
+    data = tomllib.loads(list_scenarios()[name].read_text())
+    ctrl = data.setdefault("pipeline", {}).setdefault("control", {})
+    ctrl["deadline_ms"] = 1.0e6
+    sc = parse_scenario(data, name)
+    return run_episode(sc, seed=0, out_dir=tmp_path / name, rerun=False).metrics
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_scenario_meets_its_regression_thresholds(name, tmp_path):
+    lim = CASES[name]
+    m = _run(name, tmp_path)
+    assert m["collisions"] <= lim["collisions"], m["collisions"]
+    assert m["motion"]["max_jerk"] <= lim["jerk"], m["motion"]["max_jerk"]
+    assert m["solver_failures"] == 0, m["command_status"]
+    assert m["compute"]["deadline_misses"] <= 0.05 * m["steps"]
+    if "mean" in lim:
+        assert m["target"]["mean_error_m"] <= lim["mean"], m["target"]
+        assert m["target"]["p95_error_m"] <= lim["p95"], m["target"]
+    if "goal_by_s" in lim:
+        assert m["goal"]["reached"], m["goal"]
+        assert m["goal"]["time_to_goal_s"] <= lim["goal_by_s"], m["goal"]
+    if lim["collisions"] == 0:
+        assert m["success"]
