@@ -550,17 +550,30 @@ def cell_done(cells_dir: Path, cell: Cell) -> bool:
     return bool(meta and meta.get("status") == "ok" and (cells_dir / cell.dirname / "metrics.json").is_file())
 
 
-def execute_cell(cell_desc: Dict[str, Any], cells_dir: str, backend: str = "local") -> Dict[str, Any]:
+def execute_cell(cell_desc: Dict[str, Any], cells_dir: Optional[str], backend: str = "local") -> Dict[str, Any]:
     """Run one cell into ``cells_dir/<dir>`` atomically; never raises for a failing cell.
 
     Runs in a worker (process pool or Ray) or in-process.  The cell is computed in a hidden
     temporary directory and renamed into place when finished (ok or failed).  Returns the
-    cell.json dict (``status`` "ok" or "failed", ``error``).
+    cell.json dict (``status`` "ok" or "failed", ``error``).  With ``cells_dir=None`` (Ray: the
+    worker may be on another node) the cell is computed in a node-local temporary directory and
+    its files are returned under ``"_files"`` ({name: bytes}) for the driver to publish.
     """
     os.environ.setdefault("MUJOCO_GL", "egl")
+    if cells_dir is None:
+        import tempfile
+
+        scratch = Path(tempfile.mkdtemp(prefix="qolo-cell-"))
+        try:
+            meta = execute_cell(cell_desc, str(scratch), backend)
+            d = scratch / cell_desc["dir"]
+            meta["_files"] = {p.name: p.read_bytes() for p in d.iterdir() if p.is_file()}
+            return meta
+        finally:
+            shutil.rmtree(scratch, ignore_errors=True)
     root = Path(cells_dir)
     final = root / cell_desc["dir"]
-    prev = _read_cell_json(final) or {}
+    prev = _read_cell_json(final) or {"attempt": cell_desc.get("prev_attempt", 0)}
     tmp = root / f".tmp-{cell_desc['id']}-{os.getpid()}-{time.monotonic_ns()}"
     tmp.mkdir(parents=True)
     payload = json.loads(cell_desc["payload"])
@@ -730,16 +743,19 @@ def _run_local(todo: List[Dict[str, Any]], cells_dir: Path, workers: int, bar,
     return results
 
 
-def _record_crash(c: Dict[str, Any], cells_dir: Path) -> Dict[str, Any]:
-    """Write a failed cell whose worker process died twice while running it."""
+_CRASH = ("worker process died while running this cell (alone, after dying once with it in "
+          "flight): killed, crashed or out of memory")
+
+
+def _record_crash(c: Dict[str, Any], cells_dir: Path, error: str = _CRASH,
+                  backend: str = "local") -> Dict[str, Any]:
+    """Write a failed cell whose worker process died while running it."""
     final = cells_dir / c["dir"]
     prev = _read_cell_json(final) or {}
     tmp = cells_dir / f".tmp-{c['id']}-{os.getpid()}-{time.monotonic_ns()}"
     tmp.mkdir(parents=True)
     meta = {k: c[k] for k in ("id", "dir", "kind", "scenario", "params", "seed")}
-    meta.update(status="failed", attempt=int(prev.get("attempt", 0)) + 1, backend="local",
-                error="worker process died while running this cell (alone, after dying once with it in flight): "
-                          "killed, crashed or out of memory")
+    meta.update(status="failed", attempt=int(prev.get("attempt", 0)) + 1, backend=backend, error=error)
     (tmp / "traceback.txt").write_text(meta["error"] + "\n", encoding="utf-8")
     _atomic_json(tmp / "cell.json", meta)
     _publish(tmp, final)
@@ -788,7 +804,8 @@ def _run_ray(todo: List[Dict[str, Any]], cells_dir: Path, address: Optional[str]
         started = True
     try:
         remote = ray.remote(num_cpus=1, max_retries=2)(execute_cell)
-        refs = {remote.remote(c, str(cells_dir), "ray"): c for c in todo}
+        refs = {remote.remote({**c, "prev_attempt": (_read_cell_json(cells_dir / c["dir"]) or {}).get("attempt", 0)},
+                              None, "ray"): c for c in todo}
         results: List[Dict[str, Any]] = []
         waiting = list(refs)
         while waiting:
@@ -796,10 +813,16 @@ def _run_ray(todo: List[Dict[str, Any]], cells_dir: Path, address: Optional[str]
             for r in done:
                 c = refs[r]
                 try:
-                    results.append(ray.get(r))
-                except Exception as exc:  # noqa: BLE001 - worker died after retries
-                    log.warning("cell %s: ray task failed: %s", c["dir"], exc)
-                    results.append({**c, "status": "failed", "error": f"ray: {exc}"})
+                    meta = ray.get(r)
+                    files = meta.pop("_files")
+                    tmp = cells_dir / f".tmp-{c['id']}-{os.getpid()}-{time.monotonic_ns()}"
+                    tmp.mkdir(parents=True)
+                    for name in sorted(files, key=lambda n: n == "cell.json"):  # cell.json last
+                        (tmp / name).write_bytes(files[name])
+                    _publish(tmp, cells_dir / c["dir"])
+                    results.append(meta)
+                except Exception as exc:  # noqa: BLE001 - the worker died (after Ray's retries)
+                    results.append(_record_crash(c, cells_dir, f"ray task failed: {type(exc).__name__}: {exc}", "ray"))
                 bar.update(1)
         return results
     except BaseException:
