@@ -1,13 +1,14 @@
 """Episode runner: physics ≈500 Hz, crowd 100 Hz, pipeline 20 Hz, headless (DESIGN §5).
 
 ``run_episode(scenario, seed, out_dir, video=False, rerun=True)`` builds the world, runs the
-policy (the pipeline stack) in closed loop, and writes into ``out_dir``: ``metrics.json``,
+policy (the pipeline stack) in closed loop, and writes into ``out_dir``: ``metrics.json``, ``scenario.json`` (the resolved configuration),
 ``trajectory.npz``, ``recording.rrd`` (when ``rerun``) and ``video.mp4`` (when ``video``).
 Files are written to a temporary name and renamed, so a crashed run leaves no half-written file.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import os
@@ -102,7 +103,8 @@ def run_episode(
             log.warning("video disabled: %s", exc)
     frame_every = max(1, int(round(1.0 / (scenario.render.fps * dt))))
 
-    traj = {k: [] for k in ("t", "pose", "pose_estimate", "twist", "command", "peds", "target_estimate")}
+    traj = {k: [] for k in ("t", "pose", "pose_estimate", "twist", "command", "peds", "target_estimate",
+                            "timings_ms")}
     bar = _progress(n_steps, progress, scenario.name)
     wall0 = time.perf_counter()
     reached_at = None
@@ -143,6 +145,7 @@ def run_episode(
         traj["twist"].append(truth.twist)
         traj["command"].append((cmd.v_mps, cmd.omega_radps))
         traj["peds"].append(peds.positions)
+        traj["timings_ms"].append([timings.get(k, np.nan) for k in ("perception", "planning", "control", "step")])
         te = info.get("target_position")
         traj["target_estimate"].append(te if te is not None else (np.nan, np.nan))
         if recorder is not None:
@@ -190,6 +193,8 @@ def run_episode(
         ped_radii=world.radii, target_index=np.array(world.target_index),
     )
     os.replace(tmp_npz, out_dir / "trajectory.npz")
+    atomic_write_text(out_dir / "scenario.json",
+                      json.dumps(dataclasses.asdict(scenario), indent=2, sort_keys=True, default=str))
     atomic_write_text(out_dir / "metrics.json", json.dumps(summary, indent=2, sort_keys=True))
     return EpisodeResult(out_dir, summary, video_path, rrd_path if rerun else None, video_error)
 
