@@ -799,7 +799,7 @@ def _run_ray(todo: List[Dict[str, Any]], cells_dir: Path, address: Optional[str]
         if address:
             ray.init(address=address, runtime_env=runtime_env, log_to_driver=False)
         else:
-            ray.init(num_cpus=workers, include_dashboard=False, runtime_env=runtime_env,
+            ray.init(address="local", num_cpus=workers, include_dashboard=False, runtime_env=runtime_env,
                      log_to_driver=False)
         started = True
     try:
