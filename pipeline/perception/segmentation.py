@@ -26,6 +26,8 @@ class SegmentationConfig:
     (more than ``max_beam_gap`` beams apart) or when their distance exceeds
     ``jump_abs_m + jump_rel * range * Δθ``.  Pieces whose initial centre guesses lie within
     ``merge_m`` are merged (same person seen by both LIDARs, or split by an occluder).
+    With ``background_fragments`` a straight segment with nearer returns on both sides (a
+    piece of wall between two people) is dropped too.
     A segment is also split after an interior range maximum more prominent than ``cusp_m``
     over two beams on each side (two people touching in the view).
     Each merged cluster gets a geometric circle fit with a Gaussian prior on the radius
@@ -52,6 +54,7 @@ class SegmentationConfig:
     line_min_width_m: float = 0.3
     max_rms_m: float = 0.08
     wall_min_axis_m: float = 0.05
+    background_fragments: bool = True
     emit_walls: bool = False
     n_iter: int = 2
 
@@ -97,6 +100,18 @@ def segment_labels(sp: ScanPoints, cfg: SegmentationConfig = SegmentationConfig(
         _, labels = np.unique(labels, return_inverse=True)
         n = int(labels.max()) + 1
     return labels.astype(np.int64), n
+
+
+def _nearer_neighbours(sp: ScanPoints, cfg: SegmentationConfig):
+    """Per point (in ``sp`` order): is the previous / next beam's return nearer by more than
+    ``jump_abs_m`` (this point is occluded on that side)?"""
+    r, sen, beam = sp.ranges_m, sp.sensor, sp.beam
+    adj = (sen[1:] == sen[:-1]) & ((beam[1:] - beam[:-1]) <= cfg.max_beam_gap)
+    before = np.zeros(r.shape[0])
+    after = np.zeros(r.shape[0])
+    before[1:] = adj & (r[:-1] < r[1:] - cfg.jump_abs_m)
+    after[:-1] = adj & (r[1:] < r[:-1] - cfg.jump_abs_m)
+    return before, after
 
 
 def _contiguous(labels: np.ndarray):
@@ -255,6 +270,15 @@ def detect_segments(sp: ScanPoints, cfg: SegmentationConfig = SegmentationConfig
     # Segment origin = the sensor of its first point.
     org = sp.origins[sensor[starts]]  # a segment never spans two sensors
     keep = (cnt >= cfg.min_points) & (width <= cfg.max_width_m) & ~is_line
+    if cfg.background_fragments and m > 2:
+        # A straight fragment with nearer returns on both sides is background (a piece of wall
+        # seen between two people), not an object.
+        nb_, nf_ = _nearer_neighbours(sp, cfg)
+        if order is not None:
+            nb_, nf_ = nb_[order], nf_[order]
+        occl = ((np.bincount(labels, weights=nb_, minlength=n) > 0)
+                & (np.bincount(labels, weights=nf_, minlength=n) > 0))
+        keep &= ~(occl & (np.sqrt(l2) < cfg.line_std_m))
     if walls_out is not None:
         wall = (cnt >= cfg.min_points) & ~keep
         ang = 0.5 * np.arctan2(2.0 * cxy[wall], cxx[wall] - cyy[wall])

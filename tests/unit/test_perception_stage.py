@@ -218,3 +218,22 @@ def test_evaluator_velocity_error_when_ground_truth_velocities_are_given():
     tracks = Obstacles.circles([[1.0, 0.0]], 0.25, velocity=[[1.0, 0.0]], track_id=[0])
     ev.update((0.0, 0.0, 0.0), tracks, [[1.0, 0.0]], [3], None, None, None, gt_velocities=[[1.0, 0.5]])
     assert ev.summary()["velocity_error_mps"] == pytest.approx(0.5)
+
+
+def test_default_detector_in_a_corridor_does_not_report_wall_fragments():
+    """People walking in a 4.4 m wide corridor: wall pieces seen between them are not people."""
+    walls = np.array([[-20, 2.2, 20, 2.2], [-20, -2.2, 20, -2.2]])
+    crowd = SyntheticCrowd(10, seed=6, half_size_m=3.0, walls=walls, robot_velocity=(0.3, 0.0))
+    crowd.pos[:, 1] = np.clip(crowd.pos[:, 1], -1.7, 1.7)
+    per = Perception()
+    ev = DetectionEvaluator()
+    for k in range(60):
+        f = crowd.frame(k * DT, n_beams=360)
+        crowd.advance(DT)
+        crowd.pos[:, 1] = np.clip(crowd.pos[:, 1], -1.7, 1.7)
+        out = per.step(f.scans, f.robot, f.people, k * DT)
+        if k >= 5:
+            ev.update(f.robot.pose, out.tracks, f.gt_positions, f.gt_ids, f.gt_visible, None, None)
+    s = ev.summary()
+    assert s["precision"] >= 0.95, s
+    assert s["recall"] >= 0.95, s
