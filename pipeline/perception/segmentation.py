@@ -34,8 +34,11 @@ class SegmentationConfig:
     (``radius_prior_m`` ± ``radius_prior_sigma_m``): a LIDAR only sees the near side of a person,
     so a free fit of a short arc is ill-conditioned; the prior puts the centre *behind* the arc.
     Segments longer than ``max_width_m`` or straight (minor std < ``line_std_m`` over at least
-    ``line_min_width_m``) are walls, not people: dropped, or with ``emit_walls`` passed on to
-    the planner as static, untracked ellipses (track_id −1, zero velocity).
+    ``line_min_width_m``) are walls or furniture, not people: with ``emit_walls`` (default, the
+    safe choice: everything the LIDAR sees is avoided) they are passed on to the planner as
+    static, untracked ellipses (track_id −1, zero velocity; principal axes of the visible
+    points, extended ``wall_depth_m`` behind them since only the near face is seen);
+    ``emit_walls=False`` drops them.
     """
 
     jump_abs_m: float = 0.12
@@ -54,8 +57,9 @@ class SegmentationConfig:
     line_min_width_m: float = 0.3
     max_rms_m: float = 0.08
     wall_min_axis_m: float = 0.05
+    wall_depth_m: float = 0.2
     background_fragments: bool = True
-    emit_walls: bool = False
+    emit_walls: bool = True
     n_iter: int = 2
 
 
@@ -112,6 +116,45 @@ def _nearer_neighbours(sp: ScanPoints, cfg: SegmentationConfig):
     before[1:] = adj & (r[:-1] < r[1:] - cfg.jump_abs_m)
     after[:-1] = adj & (r[1:] < r[:-1] - cfg.jump_abs_m)
     return before, after
+
+
+def _static_ellipses(wall, p, labels, n, cxx, cxy, cyy, mx, my, org, cnt, cfg) -> Detections:
+    """Ellipses covering the rejected (wide or straight) segments ``wall[n]``.
+
+    Major axis along the principal direction, spanning the points' extent; the LIDAR sees only
+    the near face, so the ellipse extends ``wall_depth_m`` behind the visible depth: its near
+    vertex touches the nearest visible point.
+    """
+    idx = np.nonzero(wall)[0]
+    if idx.size == 0:
+        return Detections.empty()
+    ang = 0.5 * np.arctan2(2.0 * cxy[idx], cxx[idx] - cyy[idx])
+    ux, uy = np.cos(ang), np.sin(ang)
+    # Normal pointing away from the sensor.
+    vx, vy = -uy, ux
+    flip = (mx[idx] - org[idx, 0]) * vx + (my[idx] - org[idx, 1]) * vy < 0
+    vx, vy = np.where(flip, -vx, vx), np.where(flip, -vy, vy)
+    sel = wall[labels]
+    lab = np.full(n, -1, np.int64)
+    lab[idx] = np.arange(idx.size)
+    pl = lab[labels[sel]]
+    q = p[sel] - np.stack([mx[idx], my[idx]], axis=1)[pl]
+    pu = q[:, 0] * ux[pl] + q[:, 1] * uy[pl]
+    pv = q[:, 0] * vx[pl] + q[:, 1] * vy[pl]
+    k = idx.size
+    umin, umax, vmin, vmax = np.full(k, np.inf), np.full(k, -np.inf), np.full(k, np.inf), np.full(k, -np.inf)
+    np.minimum.at(umin, pl, pu)
+    np.maximum.at(umax, pl, pu)
+    np.minimum.at(vmin, pl, pv)
+    np.maximum.at(vmax, pl, pv)
+    a = np.maximum(0.5 * (umax - umin), cfg.wall_min_axis_m)
+    b = np.maximum(0.5 * (vmax - vmin) + 0.5 * cfg.wall_depth_m, cfg.wall_min_axis_m)
+    cu = 0.5 * (umax + umin)
+    cv = vmin + b
+    cxw = mx[idx] + cu * ux + cv * vx
+    cyw = my[idx] + cu * uy + cv * vy
+    return Detections(center=np.stack([cxw, cyw], axis=1), axes_m=np.stack([a, b], axis=1),
+                      angle_rad=ang, n_points=cnt[idx].astype(np.int64))
 
 
 def _contiguous(labels: np.ndarray):
@@ -280,11 +323,8 @@ def detect_segments(sp: ScanPoints, cfg: SegmentationConfig = SegmentationConfig
                 & (np.bincount(labels, weights=nf_, minlength=n) > 0))
         keep &= ~(occl & (np.sqrt(l2) < cfg.line_std_m))
     if walls_out is not None:
-        wall = (cnt >= cfg.min_points) & ~keep
-        ang = 0.5 * np.arctan2(2.0 * cxy[wall], cxx[wall] - cyy[wall])
-        ax = np.maximum(np.sqrt(3.0 * np.stack([l1[wall], l2[wall]], axis=1)), cfg.wall_min_axis_m)
-        walls_out.append(Detections(center=np.stack([mx[wall], my[wall]], axis=1), axes_m=ax,
-                                    angle_rad=ang, n_points=cnt[wall].astype(np.int64)))
+        walls_out.append(_static_ellipses((cnt >= cfg.min_points) & ~keep, p, labels, n, cxx, cxy,
+                                          cyy, mx, my, org, cnt, cfg))
     if not keep.any():
         return Detections.empty()
     # Initial centre: the arc's mean pushed away from the sensor by the prior radius.

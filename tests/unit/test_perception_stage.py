@@ -172,17 +172,20 @@ def test_walls_can_be_passed_on_as_static_untracked_ellipses():
     walls = np.array([[-2.5, 2.0, 2.5, 2.0]])
     centers = np.array([[1.5, 0.0]])
     scans, robot = scene(centers, walls=walls)
-    cfg = PerceptionConfig(segmentation=SegmentationConfig(emit_walls=True), enlargement="none")
+    cfg = PerceptionConfig(enlargement="none")  # emit_walls is the default
     per = Perception(cfg)
     for k in range(4):
         out = per.step(scans, RobotState(t_s=k * DT, pose=robot.pose), None, k * DT)
     static = out.raw_obstacles.track_id == -1
     assert static.sum() >= 1
-    assert np.all(np.abs(out.raw_obstacles.center[static, 1] - 2.0) < 0.05)
+    # The ellipse's near face lies on the wall, its body behind it.
+    near_face = out.raw_obstacles.center[static, 1] - out.raw_obstacles.axes_m[static, 1]
+    assert np.all(np.abs(near_face - 2.0) < 0.05)
+    assert np.all(out.raw_obstacles.center[static, 1] > 2.0)
     assert np.all(out.raw_obstacles.axes_m[static, 0] > 0.5)
     assert len(out.tracks) == 1  # walls are not tracks
-    # Default: walls are dropped.
-    per = Perception(PerceptionConfig())
+    # emit_walls=False: walls are dropped.
+    per = Perception(PerceptionConfig(segmentation=SegmentationConfig(emit_walls=False)))
     for k in range(4):
         out = per.step(scans, RobotState(t_s=k * DT, pose=robot.pose), None, k * DT)
     assert np.all(out.raw_obstacles.track_id >= 0)
