@@ -221,3 +221,32 @@ def test_cov_to_ellipse_axes_and_angle():
 def test_detectors_accept_degenerate_point_sets(fn, pts):
     det = fn(pts)
     assert np.isfinite(det.center).all() and np.isfinite(det.axes_m).all()
+
+
+def test_gmm_detector_warm_starts_and_resets_every_second():
+    from pipeline.perception.gmm import GMMDetector
+
+    sp = _points()
+    det = GMMDetector(GMMConfig(reset_period_s=1.0), seed=0)
+    det.detect(sp, 0.0, None)
+    m0 = det.model
+    det.detect(sp, 0.5, None)
+    assert det.model is m0  # warm start within T_reset
+    det.detect(sp, 1.0, None)
+    assert det.model is not m0  # reset after T_reset = 1 s
+
+
+def test_kmeans_detector_keeps_alg_12_slots_across_frames():
+    from pipeline.perception.kmeans import KMeansDetector
+
+    kd = KMeansDetector(KMeansConfig(), seed=0)
+    kd.detect(_points(), 0.0, None)
+    slots0 = {tuple(np.round(c, 1)): i for i, c in enumerate(kd.old_vect) if np.isfinite(c).all()}
+    moved = FOUR_PEOPLE + np.array([0.05, 0.0])
+    kd.detect(_points(moved), 0.05, None)
+    fin = np.isfinite(kd.old_vect).all(axis=1)
+    assert fin.sum() == 4
+    # Each person keeps its slot: the slot's centroid moved by ~5 cm only.
+    old = np.array([k for k in slots0]), np.array(list(slots0.values()))
+    for c, i in zip(*old):
+        assert np.hypot(*(kd.old_vect[i] - c)) < 0.15
