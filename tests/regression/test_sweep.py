@@ -165,6 +165,37 @@ def test_cell_ids_deterministic(tmp_path):
     assert "k_omega=2.5" in a[-1].dirname and a[-1].dirname.endswith(a[-1].cell_id)
 
 
+def test_cases_list_and_array_index_keys(tmp_path):
+    _write(tmp_path, "short.toml", SCENARIO)
+    spec = load_sweep(_write(tmp_path, "cases.toml", """
+        scenarios = ["short.toml"]
+        seeds = 2
+        [set]
+        duration_s = 2.0
+        [grid]
+        obstacles.0.center = [[2.0, 0.0], [3.0, 0.5]]
+        [[cases]]
+        pipeline.controller = "go_to_goal"
+        [[cases]]
+        pipeline.control.controller = "stabilized_feedback"
+        pipeline.control.stabilized_feedback.k1 = 3.0
+    """))
+    cells = expand_cells(spec)
+    assert len(cells) == 2 * 2 * 2
+    docs = [json.loads(c.payload_json)["doc"] for c in cells]
+    assert {tuple(d["obstacles"][0]["center"]) for d in docs} == {(2.0, 0.0), (3.0, 0.5)}
+    assert all(d["duration_s"] == 2.0 and d["pipeline"]["perception_source"] == "ground_truth" for d in docs)
+    sf = [d for d in docs if d["pipeline"].get("control", {}).get("controller") == "stabilized_feedback"]
+    assert len(sf) == 4 and all(d["pipeline"]["control"]["stabilized_feedback"]["k1"] == 3.0 for d in sf)
+    bad = _write(tmp_path, "badidx.toml", """
+        scenarios = ["short.toml"]
+        [grid]
+        obstacles.5.center = [[1.0, 1.0]]
+    """)
+    with pytest.raises(ScenarioError, match=r"badidx\.toml.*obstacles\.5\.center.*index"):
+        expand_cells(load_sweep(bad))
+
+
 # ----------------------------------------------------------------- backends
 @pytest.fixture(scope="module")
 def local_2x2x2(tmp_path_factory):
