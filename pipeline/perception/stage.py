@@ -197,7 +197,8 @@ class Perception:
                 status = "detector_error"
         if det is None:
             det = Detections.empty()
-        tracks = self.tracker.step(det, t)
+        rp = pose[:2] if np.isfinite(pose).all() else None
+        tracks = self.tracker.step(det, t, rp, cfg.analysis_rad_m)
         target, tstatus = self.chooser.step(tracks, people, t)
         show = tracks.output_mask(self._tracker_cfg.output_max_misses)
         all_obs = tracks.to_obstacles(show)

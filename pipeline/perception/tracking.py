@@ -35,7 +35,8 @@ class TrackerConfig:
     A track is confirmed after ``confirm_hits`` hits; a tentative track dies after
     ``tentative_max_misses`` misses, a confirmed one after ``max_misses`` (20 = 1 s at 20 Hz).
     Confirmed tracks are output while their misses ≤ ``output_max_misses`` (coasting through
-    short occlusions).  ``velocity_filter`` is "kalman" (default), "linear_weight" (thesis,
+    short occlusions).  A confirmed track predicted outside the view (the analysis radius)
+    lives up to ``out_of_view_max_misses`` (2 s).  ``velocity_filter`` is "kalman" (default), "linear_weight" (thesis,
     ``t_filter`` = T_filter = 15) or "finite_difference" (Eq 7.38).
     """
 
@@ -46,6 +47,8 @@ class TrackerConfig:
     tentative_max_misses: int = 1
     max_misses: int = 20
     output_max_misses: int = 10
+    out_of_view_max_misses: int = 40
+    view_margin_m: float = 0.1
     velocity_filter: str = "kalman"
     t_filter: int = 15
     kalman: KalmanConfig = KalmanConfig()
@@ -139,7 +142,14 @@ class MultiTargetTracker:
             self._t_last = t_s
         return float(dt)
 
-    def step(self, det: Detections, t_s: float) -> TrackSet:
+    def step(self, det: Detections, t_s: float, view_center=None, view_radius_m: float = np.inf) -> TrackSet:
+        """Predict, associate ``det``, update, kill and give birth; returns the new snapshot.
+
+        With ``view_center`` (robot xy) and ``view_radius_m`` (analysis radius), a confirmed
+        track predicted outside the view is not expected to be seen: it survives up to
+        ``out_of_view_max_misses`` (instead of ``max_misses``), so a person stepping out of
+        the analysis radius and back keeps its id.
+        """
         cfg = self.config
         dt = self._dt(t_s)
         kal = cfg.velocity_filter == "kalman"
@@ -207,7 +217,13 @@ class MultiTargetTracker:
             self.vel[over] *= (cfg.max_speed_mps / sp[over])[:, None]
         # Death.
         conf = self.hits >= cfg.confirm_hits
-        alive = np.where(conf, self.misses <= cfg.max_misses, self.misses <= cfg.tentative_max_misses)
+        max_m = np.full(self.ids.shape[0], cfg.max_misses)
+        if view_center is not None and np.isfinite(view_radius_m):
+            vc = np.asarray(view_center, float)
+            if np.isfinite(vc).all():
+                outside = np.hypot(self.pos[:, 0] - vc[0], self.pos[:, 1] - vc[1]) > view_radius_m - cfg.view_margin_m
+                max_m = np.where(outside, max(cfg.out_of_view_max_misses, cfg.max_misses), max_m)
+        alive = np.where(conf, self.misses <= max_m, self.misses <= cfg.tentative_max_misses)
         alive &= np.isfinite(self.pos).all(axis=1) & np.isfinite(self.vel).all(axis=1)
         if not alive.all():
             self._keep(alive)
