@@ -91,6 +91,8 @@ def run_episode(
 
         tmp_rrd = out_dir / ".recording.rrd.tmp"
         recorder = Recorder(tmp_rrd, scenario.name, f"{scenario.name}-{seed}")
+        if hasattr(policy, "log_field"):
+            policy.log_field = True
 
     renderer, frames, video_error = None, [], None
     if video:

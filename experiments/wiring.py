@@ -119,6 +119,7 @@ class StackPolicy:
 
     def __init__(self, stack: Any) -> None:
         self.stack = stack
+        self.log_field = False  # the runner turns it on when it records to rerun
 
     def describe(self) -> dict:
         return self.stack.describe()
@@ -129,7 +130,8 @@ class StackPolicy:
         return PerceptionScorer(self.stack.config.perception.analysis_rad_m)
 
     def step(self, scans, estimate, people, t_s, ground_truth: Optional[GroundTruthView] = None):
-        cmd, info = self.stack.step(scans, estimate, people, t_s, ground_truth=ground_truth)
+        cmd, info = self.stack.step(scans, estimate, people, t_s, ground_truth=ground_truth,
+                                    with_field=self.log_field)
         return cmd, info.as_dict()
 
 

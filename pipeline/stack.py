@@ -55,7 +55,8 @@ class StackConfig:
     ``target_source``: "perception" (Alg. 13 on the people detections) or "ground_truth" (the
     thesis §8.1 "simulated target": known exactly; the LIDAR track on it is dropped from the
     obstacles within ``target_exclusion_m`` of its centre).
-    ``field_grid``: side of the n×n grid of DS-field arrows reported for logging (0 = off).
+    ``field_grid``: side of the n×n grid of DS-field arrows computed when ``step(...,
+    with_field=True)`` asks for them (for the rerun recording; 0 = never).
     """
 
     perception_source: str = "lidar"
@@ -67,7 +68,7 @@ class StackConfig:
     control: ControlConfig = field(default_factory=ControlConfig)
     go_to_goal: GoToGoalConfig = field(default_factory=GoToGoalConfig)
     deadline_ms: float = 50.0
-    field_grid: int = 0
+    field_grid: int = 9
     field_half_width_m: float = 3.0
 
     def __post_init__(self) -> None:
@@ -187,6 +188,7 @@ class Stack:
         people_detections: Optional[PeopleDetections],
         t_s: float,
         ground_truth: Any = None,
+        with_field: bool = False,
     ):
         cfg = self.config
         errors = []
@@ -253,7 +255,7 @@ class Stack:
         self._last_cmd = cmd
         status = cmd.status.value if not errors else ("brake" if cmd.status is CommandStatus.BRAKE else "fallback")
         fp = fv = None
-        if cfg.field_grid > 0 and hasattr(self.planner, "field"):
+        if with_field and cfg.field_grid > 0 and hasattr(self.planner, "field"):
             try:
                 g = np.linspace(-cfg.field_half_width_m, cfg.field_half_width_m, cfg.field_grid)
                 gx, gy = np.meshgrid(g, g)
