@@ -116,3 +116,14 @@ def test_kalman_predict_update_shapes_and_convergence():
         pos, vel, cov = kalman_update(pos, vel, cov, z)
     assert np.allclose(vel, [[1.0, 0.0], [0.0, -0.5]], atol=0.05)
     assert np.all(np.linalg.eigvalsh(cov) > 0)
+
+
+def test_tracks_outside_the_view_live_longer_than_occluded_ones():
+    cfg = TrackerConfig(max_misses=20, out_of_view_max_misses=40)
+    for where, survives in (((3.5, 0.0), True), ((1.0, 0.0), False)):
+        tr = MultiTargetTracker(cfg)
+        for k in range(4):
+            tr.step(Detections.circles([where], 0.25), k * DT, (0.0, 0.0), 3.0)
+        for k in range(4, 4 + 30):
+            ts = tr.step(Detections.empty(), k * DT, (0.0, 0.0), 3.0)
+        assert (len(ts) == 1) == survives
