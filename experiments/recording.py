@@ -3,7 +3,8 @@
 Saved to ``recording.rrd`` with ``rr.save``-style file sinks on a private ``RecordingStream`` (no
 global recording), timeline ``sim_time`` (seconds of simulated time).  Entities:
 ``world/robot`` (footprint), ``world/pedestrians``, ``world/target``, ``world/scan``,
-``world/obstacles`` (tracked, enlarged radii), ``world/ds_field`` (arrows), ``world/horizon``,
+``world/obstacles`` (tracked, enlarged radii), ``world/tracks`` (raw tracks with their ids),
+``world/target_estimate``, ``world/ds_field`` (arrows), ``world/horizon``,
 ``commands/v``, ``commands/omega``, ``timing/<stage>_ms``.
 """
 
@@ -42,6 +43,8 @@ class Recorder:
         field_points: Optional[np.ndarray] = None,
         field_vectors: Optional[np.ndarray] = None,
         status: str = "ok",
+        tracks=None,
+        target_estimate=None,
     ) -> None:
         rec = self.rec
         rec.set_time("sim_time", duration=float(t_s))
@@ -64,6 +67,13 @@ class Recorder:
         if obstacles is not None:
             ob = np.asarray(obstacles).reshape(-1, 3)
             rec.log("world/obstacles", rr.Points2D(ob[:, :2], radii=ob[:, 2], colors=[[60, 90, 255]]))
+        if tracks is not None and len(tracks):
+            rec.log("world/tracks", rr.Points2D(
+                tracks.center, radii=tracks.radius_m, colors=[[120, 120, 255]],
+                labels=[str(int(i)) for i in tracks.track_id]))
+        if target_estimate is not None and np.all(np.isfinite(target_estimate)):
+            rec.log("world/target_estimate", rr.Points2D([target_estimate], radii=0.12,
+                                                         colors=[[0, 255, 0]]))
         if horizon is not None:
             rec.log("world/horizon", rr.LineStrips2D([np.asarray(horizon)[:, :2]], colors=[[30, 220, 30]]))
         if field_points is not None and field_vectors is not None:

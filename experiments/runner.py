@@ -156,7 +156,8 @@ def run_episode(
                 info.get("scan_points"), (cmd.v_mps, cmd.omega_radps), timings,
                 obstacles=info.get("obstacle_circles"), horizon=cmd.horizon_states,
                 field_points=info.get("field_points"), field_vectors=info.get("field_vectors"),
-                status=cmd.status.value,
+                status=cmd.status.value, tracks=info.get("tracks"),
+                target_estimate=info.get("target_position"),
             )
         if renderer is not None and k % frame_every == 0:
             frames.append(renderer.render(
