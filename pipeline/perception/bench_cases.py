@@ -21,7 +21,8 @@ from pipeline.perception.segmentation import detect_segments
 from pipeline.perception.stage import METHODS, Perception, PerceptionConfig
 from pipeline.perception.synthetic import CrowdFrame, SyntheticCrowd
 
-__all__ = ["BenchCase", "make_case", "detector_callables", "stage_callables", "quality", "run_bench"]
+__all__ = ["BenchCase", "make_case", "detector_callables", "stage_callables", "quality", "time_callable",
+           "run_bench"]
 
 _LOG = logging.getLogger(__name__)
 DT = 0.05

@@ -11,7 +11,6 @@ import numpy as np
 __all__ = [
     "Detections",
     "cov_to_ellipse",
-    "group_sums",
     "SQRT3",
     "SingleThread",
 ]
@@ -92,17 +91,6 @@ def cov_to_ellipse(cov: np.ndarray, scale: float = SQRT3, literal_thesis: bool =
     l2 = np.maximum(mean - rad, 0.0)
     axes = scale * np.sqrt(np.stack([l1, l2], axis=1))
     return axes, angle
-
-
-def group_sums(labels: np.ndarray, values: np.ndarray, n_groups: int) -> np.ndarray:
-    """Per-group sums of the columns of ``values[M,C]`` (labels in [0, n_groups)), vectorised."""
-    values = np.asarray(values, dtype=float)
-    if values.ndim == 1:
-        return np.bincount(labels, weights=values, minlength=n_groups)
-    out = np.empty((n_groups, values.shape[1]))
-    for j in range(values.shape[1]):
-        out[:, j] = np.bincount(labels, weights=values[:, j], minlength=n_groups)
-    return out
 
 
 class SingleThread:
