@@ -84,6 +84,7 @@ class GuardedController:
         self._plan_age = 0
         self._step_index = 0
         self._pending.clear()
+        self._warned = False  # the solve-exception warning is logged once per episode
         self._reset_impl()
 
     def inject_failure(self, count: int = 1) -> None:
@@ -130,7 +131,11 @@ class GuardedController:
                     raw.message = "injected NaN"
         except Exception as exc:  # noqa: BLE001 - a controller must never crash the loop
             reason = f"exception: {exc}"
-            _LOG.warning("%s: solve raised %r", self.name, exc)
+            if not self._warned:  # once per episode (reset), then debug
+                self._warned = True
+                _LOG.warning("%s: solve raised %r (further ones logged at debug level)", self.name, exc)
+            else:
+                _LOG.debug("%s: solve raised %r", self.name, exc)
             raw = None
         elapsed_ms = (time.perf_counter() - t0) * 1000.0
         self._step_index += 1

@@ -116,6 +116,7 @@ class DSPlanner:
         self._local.reset()
         self._heading = None
         self._last_t = None
+        self._warned_pose = False
 
     # ------------------------------------------------------------------ field evaluation
     def field(
@@ -160,7 +161,11 @@ class DSPlanner:
         if np.isfinite(t_s):
             self._last_t = float(t_s)
         if not _finite_vec(x):
-            _log.warning("DSPlanner: non-finite robot position; commanding zero velocity")
+            if not getattr(self, "_warned_pose", False):  # once per episode (reset), then debug
+                self._warned_pose = True
+                _log.warning("DSPlanner: non-finite robot position; commanding zero velocity")
+            else:
+                _log.debug("DSPlanner: non-finite robot position; commanding zero velocity")
             return self._zero(n_in, "fallback", np.zeros(2))
 
         target_usable = (
