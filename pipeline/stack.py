@@ -252,6 +252,9 @@ class Stack:
         v, w = lim.clip(cmd.v_mps, cmd.omega_radps)
         if (v, w) != (cmd.v_mps, cmd.omega_radps):
             cmd = dataclasses.replace(cmd, v_mps=v, omega_radps=w)
+        if errors and cmd.status is CommandStatus.OK:  # a stage failed: say so in the command
+            cmd = dataclasses.replace(cmd, status=CommandStatus.FALLBACK,
+                                      message="; ".join([*errors, cmd.message]).strip("; "))
         self._last_cmd = cmd
         status = cmd.status.value if not errors else ("brake" if cmd.status is CommandStatus.BRAKE else "fallback")
         fp = fv = None
