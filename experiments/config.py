@@ -202,6 +202,16 @@ def parse_scenario(data: Dict[str, Any], source: str) -> ScenarioConfig:
         if cs is None:
             raise ScenarioError(f"{source}: crowd: crowd models are not installed")
         kw["crowd"] = parse_dataclass(cs, data["crowd"], "crowd", source)
+        if getattr(kw["crowd"], "model", None) == "replay":  # a missing data file is bad input
+            sd = shared_dir()
+            folder = sd / "data" / "pedestrians" if sd else None
+            ds = kw["crowd"].dataset
+            if folder is not None and not (folder / f"{ds}.txt").is_file():
+                have = sorted(p.stem for p in folder.glob("*.txt")) if folder.is_dir() else []
+                raise ScenarioError(
+                    f"{source}: crowd.dataset: replay dataset file {ds}.txt not found in "
+                    f"{folder}; expected one of: {', '.join(have) or 'none available'}"
+                )
     if "pipeline" in data:
         if not isinstance(data["pipeline"], dict):
             raise ScenarioError(f"{source}: pipeline: expected a table")
