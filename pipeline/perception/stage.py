@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import logging
 from dataclasses import dataclass, field
 from typing import Optional, Sequence, Tuple
@@ -18,7 +19,7 @@ from pipeline.perception.lof import LOFConfig
 from pipeline.perception.scan_points import ScanPoints, scans_to_points
 from pipeline.perception.segmentation import SegmentationConfig, detect_segments
 from pipeline.perception.target_choice import TargetChoiceConfig, TargetChooser
-from pipeline.perception.tracking import MultiTargetTracker, TrackerConfig
+from pipeline.perception.tracking import MultiTargetTracker, TrackerConfig, TrackSet
 from pipeline.perception.velocity import VELOCITY_FILTERS
 from pipeline.types import Obstacles, PeopleDetections, RobotState, Scan, Target
 
@@ -92,8 +93,16 @@ class PerceptionOutput:
     points_world: np.ndarray
     n_detections: int
     status: str
-    tracks: Obstacles = field(default_factory=Obstacles)
     detections: Detections = field(default_factory=Detections)
+    track_set: Optional[TrackSet] = None
+    track_mask: Optional[np.ndarray] = None
+
+    @functools.cached_property
+    def tracks(self) -> Obstacles:
+        """All output tracks including the target, not enlarged (built on first access)."""
+        if self.track_set is None:
+            return Obstacles()
+        return self.track_set.to_obstacles(self.track_mask)
 
 
 class _SegmentsDetector:
@@ -201,9 +210,8 @@ class Perception:
         tracks = self.tracker.step(det, t, rp, cfg.analysis_rad_m)
         target, tstatus = self.chooser.step(tracks, people, t)
         show = tracks.output_mask(self._tracker_cfg.output_max_misses)
-        all_obs = tracks.to_obstacles(show)
         is_target = show & (tracks.track_id == target.track_id) & (target.track_id >= 0)
-        raw = tracks.to_obstacles(show & ~is_target) if cfg.exclude_target and is_target.any() else all_obs
+        raw = tracks.to_obstacles(show & ~is_target if cfg.exclude_target else show)
         walls = getattr(self.detector, "walls", None) if len(sp) else None
         if walls is not None and len(walls):  # static, untracked (emit_walls)
             raw = Obstacles.concatenate([raw, Obstacles(center=walls.center, axes_m=walls.axes_m,
@@ -214,4 +222,4 @@ class Perception:
                       "searching": "no_target"}[tstatus]
         return PerceptionOutput(obstacles=enlarged, target=target, raw_obstacles=raw,
                                 points_world=sp.points, n_detections=len(det),
-                                status=status, tracks=all_obs, detections=det)
+                                status=status, detections=det, track_set=tracks, track_mask=show)

@@ -164,21 +164,23 @@ class MultiTargetTracker:
         zc = det.center
         k = zc.shape[0]
         conf = self.hits >= cfg.confirm_hits
-        rows_l, cols_l = [], []
         free_det = np.ones(k, bool)
-        for group in (np.nonzero(conf)[0], np.nonzero(~conf)[0]):
-            if group.size == 0:
-                continue
-            fd = np.nonzero(free_det)[0]
-            r, c = associate(pred[group], zc[fd], gate[group])
-            rows_l.append(group[r])
-            cols_l.append(fd[c])
-            free_det[fd[c]] = False
-        rows = np.concatenate(rows_l) if rows_l else np.zeros(0, np.int64)
-        cols = np.concatenate(cols_l) if cols_l else np.zeros(0, np.int64)
+        n_conf = int(conf.sum())
+        if n_conf == 0 or n_conf == conf.shape[0]:  # one group: a single assignment
+            rows, cols = associate(pred, zc, gate)
+            free_det[cols] = False
+        else:
+            rows_l, cols_l = [], []
+            for group in (np.nonzero(conf)[0], np.nonzero(~conf)[0]):
+                fd = np.nonzero(free_det)[0]
+                r, c = associate(pred[group], zc[fd], gate[group])
+                rows_l.append(group[r])
+                cols_l.append(fd[c])
+                free_det[fd[c]] = False
+            rows, cols = np.concatenate(rows_l), np.concatenate(cols_l)
         # Update.
         n = self.ids.shape[0]
-        self.pos, self.vel, self.cov = pred, np.array(vel_p, copy=True), cov_p
+        self.pos, self.vel, self.cov = pred, vel_p if kal else vel_p.copy(), cov_p
         matched = np.zeros(n, bool)
         matched[rows] = True
         if rows.size:
@@ -211,20 +213,21 @@ class MultiTargetTracker:
         self.misses[~matched] += 1
         self.updated = matched
         # Cap speeds (a wrong association must not throw an obstacle across the room).
-        sp = np.hypot(self.vel[:, 0], self.vel[:, 1])
-        over = sp > cfg.max_speed_mps
-        if over.any():
-            self.vel[over] *= (cfg.max_speed_mps / sp[over])[:, None]
+        if n:
+            sp2 = self.vel[:, 0] ** 2 + self.vel[:, 1] ** 2
+            if sp2.max() > cfg.max_speed_mps ** 2:
+                over = sp2 > cfg.max_speed_mps ** 2
+                self.vel[over] *= (cfg.max_speed_mps / np.sqrt(sp2[over]))[:, None]
         # Death.
         conf = self.hits >= cfg.confirm_hits
-        max_m = np.full(self.ids.shape[0], cfg.max_misses)
-        if view_center is not None and np.isfinite(view_radius_m):
+        max_m = np.where(conf, cfg.max_misses, cfg.tentative_max_misses)
+        if view_center is not None and np.isfinite(view_radius_m) and n:
             vc = np.asarray(view_center, float)
-            if np.isfinite(vc).all():
-                outside = np.hypot(self.pos[:, 0] - vc[0], self.pos[:, 1] - vc[1]) > view_radius_m - cfg.view_margin_m
+            rv = view_radius_m - cfg.view_margin_m
+            if np.isfinite(vc).all() and rv > 0:
+                outside = conf & ((self.pos[:, 0] - vc[0]) ** 2 + (self.pos[:, 1] - vc[1]) ** 2 > rv * rv)
                 max_m = np.where(outside, max(cfg.out_of_view_max_misses, cfg.max_misses), max_m)
-        alive = np.where(conf, self.misses <= max_m, self.misses <= cfg.tentative_max_misses)
-        alive &= np.isfinite(self.pos).all(axis=1) & np.isfinite(self.vel).all(axis=1)
+        alive = (self.misses <= max_m) & np.isfinite(self.pos.sum(axis=1) + self.vel.sum(axis=1))
         if not alive.all():
             self._keep(alive)
         # Birth.
