@@ -171,23 +171,6 @@ def _sorted_groups(labels, n):
     return order, counts, starts
 
 
-def _solve3_sym(a00, a01, a02, a11, a12, a22, b0, b1, b2):
-    """Solve symmetric 3×3 systems row-wise by Cramer's rule (vectorised, no LAPACK overhead)."""
-    c00 = a11 * a22 - a12 * a12
-    c01 = a02 * a12 - a01 * a22
-    c02 = a01 * a12 - a02 * a11
-    det = a00 * c00 + a01 * c01 + a02 * c02
-    c11 = a00 * a22 - a02 * a02
-    c12 = a01 * a02 - a00 * a12
-    c22 = a00 * a11 - a01 * a01
-    ok = np.abs(det) > 1e-18
-    inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
-    x0 = (c00 * b0 + c01 * b1 + c02 * b2) * inv
-    x1 = (c01 * b0 + c11 * b1 + c12 * b2) * inv
-    x2 = (c02 * b0 + c12 * b1 + c22 * b2) * inv
-    return x0, x1, x2
-
-
 def fit_circles(
     points: np.ndarray,
     labels: np.ndarray,
@@ -198,8 +181,13 @@ def fit_circles(
 ):
     """Geometric circle fit per cluster with a radius prior, vectorised over clusters.
 
-    Minimises Σ(‖p − c‖ − ρ)²/σ_n² + (ρ − ρ₀)²/σ_ρ² by ``n_iter`` Gauss–Newton steps from
-    ``init_center[n,2]``.  Returns ``center[n,2]``, ``radius[n]``, ``rms[n]``.
+    Minimises Σ(‖p − c‖ − ρ)²/σ_n² + (ρ − ρ₀)²/σ_ρ² from ``init_center[n,2]``.  For a given
+    centre the optimal radius is closed-form, ρ*(c) = (Σ dᵢ + λρ₀)/(n + λ) with
+    λ = (σ_n/σ_ρ)², so we eliminate it (variable projection) and take ``n_iter`` Gauss–Newton
+    steps on the centre alone: with uᵢ the unit vectors from c to the points, the reduced
+    normal matrix is H = Σuuᵀ − (Σu)(Σu)ᵀ/(n + λ) and the step δ = H⁻¹ Σuᵢ(dᵢ − ρ*).
+    Everything is a per-cluster sum, so all clusters are solved at once (one ``reduceat`` per
+    iteration).  Returns ``center[n,2]``, ``radius[n]``, ``rms[n]``.
     """
     if n == 0:
         return np.zeros((0, 2)), np.zeros(0), np.zeros(0)
@@ -212,37 +200,42 @@ def fit_circles(
     lab = labels if order is None else labels[order]
     cx = np.array(init_center[:, 0], dtype=float)
     cy = np.array(init_center[:, 1], dtype=float)
-    rho = np.full(n, cfg.radius_prior_m)
     lam = (cfg.noise_sigma_m / cfg.radius_prior_sigma_m) ** 2
     cnt = counts.astype(float)
+    mden = cnt + lam
+    prior = lam * cfg.radius_prior_m
+    px, py = pts[:, 0], pts[:, 1]
     buf = np.empty((pts.shape[0], 8))
     s = np.zeros((n, 8))
     for _ in range(n_iter):
-        dx = pts[:, 0] - cx[lab]
-        dy = pts[:, 1] - cy[lab]
+        dx = px - cx[lab]
+        dy = py - cy[lab]
         dist = np.maximum(np.sqrt(dx * dx + dy * dy), 1e-9)
-        ux = dx / dist
-        uy = dy / dist
-        e = dist - rho[lab]
-        # J = [-ux, -uy, -1]: accumulate JᵀJ and Jᵀe per cluster in one reduceat.
+        ux = np.divide(dx, dist, out=buf[:, 3])
+        uy = np.divide(dy, dist, out=buf[:, 4])
         np.multiply(ux, ux, out=buf[:, 0])
         np.multiply(ux, uy, out=buf[:, 1])
         np.multiply(uy, uy, out=buf[:, 2])
-        buf[:, 3] = ux
-        buf[:, 4] = uy
-        np.multiply(ux, e, out=buf[:, 5])
-        np.multiply(uy, e, out=buf[:, 6])
-        buf[:, 7] = e
+        buf[:, 5] = dist
+        np.multiply(ux, dist, out=buf[:, 6])
+        np.multiply(uy, dist, out=buf[:, 7])
         s[nz] = np.add.reduceat(buf, starts_nz, axis=0)
-        # g = Jᵀe + Λ(θ − θ₀); the Gauss–Newton step is θ ← θ − A⁻¹g.
-        d0, d1, d2 = _solve3_sym(s[:, 0] + 1e-9, s[:, 1], s[:, 3], s[:, 2] + 1e-9, s[:, 4], cnt + lam,
-                                 -s[:, 5], -s[:, 6], -s[:, 7] - lam * (rho - cfg.radius_prior_m))
-        cx = cx - d0
-        cy = cy - d1
-        rho = np.clip(rho - d2, cfg.min_radius_m, cfg.max_radius_m)
-    dx = pts[:, 0] - cx[lab]
-    dy = pts[:, 1] - cy[lab]
-    e = np.sqrt(dx * dx + dy * dy) - rho[lab]
+        rho = np.clip((s[:, 5] + prior) / mden, cfg.min_radius_m, cfg.max_radius_m)
+        sux, suy = s[:, 3], s[:, 4]
+        a = s[:, 6] - rho * sux
+        b = s[:, 7] - rho * suy
+        h00 = s[:, 0] - sux * sux / mden
+        h01 = s[:, 1] - sux * suy / mden
+        h11 = s[:, 2] - suy * suy / mden
+        det = h00 * h11 - h01 * h01
+        inv = np.where(det > 1e-12, 1.0 / np.maximum(det, 1e-12), 0.0)
+        cx = cx + (h11 * a - h01 * b) * inv
+        cy = cy + (h00 * b - h01 * a) * inv
+    dx = px - cx[lab]
+    dy = py - cy[lab]
+    dist = np.sqrt(dx * dx + dy * dy)
+    rho = np.clip((np.bincount(lab, weights=dist, minlength=n) + prior) / mden, cfg.min_radius_m, cfg.max_radius_m)
+    e = dist - rho[lab]
     rms = np.sqrt(np.bincount(lab, weights=e * e, minlength=n) / np.maximum(cnt, 1.0))
     return np.stack([cx, cy], axis=1), rho, rms
 
