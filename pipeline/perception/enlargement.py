@@ -21,8 +21,8 @@ def enlarge_radius(r_m, mode: str = "linear", robot_radius_m: float = 0.3,
     - "none": r unchanged.
     Negative/NaN radii are treated as 0.  Defaults r_robot = 0.3 m, ε_safe = 0.2 m (thesis §8.1).
     """
-    r = np.nan_to_num(np.asarray(r_m, dtype=float), nan=0.0, posinf=0.0, neginf=0.0)
-    r = np.maximum(r, 0.0)
+    r = np.asarray(r_m, dtype=float)
+    r = np.where(np.isfinite(r) & (r > 0.0), r, 0.0)
     if mode == "linear":
         return r * factor + robot_radius_m + safety_margin_m
     if mode == "sqrt":
