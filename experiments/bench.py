@@ -132,6 +132,7 @@ class BenchConfig:
     control_steps: int = 400
     closed_loop_s: float = 20.0
     closed_loop_thesis: bool = True
+    step_gmm_lof_variant: bool = True
     render_frames: int = 60
     single_thread: bool = True
 
@@ -146,6 +147,7 @@ class BenchConfig:
             beams=(360,), perception_methods=("segments", "kmeans", "gmm", "gmm_lof"),
             detector_only=False, modulation_counts=(1, 20), overlap_counts=(10,), horizons=(20,),
             control_steps=80, closed_loop_s=4.0, closed_loop_thesis=False, render_frames=12,
+            step_gmm_lof_variant=False,
         )
 
 
@@ -247,16 +249,17 @@ class ThesisPlanner(DSPlanner):
         return ModulationResult(v, gamma, np.zeros_like(gamma), inside, np.ones_like(gamma, bool))
 
 
-def thesis_stack_config(ours):
-    """The thesis configuration of a ``StackConfig``: K-means + linear-weight filter, IPOPT cold N = 15
-    (the loop modulation is put in by :func:`make_stack`)."""
-    per = dataclasses.replace(ours.perception, method="kmeans", velocity_filter="linear_weight")
+def thesis_stack_config(ours, perception: str = "kmeans"):
+    """The thesis configuration of a ``StackConfig``: K-means (or ``perception``, e.g. "gmm_lof") +
+    linear-weight filter, IPOPT cold N = 15 (the loop modulation is put in by :func:`make_stack`)."""
+    per = dataclasses.replace(ours.perception, method=perception, velocity_filter="linear_weight")
     ctl = dataclasses.replace(ours.control, controller="nmpc_velocity", horizon=15, solver="ipopt",
                               warm_start=False, max_iter=3000, deadline_ms=1e9)
     return dataclasses.replace(ours, perception=per, control=ctl, deadline_ms=1e9)
 
 
-def make_stack(scenario, seed: int, thesis: bool = False, **control_overrides):
+def make_stack(scenario, seed: int, thesis: bool = False, thesis_perception: str = "kmeans",
+               **control_overrides):
     """The scenario's stack (``thesis=False``) or its thesis-equivalent configuration."""
     from experiments.wiring import build_policy
     from pipeline.stack import Stack
@@ -267,7 +270,7 @@ def make_stack(scenario, seed: int, thesis: bool = False, **control_overrides):
     goal = np.asarray(scenario.goal.position, float) if scenario.goal else None
     if not thesis:
         return Stack(cfg, seed=seed, goal_xy=goal)
-    stack = Stack(thesis_stack_config(cfg), seed=seed, goal_xy=goal)
+    stack = Stack(thesis_stack_config(cfg, thesis_perception), seed=seed, goal_xy=goal)
     stack.planner = ThesisPlanner(stack.config.planning)
     return stack
 
@@ -438,8 +441,9 @@ def _bench_control(cfg: BenchConfig, res: Dict[str, Any]) -> None:
 
 def _bench_step(rec, cfg: BenchConfig, res: Dict[str, Any]) -> None:
     figs = []
-    for thesis in (False, True):
-        stack = make_stack(rec.scenario, cfg.seed, thesis=thesis)
+    variants = [(False, "kmeans"), (True, "kmeans")] + ([(True, "gmm_lof")] if cfg.step_gmm_lof_variant else [])
+    for thesis, per in variants:
+        stack = make_stack(rec.scenario, cfg.seed, thesis=thesis, thesis_perception=per)
         stages: List[Tuple[float, float, float]] = []
 
         def step(fr, stack=stack, stages=stages):
@@ -458,6 +462,10 @@ def _bench_step(rec, cfg: BenchConfig, res: Dict[str, Any]) -> None:
     res[name] = _result(figs[0], figs[1], "thesis stack: K-means + loop modulation + IPOPT cold N = 15",
                         baseline_stages_median_ms={k: figs[1][f"{k}_median_ms"]
                                                    for k in ("perception", "planning", "control")})
+    if len(figs) > 2:  # informational: the thesis stack with its GMM + LOF perception instead
+        res[name + ".vs_thesis_gmm_lof"] = _result(
+            figs[0], figs[2], "thesis stack with LOF + GMM(15) perception + loop modulation + IPOPT cold N = 15",
+            baseline_stages_median_ms={k: figs[2][f"{k}_median_ms"] for k in ("perception", "planning", "control")})
 
 
 def _bench_sim(cfg: BenchConfig, res: Dict[str, Any], rates: Dict[str, Any], skipped: Dict[str, str]) -> None:
@@ -506,16 +514,26 @@ def _bench_render(world, cfg: BenchConfig, rates: Dict[str, Any], skipped: Dict[
         r.close()
 
 
-def _closed_loop_rtf(cfg: BenchConfig, thesis: bool = False) -> float:
+def _closed_loop_rtf(cfg: BenchConfig, thesis: bool = False) -> Tuple[float, float]:
+    """Headless ``run_episode`` (no rerun, no video) of the bench scenario with ``crowd_people``.
+
+    Returns the runner's own real-time factor (simulated / wall seconds of the loop) and the
+    CPU-bound one (simulated seconds / thread CPU seconds of the whole episode incl. building the
+    world and writing the outputs; the stack is built before), which other processes on a shared
+    machine do not lower.
+    """
     from experiments.bench_inputs import bench_scenario
     from experiments.runner import run_episode
     from experiments.wiring import StackPolicy
 
     sc = bench_scenario(360, cfg.crowd_people, cfg.scenario, duration_s=cfg.closed_loop_s)
-    policy = StackPolicy(make_stack(sc, cfg.seed, thesis=thesis)) if thesis else None
+    policy = StackPolicy(make_stack(sc, cfg.seed, thesis=thesis))
     with tempfile.TemporaryDirectory(prefix="qolo-bench-") as tmp:
+        c0 = time.thread_time()
         r = run_episode(sc, seed=cfg.seed, out_dir=Path(tmp), video=False, rerun=False, policy=policy)
-    return float(r.metrics["realtime_factor"])
+        cpu = time.thread_time() - c0
+    sim_s = float(r.metrics.get("sim_time_s", cfg.closed_loop_s))
+    return float(r.metrics["realtime_factor"]), float(sim_s / max(cpu, 1e-9))
 
 
 # --------------------------------------------------------------------------------- environment
@@ -616,9 +634,10 @@ def run_bench(cfg: BenchConfig = BenchConfig()) -> Dict[str, Any]:
         _bench_planning(cfg, results)
         _bench_control(cfg, results)
         _bench_sim(cfg, results, rates, skipped)
-        rates[f"closed_loop.realtime_factor.{cfg.crowd_people}peds"] = _closed_loop_rtf(cfg)
+        key = f"closed_loop.realtime_factor.{cfg.crowd_people}peds"
+        rates[key], rates[key + ".cpu"] = _closed_loop_rtf(cfg)
         if cfg.closed_loop_thesis:
-            rates[f"closed_loop.realtime_factor.{cfg.crowd_people}peds.thesis_stack"] = _closed_loop_rtf(cfg, True)
+            rates[key + ".thesis_stack"], rates[key + ".thesis_stack.cpu"] = _closed_loop_rtf(cfg, True)
     env["load_average_end"] = [round(x, 2) for x in os.getloadavg()]
     env["bench_wall_s"] = round(time.perf_counter() - t_start, 1)
     doc = {
@@ -668,9 +687,25 @@ def _fmt(v: Any, digits: int = 3) -> str:
     return str(v)
 
 
-def _rows(doc: Dict[str, Any]) -> List[List[str]]:
+README_RESULTS = (
+    "step.full", "step.full.2x720", "step.full.vs_thesis_gmm_lof",
+    "perception.default.2x360", "perception.default.2x720", "perception.kmeans.2x360",
+    "perception.gmm.2x360", "perception.tracker.2x360",
+    "planning.modulation.1", "planning.modulation.20", "planning.modulation.50",
+    "planning.reference_points.10", "planning.reference_points.20",
+    "control.nmpc_velocity.N15", "control.nmpc_velocity.N20", "control.nmpc_position.N20",
+    "control.bounded_mpc.N20",
+    "sim.physics_step.20peds", "sim.control_period.20peds", "sim.lidar_scan.2x360", "sim.lidar_scan.2x720",
+)
+
+
+def _rows(doc: Dict[str, Any], names: Optional[Sequence[str]] = None) -> List[List[str]]:
     rows = []
-    for name, r in doc["results"].items():
+    res = doc["results"]
+    for name in (names if names is not None else list(res)):
+        if name not in res:
+            continue
+        r = res[name]
         ratio = r.get("ratio")
         rows.append([name, _fmt(r["median_ms"]), _fmt(r["p99_ms"]), _fmt(r["max_ms"]), str(r["n"]),
                      _fmt(r.get("baseline_median_ms")), "—" if ratio is None else f"{ratio:.1f}×"])
@@ -699,8 +734,13 @@ def to_markdown(doc: Dict[str, Any]) -> str:
         "| " + " | ".join(_HEADER) + " |",
         "|" + "|".join(["---"] + ["---:"] * (len(_HEADER) - 1)) + "|",
     ]
-    for row in _rows(doc):
-        lines.append("| `" + row[0] + "` | " + " | ".join(row[1:]) + " |")
+    def table(names):
+        out = ["| " + " | ".join(_HEADER) + " |", "|" + "|".join(["---"] + ["---:"] * (len(_HEADER) - 1)) + "|"]
+        for row in _rows(doc, names):
+            out.append("| `" + row[0] + "` | " + " | ".join(row[1:]) + " |")
+        return out
+
+    lines = lines[:-2] + table(README_RESULTS)
     lines += ["", "| rate | value |", "|---|---:|"]
     for k, v in doc["rates"].items():
         txt = _fmt(v, 1) if v is not None else f"skipped ({doc['skipped'].get(k, '')})"
@@ -708,6 +748,13 @@ def to_markdown(doc: Dict[str, Any]) -> str:
     lines += ["", "| goal (2 cores, one thread) | target | measured | met |", "|---|---|---:|---|"]
     for k, g in doc.get("goals", {}).items():
         lines.append(f"| `{k}` | {g['goal']} | {_fmt(g['value'])} | {'yes' if g['met'] else '**no**'} |")
+    st = doc["results"].get("step.full", {})
+    if st.get("perception_median_ms") is not None:
+        b = st.get("baseline_stages_median_ms") or {}
+        lines += ["", "Full step by stage (median ms, ours / thesis configuration): " + ", ".join(
+            f"{k} {_fmt(st.get(k + '_median_ms'))} / {_fmt(b.get(k))}" for k in ("perception", "planning", "control"))
+            + "."]
+    lines += ["", "<details><summary>All figures</summary>", ""] + table(None) + ["", "</details>"]
     lines += [
         "",
         "Baselines: perception = LOF + GMM(15) + fusion with the linear-weight filter; modulation = "
@@ -780,6 +827,7 @@ def profile_closed_loop(seconds: float = 10.0, seed: int = 0, top: int = 25, sor
     cfg = dataclasses.replace(BenchConfig(), closed_loop_s=seconds, seed=seed)
     prof = cProfile.Profile()
     with _blas_threads(True):
+        _closed_loop_rtf(dataclasses.replace(cfg, closed_loop_s=0.5))  # imports, caches: not profiled
         prof.enable()
         _closed_loop_rtf(cfg)
         prof.disable()
