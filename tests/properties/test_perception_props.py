@@ -71,3 +71,30 @@ def test_thesis_methods_survive_random_scans(r, method):
     ppl = PeopleDetections(t_s=0.0, positions=np.array([[1.0, 0.0]]))
     out = per.step(_scans(r, r), RobotState(t_s=0.0, pose=np.zeros(3)), ppl, 0.0)
     _check(out)
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    frames=st.lists(
+        arrays(np.float64, st.tuples(st.integers(0, 8), st.just(2)),
+               elements=st.floats(-5, 5, allow_nan=False)),
+        min_size=1, max_size=12),
+    vf=st.sampled_from(["kalman", "linear_weight", "finite_difference"]),
+    dts=st.lists(st.floats(-0.1, 0.5, allow_nan=False), min_size=12, max_size=12),
+)
+def test_tracker_ids_stay_unique_and_states_finite(frames, vf, dts):
+    from pipeline.perception.common import Detections
+    from pipeline.perception.tracking import MultiTargetTracker, TrackerConfig
+
+    tr = MultiTargetTracker(TrackerConfig(velocity_filter=vf))
+    t = 0.0
+    seen_max = -1
+    for k, c in enumerate(frames):
+        t += dts[k]
+        ts = tr.step(Detections.circles(c, 0.25), t, (0.0, 0.0), 3.0)
+        assert len(set(ts.track_id.tolist())) == len(ts)
+        assert np.isfinite(ts.position).all() and np.isfinite(ts.velocity).all()
+        assert np.all(np.hypot(*ts.velocity.T) <= tr.config.max_speed_mps + 1e-9) if len(ts) else True
+        new = ts.track_id[ts.track_id > seen_max]
+        seen_max = max(seen_max, int(ts.track_id.max())) if len(ts) else seen_max
+        assert np.all(new >= 0)
