@@ -159,7 +159,8 @@ class PerceptionScorer:
                 d = np.linalg.norm(np.asarray(pts)[None, :, :] - c[:, None, :], axis=2).min(axis=1)
                 vis[act] = d <= p.radii[act] + 0.15
         self.ev.update(gt.robot.pose, info.get("tracks"), p.positions, np.arange(len(p.radii)),
-                       vis, info.get("target"), p.target_index if p.target_index >= 0 else None)
+                       vis, info.get("target"), p.target_index if p.target_index >= 0 else None,
+                       gt_velocities=p.velocities)
 
     def summary(self) -> dict:
         return self.ev.summary()
