@@ -163,6 +163,13 @@ def _blas_threads(single: bool):
         log.warning("threadpoolctl not installed: BLAS threads not pinned")
         yield None
         return
+    # threadpoolctl only limits libraries already loaded: load scikit-learn's OpenMP runtime and
+    # SciPy's BLAS first, or K-means/GMM would still run 2 OpenMP threads (45 ms vs 2 ms under load)
+    import scipy.linalg  # noqa: F401
+    import sklearn.cluster  # noqa: F401
+    import sklearn.mixture  # noqa: F401
+    import sklearn.neighbors  # noqa: F401
+
     with threadpool_limits(limits=1) as lim:
         yield lim
 
@@ -659,6 +666,12 @@ def goal_report(results: Dict[str, Any], rates: Dict[str, Any]) -> Dict[str, Any
         "step.full.ratio": step.get("ratio"),
         "closed_loop.realtime_factor.20peds": rates.get("closed_loop.realtime_factor.20peds"),
     }
+    cpu_vals = {
+        "step.full.median_ms": step.get("cpu_median_ms"),
+        "step.full.p99_ms": step.get("cpu_p99_ms"),
+        "step.full.ratio": None,
+        "closed_loop.realtime_factor.20peds": rates.get("closed_loop.realtime_factor.20peds.cpu"),
+    }
     out = {}
     for k, goal in GOALS.items():
         v = vals.get(k)
@@ -668,7 +681,7 @@ def goal_report(results: Dict[str, Any], rates: Dict[str, Any]) -> Dict[str, Any
         else:
             met = v is not None and v >= goal
             rule = f">= {goal:g}"
-        out[k] = {"value": v, "goal": rule, "met": bool(met)}
+        out[k] = {"value": v, "goal": rule, "met": bool(met), "cpu_value": cpu_vals.get(k)}
     return out
 
 
@@ -745,9 +758,13 @@ def to_markdown(doc: Dict[str, Any]) -> str:
     for k, v in doc["rates"].items():
         txt = _fmt(v, 1) if v is not None else f"skipped ({doc['skipped'].get(k, '')})"
         lines.append(f"| `{k}` | {txt} |")
-    lines += ["", "| goal (2 cores, one thread) | target | measured | met |", "|---|---|---:|---|"]
+    lines += ["", "| goal (2 cores, one thread) | target | measured (wall) | met | thread-CPU time |",
+              "|---|---|---:|---|---:|"]
     for k, g in doc.get("goals", {}).items():
-        lines.append(f"| `{k}` | {g['goal']} | {_fmt(g['value'])} | {'yes' if g['met'] else '**no**'} |")
+        lines.append(f"| `{k}` | {g['goal']} | {_fmt(g['value'])} | {'yes' if g['met'] else '**no**'} | "
+                     f"{_fmt(g.get('cpu_value'))} |")
+    lines += ["", "Goals are judged on wall-clock figures; the thread-CPU column (time this thread ran, "
+              "which preemption by other processes does not inflate) shows what an idle machine would give."]
     st = doc["results"].get("step.full", {})
     if st.get("perception_median_ms") is not None:
         b = st.get("baseline_stages_median_ms") or {}
@@ -782,7 +799,8 @@ def format_table(doc: Dict[str, Any]) -> str:
     for k, v in doc["rates"].items():
         out.append(f"{k}: {_fmt(v, 1) if v is not None else 'skipped: ' + doc['skipped'].get(k, '')}")
     for k, g in doc.get("goals", {}).items():
-        out.append(f"goal {k} {g['goal']}: {_fmt(g['value'])} -> {'met' if g['met'] else 'MISSED'}")
+        out.append(f"goal {k} {g['goal']}: {_fmt(g['value'])} -> {'met' if g['met'] else 'MISSED'}"
+                   f" (thread CPU: {_fmt(g.get('cpu_value'))})")
     out.append(f"{env['mode']} mode, {env['date']}, {env['cpu_model']}, {env['logical_cores']} cores, "
                f"load {env['load_average_start']} -> {env['load_average_end']}, one BLAS thread, "
                f"{env.get('bench_wall_s')} s")
