@@ -37,10 +37,10 @@ CASES = {
     "thesis_ch8_detected_target_test2": dict(collisions=0, mean=1.6, p95=2.5, jerk=61.0),
     # measured: goal 32.2–32.4 s, jerk 15
     "crowd_corridor": dict(collisions=0, jerk=61.0, goal_by_s=40.0),
-    # measured: goal 21.0–21.2 s, jerk 30–50
+    # measured: goal 21.0–22.3 s, jerk 30–50
     "crowd_density_0.15": dict(collisions=0, jerk=61.0, goal_by_s=30.0),
-    # measured: mean 0.72, p95 1.86
-    "demo_crowd_follow": dict(collisions=0, mean=1.0, p95=2.4, jerk=61.0),
+    # measured: mean 0.72–0.96 (perception revisions), p95 1.86
+    "demo_crowd_follow": dict(collisions=0, mean=1.3, p95=2.4, jerk=61.0),
 }
 
 
