@@ -70,6 +70,7 @@ __all__ = [
     "format_table",
     "profile_full_step",
     "profile_closed_loop",
+    "closed_loop_breakdown",
     "run_bench_cli",
     "REQUIRED_RESULTS",
     "REQUIRED_RATES",
@@ -543,6 +544,61 @@ def _closed_loop_rtf(cfg: BenchConfig, thesis: bool = False) -> Tuple[float, flo
     return float(r.metrics["realtime_factor"]), float(sim_s / max(cpu, 1e-9))
 
 
+def closed_loop_breakdown(cfg: BenchConfig, seconds: float = 10.0) -> Dict[str, float]:
+    """Mean thread-CPU ms per control step of each part of the closed loop (the runner's order).
+
+    Same scenario, seed and stack as the real-time-factor run, without the metrics recorder;
+    ``crowd_step`` / ``physics_5_steps`` split ``advance`` (5 crowd steps of 5 physics steps each).
+    """
+    import mujoco
+
+    from experiments.bench_inputs import bench_scenario
+    from experiments.wiring import GroundTruthView, StackPolicy, build_detector
+    from sim.world import World
+
+    sc = bench_scenario(360, cfg.crowd_people, cfg.scenario)
+    world = World(sc.world_spec(), np.random.default_rng(cfg.seed))
+    det = build_detector(sc, np.random.default_rng([cfg.seed, 1]))
+    pol = StackPolicy(make_stack(sc, cfg.seed))
+    scorer = pol.make_evaluator()
+    parts = ("robot_state", "scans", "people_detector", "stack_step", "contacts", "perception_scorer", "advance")
+    acc = {k: [] for k in parts}
+
+    def timed(key, fn):
+        c0 = time.thread_time()
+        out = fn()
+        acc[key].append(time.thread_time() - c0)
+        return out
+
+    for _ in range(max(1, int(round(seconds / sc.sim.physics.control_dt_s)))):
+        truth, est = timed("robot_state", lambda: (lambda t: (t, world.robot_estimate(t)))(world.robot_truth()))
+        scans = timed("scans", lambda: world.scans(est))
+        peds = world.pedestrians()
+        people = timed("people_detector", lambda: det.step(truth.t_s, truth.pose, peds.positions, peds.active))
+        gt = GroundTruthView(peds=peds, robot=truth, obstacles=world.spec.obstacles)
+        cmd, info = timed("stack_step", lambda: pol.step(scans, est, people, truth.t_s, ground_truth=gt))
+        world.set_command(cmd.v_mps, cmd.omega_radps)
+        timed("contacts", world.contacts)
+        if scorer is not None:
+            timed("perception_scorer", lambda: scorer(info, gt))
+        timed("advance", world.advance)
+    out = {k: float(np.mean(v) * 1e3) for k, v in acc.items() if v}
+    ph = sc.sim.physics
+    crowd, phys = [], []
+    for _ in range(50):
+        c0 = time.thread_time()
+        world._step_crowd(ph.physics_steps_per_crowd_step * ph.timestep_s)
+        crowd.append(time.thread_time() - c0)
+        c0 = time.thread_time()
+        world.drive.update(world.data, ph.physics_steps_per_crowd_step * ph.timestep_s)
+        mujoco.mj_step(world.model, world.data, nstep=ph.physics_steps_per_crowd_step)
+        phys.append(time.thread_time() - c0)
+    out["advance.crowd_steps"] = float(np.median(crowd) * 1e3 * ph.crowd_steps_per_control_step)
+    out["advance.physics_steps"] = float(np.median(phys) * 1e3 * ph.crowd_steps_per_control_step)
+    out["total_without_metrics"] = float(sum(out[k] for k in parts if k in out))
+    return out
+
+
 # --------------------------------------------------------------------------------- environment
 def _cpu_model() -> str:
     try:
@@ -645,6 +701,7 @@ def run_bench(cfg: BenchConfig = BenchConfig()) -> Dict[str, Any]:
         rates[key], rates[key + ".cpu"] = _closed_loop_rtf(cfg)
         if cfg.closed_loop_thesis:
             rates[key + ".thesis_stack"], rates[key + ".thesis_stack.cpu"] = _closed_loop_rtf(cfg, True)
+        breakdown = closed_loop_breakdown(cfg, min(cfg.closed_loop_s, 10.0)) if not cfg.quick else None
     env["load_average_end"] = [round(x, 2) for x in os.getloadavg()]
     env["bench_wall_s"] = round(time.perf_counter() - t_start, 1)
     doc = {
@@ -654,6 +711,8 @@ def run_bench(cfg: BenchConfig = BenchConfig()) -> Dict[str, Any]:
         "skipped": skipped,
         "goals": goal_report(results, rates),
     }
+    if breakdown is not None:
+        doc["closed_loop_breakdown_ms"] = breakdown
     return doc
 
 
@@ -771,6 +830,10 @@ def to_markdown(doc: Dict[str, Any]) -> str:
         lines += ["", "Full step by stage (median ms, ours / thesis configuration): " + ", ".join(
             f"{k} {_fmt(st.get(k + '_median_ms'))} / {_fmt(b.get(k))}" for k in ("perception", "planning", "control"))
             + "."]
+    bd = doc.get("closed_loop_breakdown_ms")
+    if bd:
+        lines += ["", "Closed loop per control step (thread-CPU ms, 20 people): " + ", ".join(
+            f"{k} {_fmt(v)}" for k, v in bd.items()) + "."]
     lines += ["", "<details><summary>All figures</summary>", ""] + table(None) + ["", "</details>"]
     lines += [
         "",
