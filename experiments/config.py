@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Dict, Optional, Tuple
 
-from experiments.schema import ScenarioError, parse_dataclass
+from experiments.schema import ScenarioError, parse_dataclass, resolve_named_file, shipped_files
 from sim.config import (
     LidarConfig,
     NoiseConfig,
@@ -263,20 +263,10 @@ def load_scenario(path: Path) -> ScenarioConfig:
 
 def list_scenarios() -> Dict[str, Path]:
     """Shipped scenarios by name (the file stem)."""
-    return {p.stem: p for p in sorted(SCENARIO_DIR.glob("*.toml"))}
+    return shipped_files(SCENARIO_DIR)
 
 
 def resolve_scenario(name_or_path: str) -> Path:
     """A shipped scenario's name, or a path to a .toml file."""
-    p = Path(name_or_path)
-    if p.suffix == ".toml" or p.exists():
-        if not p.is_file():
-            raise ScenarioError(f"{p}: no such scenario file")
-        return p
-    shipped = list_scenarios()
-    if name_or_path in shipped:
-        return shipped[name_or_path]
-    raise ScenarioError(
-        f"{name_or_path}: unknown scenario; `qolo scenarios` lists the shipped ones, "
-        "or give a path to a .toml file"
-    )
+    return resolve_named_file(name_or_path, SCENARIO_DIR, "scenario",
+                              "`qolo scenarios` lists the shipped ones")

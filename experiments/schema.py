@@ -11,9 +11,10 @@ from __future__ import annotations
 import dataclasses
 import types
 import typing
-from typing import Any, Mapping, Tuple, Union
+from pathlib import Path
+from typing import Any, Dict, Mapping, Tuple, Union
 
-__all__ = ["ScenarioError", "parse_dataclass", "type_name"]
+__all__ = ["ScenarioError", "parse_dataclass", "type_name", "shipped_files", "resolve_named_file"]
 
 
 class ScenarioError(ValueError):
@@ -119,3 +120,27 @@ def parse_dataclass(cls: type, table: Mapping[str, Any], where: str, source: str
     except (ValueError, TypeError) as exc:
         msg = str(exc)
         raise ScenarioError(f"{source}: {prefix.rstrip('.') or cls.__name__}: {msg}") from exc
+
+
+def shipped_files(directory: Path) -> Dict[str, Path]:
+    """The shipped ``*.toml`` files of ``directory`` by name (the file stem)."""
+    return {p.stem: p for p in sorted(Path(directory).glob("*.toml"))}
+
+
+def resolve_named_file(name_or_path: str, directory: Path, kind: str, hint: str = "") -> Path:
+    """A shipped file's name (a stem in ``directory``) or a path to a .toml file.
+
+    ``kind`` ("scenario", "sweep") and ``hint`` only shape the error message.
+    """
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or p.exists():
+        if not p.is_file():
+            raise ScenarioError(f"{p}: no such {kind} file")
+        return p
+    shipped = shipped_files(directory)
+    if name_or_path in shipped:
+        return shipped[name_or_path]
+    raise ScenarioError(
+        f"{name_or_path}: unknown {kind}; {hint or 'shipped: ' + (', '.join(shipped) or 'none')}, "
+        "or give a path to a .toml file"
+    )

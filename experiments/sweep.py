@@ -97,7 +97,7 @@ from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
-from experiments.schema import ScenarioError, parse_dataclass
+from experiments.schema import ScenarioError, parse_dataclass, resolve_named_file, shipped_files
 
 __all__ = [
     "SweepSpec",
@@ -239,20 +239,11 @@ def _expand_values(v: Any, where: str) -> List[Any]:
 
 def list_sweeps() -> Dict[str, Path]:
     """Shipped sweep files by name (the file stem)."""
-    return {p.stem: p for p in sorted(SWEEP_DIR.glob("*.toml"))}
+    return shipped_files(SWEEP_DIR)
 
 
 def resolve_sweep(name_or_path: str) -> Path:
-    p = Path(name_or_path)
-    if p.suffix == ".toml" or p.exists():
-        if not p.is_file():
-            raise ScenarioError(f"{p}: no such sweep file")
-        return p
-    shipped = list_sweeps()
-    if name_or_path in shipped:
-        return shipped[name_or_path]
-    raise ScenarioError(f"{name_or_path}: unknown sweep; shipped: {', '.join(shipped) or 'none'}, "
-                        "or give a path to a .toml file")
+    return resolve_named_file(name_or_path, SWEEP_DIR, "sweep")
 
 
 def load_sweep(path: Path) -> SweepSpec:

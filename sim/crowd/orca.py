@@ -35,10 +35,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import List, Optional, Sequence, Tuple
+from typing import List, Tuple
 
 import numpy as np
 
+from sim.crowd.goal_seeking import GoalSeekingCrowd
 from sim.crowd.geometry import closest_point_on_segment
 from sim.pedestrians import CrowdContext
 
@@ -258,53 +259,12 @@ def orca_velocities(
     return out
 
 
-class OrcaMotion:
+class OrcaMotion(GoalSeekingCrowd):
     """ORCA pedestrians (MotionModel).  See the module docstring."""
 
-    def __init__(
-        self,
-        indices: Sequence[int],
-        starts: np.ndarray,
-        goals: np.ndarray,
-        config: OrcaConfig = OrcaConfig(),
-        radii: Optional[np.ndarray] = None,
-        *,
-        preferred_speeds_mps: Optional[np.ndarray] = None,
-        goal_region: Optional[Tuple[float, float, float, float]] = None,
-        rng: Optional[np.random.Generator] = None,
-    ) -> None:
-        self.indices = np.asarray(indices, dtype=np.int64).reshape(-1)
-        n = self.indices.shape[0]
-        self.config = config
-        self._start0 = np.asarray(starts, dtype=float).reshape(n, 2).copy()
-        self._goal0 = np.asarray(goals, dtype=float).reshape(n, 2).copy()
-        self.radii = np.full(n, 0.3) if radii is None else np.asarray(radii, float).reshape(n)
-        self._v0 = (
-            np.full(n, config.preferred_speed_mps) if preferred_speeds_mps is None
-            else np.asarray(preferred_speeds_mps, float).reshape(n)
-        )
-        if goal_region is None:
-            pts = np.vstack([self._start0, self._goal0]) if n else np.zeros((1, 2))
-            goal_region = (*pts.min(axis=0), *pts.max(axis=0))
-        self.goal_region = tuple(float(v) for v in goal_region)
-        self.reset(rng if rng is not None else np.random.default_rng(0))
-
-    def initial_positions(self) -> np.ndarray:
-        return self._start0.copy()
-
     def reset(self, rng: np.random.Generator) -> None:
-        self._rng = rng
-        self._pos = self._start0.copy()
-        self._vel = np.zeros_like(self._pos)
-        self._start = self._start0.copy()
-        self._goal = self._goal0.copy()
-        self._arrived = np.zeros(self._pos.shape[0], dtype=bool)
-        self.goals_reached = np.zeros(self._pos.shape[0], dtype=np.int64)
+        super().reset(rng)
         self._since_update = np.inf
-
-    @property
-    def arrived(self) -> np.ndarray:
-        return self._arrived.copy()
 
     def _neighbours(self, ctx: CrowdContext):
         n = self._pos.shape[0]
@@ -381,22 +341,3 @@ class OrcaMotion:
         self._handle_goals()
         return self._pos.copy(), self._vel.copy()
 
-    def _handle_goals(self) -> None:
-        reached = np.linalg.norm(self._goal - self._pos, axis=1) < self.config.goal_tolerance_m
-        reached &= ~self._arrived
-        if not np.any(reached):
-            return
-        self.goals_reached += reached
-        if self.config.on_goal == "stop":
-            self._arrived |= reached
-        elif self.config.on_goal == "swap":
-            g = self._goal[reached].copy()
-            self._goal[reached] = self._start[reached]
-            self._start[reached] = g
-        else:
-            xmin, ymin, xmax, ymax = self.goal_region
-            m = int(reached.sum())
-            self._start[reached] = self._goal[reached]
-            self._goal[reached] = np.column_stack(
-                [self._rng.uniform(xmin, xmax, m), self._rng.uniform(ymin, ymax, m)]
-            )

@@ -53,6 +53,7 @@ def test_closest_point_on_segment_properties():
         p, a, b = np.array([px, py]), np.array([ax, ay]), np.array([bx, by])
         c = closest_point_on_segment(p, a, b)
         q = a + u * (b - a)  # any point of the segment is at least as far
-        assert np.linalg.norm(p - c) <= np.linalg.norm(p - q) + 1e-9
+        # 1e-6: rounding in near-degenerate segments (|b - a| ~ 1e-8) reaches ~6e-8.
+        assert np.linalg.norm(p - c) <= np.linalg.norm(p - q) + 1e-6
 
     check()
