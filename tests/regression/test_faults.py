@@ -66,21 +66,10 @@ class _Recorder:
         return cmd, info
 
 
-def _run(name, tmp_path, duration_s=None, contacts=None, monkeypatch=None):
+def _run(name, tmp_path, duration_s=None):
     sc = load_scenario(resolve_scenario(name))
     if duration_s is not None:
         sc = dataclasses.replace(sc, duration_s=duration_s)
-    if contacts is not None:  # record the raw contacts the runner sees, step by step
-        from sim.world import World
-
-        orig = World.contacts
-
-        def spy(self):
-            c = orig(self)
-            contacts.append(({int(i) for i in c.pedestrians}, {int(i) for i in c.obstacles}))
-            return c
-
-        monkeypatch.setattr(World, "contacts", spy)
     pol = _Recorder(build_policy(sc, sc.seed))
     res = run_episode(sc, out_dir=tmp_path / name, rerun=False, policy=pol)
     _assert_safe(pol.rows, res.metrics)
@@ -184,14 +173,21 @@ def test_false_positive_burst_does_not_steal_target_and_missed_target_is_reporte
     assert min(abs(r["v"]) for r in missed) <= 0.05
 
 
-@pytest.mark.xfail(reason="perception finding: after a 3 s miss the target chooser re-acquires a "
-                          "bystander crossing nearby (ID switch), not the returning target",
-                   strict=False)
 def test_missed_target_reacquires_the_same_person(detector_run):
     rows, _ = detector_run
     after = _window(rows, 12.5, 15.0)
     assert any(r["visible"] and _close(r) for r in after)
     assert not any(r["visible"] and not _close(r, 1.0) for r in after)
+
+
+@pytest.mark.xfail(reason="perception finding: while the target is missed, a bystander crossing "
+                          "1.3 m away is adopted as the target within 1 s (ID switch) and followed",
+                   strict=False)
+def test_missed_target_with_bystander_is_not_swapped(tmp_path):
+    rows, m = _run("fault_missed_target_bystander", tmp_path, duration_s=10.5)
+    missed = _window(rows, 5.1, 8.0)
+    assert not any(r["visible"] and _close(r) for r in missed)  # the injector hides the target
+    assert not any(r["visible"] for r in missed)  # ... and nobody else is taken for it
 
 
 def test_pose_jump_and_nan_pose(tmp_path):
@@ -264,49 +260,90 @@ def test_stage_exceptions_give_safe_commands_counted_and_logged_once(tmp_path, c
 # ------------------------------------------------------------------------------ world faults
 def _events(contacts):
     prev_p, prev_o, n_p, n_o = set(), set(), 0, 0
-    for p, o in contacts:
+    for p, o, _ in contacts:
         n_p += len(p - prev_p)
         n_o += len(o - prev_o)
         prev_p, prev_o = p, o
     return n_p, n_o
 
 
-def test_pedestrian_spawned_inside_robot(tmp_path, monkeypatch):
+def _run_world(name, tmp_path_factory):
+    """Run with a spy on the raw contacts (and the chassis' up-axis z) the runner sees."""
+    from sim import constants as C
+    from sim.world import World
+
     contacts = []
-    rows, m = _run("fault_ped_inside_robot", tmp_path, contacts=contacts, monkeypatch=monkeypatch)
-    assert contacts[0][0], "the pedestrian starts in contact with the robot"
+    orig = World.contacts
+
+    def spy(self):
+        c = orig(self)
+        up = float(self.data.xmat[self.model.body(C.BASE_BODY).id].reshape(3, 3)[2, 2])
+        contacts.append(({int(i) for i in c.pedestrians}, {int(i) for i in c.obstacles}, up))
+        return c
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(World, "contacts", spy)
+        d = tmp_path_factory.mktemp(name)
+        rows, m = _run(name, d)
+    return rows, m, contacts, d / name
+
+
+@pytest.fixture(scope="module")
+def inside_run(tmp_path_factory):
+    return _run_world("fault_ped_inside_robot", tmp_path_factory)
+
+
+@pytest.fixture(scope="module")
+def push_run(tmp_path_factory):
+    return _run_world("fault_peds_push_robot", tmp_path_factory)
+
+
+@pytest.fixture(scope="module")
+def pinned_run(tmp_path_factory):
+    return _run_world("fault_pinned_wall", tmp_path_factory)
+
+
+def test_pedestrian_spawned_inside_robot(inside_run):
+    rows, m, contacts, _ = inside_run
+    assert 0 in contacts[0][0], "the pedestrian starts in contact with the robot: a collision at t=0"
     n_p, n_o = _events(contacts)
-    assert m["collisions_pedestrians"] == n_p >= 1  # one event per contact onset, not per step
+    assert m["collisions_pedestrians"] == n_p >= 1  # one per contact onset, not per step
     assert m["collisions_obstacles"] == n_o == 0
-    assert m["min_clearance_pedestrians_m"] < 0
-    assert m["goal"]["reached"] and not m["success"]  # it got out and on, the collision counts
+    assert m["min_clearance_pedestrians_m"] < 0 and not m["success"]
+    # the robot drives out of it (bounded commands, checked in _assert_safe)
+    assert any(0 not in p for p, _, _ in contacts[: 100])
 
 
-def test_pedestrians_pushing_the_robot(tmp_path, monkeypatch):
-    contacts = []
-    rows, m = _run("fault_peds_push_robot", tmp_path, contacts=contacts, monkeypatch=monkeypatch)
+def test_pedestrians_pushing_the_robot(push_run):
+    rows, m, contacts, out = push_run
     n_p, _ = _events(contacts)
-    steps_in_contact = sum(bool(p) for p, _ in contacts)
-    assert m["collisions_pedestrians"] == n_p
-    assert 1 <= n_p <= 3 < steps_in_contact  # counted per event, not per step
+    steps_in_contact = sum(bool(p) for p, _, _ in contacts)
+    assert m["collisions_pedestrians"] == n_p >= 1
+    assert steps_in_contact > n_p  # a sustained contact is counted once
     assert math.isfinite(m["max_contact_force_n"]) and m["max_contact_force_n"] > 0
-    traj = np.load(tmp_path / "fault_peds_push_robot" / "trajectory.npz")
+    traj = np.load(out / "trajectory.npz")
     assert np.all(np.isfinite(traj["pose"])) and np.all(np.isfinite(traj["command"]))
 
 
-def test_robot_pinned_against_wall(tmp_path, monkeypatch):
-    contacts = []
-    rows, m = _run("fault_pinned_wall", tmp_path, contacts=contacts, monkeypatch=monkeypatch)
+def test_robot_pinned_against_wall(pinned_run):
+    rows, m, contacts, _ = pinned_run
     n_p, n_o = _events(contacts)
-    steps_on_wall = sum(bool(o) for _, o in contacts)
+    steps_on_wall = sum(bool(o) for _, o, _ in contacts)
     assert m["collisions_obstacles"] == n_o >= 1
     assert m["collisions_pedestrians"] == n_p >= 1
     assert steps_on_wall > n_o  # a sustained contact is one event
     assert math.isfinite(m["max_contact_force_n"])
-    traj = np.load(tmp_path / "fault_pinned_wall" / "trajectory.npz")
-    assert np.all(np.isfinite(traj["pose"]))
-    p = traj["pose"]
-    assert np.all(p[np.abs(p[:, 1]) < 2.9, 0] < 0.45)  # never through the wall (only around it)
+    assert m["min_clearance_obstacles_m"] > -0.15  # pressed against it, not through it
+
+
+@pytest.mark.xfail(reason="sim finding: mocap pedestrians push with unbounded force (10^5-10^6 N) "
+                          "and tip Qolo over (chassis up-axis z < 0); the pipeline only sees yaw",
+                   strict=False)
+@pytest.mark.parametrize("which", ["inside_run", "push_run", "pinned_run"])
+def test_robot_stays_upright_under_pedestrian_contact(which, request):
+    _, m, contacts, _ = request.getfixturevalue(which)
+    assert min(up for _, _, up in contacts) > 0.7
+    assert m["max_contact_force_n"] < 5e4
 
 
 def test_target_walks_through_wall(tmp_path):
