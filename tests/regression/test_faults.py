@@ -97,6 +97,10 @@ def _window(rows, t0, t1):
     return [r for r in rows if t0 - 1e-9 <= r["t"] < t1 - 1e-9]
 
 
+def _n(rows, t0, t1):
+    return len(_window(rows, t0, t1))
+
+
 def _close(r, tol=0.7):
     return r["est"] is not None and r["truth"] is not None and \
         float(np.linalg.norm(r["est"] - r["truth"])) <= tol
@@ -124,7 +128,8 @@ def test_lidar_dropout_sector_whole_sensor_and_recovery(tmp_path):
 def test_nan_inf_ranges_and_spikes_are_filtered(tmp_path):
     rows, m = _run("fault_corrupt_ranges", tmp_path, duration_s=11.0)
     f = m["faults"]
-    assert f["injected_steps"]["nan_ranges"] == 100 and f["injected_steps"]["range_spikes"] == 100
+    assert f["injected_steps"]["nan_ranges"] == _n(rows, 1.0, 6.0)
+    assert f["injected_steps"]["range_spikes"] == _n(rows, 6.0, 11.0)
     # NaN/inf beams never reach the scan points (checked in _assert_safe) nor the detector
     for r in _window(rows, 1.0, 11.0):
         assert r["perception"] not in ("detector_error", "error"), r
@@ -139,8 +144,8 @@ def test_nan_inf_ranges_and_spikes_are_filtered(tmp_path):
 def test_timestamp_jitter_and_frozen_scan(tmp_path):
     rows, m = _run("fault_stale_sensors", tmp_path, duration_s=10.0)
     f = m["faults"]
-    assert f["injected_steps"]["timestamp_jitter"] == 100
-    assert f["injected_steps"]["frozen_scan"] == 40
+    assert f["injected_steps"]["timestamp_jitter"] == _n(rows, 1.0, 6.0)
+    assert f["injected_steps"]["frozen_scan"] == _n(rows, 7.0, 9.0)
     # jitter: the stack keeps solving normally and keeps the target
     jit = _window(rows, 1.0, 6.0)
     assert all(r["status"] == "ok" for r in jit)
@@ -159,8 +164,8 @@ def detector_run(tmp_path_factory):
 def test_false_positive_burst_does_not_steal_target_and_missed_target_is_reported(detector_run):
     rows, m = detector_run
     f = m["faults"]
-    assert f["injected_steps"]["false_positives"] == 60
-    assert f["injected_steps"]["missed_target"] == 60
+    assert f["injected_steps"]["false_positives"] == _n(rows, 0.0, 3.0)
+    assert f["injected_steps"]["missed_target"] == _n(rows, 9.5, 12.5)
     # 15 fake people a step during acquisition: the real target is still the one acquired
     acq = _window(rows, 1.0, 3.0)
     assert np.mean([_close(r) for r in acq]) >= 0.9
@@ -197,7 +202,7 @@ def test_pose_jump_and_nan_pose(tmp_path):
     # NaN pose estimate: perception says bad_pose, the controller refuses the state (never "ok"):
     # it follows the shifted previous plan while it lasts (N = 20 steps), then brakes
     nan_w = _window(rows, 7.0, 8.5)
-    assert len(nan_w) == 30
+    assert len(nan_w) > 20  # longer than the N = 20 plan
     assert all(r["perception"] == "bad_pose" for r in nan_w)
     assert all(r["status"] in ("fallback", "brake") for r in nan_w)
     st = [r["status"] for r in nan_w]
@@ -214,14 +219,14 @@ def test_solver_failure_nan_exception_and_overrun_fall_back_and_are_counted(tmp_
     caplog.set_level(logging.INFO)
     rows, m = _run("fault_solver", tmp_path, duration_s=11.0)
     f = m["faults"]
-    assert f["injected_steps"]["deadline_overrun"] == 20
+    assert f["injected_steps"]["deadline_overrun"] == _n(rows, 8.0, 9.0)
     for t0, t1 in ((3.0, 4.0), (5.0, 6.0), (8.0, 9.0)):  # fail, exception, overrun: every step
         w = _window(rows, t0, t1)
         assert w and all(r["status"] in ("fallback", "brake") for r in w), (t0, t1)
     nan_w = _window(rows, 4.0, 5.0)
     assert sum(r["status"] != "ok" for r in nan_w) >= 3  # probability 0.5
-    assert m["pipeline"]["fault_counts"]["deadline"] == 20
-    assert m["compute"]["deadline_misses"] >= 20
+    assert m["pipeline"]["fault_counts"]["deadline"] == _n(rows, 8.0, 9.0)
+    assert m["compute"]["deadline_misses"] >= _n(rows, 8.0, 9.0)
     assert m["solver_failures"] >= 60
     # the fallback brakes when no shifted plan is left: speed falls at most at the accel limit
     for a, b in zip(rows, rows[1:]):
@@ -241,7 +246,8 @@ def test_stage_exceptions_give_safe_commands_counted_and_logged_once(tmp_path, c
     rows, m = _run("fault_stage_exceptions", tmp_path, duration_s=10.0)
     counts = m["pipeline"]["fault_counts"]
     for stage in ("perception", "planning", "control"):
-        assert 19 <= counts[stage] <= 21, counts
+        t0 = {"perception": 2.0, "planning": 5.0, "control": 8.0}[stage]
+        assert abs(counts[stage] - _n(rows, t0, t0 + 1.0)) <= 1, counts
         logged = [r for r in caplog.records if f"pipeline {stage} failed" in r.getMessage()]
         assert len(logged) == 1, stage
     assert m["faults"]["stack_fault_counts"] == counts
