@@ -1,4 +1,4 @@
-"""Episode runner: physics ≈500 Hz, crowd 100 Hz, pipeline 20 Hz, headless (DESIGN §5).
+"""Episode runner: physics ≈500 Hz, crowd 20 Hz (bodies at 100 Hz), pipeline 20 Hz, headless (DESIGN §5).
 
 ``run_episode(scenario, seed, out_dir, video=False, rerun=True)`` builds the world, runs the
 policy (the pipeline stack) in closed loop, and writes into ``out_dir``: ``metrics.json``, ``scenario.json`` (the resolved configuration),

@@ -37,7 +37,8 @@ class PhysicsConfig:
 
     timestep_s: float = 0.002
     integrator: str = "implicitfast"
-    crowd_dt_s: float = 0.01  # pedestrians are moved at 100 Hz
+    drive_dt_s: float = 0.01  # the wheel-command rate limiter runs at 100 Hz
+    crowd_dt_s: float = 0.05  # crowd models step at 20 Hz; bodies are interpolated at 100 Hz
     control_dt_s: float = 0.05  # 20 Hz (thesis Table 6.2)
 
     def __post_init__(self) -> None:
@@ -47,12 +48,28 @@ class PhysicsConfig:
             "sim.physics.integrator",
             "one of implicitfast, implicit, Euler, RK4",
         )
-        _check(self.crowd_dt_s >= self.timestep_s, "sim.physics.crowd_dt_s", ">= timestep_s")
+        _check(self.drive_dt_s >= self.timestep_s, "sim.physics.drive_dt_s", ">= timestep_s")
+        _check(self.crowd_dt_s >= self.drive_dt_s, "sim.physics.crowd_dt_s", ">= drive_dt_s")
         _check(self.control_dt_s >= self.crowd_dt_s, "sim.physics.control_dt_s", ">= crowd_dt_s")
+        for big, small, key in ((self.drive_dt_s, self.timestep_s, "drive_dt_s"),
+                                (self.crowd_dt_s, self.drive_dt_s, "crowd_dt_s"),
+                                (self.control_dt_s, self.crowd_dt_s, "control_dt_s")):
+            ratio = big / small
+            _check(abs(ratio - round(ratio)) < 1e-6, f"sim.physics.{key}",
+                   "an integer multiple of the next finer period "
+                   "(timestep_s | drive_dt_s | crowd_dt_s | control_dt_s)")
+
+    @property
+    def physics_steps_per_drive_step(self) -> int:
+        return max(1, int(round(self.drive_dt_s / self.timestep_s)))
+
+    @property
+    def drive_steps_per_crowd_step(self) -> int:
+        return max(1, int(round(self.crowd_dt_s / self.drive_dt_s)))
 
     @property
     def physics_steps_per_crowd_step(self) -> int:
-        return max(1, int(round(self.crowd_dt_s / self.timestep_s)))
+        return self.physics_steps_per_drive_step * self.drive_steps_per_crowd_step
 
     @property
     def crowd_steps_per_control_step(self) -> int:

@@ -31,6 +31,7 @@ FOOTPRINT_Z_M = 0.55
 # Collision bits (see the header of assets/qolo.xml).
 PEDESTRIAN_CONTYPE = 4
 PEDESTRIAN_CONAFFINITY = 2
+PEDESTRIAN_SOLREF_TIMECONST_S = 0.2  # soft contact with kinematic pedestrians (see sim/world.py)
 OBSTACLE_CONTYPE = 8
 OBSTACLE_CONAFFINITY = 2
 

@@ -1,7 +1,7 @@
 """The simulated world: Qolo + pedestrians + static obstacles built with MjSpec, stepped headless.
 
 ``World`` owns the MuJoCo model and data.  Per control step (20 Hz) the caller sets a command,
-``advance()``s the physics (≈500 Hz) and the crowd (100 Hz), and reads scans, the robot's ground
+``advance()``s the physics (≈500 Hz) and the crowd (models at 20 Hz, bodies interpolated at 100 Hz), and reads scans, the robot's ground
 truth and noisy estimate, pedestrians' ground truth and contacts.  Pedestrians are mocap capsule
 bodies moved by motion models (sim.pedestrians, sim.crowd); a collision is a metric, not a crash.
 """
@@ -29,6 +29,7 @@ __all__ = ["World", "Contacts", "PedestrianTruth", "build_model", "ModelBuildErr
 log = logging.getLogger(__name__)
 
 _PARK_Z = -20.0  # absent pedestrians are parked below the floor, out of every ray and contact
+BLOCK_PENETRATION_M = 0.03  # how deep a kinematic pedestrian may press into the footprint
 
 
 class ModelBuildError(RuntimeError):
@@ -122,6 +123,13 @@ def _add_pedestrian(spec: mujoco.MjSpec, i: int, radius: float, height: float, t
     g.pos = [0, 0, 0]
     g.contype = C.PEDESTRIAN_CONTYPE if collides else 0
     g.conaffinity = C.PEDESTRIAN_CONAFFINITY if collides else 0
+    # A pedestrian is a kinematic (mocap) body: it cannot be pushed back, so a stiff contact turns
+    # any overlap into 1e5-1e6 N and tips Qolo over.  Soft, frictionless contacts (priority over
+    # the footprint's friction) push like a person does: forces of a few hundred newtons.
+    g.condim = 1
+    g.priority = 2
+    g.solref = [C.PEDESTRIAN_SOLREF_TIMECONST_S, 1.0]
+    g.solimp = [0.5, 0.95, 0.1, 0.5, 2.0]
     g.group = C.LIDAR_VISIBLE_GROUP
     g.material = "target" if target else "pedestrian"
 
@@ -266,12 +274,21 @@ class World:
             if duration_s is None
             else max(1, int(round(duration_s / ph.crowd_dt_s)))
         )
-        k = ph.physics_steps_per_crowd_step
-        dt_c = k * ph.timestep_s
+        k = ph.physics_steps_per_drive_step
+        n_drive = ph.drive_steps_per_crowd_step
+        dt_d = k * ph.timestep_s
         for _ in range(n_crowd):
-            self._step_crowd(dt_c)
-            self.drive.update(self.data, dt_c)
-            mujoco.mj_step(self.model, self.data, nstep=k)
+            before = self._pos.copy()
+            self._step_crowd(n_drive * dt_d)
+            after = self._pos
+            for j in range(n_drive):
+                if n_drive > 1 and self.n_peds:
+                    # Bodies move smoothly between crowd-model steps (linear interpolation).
+                    f = (j + 1) / n_drive
+                    both = np.isfinite(before).all(axis=1) & np.isfinite(after).all(axis=1)
+                    self._write_mocap(np.where(both[:, None], before + f * (after - before), after))
+                self.drive.update(self.data, dt_d)
+                mujoco.mj_step(self.model, self.data, nstep=k)
         if not np.all(np.isfinite(self.data.qpos)):
             raise FloatingPointError("MuJoCo state became non-finite")
 
@@ -300,19 +317,51 @@ class World:
             walls=self._walls,
             circles=self._circles,
         )
+        before = self._pos.copy()
         for mdl in self.models:
             p, v = mdl.step(ctx)
             self._pos[mdl.indices] = p
             self._vel[mdl.indices] = np.where(np.isfinite(v), v, 0.0)
+        self._block_at_robot(before, ctx.robot_segment)
         self._write_mocap()
 
-    def _write_mocap(self) -> None:
+    def _block_at_robot(self, before: np.ndarray, segment: np.ndarray) -> None:
+        """Kinematic bodies cannot walk through Qolo: a pedestrian whose step would push deeper
+        than ``BLOCK_PENETRATION_M`` into the footprint stays where it was (velocity 0).
+
+        Mocap bodies are not pushed back by contacts, so without this a scripted walker (or a crowd
+        that ignores the robot) drives into the footprint with unbounded force and tips Qolo over.
+        The contact still happens and is counted; moving out of an overlap is always allowed.
+        """
         if self.n_peds == 0:
             return
-        active = np.all(np.isfinite(self._pos), axis=1)
+        a, b = segment[0], segment[1]
+        ab = b - a
+        denom = max(float(ab @ ab), 1e-12)
+
+        def depth(p):
+            t = np.clip(((p - a) @ ab) / denom, 0.0, 1.0)
+            d = np.linalg.norm(p - (a + t[:, None] * ab), axis=1)
+            return C.FOOTPRINT_RADIUS_M + self.radii - d  # > 0: overlap
+
+        ok = np.isfinite(self._pos).all(axis=1) & np.isfinite(before).all(axis=1)
+        if not ok.any():
+            return
+        new_depth = np.where(ok, depth(np.where(ok[:, None], self._pos, 0.0)), -np.inf)
+        old_depth = np.where(ok, depth(np.where(ok[:, None], before, 0.0)), -np.inf)
+        blocked = ok & (new_depth > BLOCK_PENETRATION_M) & (new_depth > old_depth)
+        if blocked.any():
+            self._pos[blocked] = before[blocked]
+            self._vel[blocked] = 0.0
+
+    def _write_mocap(self, pos: Optional[np.ndarray] = None) -> None:
+        if self.n_peds == 0:
+            return
+        pos = self._pos if pos is None else pos
+        active = np.all(np.isfinite(pos), axis=1)
         mp = np.empty((self.n_peds, 3))
-        mp[:, 0] = np.where(active, self._pos[:, 0], 1000.0 + 3.0 * np.arange(self.n_peds))
-        mp[:, 1] = np.where(active, self._pos[:, 1], 1000.0)
+        mp[:, 0] = np.where(active, pos[:, 0], 1000.0 + 3.0 * np.arange(self.n_peds))
+        mp[:, 1] = np.where(active, pos[:, 1], 1000.0)
         mp[:, 2] = np.where(active, self._heights / 2, _PARK_Z)
         self.data.mocap_pos[self._mocap] = mp
 

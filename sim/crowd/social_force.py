@@ -23,8 +23,9 @@ Published defaults and where they come from:
 - Moussaïd et al. (Proc. R. Soc. B 276, 2009) calibrate a velocity-dependent interaction instead;
   we keep the simpler HM/HFV form, whose parameters are widely reused (pedsim, PySocialForce).
 
-Integration: semi-implicit Euler with ``ceil(dt / max_substep_s)`` sub-steps (default 10 ms: one
-per 10 ms crowd step; stable since h·√(2k/m) ≈ 0.55 < 2 for the body force), the friction gain
+Integration: semi-implicit Euler with ``ceil(dt / max_substep_s)`` sub-steps (default 25 ms: two per
+50 ms crowd step of the world; stable since h·√(2k/m) ≈ 1.4 < 2 for the body force; the 60 s
+dense-crowd no-overlap test passes at 10, 20 and 25 ms), the friction gain
 capped at 0.5/h for unconditional stability, speed capped at v_max, then (``resolve_overlaps``)
 a few vectorised projection passes that push overlapping discs apart (each side by half the
 penetration; fully out of walls, circles, other models' pedestrians and the visible robot).
@@ -90,7 +91,7 @@ class SocialForceConfig:
     interaction_cutoff_m: float = 3.0
     goal_tolerance_m: float = 0.3
     on_goal: str = "stop"
-    max_substep_s: float = 0.01
+    max_substep_s: float = 0.025
     resolve_overlaps: bool = True
     overlap_passes: int = 3
 

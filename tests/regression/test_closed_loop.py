@@ -6,9 +6,8 @@ the comment beside each.  The controllers' 50 ms wall-clock deadline is lifted h
 loaded CI machine cannot change the trajectory (deadline misses are still counted from the step
 timings, and asserted loosely: timing belongs to `qolo bench`).
 
-Where the thesis reports a failure we reproduce it and say so rather than hide it:
-- ch. 8 Test 4: the thesis's robot "enters into one of the obstacles" (§8.1); ours meets a walker
-  head-on once (surface clearance −0.02 m) — one contact event is allowed.
+The thesis reports that in ch. 8 Test 4 its robot "enters into one of the (enlarged) obstacles";
+ours stays 0.53 m clear of every walker at seed 0 (an earlier revision met one head-on).
 """
 
 import tomllib
@@ -24,23 +23,23 @@ CASES = {
     "thesis_ch6_static_ellipses": dict(collisions=0, jerk=30.0, goal_by_s=24.0),
     # measured: mean 0.37, p95 1.58, jerk 28–33
     "thesis_ch6_moving_target": dict(collisions=0, mean=0.6, p95=2.0, jerk=45.0),
-    # measured (Tests 1–3): mean 1.09–1.17, p95 1.60, jerk ≈33
-    "thesis_ch8_sim_target_test1": dict(collisions=0, mean=1.5, p95=2.2, jerk=45.0),
-    "thesis_ch8_sim_target_test2": dict(collisions=0, mean=1.5, p95=2.2, jerk=45.0),
-    "thesis_ch8_sim_target_test3": dict(collisions=0, mean=1.5, p95=2.2, jerk=45.0),
-    # measured: 1 collision (head-on walker), mean 1.84, p95 2.83, jerk 31
-    "thesis_ch8_sim_target_test4": dict(collisions=1, mean=2.3, p95=3.4, jerk=45.0),
-    # measured: mean 1.14, p95 1.86, jerk 32
-    "thesis_ch8_sim_target_test5": dict(collisions=0, mean=1.5, p95=2.4, jerk=45.0),
-    # measured: mean 1.16–1.18, p95 1.97, jerk 51–60 (60 = ±1.5 m/s² reversal in one step)
+    # measured (Tests 1–3): mean 0.69–0.92, p95 1.34–1.35, jerk 60 (= ±1.5 m/s² reversal in a step)
+    "thesis_ch8_sim_target_test1": dict(collisions=0, mean=1.3, p95=1.9, jerk=61.0),
+    "thesis_ch8_sim_target_test2": dict(collisions=0, mean=1.3, p95=1.9, jerk=61.0),
+    "thesis_ch8_sim_target_test3": dict(collisions=0, mean=1.3, p95=1.9, jerk=61.0),
+    # measured: mean 0.66, p95 1.42, jerk 32 (an earlier revision met a walker head-on once)
+    "thesis_ch8_sim_target_test4": dict(collisions=0, mean=1.2, p95=2.0, jerk=45.0),
+    # measured: mean 0.64, p95 1.41, jerk 37
+    "thesis_ch8_sim_target_test5": dict(collisions=0, mean=1.2, p95=2.0, jerk=45.0),
+    # measured: mean 1.16–1.19, p95 1.97, jerk 51–60
     "thesis_ch8_detected_target_test1": dict(collisions=0, mean=1.6, p95=2.5, jerk=61.0),
     "thesis_ch8_detected_target_test2": dict(collisions=0, mean=1.6, p95=2.5, jerk=61.0),
     # measured: goal 32.2–32.4 s, jerk 15
     "crowd_corridor": dict(collisions=0, jerk=61.0, goal_by_s=40.0),
-    # measured: goal 21.0–22.3 s, jerk 30–50
+    # measured: goal 21.0–22.3 s, jerk 30–57
     "crowd_density_0.15": dict(collisions=0, jerk=61.0, goal_by_s=30.0),
-    # measured: mean 0.72–0.96 (perception revisions), p95 1.86
-    "demo_crowd_follow": dict(collisions=0, mean=1.3, p95=2.4, jerk=61.0),
+    # measured: mean 0.72–1.40 across revisions (crowd model rate, perception), p95 1.86–1.94
+    "demo_crowd_follow": dict(collisions=0, mean=1.8, p95=2.5, jerk=61.0),
 }
 
 

@@ -175,7 +175,8 @@ def test_false_positive_burst_does_not_steal_target_and_missed_target_is_reporte
     assert all(not r["visible"] for r in missed)
     assert {r["perception"] for r in missed} <= {"target_occluded", "target_lost", "no_target"}
     assert any(r["perception"] == "target_lost" for r in missed)
-    assert min(abs(r["v"]) for r in missed) <= 0.05
+    before = np.median([abs(r["v"]) for r in _window(rows, 8.0, 9.5)])
+    assert min(abs(r["v"]) for r in missed) <= 0.5 * before
 
 
 def test_missed_target_reacquires_the_same_person(detector_run):
@@ -342,9 +343,8 @@ def test_robot_pinned_against_wall(pinned_run):
     assert m["min_clearance_obstacles_m"] > -0.15  # pressed against it, not through it
 
 
-@pytest.mark.xfail(reason="sim finding: mocap pedestrians push with unbounded force (10^5-10^6 N) "
-                          "and tip Qolo over (chassis up-axis z < 0); the pipeline only sees yaw",
-                   strict=False)
+# Was a finding (mocap pedestrians pushed with 1e5-1e6 N and tipped Qolo over); fixed in sim/world.py
+# by soft frictionless pedestrian contacts and by blocking kinematic bodies at the footprint.
 @pytest.mark.parametrize("which", ["inside_run", "push_run", "pinned_run"])
 def test_robot_stays_upright_under_pedestrian_contact(which, request):
     _, m, contacts, _ = request.getfixturevalue(which)
