@@ -38,8 +38,8 @@ CASES = {
     "crowd_corridor": dict(collisions=0, jerk=61.0, goal_by_s=40.0),
     # measured: goal 21.0–22.3 s, jerk 30–57
     "crowd_density_0.15": dict(collisions=0, jerk=61.0, goal_by_s=30.0),
-    # measured: mean 0.72–1.40 across revisions (crowd model rate, perception), p95 1.86–1.94
-    "demo_crowd_follow": dict(collisions=0, mean=1.8, p95=2.5, jerk=61.0),
+    # measured: mean 0.39, p95 1.81, 24.8 s of 30 in the band (DS saturation 0.8 m/s)
+    "demo_crowd_follow": dict(collisions=0, mean=0.8, p95=2.4, jerk=61.0),
 }
 
 
