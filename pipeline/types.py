@@ -38,13 +38,20 @@ def wrap_angle(angle_rad):
 
 def _frozen_array(value, shape_tail: Tuple[int, ...], name: str, dtype=np.float64) -> np.ndarray:
     """Return ``value`` as a read-only array whose trailing dimensions are ``shape_tail``."""
-    arr = np.array(value, dtype=dtype, copy=True)
-    if shape_tail == ():
-        if arr.ndim != 0:
+    if type(value) is np.ndarray and value.dtype == dtype:
+        arr = value.copy(order="K")  # fast path, same result as np.array(..., copy=True)
+    else:
+        arr = np.array(value, dtype=dtype, copy=True)
+    shape = arr.shape
+    ok = len(shape) == len(shape_tail)
+    if ok:
+        for want, got in zip(shape_tail, shape):
+            if want >= 0 and got != want:
+                ok = False
+                break
+    if not ok:
+        if shape_tail == ():
             raise ValueError(f"{name}: expected a scalar, got shape {arr.shape}")
-    elif arr.ndim != len(shape_tail) or any(
-        want >= 0 and got != want for want, got in zip(shape_tail, arr.shape)
-    ):
         if arr.size == 0 and len(shape_tail) >= 1:
             # Accept any empty input for an (N, ...) array: N = 0 is valid everywhere.
             arr = np.zeros((0,) + tuple(max(s, 0) for s in shape_tail[1:]), dtype=dtype)
@@ -216,8 +223,11 @@ class Obstacles:
         _set(self, "center", center)
 
         def fill(name, value, tail, default, dtype=np.float64):
-            if value is None:
-                value = np.full((n,) + tail, default, dtype=dtype)
+            if value is None:  # fresh and of the right shape: no copy or check needed
+                arr = np.full((n,) + tail, default, dtype=dtype)
+                arr.setflags(write=False)
+                _set(self, name, arr)
+                return
             arr = _frozen_array(value, (-1,) + tail, f"Obstacles.{name}", dtype=dtype)
             if arr.shape[0] != n:
                 raise ValueError(f"Obstacles.{name}: {arr.shape[0]} rows for {n} obstacles")

@@ -246,21 +246,23 @@ class NmpcProblem:
     def pack(self, states: np.ndarray, accels: np.ndarray) -> np.ndarray:
         """Stage-wise decision vector from (N+1 × 5) states and (N × 2) accelerations."""
         w = np.empty(self.n_w)
-        nx = self.nx
+        nx, N = self.nx, self.N
         stride = nx + NU
-        for k in range(self.N + 1):
-            w[k * stride: k * stride + nx] = states[k]
-            if k < self.N:
-                w[k * stride + nx: (k + 1) * stride] = accels[k]
+        body = w[: N * stride].reshape(N, stride)
+        body[:, :nx] = states[:N]
+        body[:, nx:] = accels[:N]
+        w[N * stride:] = states[N]
         return w
 
     def unpack(self, w: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
-        nx = self.nx
+        nx, N = self.nx, self.N
         stride = nx + NU
         w = np.asarray(w, dtype=float).ravel()
-        states = np.stack([w[k * stride: k * stride + nx] for k in range(self.N + 1)])
-        accels = np.stack([w[k * stride + nx: (k + 1) * stride] for k in range(self.N)])
-        return states, accels
+        body = w[: N * stride].reshape(N, stride)
+        states = np.empty((N + 1, nx))
+        states[:N] = body[:, :nx]
+        states[N] = w[N * stride: N * stride + nx]
+        return states, body[:, nx:].copy()
 
     def initial_guess(self, state0: np.ndarray) -> np.ndarray:
         """Cold start: hold the previous command, roll the unicycle out, zero accelerations."""
@@ -285,6 +287,16 @@ class NmpcProblem:
         return self.pack(states, accels)
 
     # ------------------------------------------------------------------ solve
+    def _bounds(self) -> Dict:
+        """The bounds as CasADi DMs, converted once (again if an array is replaced)."""
+        arrays = (self.lbx, self.ubx, self.lbg, self.ubg)
+        cache = getattr(self, "_bounds_cache", None)
+        if cache is None or any(a is not b for a, b in zip(cache[0], arrays)):
+            dms = dict(zip(("lbx", "ubx", "lbg", "ubg"), (ca.DM(a) for a in arrays)))
+            cache = (arrays, dms)
+            self._bounds_cache = cache
+        return cache[1]
+
     def solve(
         self,
         state0,
@@ -300,8 +312,7 @@ class NmpcProblem:
             raise ValueError(f"ref has {ref.size} values, expected {self._n_ref}")
         p = np.concatenate([state0, [float(theta_ref)], ref, np.asarray(weights, float)])
         x0 = guess if guess is not None else self.initial_guess(state0)
-        sol = self.solver(x0=x0, p=p, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg,
-                          ubg=self.ubg)
+        sol = self.solver(x0=x0, p=p, **self._bounds())
         stats = self.solver.stats()
         w = np.asarray(sol["x"]).ravel()
         states, accels = self.unpack(w)

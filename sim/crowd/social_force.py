@@ -118,15 +118,17 @@ def _repulsion(
     cfg: SocialForceConfig,
     fric_cap: float,
     n_rows: int,
+    out: np.ndarray = None,
 ) -> np.ndarray:
     """Social + body + friction accelerations (n_rows, 2) summed over interacting pairs.
 
     Pairs are flat: ``rows`` (M,) the pedestrian each pair acts on, ``s`` (M,) surface distances,
     ``n`` (M, 2) unit normals away from the other body, ``dv`` (M, 2) the other's velocity minus
-    the pedestrian's; ``heading`` / ``desired`` (n_rows, 2) unit vectors per pedestrian.
+    the pedestrian's; ``heading`` / ``desired`` (n_rows, 2) unit vectors per pedestrian.  With
+    ``out`` (n_rows, 2) the accelerations are added to it in place (and it is returned).
     """
     if rows.shape[0] == 0:
-        return np.zeros((n_rows, 2))
+        return np.zeros((n_rows, 2)) if out is None else out
     hd = heading[rows]
     de = desired[rows]
     nx, ny = n[:, 0], n[:, 1]
@@ -141,25 +143,51 @@ def _repulsion(
     mag_t = gain * (-dv[:, 0] * ny + dv[:, 1] * nx)
     if cfg.evasion_gain > 0.0:
         # Side-step around what lies ahead on the desired path; ties go to the right.
-        t_de = -ny * de[:, 0] + nx * de[:, 1]
-        t_right = -ny * de[:, 1] - nx * de[:, 0]
+        dex, dey = de[:, 0], de[:, 1]
+        t_de = -ny * dex + nx * dey
+        t_right = -ny * dey - nx * dex
         sign = np.where(t_de + cfg.right_bias * t_right >= 0.0, 1.0, -1.0)
-        ahead = np.maximum(-(nx * de[:, 0] + ny * de[:, 1]), 0.0)
+        ahead = np.maximum(-(nx * dex + ny * dey), 0.0)
         mag_t = mag_t + cfg.evasion_gain * social * ahead * sign
     ax = mag_n * nx - mag_t * ny
     ay = mag_n * ny + mag_t * nx
-    return np.stack(
-        [np.bincount(rows, ax, minlength=n_rows), np.bincount(rows, ay, minlength=n_rows)], axis=1
-    )
+    if out is None:
+        out = np.empty((n_rows, 2))
+        out[:, 0] = np.bincount(rows, ax, minlength=n_rows)
+        out[:, 1] = np.bincount(rows, ay, minlength=n_rows)
+        return out
+    out[:, 0] += np.bincount(rows, ax, minlength=n_rows)
+    out[:, 1] += np.bincount(rows, ay, minlength=n_rows)
+    return out
 
 
-def _unit(d: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
-    dist = np.linalg.norm(d, axis=-1)
-    safe = np.where(dist > _EPS, dist, 1.0)
+def _norm2(d: np.ndarray) -> np.ndarray:
+    """Euclidean norm over the last axis of (..., 2) offsets (bitwise as ``np.linalg.norm``)."""
+    dx = d[..., 0]
+    dy = d[..., 1]
+    return np.sqrt(dx * dx + dy * dy)
+
+
+def _unit(d: np.ndarray, dist: np.ndarray = None) -> Tuple[np.ndarray, np.ndarray]:
+    """Unit vectors of ``d`` (..., 2) and their norms (``dist``: the norms, if already known)."""
+    if dist is None:
+        dist = _norm2(d)
+    ok = dist > _EPS
+    safe = np.where(ok, dist, 1.0)
     n = d / safe[..., None]
     # Coincident centres: push along +x (deterministic) rather than NaN.
-    n = np.where((dist > _EPS)[..., None], n, np.array([1.0, 0.0]))
+    if not ok.all():
+        n[~ok] = (1.0, 0.0)
     return n, dist
+
+
+def _closest_on_segment(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``geometry.closest_point_on_segment`` for float arrays (same arithmetic, fewer calls)."""
+    ab = b - a
+    denom = np.sum(ab * ab, axis=-1)
+    t = np.sum((points - a) * ab, axis=-1) / np.maximum(denom, 1e-12)
+    t = np.minimum(np.maximum(np.where(denom > 1e-12, t, 0.0), 0.0), 1.0)
+    return a + t[..., None] * ab
 
 
 class SocialForceMotion(GoalSeekingCrowd):
@@ -174,18 +202,16 @@ class SocialForceMotion(GoalSeekingCrowd):
         k = max(1, int(math.ceil(dt / cfg.max_substep_s - 1e-9)))
         h = dt / k
         env = self._environment(ctx)
+        vmax = cfg.max_speed_factor * np.maximum(self._v0, 1e-3)
         for _ in range(k):
             acc = self._acceleration(self._pos, self._vel, env, h)
             v = self._vel + h * acc
-            vmax = cfg.max_speed_factor * np.maximum(self._v0, 1e-3)
-            speed = np.linalg.norm(v, axis=1)
-            v *= np.minimum(1.0, vmax / np.maximum(speed, _EPS))[:, None]
+            v *= np.minimum(1.0, vmax / np.maximum(_norm2(v), _EPS))[:, None]
             x = self._pos + h * v
             if cfg.resolve_overlaps:
                 x = self._project(x, env)
             v = (x - self._pos) / h
-            speed = np.linalg.norm(v, axis=1)
-            self._vel = v * np.minimum(1.0, vmax / np.maximum(speed, _EPS))[:, None]
+            self._vel = v * np.minimum(1.0, vmax / np.maximum(_norm2(v), _EPS))[:, None]
             self._pos = x
         self._handle_goals()
         return self._pos.copy(), self._vel.copy()
@@ -193,20 +219,26 @@ class SocialForceMotion(GoalSeekingCrowd):
     # -- internals -------------------------------------------------------------------------
     def _environment(self, ctx: CrowdContext) -> dict:
         """Everything but the model's own pedestrians, frozen over one crowd step."""
-        own = np.zeros(ctx.positions.shape[0], dtype=bool)
+        positions = np.asarray(ctx.positions, dtype=float)
+        own = np.zeros(positions.shape[0], dtype=bool)
         own[self.indices[self.indices < own.shape[0]]] = True
-        others = (~own) & np.all(np.isfinite(ctx.positions), axis=1)
+        others = (~own) & np.isfinite(positions).all(axis=1)
+        o_pos = positions[others]
+        o_rad = np.asarray(ctx.radii, dtype=float)[others]
         env = {
-            "o_pos": np.asarray(ctx.positions, dtype=float)[others],
+            "o_pos": o_pos,
             "o_vel": np.nan_to_num(np.asarray(ctx.velocities, dtype=float)[others]),
-            "o_rad": np.asarray(ctx.radii, dtype=float)[others],
+            "o_rad": o_rad,
             "walls": np.asarray(ctx.walls, dtype=float).reshape(-1, 2, 2),
             "circles": np.asarray(ctx.circles, dtype=float).reshape(-1, 3),
             "robot": None,
+            # Constant over the step: radii of own + other pedestrians, pair sums, the diagonal.
+            "all_rad": np.concatenate([self.radii, o_rad]),
+            "rsum_own": self.radii[:, None] + self.radii[None, :],
         }
         if ctx.robot_visible:
             seg = np.asarray(ctx.robot_segment, dtype=float).reshape(2, 2)
-            if np.all(np.isfinite(seg)):
+            if np.isfinite(seg).all():
                 rv = np.asarray(ctx.robot_velocity, dtype=float).reshape(-1)[:2]
                 env["robot"] = (seg, float(ctx.robot_radius_m), np.nan_to_num(rv))
         return env
@@ -216,7 +248,7 @@ class SocialForceMotion(GoalSeekingCrowd):
     ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
         to_goal = self._goal - pos
         e, dist = _unit(to_goal)
-        speed = np.linalg.norm(vel, axis=1)
+        speed = _norm2(vel)
         vdir = vel / np.maximum(speed, _EPS)[:, None]
         heading = np.where((speed > 0.1)[:, None], vdir, e)
         return e, dist, heading
@@ -229,48 +261,51 @@ class SocialForceMotion(GoalSeekingCrowd):
         # "stop": slow down over the last metre so as not to oscillate around the goal.
         v_des = self._v0
         if cfg.on_goal == "stop":
-            v_des = v_des * np.clip(gdist / 1.0, 0.0, 1.0)
+            v_des = v_des * np.minimum(np.maximum(gdist / 1.0, 0.0), 1.0)
         v_des = np.where(self._arrived, 0.0, v_des)
         acc = (v_des[:, None] * e - vel) / cfg.relaxation_time_s
 
         # Pedestrians: own group plus the others from the context (pairs within the cut-off).
-        all_pos = np.vstack([pos, env["o_pos"]])
-        all_vel = np.vstack([vel, env["o_vel"]])
-        all_rad = np.concatenate([self.radii, env["o_rad"]])
+        o_pos = env["o_pos"]
+        if o_pos.shape[0]:
+            all_pos = np.concatenate([pos, o_pos])
+            all_vel = np.concatenate([vel, env["o_vel"]])
+        else:
+            all_pos, all_vel = pos, vel
         d = pos[:, None, :] - all_pos[None, :, :]
-        dist = np.sqrt(np.sum(d * d, axis=-1))
-        s = dist - self.radii[:, None] - all_rad[None, :]
+        dist = _norm2(d)
+        s = dist - self.radii[:, None] - env["all_rad"][None, :]
         mask = s < cfg.interaction_cutoff_m
-        mask[np.arange(n), np.arange(n)] = False
+        np.fill_diagonal(mask, False)
         rows, cols = np.nonzero(mask)
-        nrm, _ = _unit(d[rows, cols])
-        acc += _repulsion(rows, s[rows, cols], nrm, all_vel[cols] - vel[rows], heading, e,
-                          cfg.ped_strength_mps2, cfg.ped_range_m, cfg, fric_cap, n)
+        nrm, _ = _unit(d[rows, cols], dist[rows, cols])
+        _repulsion(rows, s[rows, cols], nrm, all_vel[cols] - vel[rows], heading, e,
+                   cfg.ped_strength_mps2, cfg.ped_range_m, cfg, fric_cap, n, out=acc)
 
         # Robot capsule.
         if env["robot"] is not None:
             seg, rr, rv = env["robot"]
-            c = closest_point_on_segment(pos, seg[0], seg[1])
+            c = _closest_on_segment(pos, seg[0], seg[1])
             nrm, dist = _unit(pos - c)
             s = dist - self.radii - rr
             rows = np.flatnonzero(s < cfg.interaction_cutoff_m)
-            acc += _repulsion(rows, s[rows], nrm[rows], rv[None, :] - vel[rows], heading, e,
-                              cfg.robot_strength_mps2, cfg.robot_range_m, cfg, fric_cap, n)
+            _repulsion(rows, s[rows], nrm[rows], rv[None, :] - vel[rows], heading, e,
+                       cfg.robot_strength_mps2, cfg.robot_range_m, cfg, fric_cap, n, out=acc)
 
         # Walls (segments) and static circles.
         walls = env["walls"]
         circles = env["circles"]
         if walls.shape[0] or circles.shape[0]:
-            c = closest_point_on_segment(pos[:, None, :], walls[None, :, 0], walls[None, :, 1])
+            c = _closest_on_segment(pos[:, None, :], walls[None, :, 0], walls[None, :, 1])
             dw = np.concatenate([pos[:, None, :] - c, pos[:, None, :] - circles[None, :, :2]],
                                 axis=1)
             ro = np.concatenate([np.zeros(walls.shape[0]), circles[:, 2]])
-            dist = np.sqrt(np.sum(dw * dw, axis=-1))
+            dist = _norm2(dw)
             s = dist - self.radii[:, None] - ro[None, :]
             rows, cols = np.nonzero(s < cfg.interaction_cutoff_m)
-            nrm, _ = _unit(dw[rows, cols])
-            acc += _repulsion(rows, s[rows, cols], nrm, -vel[rows], heading, e,
-                              cfg.wall_strength_mps2, cfg.wall_range_m, cfg, fric_cap, n)
+            nrm, _ = _unit(dw[rows, cols], dist[rows, cols])
+            _repulsion(rows, s[rows, cols], nrm, -vel[rows], heading, e,
+                       cfg.wall_strength_mps2, cfg.wall_range_m, cfg, fric_cap, n, out=acc)
         return acc
 
     def _project(self, x: np.ndarray, env: dict) -> np.ndarray:
@@ -280,49 +315,63 @@ class SocialForceMotion(GoalSeekingCrowd):
         walls = env["walls"]
         circles = env["circles"]
         o_pos, o_rad = env["o_pos"], env["o_rad"]
-        diag = np.arange(n)
+        rsum = env["rsum_own"]
+        rsum2 = rsum**2
+        radii_col = self.radii[:, None]
+        # Everything else does not yield (full correction): surface limits, constant per step.
+        lims = []
+        if o_pos.shape[0]:
+            lims.append(radii_col + o_rad[None, :])
+        if circles.shape[0]:
+            lims.append(radii_col + circles[None, :, 2])
+        if walls.shape[0]:
+            lims.append(radii_col + np.zeros((1, walls.shape[0])))
+        if env["robot"] is not None:
+            lims.append(radii_col + np.full((1, 1), env["robot"][1]))
+        lims2 = [lim**2 for lim in lims]
         for _ in range(self.config.overlap_passes):
-            disp = np.zeros_like(x)
-            moved = False
+            disp = None
             # Own pedestrians: each side takes half the correction.
             d = x[:, None, :] - x[None, :, :]
-            dist2 = np.sum(d * d, axis=-1)
-            rsum = self.radii[:, None] + self.radii[None, :]
-            over = dist2 < rsum**2
-            over[diag, diag] = False
+            dx = d[..., 0]
+            dy = d[..., 1]
+            dist2 = dx * dx + dy * dy
+            over = dist2 < rsum2
+            np.fill_diagonal(over, False)
             rows, cols = np.nonzero(over)
             if rows.shape[0]:
-                nrm, dist = _unit(d[rows, cols])
+                nrm, dist = _unit(d[rows, cols], np.sqrt(dist2[rows, cols]))
                 pen = 0.5 * (rsum[rows, cols] - dist)
+                disp = np.zeros_like(x)
                 disp[:, 0] += np.bincount(rows, pen * nrm[:, 0], minlength=n)
                 disp[:, 1] += np.bincount(rows, pen * nrm[:, 1], minlength=n)
-                moved = True
-            # Everything else does not yield: full correction.
             parts = []
             if o_pos.shape[0]:
-                parts.append((x[:, None, :] - o_pos[None], o_rad[None, :]))
+                parts.append(x[:, None, :] - o_pos[None])
             if circles.shape[0]:
-                parts.append((x[:, None, :] - circles[None, :, :2], circles[None, :, 2]))
+                parts.append(x[:, None, :] - circles[None, :, :2])
             if walls.shape[0]:
-                c = closest_point_on_segment(x[:, None, :], walls[None, :, 0], walls[None, :, 1])
-                parts.append((x[:, None, :] - c, np.zeros((1, walls.shape[0]))))
+                c = _closest_on_segment(x[:, None, :], walls[None, :, 0], walls[None, :, 1])
+                parts.append(x[:, None, :] - c)
             if env["robot"] is not None:
-                seg, rr, _ = env["robot"]
-                c = closest_point_on_segment(x, seg[0], seg[1])
-                parts.append(((x - c)[:, None, :], np.full((1, 1), rr)))
-            for dd, rad in parts:
-                lim = self.radii[:, None] + rad
-                over = np.sum(dd * dd, axis=-1) < lim**2
-                if not np.any(over):
+                seg = env["robot"][0]
+                c = _closest_on_segment(x, seg[0], seg[1])
+                parts.append((x - c)[:, None, :])
+            for dd, lim, lim2 in zip(parts, lims, lims2):
+                ddx = dd[..., 0]
+                ddy = dd[..., 1]
+                dd2 = ddx * ddx + ddy * ddy
+                over = dd2 < lim2
+                if not over.any():
                     continue
                 rows, cols = np.nonzero(over)
-                nrm, dist = _unit(dd[rows, cols])
+                nrm, dist = _unit(dd[rows, cols], np.sqrt(dd2[rows, cols]))
                 pen = np.broadcast_to(lim, over.shape)[rows, cols] - dist
+                if disp is None:
+                    disp = np.zeros_like(x)
                 disp[:, 0] += np.bincount(rows, pen * nrm[:, 0], minlength=n)
                 disp[:, 1] += np.bincount(rows, pen * nrm[:, 1], minlength=n)
-                moved = True
-            if not moved:
+            if disp is None:
                 break
             x += disp
         return x
-
