@@ -42,6 +42,8 @@ __all__ = ["Stack", "StackConfig", "StepInfo"]
 log = logging.getLogger(__name__)
 
 PERCEPTION_SOURCES = ("lidar", "ground_truth")
+#: Perception statuses meaning "no usable LIDAR data": the robot would be driving blind.
+BLIND_STATUSES = ("empty_scan", "bad_pose")
 TARGET_SOURCES = ("perception", "ground_truth")
 
 
@@ -57,6 +59,11 @@ class StackConfig:
     obstacles within ``target_exclusion_m`` of its centre).
     ``field_grid``: side of the n×n grid of DS-field arrows computed when ``step(...,
     with_field=True)`` asks for them (for the rerun recording; 0 = never).
+    ``blind_timeout_s`` (default 0.5 s): after this long of consecutive perception status
+    "empty_scan" (no LIDAR return at all) or "bad_pose" the robot is driving blind; the stack then
+    overrides the controller with a bounded brake (``Command.brake``, status "brake", counted in
+    ``Stack.fault_counts["blind"]``) until scans come back, and ramps back to the controller's
+    command at the acceleration limits.
     """
 
     perception_source: str = "lidar"
@@ -70,6 +77,7 @@ class StackConfig:
     deadline_ms: float = 50.0
     field_grid: int = 9
     field_half_width_m: float = 3.0
+    blind_timeout_s: float = 0.5
 
     def __post_init__(self) -> None:
         if self.perception_source not in PERCEPTION_SOURCES:
@@ -84,6 +92,8 @@ class StackConfig:
             raise ValueError("deadline_ms: must be > 0")
         if not 0 <= self.field_grid <= 64:
             raise ValueError("field_grid: must be in [0, 64]")
+        if not (np.isfinite(self.blind_timeout_s) and self.blind_timeout_s >= 0):
+            raise ValueError("blind_timeout_s: must be finite and >= 0")
 
 
 @dataclass(frozen=True)
@@ -145,6 +155,7 @@ class Stack:
         self._last_cmd = Command(0.0, 0.0)
         self._logged: set = set()
         self.fault_counts: Dict[str, int] = {}
+        self._reset_blind()
 
     # ------------------------------------------------------------------ helpers
     def describe(self) -> Dict[str, Any]:
@@ -165,7 +176,15 @@ class Stack:
         self.planner.reset()
         self.controller.reset()
         self._last_cmd = Command(0.0, 0.0)
+        self._logged = set()
         self.fault_counts = {}
+        self._reset_blind()
+
+    def _reset_blind(self) -> None:
+        self._blind_on = False  # the previous step was blind
+        self._blind_s = 0.0  # how long perception has been blind (consecutive steps)
+        self._blind_t: Optional[float] = None  # clock of the previous blind step
+        self._ramp = False  # after a blind brake: rate-limit the controller against the brake
 
     def _fault(self, kind: str, exc: BaseException) -> str:
         self.fault_counts[kind] = self.fault_counts.get(kind, 0) + 1
@@ -179,6 +198,46 @@ class Stack:
         lim = self.config.control.limits
         return Command.brake(self._last_cmd.v_mps, self._last_cmd.omega_radps,
                              dt_s=self.config.control.dt_s, limits=lim, message=message)
+
+    def _blind_guard(self, cmd: Command, perception_status: str, t_s: float) -> Command:
+        """Driving blind: brake after ``blind_timeout_s`` of "empty_scan"/"bad_pose", resume after.
+
+        The blind time is measured on the step clock (a non-finite or backward clock counts one
+        control period per step, a gap counts in full: braking is always safe).  When perception
+        recovers, the controller's command is rate-limited against the last (braked) command
+        until it is reachable at the acceleration limits, so the restart is smooth whatever the
+        controller remembered.
+        """
+        cfg = self.config
+        dt = cfg.control.dt_s
+        if perception_status in BLIND_STATUSES:
+            t = float(t_s) if t_s is not None and np.isfinite(t_s) else None
+            if self._blind_on:
+                step = t - self._blind_t if t is not None and self._blind_t is not None else dt
+                self._blind_s += step if step > 0 else dt
+            self._blind_on, self._blind_t = True, t
+            if self._blind_s >= cfg.blind_timeout_s - 1e-9:
+                self.fault_counts["blind"] = self.fault_counts.get("blind", 0) + 1
+                msg = (f"driving blind: perception {perception_status} for {self._blind_s:.2f} s "
+                       f"(>= blind_timeout_s {cfg.blind_timeout_s:.2f} s); braking")
+                if "blind" not in self._logged:  # once per episode, not per step
+                    self._logged.add("blind")
+                    log.warning("pipeline %s", msg)
+                self._ramp = True
+                return self._brake(msg)
+            return cmd
+        self._blind_on, self._blind_s, self._blind_t = False, 0.0, None
+        if self._ramp:
+            lim = cfg.control.limits
+            pv, pw = self._last_cmd.v_mps, self._last_cmd.omega_radps
+            dv, dw = lim.accel_max_mps2 * dt, lim.ang_accel_max_radps2 * dt
+            v = float(np.clip(cmd.v_mps, pv - dv, pv + dv))
+            w = float(np.clip(cmd.omega_radps, pw - dw, pw + dw))
+            if (v, w) == (cmd.v_mps, cmd.omega_radps):
+                self._ramp = False  # the controller's command is reachable: back to normal
+            else:
+                cmd = dataclasses.replace(cmd, v_mps=v, omega_radps=w)
+        return cmd
 
     # ------------------------------------------------------------------ the step
     def step(
@@ -252,6 +311,7 @@ class Stack:
         v, w = lim.clip(cmd.v_mps, cmd.omega_radps)
         if (v, w) != (cmd.v_mps, cmd.omega_radps):
             cmd = dataclasses.replace(cmd, v_mps=v, omega_radps=w)
+        cmd = self._blind_guard(cmd, perception_status, t_s)
         if errors and cmd.status is CommandStatus.OK:  # a stage failed: say so in the command
             cmd = dataclasses.replace(cmd, status=CommandStatus.FALLBACK,
                                       message="; ".join([*errors, cmd.message]).strip("; "))

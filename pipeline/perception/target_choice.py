@@ -48,6 +48,27 @@ class TargetChoiceConfig:
     ``search_speed_mps`` × time lost, capped at ``max_reacquire_radius_m``) becomes the target;
     after ``lost_timeout_s`` we fall back to acquisition around the last estimate (the Target's
     ``track_id`` is then -1 again: there is no target to follow until re-acquired).
+
+    Re-acquisition while lost is guarded against ID switches onto bystanders (Alg 13 line 13
+    made robust):
+
+    * the same track id, if the tracker brings it back, is resumed at once;
+    * another track is a *candidate* only if it is consistent with the constant-velocity
+      prediction in position (the growing radius above) and in velocity: ``|v - v_target|`` within
+      ``reacquire_velocity_gate_mps`` + ``velocity_gate_growth_mps2`` × time lost (capped at
+      ``max_velocity_gate_mps``) and, when both move faster than ``heading_min_speed_mps``, a
+      heading change of at most ``max_heading_change_rad``;
+    * a candidate becomes the target after ``reacquire_confirm_detections`` fresh people-detector
+      frames with a detection within ``people_match_radius_m`` of it while consistent (any
+      inconsistent step restarts the count); with no people detector in the loop (``people``
+      always None) ``reacquire_confirm_steps`` consistent perception steps are required instead;
+    * a track that was updated at the same step as the *seen* target, at least
+      ``coexist_separation_m`` from it, in ``coexist_min_steps`` steps is another person (two
+      people at once) and is never taken for the target, not even after ``lost_timeout_s``;
+    * a track that was present during the loss but inconsistent with the prediction for more than
+      ``max_inconsistent_steps`` perception steps (a bystander visible all along, moving
+      differently) is not taken for the returning target either (only the hint search after
+      ``lost_timeout_s`` may pick it).
     """
 
     initial_target_hint: Optional[Tuple[float, float]] = None
@@ -61,6 +82,27 @@ class TargetChoiceConfig:
     predict_horizon_s: float = 1.5
     lost_timeout_s: float = 5.0
     default_radius_m: float = 0.3
+    reacquire_velocity_gate_mps: float = 0.45
+    velocity_gate_growth_mps2: float = 0.15
+    max_velocity_gate_mps: float = 0.9
+    heading_min_speed_mps: float = 0.25
+    max_heading_change_rad: float = 1.05
+    reacquire_confirm_detections: int = 3
+    reacquire_confirm_steps: int = 3
+    coexist_separation_m: float = 0.35
+    coexist_min_steps: int = 4
+    max_inconsistent_steps: int = 10
+
+    def __post_init__(self) -> None:
+        for name in ("reacquire_confirm_detections", "reacquire_confirm_steps", "coexist_min_steps",
+                     "max_inconsistent_steps", "confirm_detections"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"{name}: must be >= 1")
+        for name in ("reacquire_velocity_gate_mps", "max_velocity_gate_mps", "heading_min_speed_mps",
+                     "max_heading_change_rad", "velocity_gate_growth_mps2", "coexist_separation_m"):
+            v = float(getattr(self, name))
+            if not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"{name}: must be finite and >= 0")
 
 
 class TargetChooser:
@@ -89,6 +131,9 @@ class TargetChooser:
         self._support: dict = {}
         self._hint_radius = self.config.hint_radius_m
         self._t_search = None
+        self._others: dict = {}  # track id -> steps updated together with the seen target
+        self._cand: dict = {}  # while lost: track id -> [consistent confirmations, inconsistent steps]
+        self._have_people = False  # a people detector is in the loop
 
     @property
     def mode(self) -> str:
@@ -101,7 +146,8 @@ class TargetChooser:
     def _acquire(self, tracks: TrackSet, t_s: float, people: Optional[PeopleDetections]) -> int:
         cfg = self.config
         conf = np.nonzero(tracks.confirmed & (tracks.misses == 0))[0]
-        if conf.size == 0:
+        conf = np.array([j for j in conf if not self._is_other(tracks.track_id[j])], dtype=np.int64)
+        if conf.size == 0:  # (people seen together with the lost target are never taken for it)
             return -1
         pos = tracks.position[conf]
         if self._hint is not None:
@@ -138,12 +184,19 @@ class TargetChooser:
         if t_s is not None and np.isfinite(t_s):
             self._t_now = float(t_s)
         t = self._t_now  # a NaN clock is replaced by the last finite one
+        if people is not None:
+            self._have_people = True
         cfg = self.config
         ids = tracks.track_id
+        alive = set(int(i) for i in ids)
+        self._others = {k: v for k, v in self._others.items() if k in alive}
+        if self._mode == "lost" and (ids == self._track_id).any():
+            self._mode = "tracking"  # the tracker brought the same track back: prefer it
         if self._mode == "tracking":
             idx = np.nonzero(ids == self._track_id)[0]
             if idx.size == 0:
-                self._mode = "lost"
+                self._mode = "lost"  # Alg 13 line 13: the target's track died
+                self._cand = {}
             else:
                 i = int(idx[0])
                 self._pos = tracks.position[i].copy()
@@ -153,6 +206,7 @@ class TargetChooser:
                 self._radius = float(np.max(ax)) if np.isfinite(ax).all() else cfg.default_radius_m
                 if tracks.misses[i] == 0:
                     self._t_seen = t
+                    self._note_others(tracks, i)
                     return self._target(t, self._pos, True, 1.0), "ok"
                 conf = max(0.0, 1.0 - tracks.misses[i] / 20.0)
                 return self._target(t, self._pos, False, conf), "coasting"
@@ -166,16 +220,14 @@ class TargetChooser:
                 self._hint_radius = cfg.max_reacquire_radius_m
                 self._t_search = None
                 self._track_id = -1
+                self._cand = {}
             else:
-                radius = min(cfg.reacquire_radius_m + cfg.search_speed_mps * dt_lost, cfg.max_reacquire_radius_m)
-                cand = np.nonzero(tracks.confirmed & (tracks.misses == 0))[0]
-                if cand.size:
-                    d = np.hypot(tracks.position[cand, 0] - pred[0], tracks.position[cand, 1] - pred[1])
-                    j = int(np.argmin(d))
-                    if d[j] <= radius:
-                        self._track_id = int(ids[cand[j]])
-                        self._mode = "tracking"
-                        return self.step(tracks, None, t)
+                tid = self._reacquire(tracks, people, pred, dt_lost)
+                if tid >= 0:
+                    self._track_id = tid
+                    self._mode = "tracking"
+                    self._cand = {}
+                    return self.step(tracks, None, t)
                 conf = 0.5 * max(0.0, 1.0 - dt_lost / cfg.lost_timeout_s)
                 return self._target(t, pred, False, conf), "target_lost"
         # Searching.
@@ -187,6 +239,78 @@ class TargetChooser:
             self._support = {}
             return self.step(tracks, None, t)
         return self._target(t, self._pos, False, 0.0, moving=False), "searching"
+
+    def _note_others(self, tracks: TrackSet, i: int) -> None:
+        """Count the tracks seen at the same step as the (seen) target ``i``, apart from it:
+        two people at once, so none of them can be the target when its track dies."""
+        sep = self.config.coexist_separation_m
+        p = tracks.position[i]
+        both = tracks.confirmed & (tracks.misses == 0) & (tracks.track_id != self._track_id)
+        for j in np.nonzero(both)[0]:
+            if np.all(np.isfinite(tracks.position[j])) and np.hypot(*(tracks.position[j] - p)) >= sep:
+                k = int(tracks.track_id[j])
+                self._others[k] = self._others.get(k, 0) + 1
+
+    def _is_other(self, tid: int) -> bool:
+        return self._others.get(int(tid), 0) >= self.config.coexist_min_steps
+
+    def _reacquire(self, tracks: TrackSet, people: Optional[PeopleDetections], pred: np.ndarray,
+                   dt_lost: float) -> int:
+        """While lost: the id of a *different* track confirmed as the returning target, or -1.
+
+        Gating on the constant-velocity prediction (position and velocity, both with an
+        uncertainty growing with the time lost), several consistent confirmations, and no
+        bystander that was seen together with the target or moving differently during the loss.
+        """
+        cfg = self.config
+        ids = tracks.track_id
+        alive = set(int(i) for i in ids)
+        self._cand = {k: v for k, v in self._cand.items() if k in alive}
+        cand = np.nonzero(tracks.confirmed & (tracks.misses == 0))[0]
+        if cand.size == 0:
+            return -1
+        r_pos = min(cfg.reacquire_radius_m + cfg.search_speed_mps * dt_lost, cfg.max_reacquire_radius_m)
+        r_vel = min(cfg.reacquire_velocity_gate_mps + cfg.velocity_gate_growth_mps2 * dt_lost,
+                    max(cfg.max_velocity_gate_mps, cfg.reacquire_velocity_gate_mps))
+        v0 = np.where(np.isfinite(self._vel), self._vel, 0.0)
+        s0 = float(np.hypot(*v0))
+        pos, vel = tracks.position[cand], tracks.velocity[cand]
+        d_pos = np.hypot(pos[:, 0] - pred[0], pos[:, 1] - pred[1])
+        d_vel = np.hypot(vel[:, 0] - v0[0], vel[:, 1] - v0[1])
+        s = np.hypot(vel[:, 0], vel[:, 1])
+        cos = (vel @ v0) / np.maximum(s * s0, 1e-12)
+        turned = (s >= cfg.heading_min_speed_mps) & (s0 >= cfg.heading_min_speed_mps) & \
+            (cos < np.cos(cfg.max_heading_change_rad))
+        consistent = (d_pos <= r_pos) & (d_vel <= r_vel) & ~turned
+        consistent &= np.isfinite(d_pos) & np.isfinite(d_vel)
+        fresh_people = None
+        if people is not None and people.fresh and len(people):
+            pp = people.positions[np.isfinite(people.positions).all(axis=1)]
+            fresh_people = pp if pp.shape[0] else None
+        need = cfg.reacquire_confirm_detections if self._have_people else cfg.reacquire_confirm_steps
+        best, best_cost = -1, np.inf
+        for k, j in enumerate(cand):
+            tid = int(ids[j])
+            if self._is_other(tid):
+                continue
+            rec = self._cand.setdefault(tid, [0, 0])
+            if not consistent[k]:
+                rec[0] = 0
+                rec[1] += 1
+                continue
+            if rec[1] > cfg.max_inconsistent_steps:
+                continue  # seen elsewhere / moving differently during the loss: someone else
+            if not self._have_people:
+                rec[0] += 1
+            elif fresh_people is not None and np.min(np.hypot(fresh_people[:, 0] - pos[k, 0],
+                                                              fresh_people[:, 1] - pos[k, 1])) \
+                    <= cfg.people_match_radius_m:
+                rec[0] += 1
+            if rec[0] >= need:
+                cost = d_pos[k] / max(r_pos, 1e-9) + d_vel[k] / max(r_vel, 1e-9)
+                if cost < best_cost:
+                    best, best_cost = tid, cost
+        return best
 
     def _target(self, t_s: float, pos, visible: bool, conf: float, moving: bool = True) -> Target:
         pos = np.where(np.isfinite(pos), pos, 0.0)

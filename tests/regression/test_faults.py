@@ -186,14 +186,22 @@ def test_missed_target_reacquires_the_same_person(detector_run):
     assert not any(r["visible"] and not _close(r, 1.0) for r in after)
 
 
-@pytest.mark.xfail(reason="perception finding: while the target is missed, a bystander crossing "
-                          "1.3 m away is adopted as the target within 1 s (ID switch) and followed",
-                   strict=False)
+# Was a finding (the bystander crossing 1.3 m away was adopted within 1 s and followed); fixed in
+# pipeline/perception/target_choice.py: re-acquisition gated on the predicted position and velocity,
+# confirmed by several people detections, never onto a track seen together with the target.
 def test_missed_target_with_bystander_is_not_swapped(tmp_path):
     rows, m = _run("fault_missed_target_bystander", tmp_path, duration_s=10.5)
+    tid = _window(rows, 1.0, 5.0)[0]["track"]
+    assert tid >= 0 and all(r["track"] == tid for r in _window(rows, 1.0, 5.0))
     missed = _window(rows, 5.1, 8.0)
     assert not any(r["visible"] and _close(r) for r in missed)  # the injector hides the target
     assert not any(r["visible"] for r in missed)  # ... and nobody else is taken for it
+    assert {r["track"] for r in missed} == {tid}  # still looking for the same person
+    assert {r["perception"] for r in missed} <= {"target_occluded", "target_lost"}
+    # after the miss: the real target is re-acquired (a new track on it), nobody else
+    after = _window(rows, 8.0, 10.5)
+    assert any(r["visible"] and _close(r, 0.3) for r in _window(rows, 8.0, 9.0))
+    assert not any(r["visible"] and not _close(r, 0.7) for r in after)
 
 
 def test_pose_jump_and_nan_pose(tmp_path):
