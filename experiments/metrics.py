@@ -41,8 +41,9 @@ def capsule_point_distance(pose: np.ndarray, points: np.ndarray) -> np.ndarray:
     a = np.array([pose[0] + c * FOOTPRINT_FRONT_X_M, pose[1] + s * FOOTPRINT_FRONT_X_M])
     b = np.array([pose[0] + c * FOOTPRINT_REAR_X_M, pose[1] + s * FOOTPRINT_REAR_X_M])
     ab = b - a
-    t = np.clip(((points - a) @ ab) / float(ab @ ab), 0.0, 1.0)
-    return np.linalg.norm(points - (a + t[:, None] * ab), axis=1)
+    t = np.minimum(np.maximum(((points - a) @ ab) / float(ab @ ab), 0.0), 1.0)
+    q = points - (a + t[:, None] * ab)
+    return np.sqrt(q[:, 0] * q[:, 0] + q[:, 1] * q[:, 1])  # = np.linalg.norm(q, axis=1)
 
 
 def follow_point(target_xy: np.ndarray, target_vel: np.ndarray, cfg: MetricsConfig,
@@ -143,7 +144,8 @@ class MetricsRecorder:
             self.ped_clear.append(np.inf)
         if act.any():
             pts = ped_positions[act]
-            centre_d = np.linalg.norm(pts - pose[:2], axis=1)
+            dp = pts - pose[:2]
+            centre_d = np.sqrt(dp[:, 0] * dp[:, 0] + dp[:, 1] * dp[:, 1])
             self.density_25.append(float((centre_d <= 2.5).sum() / (np.pi * 2.5**2)))
             self.density_5.append(float((centre_d <= 5.0).sum() / (np.pi * 5.0**2)))
         self.obs_clear.append(float(obstacle_clearance_m))

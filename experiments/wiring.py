@@ -156,7 +156,15 @@ class PerceptionScorer:
             act = p.active
             if act.any():
                 c = p.positions[act]
-                d = np.linalg.norm(np.asarray(pts)[None, :, :] - c[:, None, :], axis=2).min(axis=1)
+                q = np.asarray(pts, dtype=float)
+                # Nearest return per person: sqrt of the smallest squared distance (sqrt is
+                # monotonic, so this equals the smallest norm bit for bit) without an (A, M, 2) array.
+                dx = q[None, :, 0] - c[:, 0, None]
+                dy = q[None, :, 1] - c[:, 1, None]
+                dx *= dx
+                dy *= dy
+                dx += dy
+                d = np.sqrt(dx.min(axis=1))
                 vis[act] = d <= p.radii[act] + 0.15
         self.ev.update(gt.robot.pose, info.get("tracks"), p.positions, np.arange(len(p.radii)),
                        vis, info.get("target"), p.target_index if p.target_index >= 0 else None,

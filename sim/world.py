@@ -277,16 +277,19 @@ class World:
         k = ph.physics_steps_per_drive_step
         n_drive = ph.drive_steps_per_crowd_step
         dt_d = k * ph.timestep_s
+        interp = n_drive > 1 and self.n_peds
         for _ in range(n_crowd):
             before = self._pos.copy()
             self._step_crowd(n_drive * dt_d)
             after = self._pos
+            if interp:
+                both = (np.isfinite(before).all(axis=1) & np.isfinite(after).all(axis=1))[:, None]
+                delta = after - before
             for j in range(n_drive):
-                if n_drive > 1 and self.n_peds:
+                if interp:
                     # Bodies move smoothly between crowd-model steps (linear interpolation).
                     f = (j + 1) / n_drive
-                    both = np.isfinite(before).all(axis=1) & np.isfinite(after).all(axis=1)
-                    self._write_mocap(np.where(both[:, None], before + f * (after - before), after))
+                    self._write_mocap(np.where(both, before + f * delta, after))
                 self.drive.update(self.data, dt_d)
                 mujoco.mj_step(self.model, self.data, nstep=k)
         if not np.all(np.isfinite(self.data.qpos)):
@@ -340,8 +343,9 @@ class World:
         denom = max(float(ab @ ab), 1e-12)
 
         def depth(p):
-            t = np.clip(((p - a) @ ab) / denom, 0.0, 1.0)
-            d = np.linalg.norm(p - (a + t[:, None] * ab), axis=1)
+            t = np.minimum(np.maximum(((p - a) @ ab) / denom, 0.0), 1.0)
+            q = p - (a + t[:, None] * ab)
+            d = np.sqrt(q[:, 0] * q[:, 0] + q[:, 1] * q[:, 1])
             return C.FOOTPRINT_RADIUS_M + self.radii - d  # > 0: overlap
 
         ok = np.isfinite(self._pos).all(axis=1) & np.isfinite(before).all(axis=1)
@@ -358,11 +362,23 @@ class World:
         if self.n_peds == 0:
             return
         pos = self._pos if pos is None else pos
-        active = np.all(np.isfinite(pos), axis=1)
-        mp = np.empty((self.n_peds, 3))
-        mp[:, 0] = np.where(active, pos[:, 0], 1000.0 + 3.0 * np.arange(self.n_peds))
-        mp[:, 1] = np.where(active, pos[:, 1], 1000.0)
-        mp[:, 2] = np.where(active, self._heights / 2, _PARK_Z)
+        active = np.isfinite(pos).all(axis=1)
+        cache = self.__dict__.get("_mocap_cache")
+        if cache is None:  # parking spots and body heights are fixed for the world's lifetime
+            park = np.empty((self.n_peds, 3))
+            park[:, 0] = 1000.0 + 3.0 * np.arange(self.n_peds)
+            park[:, 1] = 1000.0
+            park[:, 2] = _PARK_Z
+            cache = self._mocap_cache = (park, self._heights / 2)
+        park, half_h = cache
+        if active.all():
+            mp = np.empty((self.n_peds, 3))
+            mp[:, :2] = pos
+            mp[:, 2] = half_h
+        else:
+            mp = park.copy()
+            mp[active, :2] = pos[active]
+            mp[active, 2] = half_h[active]
         self.data.mocap_pos[self._mocap] = mp
 
     def pedestrians(self) -> PedestrianTruth:

@@ -84,7 +84,9 @@ def segment_labels(sp: ScanPoints, cfg: SegmentationConfig = SegmentationConfig(
         peak[2:-2] = (same & (r[2:-2] - r[:-4] > cfg.cusp_m) & (r[2:-2] - r[4:] > cfg.cusp_m)
                       & (r[2:-2] >= r[1:-3]) & (r[2:-2] >= r[3:-1]))
         brk |= peak[:-1]
-    labels = np.concatenate([[0], np.cumsum(brk)]).astype(np.int64)
+    labels = np.empty(m, np.int64)
+    labels[0] = 0
+    np.cumsum(brk, out=labels[1:])
     n = int(labels[-1]) + 1
     # Wrap-around of 360° scans: the last segment of a sensor continues its first one.
     starts = np.concatenate([[0], np.nonzero(sen[1:] != sen[:-1])[0] + 1])
@@ -143,10 +145,23 @@ def _static_ellipses(wall, p, labels, n, cxx, cxy, cyy, mx, my, org, cnt, cfg) -
     pv = q[:, 0] * vx[pl] + q[:, 1] * vy[pl]
     k = idx.size
     umin, umax, vmin, vmax = np.full(k, np.inf), np.full(k, -np.inf), np.full(k, np.inf), np.full(k, -np.inf)
-    np.minimum.at(umin, pl, pu)
-    np.maximum.at(umax, pl, pu)
-    np.minimum.at(vmin, pl, pv)
-    np.maximum.at(vmax, pl, pv)
+    if pl.shape[0] and (pl[1:] >= pl[:-1]).all():
+        # Points grouped by segment (the usual case): one reduceat per extreme (min/max exact).
+        first = np.flatnonzero(np.diff(pl)) + 1
+        if first.shape[0] == k - 1:
+            first = np.concatenate([[0], first])
+            umin, umax = np.minimum.reduceat(pu, first), np.maximum.reduceat(pu, first)
+            vmin, vmax = np.minimum.reduceat(pv, first), np.maximum.reduceat(pv, first)
+        else:
+            np.minimum.at(umin, pl, pu)
+            np.maximum.at(umax, pl, pu)
+            np.minimum.at(vmin, pl, pv)
+            np.maximum.at(vmax, pl, pv)
+    else:
+        np.minimum.at(umin, pl, pu)
+        np.maximum.at(umax, pl, pu)
+        np.minimum.at(vmin, pl, pv)
+        np.maximum.at(vmax, pl, pv)
     a = np.maximum(0.5 * (umax - umin), cfg.wall_min_axis_m)
     b = np.maximum(0.5 * (vmax - vmin) + 0.5 * cfg.wall_depth_m, cfg.wall_min_axis_m)
     cu = 0.5 * (umax + umin)
@@ -159,7 +174,7 @@ def _static_ellipses(wall, p, labels, n, cxx, cxy, cyy, mx, my, org, cnt, cfg) -
 
 def _contiguous(labels: np.ndarray):
     """Permutation making ``labels`` non-decreasing (None if they already are)."""
-    if labels.shape[0] < 2 or np.all(labels[1:] >= labels[:-1]):
+    if labels.shape[0] < 2 or (labels[1:] >= labels[:-1]).all():
         return None
     return np.argsort(labels, kind="stable")
 
@@ -220,7 +235,7 @@ def fit_circles(
         np.multiply(ux, dist, out=buf[:, 6])
         np.multiply(uy, dist, out=buf[:, 7])
         s[nz] = np.add.reduceat(buf, starts_nz, axis=0)
-        rho = np.clip((s[:, 5] + prior) / mden, cfg.min_radius_m, cfg.max_radius_m)
+        rho = np.minimum(np.maximum((s[:, 5] + prior) / mden, cfg.min_radius_m), cfg.max_radius_m)
         sux, suy = s[:, 3], s[:, 4]
         a = s[:, 6] - rho * sux
         b = s[:, 7] - rho * suy
@@ -234,7 +249,8 @@ def fit_circles(
     dx = px - cx[lab]
     dy = py - cy[lab]
     dist = np.sqrt(dx * dx + dy * dy)
-    rho = np.clip((np.bincount(lab, weights=dist, minlength=n) + prior) / mden, cfg.min_radius_m, cfg.max_radius_m)
+    rho = np.minimum(np.maximum((np.bincount(lab, weights=dist, minlength=n) + prior) / mden,
+                                cfg.min_radius_m), cfg.max_radius_m)
     e = dist - rho[lab]
     rms = np.sqrt(np.bincount(lab, weights=e * e, minlength=n) / np.maximum(cnt, 1.0))
     return np.stack([cx, cy], axis=1), rho, rms
@@ -245,10 +261,10 @@ def _components(adj: np.ndarray):
     k = adj.shape[0]
     lab = np.arange(k)
     deg = adj.sum(axis=1)
-    if np.all(deg <= 1):  # nothing to merge
+    if (deg <= 1).all():  # nothing to merge
         return k, lab
     big = k + 1
-    if np.all(deg <= 2):  # only pairs (the usual front/rear duplicates): one step is exact
+    if (deg <= 2).all():  # only pairs (the usual front/rear duplicates): one step is exact
         lab = np.minimum(np.where(adj, lab[None, :], big).min(axis=1), lab)
         roots = lab == np.arange(k)
         return int(roots.sum()), (np.cumsum(roots) - 1)[lab].astype(np.int64)
@@ -283,7 +299,9 @@ def detect_segments(sp: ScanPoints, cfg: SegmentationConfig = SegmentationConfig
     if order is not None:
         p, labels, sensor = p[order], labels[order], sensor[order]
     starts = np.concatenate([[0], np.nonzero(labels[1:] != labels[:-1])[0] + 1])
-    cnt = np.diff(np.append(starts, m)).astype(float)
+    cnt = np.empty(starts.shape[0])
+    cnt[:-1] = starts[1:] - starts[:-1]
+    cnt[-1] = m - starts[-1]
     # Per-segment moments in one pass (centred on the first point for conditioning).
     ref = p[0]
     q = p - ref
@@ -323,7 +341,9 @@ def detect_segments(sp: ScanPoints, cfg: SegmentationConfig = SegmentationConfig
     # Initial centre: the arc's mean pushed away from the sensor by the prior radius.
     ux, uy = mx - org[:, 0], my - org[:, 1]
     nrm = np.maximum(np.hypot(ux, uy), 1e-9)
-    c0 = np.stack([mx + cfg.radius_prior_m * ux / nrm, my + cfg.radius_prior_m * uy / nrm], axis=1)
+    c0 = np.empty((mx.shape[0], 2))
+    c0[:, 0] = mx + cfg.radius_prior_m * ux / nrm
+    c0[:, 1] = my + cfg.radius_prior_m * uy / nrm
     kept = np.nonzero(keep)[0]
     nk = kept.shape[0]
     seg_to_k = np.full(n, -1, np.int64)

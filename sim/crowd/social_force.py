@@ -107,28 +107,33 @@ class SocialForceConfig:
 
 
 def _repulsion(
-    rows: np.ndarray,
-    s: np.ndarray,
-    n: np.ndarray,
-    dv: np.ndarray,
+    groups,
     heading: np.ndarray,
     desired: np.ndarray,
-    strength: float,
-    rng_m: float,
     cfg: SocialForceConfig,
     fric_cap: float,
-    n_rows: int,
-    out: np.ndarray = None,
+    out: np.ndarray,
 ) -> np.ndarray:
-    """Social + body + friction accelerations (n_rows, 2) summed over interacting pairs.
+    """Add social + body + friction accelerations over interacting pairs to ``out`` (n, 2).
 
-    Pairs are flat: ``rows`` (M,) the pedestrian each pair acts on, ``s`` (M,) surface distances,
-    ``n`` (M, 2) unit normals away from the other body, ``dv`` (M, 2) the other's velocity minus
-    the pedestrian's; ``heading`` / ``desired`` (n_rows, 2) unit vectors per pedestrian.  With
-    ``out`` (n_rows, 2) the accelerations are added to it in place (and it is returned).
+    ``groups`` is a list of ``(rows, s, n, dv, strength, range)``, pairs flat per group: ``rows``
+    (M,) the pedestrian each pair acts on, ``s`` (M,) surface distances, ``n`` (M, 2) unit normals
+    away from the other body, ``dv`` (M, 2) the other's velocity minus the pedestrian's;
+    ``heading`` / ``desired`` (n, 2) unit vectors per pedestrian.  The per-pair arithmetic runs
+    once over all groups; each group's sum is then added in turn (group order kept).
     """
-    if rows.shape[0] == 0:
-        return np.zeros((n_rows, 2)) if out is None else out
+    groups = [g for g in groups if g[0].shape[0]]
+    if not groups:
+        return out
+    if len(groups) == 1:
+        rows, s, n, dv, strength, rng_m = groups[0]
+    else:
+        rows = np.concatenate([g[0] for g in groups])
+        s = np.concatenate([g[1] for g in groups])
+        n = np.concatenate([g[2] for g in groups])
+        dv = np.concatenate([g[3] for g in groups])
+        strength = np.concatenate([np.full(g[0].shape[0], float(g[4])) for g in groups])
+        rng_m = np.concatenate([np.full(g[0].shape[0], float(g[5])) for g in groups])
     hd = heading[rows]
     de = desired[rows]
     nx, ny = n[:, 0], n[:, 1]
@@ -151,13 +156,13 @@ def _repulsion(
         mag_t = mag_t + cfg.evasion_gain * social * ahead * sign
     ax = mag_n * nx - mag_t * ny
     ay = mag_n * ny + mag_t * nx
-    if out is None:
-        out = np.empty((n_rows, 2))
-        out[:, 0] = np.bincount(rows, ax, minlength=n_rows)
-        out[:, 1] = np.bincount(rows, ay, minlength=n_rows)
-        return out
-    out[:, 0] += np.bincount(rows, ax, minlength=n_rows)
-    out[:, 1] += np.bincount(rows, ay, minlength=n_rows)
+    n_rows = out.shape[0]
+    i0 = 0
+    for g in groups:
+        i1 = i0 + g[0].shape[0]
+        out[:, 0] += np.bincount(g[0], ax[i0:i1], minlength=n_rows)
+        out[:, 1] += np.bincount(g[0], ay[i0:i1], minlength=n_rows)
+        i0 = i1
     return out
 
 
@@ -181,11 +186,19 @@ def _unit(d: np.ndarray, dist: np.ndarray = None) -> Tuple[np.ndarray, np.ndarra
     return n, dist
 
 
+def _finite_or_zero(a: np.ndarray) -> np.ndarray:
+    """``np.nan_to_num(a)`` (a copy), skipping the work when everything is finite."""
+    return a.copy() if np.isfinite(a).all() else np.nan_to_num(a)
+
+
 def _closest_on_segment(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``geometry.closest_point_on_segment`` for float arrays (same arithmetic, fewer calls)."""
     ab = b - a
-    denom = np.sum(ab * ab, axis=-1)
-    t = np.sum((points - a) * ab, axis=-1) / np.maximum(denom, 1e-12)
+    abx = ab[..., 0]
+    aby = ab[..., 1]
+    pa = points - a
+    denom = abx * abx + aby * aby
+    t = (pa[..., 0] * abx + pa[..., 1] * aby) / np.maximum(denom, 1e-12)
     t = np.minimum(np.maximum(np.where(denom > 1e-12, t, 0.0), 0.0), 1.0)
     return a + t[..., None] * ab
 
@@ -227,7 +240,7 @@ class SocialForceMotion(GoalSeekingCrowd):
         o_rad = np.asarray(ctx.radii, dtype=float)[others]
         env = {
             "o_pos": o_pos,
-            "o_vel": np.nan_to_num(np.asarray(ctx.velocities, dtype=float)[others]),
+            "o_vel": _finite_or_zero(np.asarray(ctx.velocities, dtype=float)[others]),
             "o_rad": o_rad,
             "walls": np.asarray(ctx.walls, dtype=float).reshape(-1, 2, 2),
             "circles": np.asarray(ctx.circles, dtype=float).reshape(-1, 3),
@@ -240,7 +253,7 @@ class SocialForceMotion(GoalSeekingCrowd):
             seg = np.asarray(ctx.robot_segment, dtype=float).reshape(2, 2)
             if np.isfinite(seg).all():
                 rv = np.asarray(ctx.robot_velocity, dtype=float).reshape(-1)[:2]
-                env["robot"] = (seg, float(ctx.robot_radius_m), np.nan_to_num(rv))
+                env["robot"] = (seg, float(ctx.robot_radius_m), _finite_or_zero(rv))
         return env
 
     def _heading(
@@ -279,8 +292,8 @@ class SocialForceMotion(GoalSeekingCrowd):
         np.fill_diagonal(mask, False)
         rows, cols = np.nonzero(mask)
         nrm, _ = _unit(d[rows, cols], dist[rows, cols])
-        _repulsion(rows, s[rows, cols], nrm, all_vel[cols] - vel[rows], heading, e,
-                   cfg.ped_strength_mps2, cfg.ped_range_m, cfg, fric_cap, n, out=acc)
+        groups = [(rows, s[rows, cols], nrm, all_vel[cols] - vel[rows], cfg.ped_strength_mps2,
+                   cfg.ped_range_m)]
 
         # Robot capsule.
         if env["robot"] is not None:
@@ -289,8 +302,8 @@ class SocialForceMotion(GoalSeekingCrowd):
             nrm, dist = _unit(pos - c)
             s = dist - self.radii - rr
             rows = np.flatnonzero(s < cfg.interaction_cutoff_m)
-            _repulsion(rows, s[rows], nrm[rows], rv[None, :] - vel[rows], heading, e,
-                       cfg.robot_strength_mps2, cfg.robot_range_m, cfg, fric_cap, n, out=acc)
+            groups.append((rows, s[rows], nrm[rows], rv[None, :] - vel[rows],
+                           cfg.robot_strength_mps2, cfg.robot_range_m))
 
         # Walls (segments) and static circles.
         walls = env["walls"]
@@ -304,9 +317,9 @@ class SocialForceMotion(GoalSeekingCrowd):
             s = dist - self.radii[:, None] - ro[None, :]
             rows, cols = np.nonzero(s < cfg.interaction_cutoff_m)
             nrm, _ = _unit(dw[rows, cols], dist[rows, cols])
-            _repulsion(rows, s[rows, cols], nrm, -vel[rows], heading, e,
-                       cfg.wall_strength_mps2, cfg.wall_range_m, cfg, fric_cap, n, out=acc)
-        return acc
+            groups.append((rows, s[rows, cols], nrm, -vel[rows], cfg.wall_strength_mps2,
+                           cfg.wall_range_m))
+        return _repulsion(groups, heading, e, cfg, fric_cap, acc)
 
     def _project(self, x: np.ndarray, env: dict) -> np.ndarray:
         """Remove residual penetration (Jacobi passes over the overlapping pairs only)."""
