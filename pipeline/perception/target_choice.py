@@ -67,8 +67,8 @@ class TargetChoiceConfig:
       people at once) and is never taken for the target, not even after ``lost_timeout_s``;
     * a track that was present during the loss but inconsistent with the prediction for more than
       ``max_inconsistent_steps`` perception steps (a bystander visible all along, moving
-      differently) is not taken for the returning target either (only the hint search after
-      ``lost_timeout_s`` may pick it).
+      differently) is not taken for the returning target either, not even by the search after
+      ``lost_timeout_s`` (which may only pick tracks not known to be someone else).
     """
 
     initial_target_hint: Optional[Tuple[float, float]] = None
@@ -133,6 +133,7 @@ class TargetChooser:
         self._t_search = None
         self._others: dict = {}  # track id -> steps updated together with the seen target
         self._cand: dict = {}  # while lost: track id -> [consistent confirmations, inconsistent steps]
+        self._suspects: set = set()  # track ids inconsistent with the lost target (see _reacquire)
         self._have_people = False  # a people detector is in the loop
 
     @property
@@ -190,6 +191,7 @@ class TargetChooser:
         ids = tracks.track_id
         alive = set(int(i) for i in ids)
         self._others = {k: v for k, v in self._others.items() if k in alive}
+        self._suspects &= alive
         if self._mode == "lost" and (ids == self._track_id).any():
             self._mode = "tracking"  # the tracker brought the same track back: prefer it
         if self._mode == "tracking":
@@ -220,6 +222,8 @@ class TargetChooser:
                 self._hint_radius = cfg.max_reacquire_radius_m
                 self._t_search = None
                 self._track_id = -1
+                self._suspects = {k for k, (_, bad) in self._cand.items()
+                                  if bad > cfg.max_inconsistent_steps}
                 self._cand = {}
             else:
                 tid = self._reacquire(tracks, people, pred, dt_lost)
@@ -237,6 +241,7 @@ class TargetChooser:
             self._ever_id = tid
             self._mode = "tracking"
             self._support = {}
+            self._suspects = set()
             return self.step(tracks, None, t)
         return self._target(t, self._pos, False, 0.0, moving=False), "searching"
 
@@ -252,7 +257,10 @@ class TargetChooser:
                 self._others[k] = self._others.get(k, 0) + 1
 
     def _is_other(self, tid: int) -> bool:
-        return self._others.get(int(tid), 0) >= self.config.coexist_min_steps
+        """Known not to be the target: seen together with it, or (in the search after
+        ``lost_timeout_s``) inconsistent with it during the loss."""
+        tid = int(tid)
+        return self._others.get(tid, 0) >= self.config.coexist_min_steps or tid in self._suspects
 
     def _reacquire(self, tracks: TrackSet, people: Optional[PeopleDetections], pred: np.ndarray,
                    dt_lost: float) -> int:

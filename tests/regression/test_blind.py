@@ -25,6 +25,7 @@ from tests.regression.test_faults import _close, _Recorder, _assert_safe, _windo
 LIM = RobotLimits()
 DT = 0.05
 LOSS_START, LOSS_S = 4.0, 3.0
+END_S = 12.0  # past the chooser's lost_timeout_s (5 s): the search around the prediction too
 
 
 class _MsgRecorder(_Recorder):
@@ -39,7 +40,7 @@ class _MsgRecorder(_Recorder):
 def blind_run(tmp_path_factory):
     """``fault_lidar_dropout``'s scene with one 3 s total scan loss (``remove = true``) at 4 s."""
     sc = load_scenario(resolve_scenario("fault_lidar_dropout"))
-    sc = dataclasses.replace(sc, duration_s=9.0, faults={"lidar_dropout": {
+    sc = dataclasses.replace(sc, duration_s=END_S, faults={"lidar_dropout": {
         "start_s": LOSS_START, "duration_s": LOSS_S, "remove": True}})
     pol = _MsgRecorder(build_policy(sc, sc.seed))
     logger = logging.getLogger("pipeline.stack")
@@ -90,9 +91,10 @@ def test_blind_brake_is_counted_logged_once_and_normal_driving_resumes(blind_run
     assert m["pipeline"]["fault_counts"]["blind"] == rows[-1]["blind_count"] == n_brake
     assert len([r for r in records if "driving blind" in r.getMessage()]) == 1
     # scans back: no more braking, a smooth (rate-limited) restart towards the target's predicted
-    # position (the target itself walked out of the 3 m analysis radius meanwhile), nobody else
-    # taken for it
-    after = _window(rows, LOSS_START + LOSS_S, 9.0)
+    # position (the target itself walked out of the 3 m analysis radius meanwhile); nobody else is
+    # taken for it, not even by the search after lost_timeout_s (the two bystanders walking
+    # elsewhere during the loss are known not to be the target)
+    after = _window(rows, LOSS_START + LOSS_S, END_S)
     assert all(r["status"] != "brake" for r in after)
     for a, b in zip(after, after[1:]):
         assert abs(b["v"] - a["v"]) <= LIM.accel_max_mps2 * DT + 1e-6

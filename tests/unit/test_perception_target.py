@@ -5,6 +5,7 @@ import pytest
 
 from pipeline.perception import Perception, PerceptionConfig
 from pipeline.perception.target_choice import thesis_target_choice
+from pipeline.types import PeopleDetections
 from tests.unit.perception_synth import people, robot_at, synth_scans
 
 DT = 0.05
@@ -141,3 +142,115 @@ def test_lost_target_prediction_is_not_extrapolated_twice():
     assert tgt.position[0] == pytest.approx(0.6, abs=1e-9)
     tgt, st = ch.step(empty, None, float("nan"))
     assert np.isfinite(tgt.position).all()
+
+
+# --------------------------------------------------------------- re-acquisition vs ID switch
+def _tracks(rows):
+    """TrackSet from (id, x, y, vx, vy) rows, all confirmed and updated this step."""
+    from pipeline.perception.tracking import TrackSet
+
+    a = np.asarray(rows, float).reshape(-1, 5)
+    n = a.shape[0]
+    return TrackSet(track_id=a[:, 0].astype(np.int64), position=a[:, 1:3].copy(),
+                    velocity=a[:, 3:5].copy(), axes_m=np.full((n, 2), 0.25),
+                    angle_rad=np.zeros(n), hits=np.full(n, 10), misses=np.zeros(n, np.int64),
+                    confirmed=np.ones(n, bool), updated=np.ones(n, bool))
+
+
+def _chooser(**kw):
+    from pipeline.perception.target_choice import TargetChoiceConfig, TargetChooser
+
+    return TargetChooser(TargetChoiceConfig(initial_target_hint=(0.0, 0.0), **kw))
+
+
+def _seen(ch, t_end, others=()):
+    """The target (id 0) walks +x at 0.5 m/s from the origin until ``t_end``, with ``others``
+    (functions t -> (id, x, y, vx, vy)) visible at the same time."""
+    for k in range(int(round(t_end / DT))):
+        t = k * DT
+        tgt, st = ch.step(_tracks([(0, 0.5 * t, 0.0, 0.5, 0.0)] + [f(t) for f in others]), None, t)
+    assert st == "ok" and tgt.track_id == 0
+    return int(round(t_end / DT))
+
+
+def _ppl(pos, t):
+    return people(np.asarray(pos, float).reshape(-1, 2), t)
+
+
+def test_bystander_seen_together_with_the_target_is_never_taken_for_it():
+    """A bystander seen beside the target walks *exactly* where the lost target should be, at its
+    velocity, confirmed by the people detector: still not the target (two people at once)."""
+    ch = _chooser()
+    by = lambda t: (7, 0.5 * t, 1.0 - 0.5 * min(t, 2.0), 0.5, 0.0)  # noqa: E731
+    k0 = _seen(ch, 2.0, [by])
+    for k in range(k0, k0 + 100):  # 5 s lost, then the search around the prediction
+        t = k * DT
+        b = by(t)
+        tgt, st = ch.step(_tracks([b]), _ppl([b[1:3]], t), t)
+        assert not tgt.visible and tgt.track_id != 7
+    assert st in ("target_lost", "searching")
+
+
+def test_track_crossing_the_prediction_at_an_angle_is_not_adopted():
+    """A new track appears during the loss right at the predicted position but walks across the
+    target's heading (the thesis Alg 13 rule, and the old nearest-track rule, would take it)."""
+    ch = _chooser()
+    k0 = _seen(ch, 2.0)
+    for k in range(k0, k0 + 40):
+        t = k * DT
+        pred_x = 0.5 * min(t, 2.0 + 1.5)
+        row = (5, pred_x + 0.2, -1.0 + 0.6 * (t - 2.0), 0.0, 0.6)
+        tgt, st = ch.step(_tracks([row]), _ppl([row[1:3]], t), t)
+        assert st == "target_lost" and not tgt.visible
+
+
+def test_returning_target_is_adopted_after_consistent_people_confirmations():
+    ch = _chooser(reacquire_confirm_detections=3)
+    k0 = _seen(ch, 2.0)
+    for k in range(k0, k0 + 10):  # 0.5 s: nothing
+        ch.step(_tracks([]), _ppl(np.zeros((0, 2)), k * DT), k * DT)
+    got = None
+    for k in range(k0 + 10, k0 + 30):
+        t = k * DT
+        row = (9, 0.5 * t + 0.1, 0.05, 0.5, 0.0)  # the same person, a new track id
+        fresh = k % 2 == 0  # 10 Hz detector, 20 Hz perception
+        p = PeopleDetections(t, positions=np.array([row[1:3]]), fresh=fresh)
+        tgt, st = ch.step(_tracks([row]), p, t)
+        if tgt.visible and got is None:
+            got = k - (k0 + 10)
+            assert st == "ok" and tgt.track_id == 9
+    assert got is not None and 4 <= got <= 7  # three fresh frames, not the first one
+
+
+def test_the_same_track_id_coming_back_is_resumed_at_once():
+    ch = _chooser()
+    k0 = _seen(ch, 2.0)
+    tgt, st = ch.step(_tracks([]), None, k0 * DT)
+    assert st == "target_lost"
+    t = (k0 + 1) * DT
+    tgt, st = ch.step(_tracks([(0, 0.5 * t, 0.0, 0.5, 0.0)]), None, t)
+    assert st == "ok" and tgt.visible and tgt.track_id == 0
+
+
+def test_track_moving_differently_during_the_loss_is_not_the_returning_target():
+    """A track born during the loss, far away and walking the other way for 1 s, then (by chance)
+    consistent with the prediction: a bystander visible all along, not the target."""
+    ch = _chooser()
+    k0 = _seen(ch, 2.0)
+    for k in range(k0, k0 + 60):
+        t = k * DT
+        if k < k0 + 20:
+            row = (4, 3.0 - 0.5 * (t - 2.0), 2.0, -0.5, 0.0)  # elsewhere, walking -x
+        else:
+            row = (4, 0.5 * min(t, 3.5), 0.1, 0.5, 0.0)  # on the prediction, walking +x
+        tgt, st = ch.step(_tracks([row]), _ppl([row[1:3]], t), t)
+        assert not tgt.visible and st == "target_lost"
+
+
+def test_reacquisition_config_is_validated():
+    from pipeline.perception.target_choice import TargetChoiceConfig
+
+    with pytest.raises(ValueError, match="reacquire_confirm_detections"):
+        TargetChoiceConfig(reacquire_confirm_detections=0)
+    with pytest.raises(ValueError, match="max_heading_change_rad"):
+        TargetChoiceConfig(max_heading_change_rad=float("nan"))
