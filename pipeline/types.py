@@ -61,6 +61,16 @@ def _frozen_array(value, shape_tail: Tuple[int, ...], name: str, dtype=np.float6
     return arr
 
 
+def clip_scalar(x, lo, hi):
+    """``np.clip`` for one float without the array round trip (same result, NaN included)."""
+    if x != x:  # NaN passes through, as in numpy
+        return x
+    t = x if x > lo else lo
+    if t != t:
+        return t
+    return t if t < hi else hi
+
+
 def _set(obj, name: str, value) -> None:
     object.__setattr__(obj, name, value)
 
@@ -85,8 +95,8 @@ class RobotLimits:
         v = float(v_mps) if np.isfinite(v_mps) else 0.0
         w = float(omega_radps) if np.isfinite(omega_radps) else 0.0
         return (
-            float(np.clip(v, self.v_min_mps, self.v_max_mps)),
-            float(np.clip(w, -self.omega_max_radps, self.omega_max_radps)),
+            float(clip_scalar(v, self.v_min_mps, self.v_max_mps)),
+            float(clip_scalar(w, -self.omega_max_radps, self.omega_max_radps)),
         )
 
 

@@ -28,7 +28,9 @@ from typing import Deque, Optional, Tuple
 import numpy as np
 
 from pipeline.control.config import ControlConfig
-from pipeline.types import Command, CommandStatus, PlannerOutput, RobotLimits, RobotState
+from pipeline.types import (
+    Command, CommandStatus, PlannerOutput, RobotLimits, RobotState, clip_scalar,
+)
 
 __all__ = ["RawSolution", "GuardedController", "rate_limit"]
 
@@ -56,9 +58,9 @@ def rate_limit(
     w = float(w) if np.isfinite(w) else pw
     dv = limits.accel_max_mps2 * dt_s
     dw = limits.ang_accel_max_radps2 * dt_s
-    v = float(np.clip(v, max(limits.v_min_mps, pv - dv), min(limits.v_max_mps, pv + dv)))
+    v = float(clip_scalar(v, max(limits.v_min_mps, pv - dv), min(limits.v_max_mps, pv + dv)))
     w = float(
-        np.clip(w, max(-limits.omega_max_radps, pw - dw), min(limits.omega_max_radps, pw + dw))
+        clip_scalar(w, max(-limits.omega_max_radps, pw - dw), min(limits.omega_max_radps, pw + dw))
     )
     return v, w
 
@@ -115,7 +117,7 @@ class GuardedController:
         raw: Optional[RawSolution] = None
         reason = ""
         try:
-            if not (np.all(np.isfinite(state.pose)) and np.all(np.isfinite(plan.xi_dot))):
+            if not (np.isfinite(state.pose).all() and np.isfinite(plan.xi_dot).all()):
                 reason = "non-finite state or DS velocity"
             elif fault == "raise":
                 raise RuntimeError("injected exception")
@@ -142,7 +144,7 @@ class GuardedController:
 
         if raw is not None and not reason:
             finite = np.isfinite(raw.v_mps) and np.isfinite(raw.omega_radps)
-            if raw.horizon_inputs is not None and not np.all(np.isfinite(raw.horizon_inputs)):
+            if raw.horizon_inputs is not None and not np.isfinite(raw.horizon_inputs).all():
                 finite = False
             if not raw.ok:
                 reason = f"solver failure: {raw.message}" if raw.message else "solver failure"

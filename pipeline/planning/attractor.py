@@ -116,7 +116,8 @@ def _diagonal_gamma(points, centers, axes, angles, refs) -> np.ndarray:
     from pipeline.planning.modulation import _ray_geometry
 
     d = (points - centers)[None]
-    return _ray_geometry(d, np.cos(angles), np.sin(angles), axes, centers, refs, 1, 1.0)[0][0]
+    return _ray_geometry(d, np.cos(angles), np.sin(angles), axes, centers, refs, 1, 1.0,
+                         gamma_only=True)[0][0]
 
 
 def project_equilibrium_outside(
@@ -153,14 +154,16 @@ def project_equilibrium_outside(
     angles = np.asarray(angles, float).reshape(-1)
     refs = np.asarray(ref_points, float).reshape(-1, 2)
     moved = False
+    bound2 = np.max(grown, axis=1) ** 2  # bounding circles of the grown ellipses
     for _ in range(iterations):
         eq = xa + offsets  # (N, 2): obstacle k's own equilibrium
         dc = centers - eq
-        if np.all(dc[:, 0] ** 2 + dc[:, 1] ** 2 > np.max(grown, axis=1) ** 2):
+        dc2 = dc[:, 0] ** 2 + dc[:, 1] ** 2
+        if (dc2 > bound2).all():
             break  # cheap exit: outside every bounding circle
         # Γ of ξ*_k w.r.t. obstacle k only (the diagonal of the (N, N) evaluation)
-        gamma = np.array([np.inf] * n)
-        cand = np.flatnonzero(dc[:, 0] ** 2 + dc[:, 1] ** 2 <= np.max(grown, axis=1) ** 2)
+        gamma = np.full(n, np.inf)
+        cand = np.flatnonzero(dc2 <= bound2)
         gamma[cand] = _diagonal_gamma(eq[cand], centers[cand], grown[cand], angles[cand], refs[cand])
         k = int(np.argmin(gamma))
         if not gamma[k] < 1.0:

@@ -105,8 +105,11 @@ def ellipse_gamma(points, centers, axes, angles, ref_points=None, h: int = 1, c:
     return geo[0], geo[1], geo[2]
 
 
-def _ray_geometry(d, cos, sin, axes, centers, ref_points, h, c):
-    """Shared geometry of Alg. 2 for offsets ``d = x − c`` (M, N, 2)."""
+def _ray_geometry(d, cos, sin, axes, centers, ref_points, h, c, gamma_only=False):
+    """Shared geometry of Alg. 2 for offsets ``d = x − c`` (M, N, 2).
+
+    Returns (gamma, normal, dist, at_ref, ref_world), or ``(gamma,)`` with ``gamma_only``.
+    """
     inv_a2 = 1.0 / (axes * axes)  # (N, 2)
     xl0 = cos * d[..., 0] + sin * d[..., 1]  # local frame: R^T d
     xl1 = -sin * d[..., 0] + cos * d[..., 1]
@@ -138,6 +141,8 @@ def _ray_geometry(d, cos, sin, axes, centers, ref_points, h, c):
     gamma = inv_t ** (2 * h) if h != 1 else inv_t * inv_t
     if c != 1.0:
         gamma = (gamma - 1.0) / c + 1.0
+    if gamma_only:
+        return (gamma,)
     # outward normal at the boundary point s = p + t* (x − p) (Alg. 2 l. 42), world frame
     s0 = pl0 + t_star * dl0
     s1 = pl1 + t_star * dl1

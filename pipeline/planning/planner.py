@@ -73,12 +73,12 @@ def obstacle_arrays(obstacles: Optional[Obstacles], extra_m: float = 0.0) -> Obs
     margin = np.where(np.isfinite(obstacles.margin_m), obstacles.margin_m, 0.0)
     axes = obstacles.axes_m + margin[:, None] + extra_m
     ok = (
-        np.all(np.isfinite(obstacles.center), axis=1)
-        & np.all(np.isfinite(axes), axis=1)
-        & np.all(axes > 1e-6, axis=1)
+        np.isfinite(obstacles.center).all(axis=1)
+        & np.isfinite(axes).all(axis=1)
+        & (axes > 1e-6).all(axis=1)
         & np.isfinite(obstacles.angle_rad)
-        & np.all(np.abs(obstacles.center) < 1e6, axis=1)
-        & np.all(axes < 1e6, axis=1)
+        & (np.abs(obstacles.center) < 1e6).all(axis=1)
+        & (axes < 1e6).all(axis=1)
     )
     idx = np.flatnonzero(ok)
     vel = obstacles.velocity[idx]
@@ -96,7 +96,7 @@ def enlarged_axes(axes, robot_radius_m: float, safety_margin_m: float = 0.0) -> 
 
 
 def _finite_vec(v) -> bool:
-    return v is not None and bool(np.all(np.isfinite(np.asarray(v, float))))
+    return v is not None and bool(np.isfinite(np.asarray(v, float)).all())
 
 
 class DSPlanner:
