@@ -281,7 +281,7 @@ class Obstacles:
 
     def select(self, mask) -> "Obstacles":
         """The subset of obstacles where ``mask`` (bool array or index array) selects."""
-        return Obstacles(
+        fields = dict(
             center=self.center[mask],
             velocity=self.velocity[mask],
             axes_m=self.axes_m[mask],
@@ -290,6 +290,40 @@ class Obstacles:
             track_id=self.track_id[mask],
             angular_velocity_radps=self.angular_velocity_radps[mask],
         )
+        if isinstance(mask, np.ndarray) and mask.dtype.kind in "bi":
+            return Obstacles._owned(**fields)  # advanced indexing: fresh arrays
+        return Obstacles(**fields)
+
+    @classmethod
+    def _owned(cls, **arrays) -> "Obstacles":
+        """Construct from arrays the caller has just created and hands over (no copy).
+
+        Validated like the constructor (shape, dtype, row count) and made read-only in place;
+        an array that is not a plain, data-owning ndarray of the right shape and dtype goes
+        through the regular (copying) constructor instead.
+        """
+        n = None
+        for name, tail, dtype, _ in _OBSTACLE_FIELDS:
+            a = arrays.get(name)
+            if a is None:
+                if name == "center":
+                    return cls(**arrays)
+                continue
+            if (type(a) is not np.ndarray or a.dtype != dtype or a.ndim != 1 + len(tail)
+                    or a.shape[1:] != tail or a.base is not None or not a.flags.owndata):
+                return cls(**arrays)
+            if n is None:
+                n = a.shape[0]
+            elif a.shape[0] != n:
+                return cls(**arrays)  # raises the constructor's error
+        obj = object.__new__(cls)
+        for name, tail, dtype, default in _OBSTACLE_FIELDS:
+            a = arrays.get(name)
+            if a is None:
+                a = np.full((n,) + tail, default, dtype=dtype)
+            a.setflags(write=False)
+            _set(obj, name, a)
+        return obj
 
     @staticmethod
     def concatenate(items) -> "Obstacles":
@@ -306,6 +340,18 @@ class Obstacles:
             track_id=cat("track_id"),
             angular_velocity_radps=cat("angular_velocity_radps"),
         )
+
+
+# Obstacles fields: (name, trailing shape, dtype, default when None), as in __post_init__.
+_OBSTACLE_FIELDS = (
+    ("center", (2,), np.float64, 0.0),
+    ("velocity", (2,), np.float64, 0.0),
+    ("axes_m", (2,), np.float64, 0.25),
+    ("angle_rad", (), np.float64, 0.0),
+    ("margin_m", (), np.float64, 0.0),
+    ("track_id", (), np.int64, -1),
+    ("angular_velocity_radps", (), np.float64, 0.0),
+)
 
 
 @dataclass(frozen=True)

@@ -79,9 +79,12 @@ class TrackSet:
 
     def to_obstacles(self, mask=None) -> Obstacles:
         sel = np.ones(len(self), bool) if mask is None else mask
-        return Obstacles(center=self.position[sel], velocity=self.velocity[sel],
-                         axes_m=self.axes_m[sel], angle_rad=self.angle_rad[sel],
-                         track_id=self.track_id[sel])
+        fields = dict(center=self.position[sel], velocity=self.velocity[sel],
+                      axes_m=self.axes_m[sel], angle_rad=self.angle_rad[sel],
+                      track_id=self.track_id[sel])
+        if isinstance(sel, np.ndarray) and sel.dtype.kind in "bi":
+            return Obstacles._owned(**fields)  # advanced indexing gave fresh arrays: no copy
+        return Obstacles(**fields)
 
 
 def associate(pred: np.ndarray, det: np.ndarray, gate: np.ndarray):

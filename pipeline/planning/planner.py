@@ -212,10 +212,10 @@ class DSPlanner:
             arr = ObstacleArrays(
                 np.vstack([arr.centers, xt]),
                 np.vstack([arr.axes, [r_t, r_t]]),
-                np.r_[arr.angles, 0.0],
+                np.concatenate([arr.angles, [0.0]]),
                 np.vstack([arr.velocities, vt]),
-                np.r_[arr.angular_velocities, 0.0],
-                np.r_[arr.index, -1],
+                np.concatenate([arr.angular_velocities, [0.0]]),
+                np.concatenate([arr.index, [-1]]),
             )
 
         refs = self._reference_points(arr, None)
