@@ -283,13 +283,14 @@ class World:
             self._step_crowd(n_drive * dt_d)
             after = self._pos
             if interp:
+                # Bodies move smoothly between crowd-model steps (linear interpolation), all
+                # intermediate frames at once: frame j at fraction (j + 1) / n_drive.
                 both = (np.isfinite(before).all(axis=1) & np.isfinite(after).all(axis=1))[:, None]
-                delta = after - before
+                f = np.array([(j + 1) / n_drive for j in range(n_drive)])[:, None, None]
+                frames = np.where(both, before + f * (after - before), after)
             for j in range(n_drive):
                 if interp:
-                    # Bodies move smoothly between crowd-model steps (linear interpolation).
-                    f = (j + 1) / n_drive
-                    self._write_mocap(np.where(both, before + f * delta, after))
+                    self._write_mocap(frames[j])
                 self.drive.update(self.data, dt_d)
                 mujoco.mj_step(self.model, self.data, nstep=k)
         if not np.all(np.isfinite(self.data.qpos)):
@@ -352,8 +353,11 @@ class World:
         if not ok.any():
             return
         new_depth = np.where(ok, depth(np.where(ok[:, None], self._pos, 0.0)), -np.inf)
+        deep = ok & (new_depth > BLOCK_PENETRATION_M)
+        if not deep.any():  # nobody presses into the footprint: the old depths do not matter
+            return
         old_depth = np.where(ok, depth(np.where(ok[:, None], before, 0.0)), -np.inf)
-        blocked = ok & (new_depth > BLOCK_PENETRATION_M) & (new_depth > old_depth)
+        blocked = deep & (new_depth > old_depth)
         if blocked.any():
             self._pos[blocked] = before[blocked]
             self._vel[blocked] = 0.0

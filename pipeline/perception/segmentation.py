@@ -253,7 +253,10 @@ def fit_circles(
                                 cfg.min_radius_m), cfg.max_radius_m)
     e = dist - rho[lab]
     rms = np.sqrt(np.bincount(lab, weights=e * e, minlength=n) / np.maximum(cnt, 1.0))
-    return np.stack([cx, cy], axis=1), rho, rms
+    center = np.empty((n, 2))
+    center[:, 0] = cx
+    center[:, 1] = cy
+    return center, rho, rms
 
 
 def _components(adj: np.ndarray):

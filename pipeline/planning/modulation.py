@@ -436,7 +436,7 @@ def _modulate_point(x, f, centers, axes, angles, ref_points, velocities, angular
     rz = np.where(good, rv / np.where(good, rn, 1.0), nz)
     cos_rn = rz.real * nz.real + rz.imag * nz.imag
     bend = np.maximum(0.0, config.min_basis_cos - cos_rn) * 2.0
-    if np.any(bend):
+    if bend.any():
         rz = rz + bend * nz
         rz = rz / np.abs(rz)
     ez = 1j * nz  # tangent
@@ -479,7 +479,7 @@ def _modulate_point(x, f, centers, axes, angles, ref_points, velocities, angular
         w = np.where(active, 1.0 / np.maximum(gamma - 1.0, _TINY), 0.0)
         w = np.where(inside_k, 1.0 / _TINY, w)
     mags = np.abs(vz)
-    if config.attractor_as_obstacle and attractor is not None and np.any(active):
+    if config.attractor_as_obstacle and attractor is not None and active.any():
         ga = 1.0 + abs(xz - complex(*np.asarray(attractor, float)))
         ga = ga / config.attractor_gamma_scale_m + (1.0 - 1.0 / config.attractor_gamma_scale_m)
         vz = np.append(vz, fz)
@@ -510,6 +510,6 @@ def _modulate_point(x, f, centers, axes, angles, ref_points, velocities, angular
     if speed > config.max_speed_mps:
         out = out * (config.max_speed_mps / speed)
     v = np.array([out.real, out.imag])
-    if not np.all(np.isfinite(v)):
+    if not np.isfinite(v).all():
         v = np.zeros(2)
     return ModulationResult(v, gamma, wn[:n_obs], inside, active)

@@ -39,7 +39,7 @@ from pipeline.planning.modulation import (
     saturate,
 )
 from pipeline.planning.reference_points import cluster_reference_points
-from pipeline.types import Obstacles, PlannerOutput, RobotState, Target
+from pipeline.types import Obstacles, PlannerOutput, RobotState, Target, clip_scalar
 
 __all__ = ["DSPlanner", "ObstacleArrays", "obstacle_arrays", "enlarged_axes"]
 
@@ -157,7 +157,7 @@ class DSPlanner:
         n_in = 0 if obstacles is None else len(obstacles)
         dt = 0.0
         if self._last_t is not None and np.isfinite(t_s):
-            dt = float(np.clip(t_s - self._last_t, 0.0, cfg.max_dt_s))
+            dt = float(clip_scalar(t_s - self._last_t, 0.0, cfg.max_dt_s))
         if np.isfinite(t_s):
             self._last_t = float(t_s)
         if not _finite_vec(x):
@@ -242,7 +242,7 @@ class DSPlanner:
             xi_dot = np.zeros(2)
         status = "inside" if bool(res.inside[0]) else "ok"
 
-        n_out = n_in + int(np.any(arr.index < 0))
+        n_out = n_in + int((arr.index < 0).any())
         gamma = np.full(n_out, np.nan)
         weights = np.zeros(n_out)
         ref_out = np.full((n_out, 2), np.nan)
