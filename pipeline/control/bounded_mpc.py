@@ -85,7 +85,7 @@ class BoundedMpcQP:
         self.solver.setup(
             self.P, q0, self.A, l0, u0, verbose=False, eps_abs=c.eps_abs, eps_rel=c.eps_rel,
             max_iter=c.max_iter, warm_starting=True, polishing=False,
-            time_limit=float(config.deadline_ms) / 1000.0 if config.deadline_ms < 1e6 else 0.0,
+            time_limit=min(float(config.deadline_ms) / 1000.0, 1.0e3),  # osqp rejects 0 (1.x)
         )
 
     def _vectors(self, x0: np.ndarray, x_ref: np.ndarray):

@@ -27,7 +27,9 @@ def _run(tmp_path, seed, tag):
     res = run_episode(sc, seed=seed, out_dir=tmp_path / tag, rerun=False)
     m = json.loads((res.out_dir / "metrics.json").read_text())
     traj = np.load(res.out_dir / "trajectory.npz")
-    return {k: v for k, v in m.items() if k not in TIMING_KEYS}, traj
+    m = {k: v for k, v in m.items() if k not in TIMING_KEYS}
+    m["pipeline"]["fault_counts"].pop("deadline", None)  # wall-clock: a loaded machine may miss one
+    return m, traj
 
 
 def test_same_seed_gives_identical_metrics(tmp_path):

@@ -6,6 +6,8 @@ linear DS (thesis §5: M = E D E⁻¹, λ_r = 1 − 1/Γ, λ_e = 1 + 1/Γ; produ
 saturated after modulation) that lives in this test file only: the planner is built elsewhere.
 """
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -89,7 +91,10 @@ CASES = {
 
 @pytest.fixture(scope="module")
 def controllers():
-    return {name: make_controller(cfg) for name, cfg in CASES.items()}
+    # Behaviour, not timing: the 50 ms wall-clock guard is lifted so that a loaded machine cannot
+    # turn a slow solve into a fallback and change the path (timing belongs to `qolo bench`).
+    return {name: make_controller(dataclasses.replace(cfg, deadline_ms=1e4))
+            for name, cfg in CASES.items()}
 
 
 @pytest.mark.parametrize("start", [START, (0.0, 0.2, 0.0)], ids=["thesis_start", "between"])
@@ -135,7 +140,7 @@ def test_velocity_nmpc_follows_a_moving_attractor_without_oscillating(heading, g
     from pipeline.control.closed_loop import moving_attractor_ds
     from pipeline.control.closed_loop import run_closed_loop as run
 
-    cfg = ControlConfig(horizon=horizon,
+    cfg = ControlConfig(horizon=horizon, deadline_ms=1e4,
                         nmpc_velocity=NmpcVelocityConfig(heading=heading, gain_set=gain_set))
     log = run(make_controller(cfg), moving_attractor_ds(), duration_s=30.0)
     dist = np.linalg.norm(log["pose"][:, :2] - log["attractor"], axis=1)

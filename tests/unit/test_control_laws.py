@@ -154,7 +154,7 @@ def test_feedback_linearisation_moves_point_p_with_v_p():
 
 @pytest.mark.parametrize("eps,horizon", [(0.2, 20), (0.1, 10), (0.05, 10)])
 def test_bounded_qp_respects_bounds_and_converges(eps, horizon):
-    cfg = ControlConfig(controller="bounded_mpc", horizon=horizon)
+    cfg = ControlConfig(controller="bounded_mpc", horizon=horizon, deadline_ms=1e4)
     qp = BoundedMpcQP(horizon, 0.05, cfg)
     ref = feedback_linearisation(0.0, [0.3, 0.5], eps)  # ω_ref beyond the limit for small ε
     ok, _, U, X, _ = qp.solve([0.0, 0.0], ref)
@@ -214,7 +214,8 @@ def test_optional_jerk_limits_eq_6_39_hold_in_closed_loop():
     from pipeline.control import NmpcVelocityConfig, make_controller
     from pipeline.control.closed_loop import moving_attractor_ds, run_closed_loop
 
-    cfg = ControlConfig(horizon=10, nmpc_velocity=NmpcVelocityConfig(jerk_limits=True))
+    cfg = ControlConfig(horizon=10, deadline_ms=1e4,
+                        nmpc_velocity=NmpcVelocityConfig(jerk_limits=True))
     log = run_closed_loop(make_controller(cfg), moving_attractor_ds(), duration_s=5.0)
     assert np.all(log["status"] == "ok")
     u = np.stack([log["v"], log["omega"]], axis=1)
