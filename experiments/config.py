@@ -10,12 +10,17 @@ types and out-of-range values raise ``ScenarioError`` naming the file and the do
 from __future__ import annotations
 
 import dataclasses
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Dict, Optional, Tuple
 
-from experiments.schema import ScenarioError, parse_dataclass, resolve_named_file, shipped_files
+from experiments.schema import (
+    ScenarioError,
+    parse_dataclass,
+    read_toml,
+    resolve_named_file,
+    shipped_files,
+)
 from sim.config import (
     LidarConfig,
     NoiseConfig,
@@ -249,15 +254,7 @@ def parse_scenario(data: Dict[str, Any], source: str) -> ScenarioConfig:
 
 def load_scenario(path: Path) -> ScenarioConfig:
     """Read and validate a scenario file; every problem is a ``ScenarioError``."""
-    path = Path(path)
-    if not path.is_file():
-        raise ScenarioError(f"{path}: no such scenario file")
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: malformed TOML: {exc}") from exc
-    except UnicodeDecodeError as exc:
-        raise ScenarioError(f"{path}: not a UTF-8 text file") from exc
+    data = read_toml(path, "scenario")
     return parse_scenario(data, str(path))
 
 

@@ -9,12 +9,14 @@ can print one clear line and exit with code 2.
 from __future__ import annotations
 
 import dataclasses
+import tomllib
 import types
 import typing
 from pathlib import Path
 from typing import Any, Dict, Mapping, Tuple, Union
 
-__all__ = ["ScenarioError", "parse_dataclass", "type_name", "shipped_files", "resolve_named_file"]
+__all__ = ["ScenarioError", "parse_dataclass", "type_name", "shipped_files", "resolve_named_file",
+           "read_toml"]
 
 
 class ScenarioError(ValueError):
@@ -144,3 +146,16 @@ def resolve_named_file(name_or_path: str, directory: Path, kind: str, hint: str 
         f"{name_or_path}: unknown {kind}; {hint or 'shipped: ' + (', '.join(shipped) or 'none')}, "
         "or give a path to a .toml file"
     )
+
+
+def read_toml(path: Path, kind: str) -> dict:
+    """Parse a TOML file; a missing, malformed or non-UTF-8 file is a ``ScenarioError``."""
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError(f"{path}: no such {kind} file")
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path}: malformed TOML: {exc}") from exc
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{path}: not a UTF-8 text file") from exc

@@ -52,7 +52,8 @@ Execution: every cell is independent.  The local backend is a ``ProcessPoolExecu
 "spawn" context (fresh interpreter, clean MuJoCo state; ``--workers`` default = usable cores;
 ``--workers 0`` runs in-process, for debugging); the Ray backend starts a local Ray instance, or
 connects to ``--address``.  Both call the same :func:`execute_cell`, so metrics are identical for
-the same seeds apart from wall-clock keys (``compute.*``, ``realtime_factor``, ``wall_time_s``).
+the same seeds apart from wall-clock keys (``compute.*``, ``realtime_factor``, ``wall_time_s``,
+``pipeline.fault_counts.deadline``).
 
 Output layout (``--out``, default ``runs/sweeps/<name>``)::
 
@@ -97,7 +98,13 @@ from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
-from experiments.schema import ScenarioError, parse_dataclass, resolve_named_file, shipped_files
+from experiments.schema import (
+    ScenarioError,
+    parse_dataclass,
+    read_toml,
+    resolve_named_file,
+    shipped_files,
+)
 
 __all__ = [
     "SweepSpec",
@@ -121,7 +128,7 @@ log = logging.getLogger(__name__)
 
 SWEEP_DIR = Path(__file__).resolve().parent / "sweeps"
 #: Metrics that depend on the wall clock (differ between runs/backends); excluded from comparisons.
-WALL_CLOCK_KEYS = ("compute", "realtime_factor", "wall_time_s")
+WALL_CLOCK_KEYS = ("compute", "realtime_factor", "wall_time_s", "pipeline.fault_counts.deadline")
 _TOP_KEYS = {"name", "description", "kind", "scenarios", "function", "seeds", "set", "grid",
              "cases", "objective", "summary", "episode"}
 _GENERATORS = ("linspace", "arange")
@@ -247,15 +254,7 @@ def resolve_sweep(name_or_path: str) -> Path:
 
 
 def load_sweep(path: Path) -> SweepSpec:
-    path = Path(path)
-    if not path.is_file():
-        raise ScenarioError(f"{path}: no such sweep file")
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: malformed TOML: {exc}") from exc
-    except UnicodeDecodeError as exc:
-        raise ScenarioError(f"{path}: not a UTF-8 text file") from exc
+    data = read_toml(path, "sweep")
     return parse_sweep(data, str(path))
 
 

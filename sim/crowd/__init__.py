@@ -58,27 +58,15 @@ def build_crowd(
     ``spec.preferred_speed_mps`` and ``spec.on_goal`` always win.  The robot's visibility is not
     part of the model: the world passes ``spec.robot_visible`` in every ``CrowdContext``.
     """
-    if spec.model == "social_force":
+    if spec.model in ("social_force", "orca"):
+        cls, base = ((SocialForceMotion, social_force or SocialForceConfig()) if spec.model == "social_force"
+                     else (OrcaMotion, orca or OrcaConfig()))
         starts, goals = spawn_crowd(spec, rng)
         p = starts.shape[0]
-        cfg = replace(social_force or SocialForceConfig(),
-                      preferred_speed_mps=spec.preferred_speed_mps, on_goal=spec.on_goal)
+        cfg = replace(base, preferred_speed_mps=spec.preferred_speed_mps, on_goal=spec.on_goal)
         radii = np.full(p, spec.radius_m)
-        model = SocialForceMotion(
-            first_index + np.arange(p), starts, goals, cfg, radii,
-            goal_region=spec.goal_region(), rng=rng,
-        )
-        return model, radii
-    if spec.model == "orca":
-        starts, goals = spawn_crowd(spec, rng)
-        p = starts.shape[0]
-        ocfg = replace(orca or OrcaConfig(),
-                       preferred_speed_mps=spec.preferred_speed_mps, on_goal=spec.on_goal)
-        radii = np.full(p, spec.radius_m)
-        model = OrcaMotion(
-            first_index + np.arange(p), starts, goals, ocfg, radii,
-            goal_region=spec.goal_region(), rng=rng,
-        )
+        model = cls(first_index + np.arange(p), starts, goals, cfg, radii,
+                    goal_region=spec.goal_region(), rng=rng)
         return model, radii
     if spec.model == "replay":
         model = ReplayMotion(
