@@ -42,8 +42,22 @@ __all__ = ["Stack", "StackConfig", "StepInfo"]
 log = logging.getLogger(__name__)
 
 PERCEPTION_SOURCES = ("lidar", "ground_truth")
-#: Perception statuses meaning "no usable LIDAR data": the robot would be driving blind.
+#: Perception statuses that can mean "no usable LIDAR data".  "empty_scan" alone is not blindness:
+#: an open space (every beam inf = no return) is valid free space; see :func:`sensor_blind`.
 BLIND_STATUSES = ("empty_scan", "bad_pose")
+
+
+def sensor_blind(scans, perception_status: str) -> bool:
+    """True when the robot cannot see: no scan at all, every range NaN (a failed sensor), or a
+    non-finite pose.  All-inf ranges mean "nothing within range" and are *not* blind."""
+    if perception_status == "bad_pose":
+        return True
+    if perception_status != "empty_scan":
+        return False
+    scans = [s for s in (scans or ()) if s is not None]
+    if not scans:
+        return True
+    return all(s.n_beams == 0 or bool(np.all(np.isnan(s.ranges_m))) for s in scans)
 TARGET_SOURCES = ("perception", "ground_truth")
 
 
@@ -59,8 +73,9 @@ class StackConfig:
     obstacles within ``target_exclusion_m`` of its centre).
     ``field_grid``: side of the n×n grid of DS-field arrows computed when ``step(...,
     with_field=True)`` asks for them (for the rerun recording; 0 = never).
-    ``blind_timeout_s`` (default 0.5 s): after this long of consecutive perception status
-    "empty_scan" (no LIDAR return at all) or "bad_pose" the robot is driving blind; the stack then
+    ``blind_timeout_s`` (default 0.5 s): after this long without usable LIDAR data (no scan
+    message, every range NaN, or a non-finite pose: :func:`sensor_blind`; all-inf ranges are free
+    space, not blindness) the robot is driving blind; the stack then
     overrides the controller with a bounded brake (``Command.brake``, status "brake", counted in
     ``Stack.fault_counts["blind"]``) until scans come back, and ramps back to the controller's
     command at the acceleration limits.
@@ -199,8 +214,9 @@ class Stack:
         return Command.brake(self._last_cmd.v_mps, self._last_cmd.omega_radps,
                              dt_s=self.config.control.dt_s, limits=lim, message=message)
 
-    def _blind_guard(self, cmd: Command, perception_status: str, t_s: float) -> Command:
-        """Driving blind: brake after ``blind_timeout_s`` of "empty_scan"/"bad_pose", resume after.
+    def _blind_guard(self, cmd: Command, perception_status: str, t_s: float,
+                     blind: bool) -> Command:
+        """Driving blind (:func:`sensor_blind`): brake after ``blind_timeout_s``, resume after.
 
         The blind time is measured on the step clock (a non-finite or backward clock counts one
         control period per step, a gap counts in full: braking is always safe).  When perception
@@ -210,7 +226,7 @@ class Stack:
         """
         cfg = self.config
         dt = cfg.control.dt_s
-        if perception_status in BLIND_STATUSES:
+        if blind:
             t = float(t_s) if t_s is not None and np.isfinite(t_s) else None
             if self._blind_on:
                 step = t - self._blind_t if t is not None and self._blind_t is not None else dt
@@ -311,7 +327,9 @@ class Stack:
         v, w = lim.clip(cmd.v_mps, cmd.omega_radps)
         if (v, w) != (cmd.v_mps, cmd.omega_radps):
             cmd = dataclasses.replace(cmd, v_mps=v, omega_radps=w)
-        cmd = self._blind_guard(cmd, perception_status, t_s)
+        cmd = self._blind_guard(cmd, perception_status, t_s,
+                                cfg.perception_source == "lidar"
+                                and sensor_blind(scans, perception_status))
         if errors and cmd.status is CommandStatus.OK:  # a stage failed: say so in the command
             cmd = dataclasses.replace(cmd, status=CommandStatus.FALLBACK,
                                       message="; ".join([*errors, cmd.message]).strip("; "))
