@@ -355,6 +355,20 @@ class _State:
     frozen: Optional[Tuple[Scan, ...]] = None
 
 
+def _map_ranges(cfg, scans: Tuple[Scan, ...], edit) -> Tuple[Scan, ...]:
+    """Scans of the fault's sensors with ``edit(ranges)`` applied in place to a copy of the ranges
+    (empty scans and other sensors pass through unchanged)."""
+    out = []
+    for s in scans:
+        if not _sensor_ok(cfg, s) or s.n_beams == 0:
+            out.append(s)
+            continue
+        r = np.array(s.ranges_m, float)
+        edit(r)
+        out.append(dataclasses.replace(s, ranges_m=r))
+    return tuple(out)
+
+
 def _sensor_ok(cfg: Any, scan: Scan) -> bool:
     sensors = getattr(cfg, "sensors", ())
     return not sensors or scan.sensor in sensors
@@ -511,31 +525,21 @@ class FaultInjector:
                     out.append(dataclasses.replace(s, ranges_m=r))
             return tuple(out), people, est
         if isinstance(cfg, NanRangesFault):
-            out = []
-            for s in scans:
-                if not _sensor_ok(cfg, s) or s.n_beams == 0:
-                    out.append(s)
-                    continue
-                r = np.array(s.ranges_m, float)
-                m = rng.random(s.n_beams) < cfg.fraction
+            def corrupt(r: np.ndarray) -> None:
+                m = rng.random(r.shape[0]) < cfg.fraction
                 if cfg.value == "mixed":
-                    vals = np.array([np.nan, np.inf, -np.inf])[rng.integers(0, 3, s.n_beams)]
+                    vals = np.array([np.nan, np.inf, -np.inf])[rng.integers(0, 3, r.shape[0])]
                     r[m] = vals[m]
                 else:
                     r[m] = float(cfg.value)
-                out.append(dataclasses.replace(s, ranges_m=r))
-            return tuple(out), people, est
+
+            return _map_ranges(cfg, scans, corrupt), people, est
         if isinstance(cfg, RangeSpikesFault):
-            out = []
-            for s in scans:
-                if not _sensor_ok(cfg, s) or s.n_beams == 0:
-                    out.append(s)
-                    continue
-                r = np.array(s.ranges_m, float)
-                m = rng.random(s.n_beams) < cfg.fraction
+            def spike(r: np.ndarray) -> None:
+                m = rng.random(r.shape[0]) < cfg.fraction
                 r[m] = rng.uniform(cfg.min_m, cfg.max_m, int(m.sum()))
-                out.append(dataclasses.replace(s, ranges_m=r))
-            return tuple(out), people, est
+
+            return _map_ranges(cfg, scans, spike), people, est
         if isinstance(cfg, TimestampJitterFault):
             def jit(t: float) -> float:
                 return float(t + np.clip(rng.normal(0.0, cfg.std_s), -cfg.max_s, cfg.max_s))
