@@ -71,11 +71,15 @@ class ScanPoints:
 
 
 def sensor_world_pose(robot_pose, mount_pose) -> np.ndarray:
-    """World pose (x, y, yaw) of a sensor mounted at ``mount_pose`` on a robot at ``robot_pose``."""
+    """World pose (x, y, yaw) of a sensor mounted at ``mount_pose`` on a robot at ``robot_pose``.
+
+    Non-finite inputs give a non-finite pose (the caller falls back to the robot pose), silently.
+    """
     x, y, th = (float(v) for v in robot_pose)
     mx, my, myaw = (float(v) for v in mount_pose)
-    c, s = np.cos(th), np.sin(th)
-    return np.array([x + c * mx - s * my, y + s * mx + c * my, th + myaw])
+    with np.errstate(invalid="ignore", over="ignore"):
+        c, s = np.cos(th), np.sin(th)
+        return np.array([x + c * mx - s * my, y + s * mx + c * my, th + myaw])
 
 
 def scans_to_points(
