@@ -211,6 +211,10 @@ class World:
             radii.extend(float(r) for r in crowd_radii)
             heights.extend([1.7] * len(crowd_radii))
         self.n_peds = len(radii)
+        # Class of each pedestrian (for per-class metrics): target, scripted, or the crowd model.
+        classes = ["target" if p.is_target else "scripted" for p in scripted]
+        classes += [str(spec.crowd.model)] * (len(radii) - len(scripted)) if spec.crowd else []
+        self.pedestrian_classes = tuple(classes)
         self.radii = np.asarray(radii, dtype=float).reshape(-1)
         self._heights = np.asarray(heights, dtype=float).reshape(-1)
         self._pos = np.full((self.n_peds, 2), np.nan)

@@ -43,3 +43,11 @@ def test_different_seed_gives_different_noise(tmp_path):
     _, ta = _run(tmp_path, 7, "a")
     _, tc = _run(tmp_path, 8, "c")
     assert not np.array_equal(ta["pose_estimate"], tc["pose_estimate"])
+
+
+def test_metrics_have_per_class_clearance_and_path_efficiency(tmp_path):
+    m, _ = _run(tmp_path, 7, "k")
+    assert set(m["min_clearance_by_class_m"]) == {"scripted"}
+    assert m["min_clearance_by_class_m"]["scripted"] > 0
+    assert m["pedestrian_path_efficiency"]["tracks"] == 1
+    assert abs(m["pedestrian_path_efficiency"]["mean"] - 1.0) < 1e-6  # a straight walker
