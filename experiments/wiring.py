@@ -120,6 +120,8 @@ class StackPolicy:
     def __init__(self, stack: Any) -> None:
         self.stack = stack
         self.log_field = False  # the runner turns it on when it records to rerun
+        self.field_every = 5  # DS-field arrows every 5th control step (4 Hz): they cost ~1 ms
+        self._n = 0
 
     def describe(self) -> dict:
         return self.stack.describe()
@@ -130,8 +132,10 @@ class StackPolicy:
         return PerceptionScorer(self.stack.config.perception.analysis_rad_m)
 
     def step(self, scans, estimate, people, t_s, ground_truth: Optional[GroundTruthView] = None):
+        with_field = self.log_field and self._n % self.field_every == 0
+        self._n += 1
         cmd, info = self.stack.step(scans, estimate, people, t_s, ground_truth=ground_truth,
-                                    with_field=self.log_field)
+                                    with_field=with_field)
         return cmd, info.as_dict()
 
 
