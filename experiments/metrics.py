@@ -27,19 +27,14 @@ from typing import Any, Dict, List, Optional
 import numpy as np
 
 from experiments.config import MetricsConfig
+from sim.constants import FOOTPRINT_RADIUS_M
+from sim.robot import footprint_segment
 
-__all__ = ["MetricsRecorder", "capsule_point_distance", "follow_point"]
-
-FOOTPRINT_FRONT_X_M = 0.05
-FOOTPRINT_REAR_X_M = -0.50
-FOOTPRINT_RADIUS_M = 0.40
-
+__all__ = ["MetricsRecorder", "capsule_point_distance", "follow_point", "FOOTPRINT_RADIUS_M"]
 
 def capsule_point_distance(pose: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Distance (m) from each point (P, 2) to the footprint capsule's axis segment of ``pose``."""
-    c, s = np.cos(pose[2]), np.sin(pose[2])
-    a = np.array([pose[0] + c * FOOTPRINT_FRONT_X_M, pose[1] + s * FOOTPRINT_FRONT_X_M])
-    b = np.array([pose[0] + c * FOOTPRINT_REAR_X_M, pose[1] + s * FOOTPRINT_REAR_X_M])
+    a, b = footprint_segment(pose)
     ab = b - a
     t = np.minimum(np.maximum(((points - a) @ ab) / float(ab @ ab), 0.0), 1.0)
     q = points - (a + t[:, None] * ab)

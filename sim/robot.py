@@ -16,7 +16,7 @@ from pipeline.types import RobotState
 from sim import constants as C
 from sim.config import NoiseConfig, RobotSpec
 
-__all__ = ["DiffDrive", "wheel_speeds", "unicycle_from_wheels", "yaw_from_quat"]
+__all__ = ["DiffDrive", "wheel_speeds", "unicycle_from_wheels", "yaw_from_quat", "footprint_segment"]
 
 
 def wheel_speeds(v_mps: float, omega_radps: float) -> tuple:
@@ -29,6 +29,17 @@ def unicycle_from_wheels(omega_l: float, omega_r: float) -> tuple:
     """(v, ω) from wheel speeds (Eq. 3.2)."""
     r = C.WHEEL_RADIUS_M
     return 0.5 * r * (omega_r + omega_l), r * (omega_r - omega_l) / C.TRACK_M
+
+
+def footprint_segment(pose) -> np.ndarray:
+    """The footprint capsule's axis in the world, rows (front, rear) (2, 2), for a pose (x, y, θ).
+
+    The capsule's radius is ``constants.FOOTPRINT_RADIUS_M``; metrics and crowd models use this one
+    definition of Qolo's outline.
+    """
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    xs = np.array([C.FOOTPRINT_FRONT_X_M, C.FOOTPRINT_REAR_X_M])
+    return np.stack([pose[0] + c * xs, pose[1] + s * xs], axis=1)
 
 
 def yaw_from_quat(q: np.ndarray) -> float:

@@ -22,7 +22,7 @@ from sim import constants as C
 from sim.config import ObstacleSpec, WorldSpec
 from sim.lidar import Lidar, add_rangefinder_ring
 from sim.pedestrians import CrowdContext, MotionModel, PedestrianSpec, build_scripted_models
-from sim.robot import DiffDrive
+from sim.robot import DiffDrive, footprint_segment
 
 __all__ = ["World", "Contacts", "PedestrianTruth", "build_model", "ModelBuildError"]
 
@@ -301,11 +301,6 @@ class World:
             raise FloatingPointError("MuJoCo state became non-finite")
 
     # ------------------------------------------------------------------ pedestrians
-    def _robot_segment(self, pose: np.ndarray) -> np.ndarray:
-        c, s = np.cos(pose[2]), np.sin(pose[2])
-        xs = np.array([C.FOOTPRINT_FRONT_X_M, C.FOOTPRINT_REAR_X_M])
-        return np.stack([pose[0] + c * xs, pose[1] + s * xs], axis=1)
-
     def _step_crowd(self, dt_s: float) -> None:
         if not self.models:
             return
@@ -319,7 +314,7 @@ class World:
             radii=self.radii,
             robot_pose=st.pose,
             robot_velocity=vel_world,
-            robot_segment=self._robot_segment(st.pose),
+            robot_segment=footprint_segment(st.pose),
             robot_radius_m=C.FOOTPRINT_RADIUS_M,
             robot_visible=bool(getattr(self.spec.crowd, "robot_visible", True)),
             walls=self._walls,
