@@ -79,6 +79,7 @@ class MetricsRecorder:
     status: List[str] = field(default_factory=list)
     ped_clear: List[float] = field(default_factory=list)
     target_clear: List[float] = field(default_factory=list)
+    ped_min_clear: Optional[np.ndarray] = None  # per pedestrian, over the episode
     obs_clear: List[float] = field(default_factory=list)
     contact_force: List[float] = field(default_factory=list)
     follow_err: List[float] = field(default_factory=list)
@@ -123,15 +124,22 @@ class MetricsRecorder:
         self.cmd.append((float(command[0]), float(command[1])))
         self.status.append(status)
         act = np.asarray(ped_active, bool)
+        # Surface distance of every present pedestrian, once; target / others / per-pedestrian
+        # minima are all read from it.
+        surf = np.full(act.shape[0], np.inf)
+        if act.any():
+            surf[act] = capsule_point_distance(pose, ped_positions[act]) - FOOTPRINT_RADIUS_M - ped_radii[act]
+        if self.ped_min_clear is None:
+            self.ped_min_clear = surf.copy()
+        else:
+            np.minimum(self.ped_min_clear, surf, out=self.ped_min_clear)
         if 0 <= target_index < len(act) and act[target_index]:
-            td = capsule_point_distance(pose, ped_positions[target_index][None])[0]
-            self.target_clear.append(float(td - FOOTPRINT_RADIUS_M - ped_radii[target_index]))
+            self.target_clear.append(float(surf[target_index]))
         others = act.copy()
         if 0 <= target_index < len(act):
             others[target_index] = False
         if others.any():
-            pts = ped_positions[others]
-            dist = capsule_point_distance(pose, pts) - FOOTPRINT_RADIUS_M - ped_radii[others]
+            dist = surf[others]
             self.ped_clear.append(float(dist.min()))
             if dist.min() < self.config.discomfort_m:
                 self.discomfort_steps += 1
@@ -174,6 +182,17 @@ class MetricsRecorder:
     @property
     def goal_reached(self) -> bool:
         return self.goal_time is not None
+
+    def clearance_by_class(self, classes) -> Dict[str, Optional[float]]:
+        """Minimum surface distance per pedestrian class (``World.pedestrian_classes``)."""
+        if self.ped_min_clear is None or not len(classes):
+            return {}
+        cls = np.asarray(classes)
+        out: Dict[str, Optional[float]] = {}
+        for c in sorted(set(cls.tolist())):
+            v = float(self.ped_min_clear[cls == c].min())
+            out[c] = v if np.isfinite(v) else None
+        return out
 
     def summary(self, scenario: str, seed: int, realtime_factor: float, wall_s: float) -> Dict[str, Any]:
         pose = np.asarray(self.pose).reshape(-1, 3)

@@ -177,7 +177,8 @@ def run_episode(
     summary = metrics.summary(scenario.name, seed, sim_time / max(wall, 1e-9), wall)
     if evaluator is not None and hasattr(evaluator, "summary"):
         summary["detection"] = evaluator.summary()
-    summary.update(_pedestrian_metrics(traj, truth_poses=traj["pose"], world=world))
+    summary["min_clearance_by_class_m"] = metrics.clearance_by_class(world.pedestrian_classes)
+    summary["pedestrian_path_efficiency"] = _path_efficiency(traj["peds"], world.n_peds)
     summary["pipeline"] = getattr(policy, "describe", lambda: {})()
     if injector is not None:
         summary["faults"] = injector.summary()
@@ -203,34 +204,18 @@ def run_episode(
     return EpisodeResult(out_dir, summary, video_path, rrd_path if rerun else None, video_error)
 
 
-def _pedestrian_metrics(traj: Dict[str, list], truth_poses, world: World) -> Dict[str, Any]:
-    """Per-class minimum surface distance to the robot, and the pedestrians' own path efficiency
-    (straight-line / travelled distance, tracks of ≥ 0.5 m; sim.crowd.metrics)."""
-    from experiments.metrics import FOOTPRINT_RADIUS_M, capsule_point_distance
+def _path_efficiency(peds_per_step: list, n_peds: int) -> Dict[str, Any]:
+    """The pedestrians' own straight-line / travelled distance (tracks of ≥ 0.5 m;
+    sim.crowd.metrics.path_efficiency)."""
     from sim.crowd.metrics import path_efficiency
 
-    peds = np.asarray(traj["peds"], dtype=float).reshape(len(traj["peds"]), world.n_peds, 2)
-    classes = np.asarray(world.pedestrian_classes)
-    by_class: Dict[str, Any] = {}
-    if world.n_peds and len(peds):
-        dmin = np.full(world.n_peds, np.inf)
-        for pose, row in zip(truth_poses, peds):
-            ok = np.isfinite(row).all(axis=1)
-            if ok.any():
-                d = capsule_point_distance(np.asarray(pose), row[ok]) - FOOTPRINT_RADIUS_M - world.radii[ok]
-                dmin[ok] = np.minimum(dmin[ok], d)
-        for c in sorted(set(classes.tolist())):
-            v = float(dmin[classes == c].min())
-            by_class[c] = v if np.isfinite(v) else None
-    eff = path_efficiency(peds) if world.n_peds and len(peds) > 1 else np.zeros(0)
+    peds = np.asarray(peds_per_step, dtype=float).reshape(len(peds_per_step), n_peds, 2)
+    eff = path_efficiency(peds) if n_peds and len(peds) > 1 else np.zeros(0)
     eff = eff[np.isfinite(eff)]
     return {
-        "min_clearance_by_class_m": by_class,
-        "pedestrian_path_efficiency": {
-            "mean": float(eff.mean()) if eff.size else None,
-            "min": float(eff.min()) if eff.size else None,
-            "tracks": int(eff.size),
-        },
+        "mean": float(eff.mean()) if eff.size else None,
+        "min": float(eff.min()) if eff.size else None,
+        "tracks": int(eff.size),
     }
 
 
