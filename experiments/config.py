@@ -30,6 +30,7 @@ from sim.config import (
     RobotSpec,
     WorldSpec,
 )
+from sim.crowd.spawn import CrowdSpec
 from sim.pedestrians import PedestrianSpec
 
 __all__ = [
@@ -124,7 +125,7 @@ class ScenarioConfig:
     goal: Optional[GoalSpec] = None
     pedestrians: Tuple[PedestrianSpec, ...] = ()
     obstacles: Tuple[ObstacleSpec, ...] = ()
-    crowd: Optional[Any] = None
+    crowd: Optional[CrowdSpec] = None
     pipeline: Dict[str, Any] = field(default_factory=dict)
     sim: SimSection = field(default_factory=SimSection)
     render: RenderConfig = field(default_factory=RenderConfig)
@@ -153,14 +154,6 @@ _TOP_KEYS = {
     "name", "description", "duration_s", "seed", "robot", "target", "goal", "pedestrians",
     "obstacles", "crowd", "pipeline", "sim", "render", "metrics", "faults",
 }
-
-
-def _crowd_spec_type():
-    try:
-        from sim.crowd.spawn import CrowdSpec
-    except ImportError:  # pragma: no cover - crowd package missing
-        return None
-    return CrowdSpec
 
 
 def parse_scenario(data: Dict[str, Any], source: str) -> ScenarioConfig:
@@ -203,11 +196,8 @@ def parse_scenario(data: Dict[str, Any], source: str) -> ScenarioConfig:
                 parse_dataclass(cls, it, f"{key}[{i}]", source) for i, it in enumerate(items)
             )
     if "crowd" in data:
-        cs = _crowd_spec_type()
-        if cs is None:
-            raise ScenarioError(f"{source}: crowd: crowd models are not installed")
-        kw["crowd"] = parse_dataclass(cs, data["crowd"], "crowd", source)
-        if getattr(kw["crowd"], "model", None) == "replay":  # a missing data file is bad input
+        kw["crowd"] = parse_dataclass(CrowdSpec, data["crowd"], "crowd", source)
+        if kw["crowd"].model == "replay":  # a missing data file is bad input
             sd = shared_dir()
             folder = sd / "data" / "pedestrians" if sd else None
             ds = kw["crowd"].dataset

@@ -13,12 +13,13 @@ from typing import Any, Optional, Sequence
 import numpy as np
 
 from experiments.config import ScenarioConfig
-from experiments.schema import ScenarioError, parse_dataclass
-from pipeline.types import Obstacles, PeopleDetections, RobotState, Target
+from experiments.schema import parse_dataclass
+from pipeline.types import Obstacles, RobotState, Target
 from sim.config import ObstacleSpec
+from sim.people_detector import PeopleDetectorConfig, SimulatedPeopleDetector
 from sim.world import PedestrianTruth
 
-__all__ = ["GroundTruthView", "build_detector", "build_policy", "PerfectPeopleDetector"]
+__all__ = ["GroundTruthView", "build_detector", "build_policy"]
 
 
 @dataclass(frozen=True)
@@ -69,39 +70,10 @@ class GroundTruthView:
                       confidence=1.0, visible=True, radius_m=float(p.radii[i]), t_s=p.t_s)
 
 
-class PerfectPeopleDetector:
-    """Every active pedestrian within range, exact, at 10 Hz (used when the crowd package's
-    simulated detector is not configured)."""
-
-    def __init__(self, rate_hz: float = 10.0, max_range_m: float = 6.0) -> None:
-        self.period = 1.0 / rate_hz
-        self.max_range_m = max_range_m
-        self._next = 0.0
-        self._last = PeopleDetections.empty()
-
-    def step(self, t_s, robot_pose, positions, visible_mask=None) -> PeopleDetections:
-        if t_s + 1e-9 < self._next:
-            return PeopleDetections(t_s=self._last.t_s, positions=self._last.positions, fresh=False)
-        self._next = t_s + self.period
-        act = np.all(np.isfinite(positions), axis=1)
-        if visible_mask is not None:
-            act &= np.asarray(visible_mask, bool)
-        d = np.linalg.norm(positions - np.asarray(robot_pose)[:2], axis=1)
-        sel = act & (d <= self.max_range_m)
-        self._last = PeopleDetections(t_s=t_s, positions=positions[sel], fresh=True)
-        return self._last
-
-
 def build_detector(scenario: ScenarioConfig, rng: np.random.Generator) -> Any:
     """The simulated people detector of the scenario (thesis §3.1: 10 Hz, noisy)."""
-    cfg = scenario.sim.people_detector
-    try:
-        from sim.people_detector import PeopleDetectorConfig, SimulatedPeopleDetector
-    except ImportError:
-        if cfg:
-            raise ScenarioError(f"{scenario.source}: sim.people_detector: detector not available")
-        return PerfectPeopleDetector()
-    conf = parse_dataclass(PeopleDetectorConfig, cfg, "sim.people_detector", scenario.source)
+    conf = parse_dataclass(PeopleDetectorConfig, scenario.sim.people_detector,
+                           "sim.people_detector", scenario.source)
     return SimulatedPeopleDetector(conf, rng)
 
 

@@ -290,7 +290,7 @@ class Stack:
                 scan_points = out.points_world
                 perception_status = out.status
                 raw = out.raw_obstacles
-                tracks = getattr(out, "tracks", None)
+                tracks = out.tracks
             if cfg.target_source == "ground_truth" and cfg.perception_source == "lidar":
                 if ground_truth is None:
                     raise ValueError("target_source = 'ground_truth' needs ground_truth=")
@@ -336,7 +336,7 @@ class Stack:
         self._last_cmd = cmd
         status = cmd.status.value if not errors else ("brake" if cmd.status is CommandStatus.BRAKE else "fallback")
         fp = fv = None
-        if with_field and cfg.field_grid > 0 and hasattr(self.planner, "field"):
+        if with_field and cfg.field_grid > 0:
             try:
                 g = np.linspace(-cfg.field_half_width_m, cfg.field_half_width_m, cfg.field_grid)
                 gx, gy = np.meshgrid(g, g)

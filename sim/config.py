@@ -7,12 +7,11 @@ differences.  Every field documents its unit; validation raises ``ValueError`` n
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Optional, Tuple
+from typing import Optional, Tuple
 
+from sim.crowd.spawn import CrowdSpec
 from sim.pedestrians import PedestrianSpec
 
-if TYPE_CHECKING:  # pragma: no cover
-    from sim.crowd.spawn import CrowdSpec
 
 __all__ = [
     "PhysicsConfig",
@@ -221,5 +220,5 @@ class WorldSpec:
     noise: NoiseConfig = field(default_factory=NoiseConfig)
     pedestrians: Tuple[PedestrianSpec, ...] = ()
     obstacles: Tuple[ObstacleSpec, ...] = ()
-    crowd: Optional[Any] = None  # sim.crowd.spawn.CrowdSpec
+    crowd: Optional[CrowdSpec] = None
     data_dir: Optional[str] = None

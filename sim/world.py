@@ -183,7 +183,7 @@ class World:
     """One seeded simulated episode."""
 
     def __init__(self, spec: WorldSpec, rng: np.random.Generator) -> None:
-        if spec.crowd is not None and getattr(spec.crowd, "layout", "") == "corridor":
+        if spec.crowd is not None and spec.crowd.layout == "corridor":
             from sim.crowd import corridor_walls
 
             walls = tuple(
@@ -316,7 +316,7 @@ class World:
             robot_velocity=vel_world,
             robot_segment=footprint_segment(st.pose),
             robot_radius_m=C.FOOTPRINT_RADIUS_M,
-            robot_visible=bool(getattr(self.spec.crowd, "robot_visible", True)),
+            robot_visible=self.spec.crowd is None or bool(self.spec.crowd.robot_visible),
             walls=self._walls,
             circles=self._circles,
         )
