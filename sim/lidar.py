@@ -20,6 +20,7 @@ import numpy as np
 from pipeline.types import RobotState, Scan
 from sim import constants as C
 from sim.config import LidarConfig
+from sim.robot import yaw_from_quat
 
 __all__ = ["Lidar", "add_rangefinder_ring", "SENSOR_SITES"]
 
@@ -32,12 +33,13 @@ def add_rangefinder_ring(spec: mujoco.MjSpec, config: LidarConfig) -> None:
     for sensor in config.enabled:
         mount = spec.site(SENSOR_SITES[sensor])
         body = mount.parent
+        mount_yaw = mujoco_yaw(mount)
         for i, a in enumerate(angles):
             site = body.add_site()
             site.name = f"{sensor}_ray_{i:04d}"
             site.pos = mount.pos
             # Beam direction in the mount frame (x forward), expressed as the site's z axis.
-            yaw = float(mujoco_yaw(mount)) + float(a)
+            yaw = mount_yaw + float(a)
             site.alt.type = mujoco.mjtOrientation.mjORIENTATION_ZAXIS
             site.alt.zaxis = [np.cos(yaw), np.sin(yaw), 0.0]
             site.group = 4
@@ -56,8 +58,7 @@ def mujoco_yaw(site) -> float:
     """Yaw of a mount site given by ``euler`` (z rotation) or its quaternion in an MjSpec."""
     if site.alt.type == mujoco.mjtOrientation.mjORIENTATION_EULER:
         return float(site.alt.euler[2])
-    w, x, y, z = site.quat
-    return float(np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
+    return yaw_from_quat(np.asarray(site.quat, dtype=float))
 
 
 class Lidar:
@@ -81,8 +82,7 @@ class Lidar:
         self.mount_poses: Dict[str, np.ndarray] = {}
         for s, sid in self._sites.items():
             assert model.site_bodyid[sid] == base
-            q = model.site_quat[sid]
-            yaw = np.arctan2(2 * (q[0] * q[3] + q[1] * q[2]), 1 - 2 * (q[2] ** 2 + q[3] ** 2))
+            yaw = yaw_from_quat(model.site_quat[sid])
             self.mount_poses[s] = np.array([*model.site_pos[sid][:2], yaw])
         self._sensor_adr: Dict[str, np.ndarray] = {}
         if config.backend == "rangefinder":
