@@ -1,22 +1,40 @@
-# Qolo testbed: the two commands of the README, each bootstrapping what it needs.
-#   make demo   create .venv if missing, install, run the demo scenario (metrics, rerun recording, video)
-#   make test   same bootstrap, then the import contract and the test suite
+# Qolo testbed: the two commands of the README, each bootstrapping what it needs from the lock.
+#   make demo         create .venv if missing, install the locked set, run the demo scenario
+#   make test         same bootstrap, then the import contract and the test suite
+#   make lock         re-resolve requirements.lock after a change to pyproject.toml (pins kept;
+#                     UPGRADE=1 moves every package to the newest version the ranges allow)
+#   make test-latest  the suite against the newest resolvable versions, in .venv-latest (canary)
 PYTHON ?= python3
 VENV   ?= .venv
 BIN     = $(VENV)/bin
+UV      = $(BIN)/uv
+LOCK    = requirements.lock
 STAMP   = $(VENV)/.installed
 PYTEST_ARGS ?=
+UPGRADE ?=
+LATEST  = .venv-latest
 
 export MUJOCO_GL ?= egl
 
-.PHONY: demo test bench install clean
+# The uv version pinned in the lock (uv installs the rest).
+UV_PIN = $(shell sed -n 's/^uv==\([^ ]*\).*/\1/p' $(LOCK))
+COMPILE = pip compile pyproject.toml --extra dev --universal --python-version 3.11 \
+          --generate-hashes --no-emit-package qolo-testbed --custom-compile-command "make lock"
+
+.PHONY: demo test bench install lock test-latest clean
 
 $(BIN)/python:
+	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "Python >= 3.11 is required (set PYTHON=...)")'
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
 
-$(STAMP): pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e ".[dev]"
+$(UV): | $(BIN)/python
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check "uv==$(UV_PIN)"
+
+# Exactly the locked set (hash-checked; anything else in the venv is removed), then this
+# checkout in editable mode, built with the locked setuptools.
+$(STAMP): $(LOCK) pyproject.toml | $(UV)
+	$(UV) pip sync --quiet --python $(BIN)/python --require-hashes $(LOCK)
+	$(UV) pip install --quiet --python $(BIN)/python --no-deps --no-build-isolation -e .
 	touch $(STAMP)
 
 install: $(STAMP)
@@ -31,5 +49,17 @@ test: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/qolo bench
 
+lock: | $(UV)
+	$(UV) $(COMPILE) $(if $(UPGRADE),--upgrade) -o $(LOCK)
+
+test-latest:
+	rm -rf $(LATEST)
+	$(PYTHON) -m venv $(LATEST)
+	$(LATEST)/bin/python -m pip install --quiet --disable-pip-version-check uv
+	$(LATEST)/bin/uv pip install --quiet --python $(LATEST)/bin/python --upgrade -e ".[dev]"
+	$(LATEST)/bin/uv pip list --python $(LATEST)/bin/python
+	$(LATEST)/bin/lint-imports
+	$(LATEST)/bin/python -m pytest -n 2 -q $(PYTEST_ARGS)
+
 clean:
-	rm -rf $(VENV) runs .pytest_cache .hypothesis build *.egg-info
+	rm -rf $(VENV) $(LATEST) runs .pytest_cache .hypothesis build *.egg-info

@@ -30,6 +30,7 @@ from sim.config import (
     RobotSpec,
     WorldSpec,
 )
+from sim.crowd.replay import dataset_path
 from sim.crowd.spawn import CrowdSpec
 from sim.pedestrians import PedestrianSpec
 
@@ -43,7 +44,6 @@ __all__ = [
     "scenario_dir",
     "list_scenarios",
     "resolve_scenario",
-    "shared_dir",
     "ScenarioError",
 ]
 
@@ -52,20 +52,6 @@ SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 
 def scenario_dir() -> Path:
     return SCENARIO_DIR
-
-
-def shared_dir() -> Optional[Path]:
-    """The team's shared/ folder (data): $QOLO_SHARED_DIR, else ``<checkout>/../shared``."""
-    import os
-
-    env = os.environ.get("QOLO_SHARED_DIR")
-    candidates = [Path(env)] if env else []
-    root = Path(__file__).resolve().parents[1]
-    candidates += [root.parent / "shared", root / "shared"]
-    for c in candidates:
-        if (c / "data").is_dir():
-            return c
-    return None
 
 
 @dataclass(frozen=True)
@@ -137,7 +123,6 @@ class ScenarioConfig:
         peds = list(self.pedestrians)
         if self.target is not None:
             peds.insert(0, dataclasses.replace(self.target, is_target=True))
-        sd = shared_dir()
         return WorldSpec(
             robot=self.robot,
             physics=self.sim.physics,
@@ -146,7 +131,6 @@ class ScenarioConfig:
             pedestrians=tuple(peds),
             obstacles=self.obstacles,
             crowd=self.crowd,
-            data_dir=str(sd / "data" / "pedestrians") if sd else None,
         )
 
 
@@ -198,15 +182,10 @@ def parse_scenario(data: Dict[str, Any], source: str) -> ScenarioConfig:
     if "crowd" in data:
         kw["crowd"] = parse_dataclass(CrowdSpec, data["crowd"], "crowd", source)
         if kw["crowd"].model == "replay":  # a missing data file is bad input
-            sd = shared_dir()
-            folder = sd / "data" / "pedestrians" if sd else None
-            ds = kw["crowd"].dataset
-            if folder is not None and not (folder / f"{ds}.txt").is_file():
-                have = sorted(p.stem for p in folder.glob("*.txt")) if folder.is_dir() else []
-                raise ScenarioError(
-                    f"{source}: crowd.dataset: replay dataset file {ds}.txt not found in "
-                    f"{folder}; expected one of: {', '.join(have) or 'none available'}"
-                )
+            try:
+                dataset_path(kw["crowd"].dataset)
+            except ValueError as exc:
+                raise ScenarioError(f"{source}: crowd.dataset: {exc}") from None
     if "pipeline" in data:
         if not isinstance(data["pipeline"], dict):
             raise ScenarioError(f"{source}: pipeline: expected a table")

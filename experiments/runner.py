@@ -187,7 +187,9 @@ def run_episode(
     if renderer is not None:
         renderer.close()
         if frames:
-            video_path = _write_video(out_dir / "video.mp4", frames, scenario.render.fps)
+            from experiments.media import write_video
+
+            video_path = write_video(out_dir / "video.mp4", frames, scenario.render.fps)
     if recorder is not None:
         recorder.close()
         os.replace(out_dir / ".recording.rrd.tmp", rrd_path)
@@ -217,14 +219,3 @@ def _path_efficiency(peds_per_step: list, n_peds: int) -> Dict[str, Any]:
         "min": float(eff.min()) if eff.size else None,
         "tracks": int(eff.size),
     }
-
-
-def _write_video(path: Path, frames, fps: int) -> Path:
-    import imageio_ffmpeg
-    import mediapy
-
-    mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
-    tmp = path.with_name(".video.tmp.mp4")
-    mediapy.write_video(str(tmp), frames, fps=fps)
-    os.replace(tmp, path)
-    return path

@@ -221,4 +221,4 @@ class WorldSpec:
     pedestrians: Tuple[PedestrianSpec, ...] = ()
     obstacles: Tuple[ObstacleSpec, ...] = ()
     crowd: Optional[CrowdSpec] = None
-    data_dir: Optional[str] = None
+    data_dir: Optional[str] = None  # replay files; None: the ETH/UCY files in sim/crowd/data

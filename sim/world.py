@@ -205,7 +205,7 @@ class World:
         if spec.crowd is not None:
             from sim.crowd import build_crowd  # reactive crowds / replay (numpy only)
 
-            data_dir = Path(spec.data_dir) if spec.data_dir else None
+            data_dir = Path(spec.data_dir) if spec.data_dir else None  # None: the shipped ETH/UCY files
             crowd_model, crowd_radii = build_crowd(spec.crowd, len(radii), rng, data_dir)
             self.models.append(crowd_model)
             radii.extend(float(r) for r in crowd_radii)

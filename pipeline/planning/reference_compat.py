@@ -2,7 +2,7 @@
 
 Library: epfl-lasa/dynamic_obstacle_avoidance @3fe7fdf with hubernikus/various_tools @8163fb9
 (Huber, Billard & Slotine, RA-L 2019), ``obs_avoidance_interpolation_moving`` with its defaults.
-Written from the ``settings`` text of ``shared/data/ds_reference/*.json``; regression-tested
+Written from the ``settings`` text of ``tests/data/ds_reference/*.json``; regression-tested
 against those fields (``tests/unit/test_planning_reference_compat.py``).
 
 Reproduced, quirks included:

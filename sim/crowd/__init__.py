@@ -14,7 +14,7 @@ from typing import Optional, Tuple
 import numpy as np
 
 from sim.crowd.orca import OrcaConfig, OrcaMotion
-from sim.crowd.replay import ReplayMotion
+from sim.crowd.replay import ReplayMotion, dataset_path
 from sim.crowd.social_force import SocialForceConfig, SocialForceMotion
 from sim.crowd.spawn import (
     CROWD_LAYOUTS,
@@ -45,7 +45,7 @@ def build_crowd(
     spec: CrowdSpec,
     first_index: int,
     rng: np.random.Generator,
-    data_dir: Path,
+    data_dir: Optional[Path] = None,
     *,
     social_force: Optional[SocialForceConfig] = None,
     orca: Optional[OrcaConfig] = None,
@@ -54,7 +54,7 @@ def build_crowd(
 
     ``spec`` picks the model and the layout (spawned with ``rng``, which the model keeps for
     ``new_goal`` draws and RVO2's symmetry-breaking perturbation).  ``data_dir`` holds the replay
-    files (``<spec.dataset>.txt``).  ``social_force`` / ``orca`` override the model parameters;
+    files (``<spec.dataset>.txt``; default: the ETH/UCY files shipped in ``sim/crowd/data``).  ``social_force`` / ``orca`` override the model parameters;
     ``spec.preferred_speed_mps`` and ``spec.on_goal`` always win.  The robot's visibility is not
     part of the model: the world passes ``spec.robot_visible`` in every ``CrowdContext``.
     """
@@ -71,7 +71,7 @@ def build_crowd(
     if spec.model == "replay":
         model = ReplayMotion(
             None,
-            Path(data_dir) / f"{spec.dataset}.txt",
+            dataset_path(spec.dataset, data_dir),
             dt_row_s=spec.dt_row_s,
             time_offset_s=spec.time_offset_s,
             crop=spec.crop,

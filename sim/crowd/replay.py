@@ -1,6 +1,6 @@
 """Replay of recorded pedestrian trajectories (ETH / UCY, Social-GAN text format).
 
-File format (``shared/data/pedestrians/README.md``): tab-separated ``frame  id  x  y`` rows, one row
+File format (``sim/crowd/data/README.md``): tab-separated ``frame  id  x  y`` rows, one row
 per person every 10 frames; 10 frames = 0.4 s, except ``eth`` where 0.667 s (10/15 s) gives
 physical speeds (the Social-GAN resampling caveat).  ``dt_row_s=None`` picks this automatically.
 
@@ -31,11 +31,43 @@ import numpy as np
 
 from sim.pedestrians import CrowdContext
 
-__all__ = ["ReplayMotion", "load_trajectories", "default_row_period_s"]
+__all__ = [
+    "DATA_DIR",
+    "ReplayMotion",
+    "available_datasets",
+    "dataset_path",
+    "default_row_period_s",
+    "load_trajectories",
+]
 
 _LOG = logging.getLogger(__name__)
 _FRAMES_PER_ROW = 10.0
 _TOL_S = 1e-6
+
+
+# The ETH/UCY files ship inside the package (``sim/crowd/data/README.md``: source, licence, checksums).
+DATA_DIR = Path(__file__).resolve().parent / "data"
+
+
+def available_datasets(data_dir: Optional[Path] = None) -> Tuple[str, ...]:
+    """The dataset names (file stems) a replay crowd can use, sorted."""
+    folder = Path(data_dir) if data_dir is not None else DATA_DIR
+    return tuple(sorted(p.stem for p in folder.glob("*.txt"))) if folder.is_dir() else ()
+
+
+def dataset_path(name: str, data_dir: Optional[Path] = None) -> Path:
+    """The file of dataset ``name``; ``ValueError`` unless it is one of :func:`available_datasets`.
+
+    Only a bare name is accepted, never a path, so a scenario cannot read outside the data folder.
+    """
+    folder = Path(data_dir) if data_dir is not None else DATA_DIR
+    names = available_datasets(folder)
+    if name not in names:
+        raise ValueError(
+            f"replay dataset file {name}.txt not found in {folder}; expected one of: "
+            f"{', '.join(names) or 'none available'}"
+        )
+    return folder / f"{name}.txt"
 
 
 def default_row_period_s(dataset_path: Path) -> float:

@@ -224,7 +224,6 @@ def test_local_2x2x2_table(local_2x2x2):
 
 
 def test_ray_backend_same_table(local_2x2x2):
-    pytest.importorskip("ray")
     tmp, spec, res = local_2x2x2
     ray_res = run_sweep(spec, tmp / "ray", backend="ray", workers=2)
     assert not ray_res.failed

@@ -83,7 +83,7 @@ def test_not_utf8(tmp_path, capsys):
     assert "not a UTF-8 text file" in capsys.readouterr().err
 
 
-def test_replay_crowd_with_missing_dataset_file(tmp_path, capsys, shared_dir):
+def test_replay_crowd_with_missing_dataset_file(tmp_path, capsys):
     err = _run_bad(tmp_path, capsys, GOOD + "\n[crowd]\nmodel = 'replay'\ndataset = 'no_such_dataset'\n")
     assert "crowd.dataset" in err and "no_such_dataset.txt" in err
     assert "zara1" in err  # what is allowed

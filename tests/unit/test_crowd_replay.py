@@ -7,14 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sim.crowd.replay import ReplayMotion
+from sim.crowd.replay import DATA_DIR, ReplayMotion
 from sim.pedestrians import CrowdContext
 
-DATA = Path(__file__).resolve().parents[3] / "shared" / "data" / "pedestrians"
-if not DATA.is_dir():  # CI lays shared/ beside the clone; a developer checkout lives in /work/main
-    DATA = Path("/work/shared/data/pedestrians")
-needs_data = pytest.mark.skipif(not (DATA / "zara1.txt").is_file(),
-                                reason=f"ETH/UCY data not found in {DATA}")
+DATA = DATA_DIR
 
 
 def _ctx(t_end, dt=0.01):
@@ -53,7 +49,6 @@ def test_toy_file_is_replayed_exactly_with_linear_interpolation(toy):
     assert sorted(m.ground_truth_ids().tolist()) == [2, 3]
 
 
-@needs_data
 def test_replay_reproduces_file_positions_within_1_cm():
     a = np.loadtxt(DATA / "zara1.txt")
     m = ReplayMotion(np.arange(100, 120), DATA / "zara1.txt")
@@ -75,13 +70,11 @@ def test_replay_reproduces_file_positions_within_1_cm():
         assert np.all(np.isnan(pos[~present]))
 
 
-@needs_data
 def test_eth_uses_the_physical_row_period():
     m = ReplayMotion(None, DATA / "eth.txt")
     assert m.dt_row_s == pytest.approx(10 / 15)
 
 
-@needs_data
 def test_crop_shift_cap_and_time_offset():
     crop = (4.0, 3.0, 10.0, 9.0)
     m = ReplayMotion(None, DATA / "zara1.txt", time_offset_s=20.0, crop=crop,
@@ -95,7 +88,6 @@ def test_crop_shift_cap_and_time_offset():
         assert np.all(np.abs(pos[ok]) <= 3.0 + 1e-9)
 
 
-@needs_data
 def test_replaced_pedestrian_is_exposed_and_not_replayed():
     a = np.loadtxt(DATA / "zara1.txt")
     pid = 10

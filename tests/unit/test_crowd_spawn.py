@@ -75,18 +75,11 @@ def test_bad_spec_is_rejected():
 
 @pytest.mark.parametrize("model", ["social_force", "orca", "replay"])
 def test_build_crowd_gives_a_motion_model_with_its_rows(model):
-    from pathlib import Path
-
     from sim.crowd import build_crowd
     from sim.pedestrians import CrowdContext
 
-    data = Path(__file__).resolve().parents[3] / "shared" / "data" / "pedestrians"
-    if not data.is_dir():
-        data = Path("/work/shared/data/pedestrians")
-    if model == "replay" and not (data / "zara1.txt").is_file():
-        pytest.skip(f"ETH/UCY data not found in {data}")
     spec = CrowdSpec(model=model, count=6, robot_start=(0.0, -4.0), max_pedestrians=8)
-    m, radii = build_crowd(spec, 2, np.random.default_rng(0), data)
+    m, radii = build_crowd(spec, 2, np.random.default_rng(0))  # the shipped ETH/UCY files
     p = len(radii)
     assert p == (8 if model == "replay" else 6)
     np.testing.assert_array_equal(m.indices, 2 + np.arange(p))

@@ -45,7 +45,5 @@ def test_top_level_packages_are_ours():
 
 def test_import_linter_contracts_hold():
     exe = shutil.which("lint-imports") or str(Path(sys.executable).parent / "lint-imports")
-    if not Path(exe).exists():
-        pytest.skip("import-linter not installed")
     r = subprocess.run([exe], cwd=ROOT, capture_output=True, text=True)
     assert r.returncode == 0, r.stdout + r.stderr

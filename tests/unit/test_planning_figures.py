@@ -18,7 +18,6 @@ def test_importing_planning_does_not_import_matplotlib():
 
 
 def test_plot_thesis_figures_writes_png_files(tmp_path):
-    pytest.importorskip("matplotlib")
     from pipeline.planning.figures import figure_specs, plot_thesis_figures
 
     assert len(figure_specs()) >= 16

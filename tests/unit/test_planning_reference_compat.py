@@ -1,4 +1,4 @@
-"""Regression: the reference-compatible mode reproduces shared/data/ds_reference (all 4 variants)."""
+"""Regression: the reference-compatible mode reproduces tests/data/ds_reference (all 4 variants)."""
 
 from __future__ import annotations
 
@@ -21,8 +21,6 @@ VARIANTS = (
 
 def _load(name):
     path = ds_reference_dir() / name
-    if not path.is_file():
-        pytest.skip(f"reference data missing: {path} (set QOLO_SHARED_DIR or put shared/ beside the clone)")
     return json.loads(path.read_text())
 
 
