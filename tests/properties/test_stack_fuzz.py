@@ -20,7 +20,7 @@ PERCEPTION_STATUSES = {"ok", "bad_pose", "empty_scan", "detector_error", "target
                        "target_lost", "no_target", "error"}
 STACK_STATUSES = {s.value for s in CommandStatus}
 
-SETTINGS = settings(max_examples=150, deadline=None, derandomize=True,
+SETTINGS = settings(max_examples=150, deadline=None,
                     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 
 weird = st.one_of(
