@@ -1,4 +1,4 @@
-"""The ``qolo`` command line: run, demo, scenarios, figures.
+"""The ``qolo`` command line: run, demo, config, scenarios, figures, sweep, bench, soak.
 
 Exit codes: 0 success, 2 bad input (scenario/config), 1 anything else.
 """
@@ -46,12 +46,20 @@ def _summary_lines(m: dict) -> List[str]:
     ]
 
 
-def cmd_run(args: argparse.Namespace, demo: bool = False) -> int:
+def _load(args: argparse.Namespace):
+    """The scenario of ``args.scenario`` with every ``--set KEY=VALUE`` applied and validated."""
     from experiments.config import load_scenario, resolve_scenario
-    from experiments.runner import run_episode
+    from experiments.schema import parse_assignment
 
     path = resolve_scenario(args.scenario)
-    scenario = load_scenario(path)
+    overrides = [parse_assignment(a, f"{path}: --set") for a in (args.set or ())]
+    return load_scenario(path, overrides)
+
+
+def cmd_run(args: argparse.Namespace, demo: bool = False) -> int:
+    from experiments.runner import run_episode
+
+    scenario = _load(args)
     seed = scenario.seed if args.seed is None else args.seed
     out = Path(args.out) / scenario.name / str(seed) if args.out else None
     res = run_episode(scenario, seed=seed, out_dir=out, video=args.video, rerun=args.rerun,
@@ -69,6 +77,20 @@ def cmd_run(args: argparse.Namespace, demo: bool = False) -> int:
             print(f"  video.mp4        {res.video}")
         elif args.video:
             print(f"  video.mp4        not written: {res.video_error}")
+    return 0
+
+
+def cmd_config(args: argparse.Namespace) -> int:
+    from experiments.config import to_toml
+    from experiments.reference import reference_markdown
+
+    if args.reference:
+        print(reference_markdown(), end="")
+        return 0
+    if args.scenario is None:
+        raise ScenarioError("config: give a SCENARIO (or --reference)")
+    scenario = _load(args)
+    print(to_toml(scenario, f"{scenario.name}: resolved from {scenario.source}"), end="")
     return 0
 
 
@@ -124,12 +146,23 @@ def build_parser() -> argparse.ArgumentParser:
                         help="write recording.rrd")
         sp.add_argument("--out", default=None, help="output root (default: runs/)")
         sp.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+        add_set(sp)
+
+    def add_set(sp):
+        sp.add_argument("--set", action="append", metavar="KEY=VALUE", default=[],
+                        help="override a dotted key (repeatable), e.g. robot.v_max_mps=0.4")
 
     r = sub.add_parser("run", help="run one scenario in closed loop")
     r.add_argument("scenario", help="a name from `qolo scenarios` or a path to a .toml file")
     add_run_args(r, default_video=False)
     d = sub.add_parser("demo", help="run the demo scenario with video and recording")
     add_run_args(d, default_video=True)
+    c = sub.add_parser("config", help="print the resolved configuration of a scenario as TOML")
+    c.add_argument("scenario", nargs="?", default=None,
+                   help="a name from `qolo scenarios` or a path to a .toml file (e.g. RUN/config.toml)")
+    c.add_argument("--reference", action="store_true",
+                   help="print the configuration reference (every key, type, default, range) as Markdown")
+    add_set(c)
     sub.add_parser("scenarios", help="list shipped scenarios")
     f = sub.add_parser("figures", help="thesis-style figures of a run (or of the DS/controllers)")
     f.add_argument("run", nargs="?", default=None, help="a run directory (runs/<scenario>/<seed>)")
@@ -163,6 +196,8 @@ def main(argv: Optional[List[str]] = None) -> int:
         if args.command == "demo":
             args.scenario = DEMO_SCENARIO
             return cmd_run(args, demo=True)
+        if args.command == "config":
+            return cmd_config(args)
         if args.command == "scenarios":
             return cmd_scenarios(args)
         if args.command == "figures":

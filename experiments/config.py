@@ -1,10 +1,17 @@
-"""Scenario files: TOML → the frozen ``ScenarioConfig`` tree (DESIGN §5).
+"""Scenario files: TOML → the frozen ``ScenarioConfig`` tree, built and validated completely on load.
 
 A scenario file holds only what differs from the defaults beside the code.  Top-level keys:
 ``name``, ``description``, ``duration_s``, ``seed``, tables ``[robot]``, ``[target]``, ``[goal]``,
-``[[pedestrians]]``, ``[[obstacles]]``, ``[crowd]``, ``[pipeline]``, ``[sim]`` (``physics``,
-``lidar``, ``noise``, ``people_detector``), ``[render]`` and ``[metrics]``.  Unknown keys, wrong
-types and out-of-range values raise ``ScenarioError`` naming the file and the dotted key.
+``[[pedestrians]]``, ``[[obstacles]]``, ``[crowd]``, ``[pipeline]`` (``pipeline.stack.StackConfig``),
+``[sim]`` (``physics``, ``lidar``, ``noise``, ``people_detector``), ``[faults]``, ``[render]`` and
+``[metrics]``.  One walker (:mod:`experiments.schema`) converts every table by its dataclass;
+unknown keys, wrong types, non-finite and out-of-range values raise ``ScenarioError`` naming the
+file and the dotted key.  ``to_toml(scenario)`` writes the resolved tree (every default filled in;
+a run folder's ``config.toml``), which loads back to an equal tree.
+
+The robot's limits, the control period and the step deadline are defined once, in ``[robot]``,
+``sim.physics.control_dt_s`` and ``pipeline.deadline_ms``; the controllers' copies are derived
+from them when the tree is built (:func:`derive_pipeline`).
 """
 
 from __future__ import annotations
@@ -12,15 +19,20 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Dict, Optional, Tuple
+from typing import Any, Dict, Iterable, Optional, Sequence, Tuple
 
+from experiments.faults import FaultsConfig
 from experiments.schema import (
     ScenarioError,
+    apply_override,
+    dumps_toml,
     parse_dataclass,
     read_toml,
     resolve_named_file,
     shipped_files,
+    to_table,
 )
+from pipeline.stack import StackConfig
 from sim.config import (
     LidarConfig,
     NoiseConfig,
@@ -33,6 +45,7 @@ from sim.config import (
 from sim.crowd.replay import dataset_path
 from sim.crowd.spawn import CrowdSpec
 from sim.pedestrians import PedestrianSpec
+from sim.people_detector import PeopleDetectorConfig
 
 __all__ = [
     "ScenarioConfig",
@@ -44,6 +57,9 @@ __all__ = [
     "scenario_dir",
     "list_scenarios",
     "resolve_scenario",
+    "with_overrides",
+    "derive_pipeline",
+    "to_toml",
     "ScenarioError",
 ]
 
@@ -58,12 +74,9 @@ def scenario_dir() -> Path:
 class GoalSpec:
     """A fixed goal: reached when the robot centre is within ``tolerance_m`` of ``position``."""
 
-    position: Tuple[float, float] = (0.0, 0.0)
-    tolerance_m: float = 0.3
-
-    def __post_init__(self) -> None:
-        if self.tolerance_m <= 0:
-            raise ValueError("goal.tolerance_m: must be > 0 m")
+    position: Tuple[float, float] = field(default=(0.0, 0.0), metadata={"doc": "goal x, y (m)"})
+    tolerance_m: float = field(default=0.3, metadata={
+        "range": "(0, 100]", "doc": "reached within this distance of the robot centre (m)"})
 
 
 @dataclass(frozen=True)
@@ -73,15 +86,16 @@ class MetricsConfig:
     Following: the error is the distance between the robot and the desired following point
     (the target's position offset by ``follow_offset_m`` to its side); ``band_m`` is the
     half-width of the following band; ``discomfort_m`` the surface distance of discomfort.
-    A jerk above ``max_jerk_mps3`` or any collision fails ``success``.
     """
 
-    follow_offset_m: float = 1.0
-    follow_side: str = "left"
-    band_m: float = 0.75
-    discomfort_m: float = 0.2
-    lost_target_distance_m: float = 3.0
-    max_jerk_mps3: float = 1.0e9
+    follow_offset_m: float = field(default=1.0, metadata={
+        "range": "[0, 10]", "doc": "distance of the following point from the target (m)"})
+    follow_side: str = field(default="left", metadata={
+        "choices": ("left", "right", "behind"), "doc": "side of the target to follow on"})
+    band_m: float = field(default=0.75, metadata={
+        "range": "(0, 10]", "doc": "half-width of the following band (m)"})
+    discomfort_m: float = field(default=0.2, metadata={
+        "range": "[0, 5]", "doc": "surface distance counted as discomfort (m)"})
 
     def __post_init__(self) -> None:
         if self.follow_side not in ("left", "right", "behind"):
@@ -92,32 +106,55 @@ class MetricsConfig:
 
 @dataclass(frozen=True)
 class SimSection:
+    """The simulator's settings: physics stepping, LIDARs, noise, the people detector."""
+
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
     lidar: LidarConfig = field(default_factory=LidarConfig)
     noise: NoiseConfig = field(default_factory=NoiseConfig)
-    people_detector: Dict[str, Any] = field(default_factory=dict)
+    people_detector: PeopleDetectorConfig = field(default_factory=PeopleDetectorConfig)
+
+
+def derive_pipeline(pipeline: StackConfig, robot: RobotSpec, physics: PhysicsConfig) -> StackConfig:
+    """The pipeline with the robot's limits, the control period and the deadline filled in.
+
+    The controllers' (and the go-to-goal baseline's) limits are ``robot.limits()``, their period
+    ``sim.physics.control_dt_s``, the solver deadline ``pipeline.deadline_ms``: one definition
+    each, whatever the pipeline's standalone defaults are.
+    """
+    lim = robot.limits()
+    dt = physics.control_dt_s
+    control = dataclasses.replace(pipeline.control, limits=lim, dt_s=dt,
+                                  deadline_ms=pipeline.deadline_ms)
+    g2g = dataclasses.replace(pipeline.go_to_goal, limits=lim, dt_s=dt)
+    return dataclasses.replace(pipeline, control=control, go_to_goal=g2g)
 
 
 @dataclass(frozen=True)
 class ScenarioConfig:
-    """One scenario, fully resolved.  ``pipeline`` is validated against the stack's config."""
+    """One scenario, fully resolved (the pipeline's derived values filled in on construction)."""
 
-    name: str
-    description: str = ""
-    duration_s: float = 30.0
-    seed: int = 0
+    name: str = field(metadata={"doc": "scenario name (default: the file stem); names runs/<name>/"})
+    description: str = field(default="", metadata={"doc": "one line shown by `qolo scenarios`"})
+    duration_s: float = field(default=30.0, metadata={"range": "(0, 86400]",
+                                                      "doc": "simulated time (s)"})
+    seed: int = field(default=0, metadata={"range": "[0, inf)", "doc": "episode seed"})
     robot: RobotSpec = field(default_factory=RobotSpec)
     target: Optional[PedestrianSpec] = None
     goal: Optional[GoalSpec] = None
     pedestrians: Tuple[PedestrianSpec, ...] = ()
     obstacles: Tuple[ObstacleSpec, ...] = ()
     crowd: Optional[CrowdSpec] = None
-    pipeline: Dict[str, Any] = field(default_factory=dict)
+    pipeline: StackConfig = field(default_factory=StackConfig)
     sim: SimSection = field(default_factory=SimSection)
     render: RenderConfig = field(default_factory=RenderConfig)
     metrics: MetricsConfig = field(default_factory=MetricsConfig)
-    faults: Dict[str, Any] = field(default_factory=dict)
-    source: str = "<memory>"
+    faults: FaultsConfig = field(default_factory=FaultsConfig, metadata={
+        "doc": "[faults.<kind>] tables: experiments/faults.py FAULT_KINDS"})
+    source: str = field(default="<memory>", compare=False, metadata={"internal": True})
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "pipeline",
+                           derive_pipeline(self.pipeline, self.robot, self.sim.physics))
 
     def world_spec(self) -> WorldSpec:
         peds = list(self.pedestrians)
@@ -134,97 +171,61 @@ class ScenarioConfig:
         )
 
 
-_TOP_KEYS = {
-    "name", "description", "duration_s", "seed", "robot", "target", "goal", "pedestrians",
-    "obstacles", "crowd", "pipeline", "sim", "render", "metrics", "faults",
-}
+#: Fault kinds that act on the controller's fault-injection hooks (the go-to-goal baseline has none).
+_CONTROLLER_FAULTS = ("solver", "deadline_overrun")
+
+
+def _check_scenario(sc: ScenarioConfig, source: str) -> None:
+    """Checks across tables (each table validated itself already)."""
+    if sc.goal is None and sc.target is None:
+        raise ScenarioError(f"{source}: goal: a scenario needs a [goal] or a [target] table")
+    if sc.crowd is not None and sc.crowd.model == "replay":  # a missing data file is bad input
+        try:
+            dataset_path(sc.crowd.dataset)
+        except ValueError as exc:
+            raise ScenarioError(f"{source}: crowd.dataset: {exc}") from None
+    if sc.pipeline.controller == "go_to_goal":
+        bad = sorted(set(sc.faults.kinds()) & set(_CONTROLLER_FAULTS))
+        if bad:
+            raise ScenarioError(f"{source}: faults.{bad[0]}: needs an MPC or feedback controller "
+                                "(pipeline.controller = 'go_to_goal' has no fault-injection hooks)")
 
 
 def parse_scenario(data: Dict[str, Any], source: str) -> ScenarioConfig:
-    """Validate a parsed TOML document and build the scenario."""
-    unknown = sorted(set(data) - _TOP_KEYS)
-    if unknown:
-        raise ScenarioError(
-            f"{source}: {unknown[0]}: unknown key; allowed top-level keys: {', '.join(sorted(_TOP_KEYS))}"
-        )
-    name = data.get("name", Path(source).stem)
+    """Validate a parsed TOML document and build the whole scenario tree."""
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{source}: expected a TOML document")
+    data = dict(data)
+    name = data.setdefault("name", Path(source).stem)
     if not isinstance(name, str) or not name:
         raise ScenarioError(f"{source}: name: expected a non-empty string, got {name!r}")
-    kw: Dict[str, Any] = {"name": name, "source": source}
-    if "description" in data:
-        if not isinstance(data["description"], str):
-            raise ScenarioError(f"{source}: description: expected a string")
-        kw["description"] = data["description"]
-    if "duration_s" in data:
-        d = data["duration_s"]
-        if isinstance(d, bool) or not isinstance(d, (int, float)) or not (0 < d <= 86400):
-            raise ScenarioError(f"{source}: duration_s: expected a number in (0, 86400] s, got {d!r}")
-        kw["duration_s"] = float(d)
-    if "seed" in data:
-        s = data["seed"]
-        if isinstance(s, bool) or not isinstance(s, int) or s < 0:
-            raise ScenarioError(f"{source}: seed: expected an integer >= 0, got {s!r}")
-        kw["seed"] = s
-    if "robot" in data:
-        kw["robot"] = parse_dataclass(RobotSpec, data["robot"], "robot", source)
-    if "target" in data:
-        kw["target"] = parse_dataclass(PedestrianSpec, data["target"], "target", source)
-    if "goal" in data:
-        kw["goal"] = parse_dataclass(GoalSpec, data["goal"], "goal", source)
-    for key, cls in (("pedestrians", PedestrianSpec), ("obstacles", ObstacleSpec)):
-        if key in data:
-            items = data[key]
-            if not isinstance(items, list):
-                raise ScenarioError(f"{source}: {key}: expected an array of tables ([[{key}]])")
-            kw[key] = tuple(
-                parse_dataclass(cls, it, f"{key}[{i}]", source) for i, it in enumerate(items)
-            )
-    if "crowd" in data:
-        kw["crowd"] = parse_dataclass(CrowdSpec, data["crowd"], "crowd", source)
-        if kw["crowd"].model == "replay":  # a missing data file is bad input
-            try:
-                dataset_path(kw["crowd"].dataset)
-            except ValueError as exc:
-                raise ScenarioError(f"{source}: crowd.dataset: {exc}") from None
-    if "pipeline" in data:
-        if not isinstance(data["pipeline"], dict):
-            raise ScenarioError(f"{source}: pipeline: expected a table")
-        kw["pipeline"] = data["pipeline"]
-    if "sim" in data:
-        sim = data["sim"]
-        if not isinstance(sim, dict):
-            raise ScenarioError(f"{source}: sim: expected a table")
-        allowed = {"physics": PhysicsConfig, "lidar": LidarConfig, "noise": NoiseConfig}
-        extra = sorted(set(sim) - set(allowed) - {"people_detector"})
-        if extra:
-            raise ScenarioError(
-                f"{source}: sim.{extra[0]}: unknown key; allowed keys here: "
-                "physics, lidar, noise, people_detector"
-            )
-        skw = {k: parse_dataclass(c, sim[k], f"sim.{k}", source) for k, c in allowed.items() if k in sim}
-        if "people_detector" in sim:
-            pd = sim["people_detector"]
-            if not isinstance(pd, dict):
-                raise ScenarioError(f"{source}: sim.people_detector: expected a table")
-            skw["people_detector"] = pd
-        kw["sim"] = SimSection(**skw)
-    if "render" in data:
-        kw["render"] = parse_dataclass(RenderConfig, data["render"], "render", source)
-    if "metrics" in data:
-        kw["metrics"] = parse_dataclass(MetricsConfig, data["metrics"], "metrics", source)
-    if "faults" in data:
-        if not isinstance(data["faults"], dict):
-            raise ScenarioError(f"{source}: faults: expected a table")
-        kw["faults"] = data["faults"]
-    if kw.get("goal") is None and kw.get("target") is None:
-        raise ScenarioError(f"{source}: goal: a scenario needs a [goal] or a [target] table")
-    return ScenarioConfig(**kw)
+    sc = parse_dataclass(ScenarioConfig, data, "", source, {"source": source})
+    _check_scenario(sc, source)
+    return sc
 
 
-def load_scenario(path: Path) -> ScenarioConfig:
-    """Read and validate a scenario file; every problem is a ``ScenarioError``."""
+def load_scenario(path: Path, overrides: Iterable[Tuple[str, Any]] = ()) -> ScenarioConfig:
+    """Read and validate a scenario file, with dotted-key ``overrides`` applied first (``--set``);
+    every problem is a ``ScenarioError``."""
     data = read_toml(path, "scenario")
+    for key, value in overrides:
+        apply_override(data, key, value, f"{path} (--set {key})")
     return parse_scenario(data, str(path))
+
+
+def with_overrides(scenario: ScenarioConfig, overrides: Dict[str, Any],
+                   where: Optional[str] = None) -> ScenarioConfig:
+    """``scenario`` with dotted-key overrides, validated exactly like a file (``--set`` semantics)."""
+    doc = to_table(scenario)
+    where = where or scenario.source
+    for key, value in overrides.items():
+        apply_override(doc, key, value, where)
+    return parse_scenario(doc, where)
+
+
+def to_toml(scenario: ScenarioConfig, header: str = "") -> str:
+    """The complete resolved configuration as a TOML document (``config.toml`` of a run)."""
+    return dumps_toml(to_table(scenario), header)
 
 
 def list_scenarios() -> Dict[str, Path]:

@@ -58,7 +58,7 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from experiments.schema import ScenarioError, parse_dataclass
+from experiments.schema import CustomTable, ScenarioError, parse_dataclass, to_table
 from pipeline.types import PeopleDetections, RobotState, Scan
 
 __all__ = [
@@ -278,34 +278,51 @@ _COMPUTE_KINDS = ("solver", "deadline_overrun", "stage_exception")
 
 
 @dataclass(frozen=True)
-class FaultsConfig:
-    """The validated ``[faults]`` table: the faults of every kind, in file order."""
+class FaultsConfig(CustomTable):
+    """The validated ``[faults]`` table: the faults of every kind, in file order.
+
+    In TOML each kind is a table (``[faults.<kind>]``) or an array of tables
+    (``[[faults.<kind>]]``); it is written back as arrays of tables, kinds in first-seen order.
+    """
 
     faults: Tuple[Tuple[str, FaultWindow], ...] = ()
+
+    def __bool__(self) -> bool:
+        return bool(self.faults)
 
     def kinds(self) -> List[str]:
         return sorted({k for k, _ in self.faults})
 
+    @classmethod
+    def from_toml(cls, value: Any, where: str, source: str) -> "FaultsConfig":
+        return parse_faults(value, source, where)
 
-def parse_faults(table: Any, source: str = "<memory>") -> FaultsConfig:
+    def to_toml(self) -> Dict[str, Any]:
+        out: Dict[str, Any] = {}
+        for kind, cfg in self.faults:
+            out.setdefault(kind, []).append(to_table(cfg))
+        return out
+
+
+def parse_faults(table: Any, source: str = "<memory>", where: str = "faults") -> FaultsConfig:
     """Validate a raw ``[faults]`` table; errors are ``ScenarioError``s naming file and key."""
     if not isinstance(table, dict):
-        raise ScenarioError(f"{source}: faults: expected a table, got {table!r}")
+        raise ScenarioError(f"{source}: {where}: expected a table, got {table!r}")
     items: List[Tuple[str, FaultWindow]] = []
     for kind, value in table.items():
         cls = FAULT_KINDS.get(kind)
         if cls is None:
             raise ScenarioError(
-                f"{source}: faults.{kind}: unknown fault kind; allowed: {', '.join(FAULT_KINDS)}"
+                f"{source}: {where}.{kind}: unknown fault kind; allowed: {', '.join(FAULT_KINDS)}"
             )
         if isinstance(value, dict):
-            items.append((kind, parse_dataclass(cls, value, f"faults.{kind}", source)))
+            items.append((kind, parse_dataclass(cls, value, f"{where}.{kind}", source)))
         elif isinstance(value, list) and value:
             for i, v in enumerate(value):
-                items.append((kind, parse_dataclass(cls, v, f"faults.{kind}[{i}]", source)))
+                items.append((kind, parse_dataclass(cls, v, f"{where}.{kind}[{i}]", source)))
         else:
             raise ScenarioError(
-                f"{source}: faults.{kind}: expected a table ([faults.{kind}]) or a non-empty "
+                f"{source}: {where}.{kind}: expected a table ([faults.{kind}]) or a non-empty "
                 f"array of tables ([[faults.{kind}]]), got {value!r}"
             )
     return FaultsConfig(tuple(items))
@@ -636,6 +653,5 @@ class FaultInjector:
 
 
 def build_fault_injector(scenario: Any, rng: np.random.Generator, policy: Any = None) -> FaultInjector:
-    """The runner's hook: validate ``scenario.faults`` and build the injector."""
-    source = getattr(scenario, "source", "<memory>")
-    return FaultInjector(parse_faults(scenario.faults, source), rng, policy, source)
+    """The runner's hook: the injector of ``scenario.faults`` (validated when it was loaded)."""
+    return FaultInjector(scenario.faults, rng, policy, scenario.source)

@@ -1,8 +1,8 @@
 """Episode runner: physics ≈500 Hz, crowd 20 Hz (bodies at 100 Hz), pipeline 20 Hz, headless (DESIGN §5).
 
 ``run_episode(scenario, seed, out_dir, video=False, rerun=True)`` builds the world, runs the
-policy (the pipeline stack) in closed loop, and writes into ``out_dir``: ``metrics.json``, ``scenario.json`` (the resolved configuration),
-``trajectory.npz``, ``recording.rrd`` (when ``rerun``) and ``video.mp4`` (when ``video``).
+policy (the pipeline stack) in closed loop, and writes into ``out_dir``: ``metrics.json``, ``config.toml`` (the complete resolved configuration:
+``qolo run out_dir/config.toml`` reproduces the run), ``trajectory.npz``, ``recording.rrd`` (when ``rerun``) and ``video.mp4`` (when ``video``).
 Files are written to a temporary name and renamed, so a crashed run leaves no half-written file.
 """
 
@@ -19,7 +19,7 @@ from typing import Any, Dict, Optional
 
 import numpy as np
 
-from experiments.config import ScenarioConfig
+from experiments.config import ScenarioConfig, to_toml
 from experiments.metrics import MetricsRecorder
 from experiments.wiring import GroundTruthView, build_detector, build_policy
 from pipeline.types import PeopleDetections
@@ -65,7 +65,6 @@ def run_episode(
     """Run one seeded episode of ``scenario`` and write its outputs into ``out_dir``."""
     seed = scenario.seed if seed is None else int(seed)
     out_dir = Path(out_dir) if out_dir is not None else Path("runs") / scenario.name / str(seed)
-    out_dir.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(seed)
     world = World(scenario.world_spec(), rng)
     detector = build_detector(scenario, np.random.default_rng([seed, 1]))
@@ -76,6 +75,7 @@ def run_episode(
     metrics = MetricsRecorder(
         config=scenario.metrics, dt_s=dt, goal=goal,
         goal_tolerance_m=scenario.goal.tolerance_m if scenario.goal else 0.3,
+        deadline_ms=scenario.pipeline.deadline_ms,
     )
     evaluator = getattr(policy, "make_evaluator", lambda: None)()
     injector = None
@@ -84,6 +84,7 @@ def run_episode(
 
         injector = build_fault_injector(scenario, np.random.default_rng([seed, 2]), policy)
 
+    out_dir.mkdir(parents=True, exist_ok=True)  # everything above validated: now write
     recorder = None
     rrd_path = out_dir / "recording.rrd"
     if rerun:
@@ -200,8 +201,10 @@ def run_episode(
         ped_radii=world.radii, target_index=np.array(world.target_index),
     )
     os.replace(tmp_npz, out_dir / "trajectory.npz")
-    atomic_write_text(out_dir / "scenario.json",
-                      json.dumps(dataclasses.asdict(scenario), indent=2, sort_keys=True, default=str))
+    resolved = dataclasses.replace(scenario, seed=seed)
+    atomic_write_text(out_dir / "config.toml", to_toml(
+        resolved, f"{scenario.name}, seed {seed}: the complete resolved configuration of this run\n"
+                  f"(from {scenario.source}); `qolo run {out_dir / 'config.toml'}` reproduces it"))
     atomic_write_text(out_dir / "metrics.json", json.dumps(summary, indent=2, sort_keys=True))
     return EpisodeResult(out_dir, summary, video_path, rrd_path if rerun else None, video_error)
 

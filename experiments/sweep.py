@@ -32,9 +32,9 @@ Sweep file (TOML; shipped ones in ``experiments/sweeps/``, resolvable by name)::
     video = false
 
 Keys are dotted paths into the scenario's TOML document (``obstacles.1.center`` indexes an array
-of tables).  They are applied to the parsed TOML dict *before* ``parse_scenario``, so a bad key or
-value fails with a ``ScenarioError`` naming the sweep file, the scenario and the dotted key (the CLI
-exits with code 2); the ``[pipeline]`` table is validated against ``StackConfig`` up front too.
+of tables).  They are applied to the parsed TOML dict *before* ``parse_scenario`` (the mechanism of
+``qolo run --set``), so a bad key or value fails up front, before any cell runs, with a
+``ScenarioError`` naming the sweep file, the scenario and the dotted key (the CLI exits with code 2).
 
 ``kind = "function"`` cells call ``function = "module:callable"`` with ``(params, seed)`` instead
 of running an episode; ``params`` is the cell's overrides (``[set]`` + ``[grid]`` + ``[cases]``),
@@ -100,6 +100,7 @@ import numpy as np
 
 from experiments.schema import (
     ScenarioError,
+    apply_override,
     parse_dataclass,
     read_toml,
     resolve_named_file,
@@ -398,34 +399,6 @@ def parse_sweep(data: Mapping[str, Any], source: str) -> SweepSpec:
 
 
 # --------------------------------------------------------------------------- cells
-def apply_override(doc: Dict[str, Any], key: str, value: Any, where: str) -> None:
-    """Set dotted ``key`` in the TOML document ``doc`` (creating tables; digits index arrays)."""
-    parts = key.split(".")
-    node: Any = doc
-    for i, part in enumerate(parts[:-1]):
-        sub = ".".join(parts[: i + 1])
-        if isinstance(node, list):
-            if not part.isdigit() or int(part) >= len(node):
-                raise ScenarioError(f"{where}: {key}: {sub}: index out of range or not an index "
-                                    f"(array of {len(node)})")
-            node = node[int(part)]
-            continue
-        if not isinstance(node, dict):
-            raise ScenarioError(f"{where}: {key}: {sub} is not a table")
-        if part not in node:
-            node[part] = {}
-        node = node[part]
-    last = parts[-1]
-    if isinstance(node, list):
-        if not last.isdigit() or int(last) >= len(node):
-            raise ScenarioError(f"{where}: {key}: index out of range or not an index")
-        node[int(last)] = copy.deepcopy(value)
-    elif isinstance(node, dict):
-        node[last] = copy.deepcopy(value)
-    else:
-        raise ScenarioError(f"{where}: {key}: {'.'.join(parts[:-1])} is not a table")
-
-
 def _fmt_value(v: Any) -> str:
     if isinstance(v, float):
         s = f"{v:.4g}"
@@ -463,12 +436,6 @@ def _variants(spec: SweepSpec) -> List[Dict[str, Any]]:
     return out
 
 
-def _validate_pipeline(doc: Mapping[str, Any], source: str) -> None:
-    from pipeline.stack import StackConfig
-
-    parse_dataclass(StackConfig, doc.get("pipeline", {}), "pipeline", source)
-
-
 def expand_cells(spec: SweepSpec) -> List[Cell]:
     """Every cell of the sweep, validated (``ScenarioError`` names the sweep file and key)."""
     from experiments.config import parse_scenario
@@ -503,8 +470,7 @@ def expand_cells(spec: SweepSpec) -> List[Cell]:
             where = f"{spec.source} [scenario {Path(spath).name}]"
             for k, v in p.items():
                 apply_override(doc, k, v, where)
-            scen = parse_scenario(doc, where)
-            _validate_pipeline(doc, where)
+            scen = parse_scenario(doc, where)  # the whole tree, every grid value, up front
             seeds = spec.seeds if spec.seeds is not None else (scen.seed,)
             doc.pop("seed", None)
             for seed in seeds:

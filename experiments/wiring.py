@@ -13,10 +13,9 @@ from typing import Any, Optional, Sequence
 import numpy as np
 
 from experiments.config import ScenarioConfig
-from experiments.schema import parse_dataclass
 from pipeline.types import Obstacles, RobotState, Target
 from sim.config import ObstacleSpec
-from sim.people_detector import PeopleDetectorConfig, SimulatedPeopleDetector
+from sim.people_detector import SimulatedPeopleDetector
 from sim.world import PedestrianTruth
 
 __all__ = ["GroundTruthView", "build_detector", "build_policy"]
@@ -72,16 +71,15 @@ class GroundTruthView:
 
 def build_detector(scenario: ScenarioConfig, rng: np.random.Generator) -> Any:
     """The simulated people detector of the scenario (thesis §3.1: 10 Hz, noisy)."""
-    conf = parse_dataclass(PeopleDetectorConfig, scenario.sim.people_detector,
-                           "sim.people_detector", scenario.source)
-    return SimulatedPeopleDetector(conf, rng)
+    return SimulatedPeopleDetector(scenario.sim.people_detector, rng)
 
 
 def build_policy(scenario: ScenarioConfig, seed: int) -> Any:
-    """The pipeline stack configured by the scenario's ``[pipeline]`` table."""
-    from pipeline.stack import Stack, StackConfig
+    """The pipeline stack configured by the scenario's ``[pipeline]`` table (its limits, period
+    and deadline derived from the robot and the simulator: ``experiments.config.derive_pipeline``)."""
+    from pipeline.stack import Stack
 
-    cfg = parse_dataclass(StackConfig, scenario.pipeline, "pipeline", scenario.source)
+    cfg = scenario.pipeline
     goal = np.asarray(scenario.goal.position, float) if scenario.goal else None
     return StackPolicy(Stack(cfg, seed=seed, goal_xy=goal))
 

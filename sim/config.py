@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Optional, Tuple
 
+from pipeline.types import RobotLimits
 from sim.crowd.spawn import CrowdSpec
 from sim.pedestrians import PedestrianSpec
 
@@ -22,6 +23,7 @@ __all__ = [
     "WorldSpec",
     "PedestrianSpec",
     "RenderConfig",
+    "TABLE_6_1",
 ]
 
 
@@ -129,22 +131,43 @@ class NoiseConfig:
         _check(all(s >= 0 for s in self.twist_std), "sim.noise.twist_std", "two values >= 0")
 
 
+#: Thesis Table 6.1: the one definition of Qolo's default limits (``pipeline.types.RobotLimits``).
+TABLE_6_1 = RobotLimits()
+
+
+def _lim(default: float, rng: str, doc: str):
+    return field(default=default, metadata={"range": rng, "doc": doc})
+
+
 @dataclass(frozen=True)
 class RobotSpec:
     """The robot's start pose and drive limits (thesis Table 6.1 by default).
 
     ``mass_kg`` 53 (empty) or 120 (with a user): the chassis mass is scaled to match.
-    The drive rate-limits commands at the acceleration limits, as the real robot does.
+    The limits here are the only definition of the robot's limits in a scenario: the drive
+    enforces them and the planner and controllers get theirs from :meth:`limits` (wired in
+    experiments/).  ``rate_limit``: the drive rate-limits commands at the acceleration limits,
+    as the real robot does; ``false`` removes the acceleration limits everywhere (drive and
+    controllers: speed limits only, thesis §6.4.1 Test 1).
     """
 
-    start: Tuple[float, float, float] = (0.0, 0.0, 0.0)
-    mass_kg: float = 53.0
-    v_max_mps: float = 1.5
-    v_min_mps: float = -1.5
-    omega_max_radps: float = 3.0
-    accel_max_mps2: float = 1.5
-    ang_accel_max_radps2: float = 3.5
-    rate_limit: bool = True
+    start: Tuple[float, float, float] = field(
+        default=(0.0, 0.0, 0.0), metadata={"doc": "start pose x, y (m), θ (rad)"})
+    mass_kg: float = field(default=53.0, metadata={"range": "[20, 300]",
+                                                   "doc": "53 empty, 120 with a user (kg)"})
+    v_max_mps: float = _lim(TABLE_6_1.v_max_mps, "(0, 10]", "forward speed limit (m/s)")
+    v_min_mps: float = _lim(TABLE_6_1.v_min_mps, "[-10, 0]", "backward speed limit (m/s, <= 0)")
+    omega_max_radps: float = _lim(TABLE_6_1.omega_max_radps, "(0, 20]", "turn rate limit (rad/s)")
+    accel_max_mps2: float = _lim(TABLE_6_1.accel_max_mps2, "(0, 50]",
+                                 "linear acceleration limit (m/s²)")
+    ang_accel_max_radps2: float = _lim(TABLE_6_1.ang_accel_max_radps2, "(0, 100]",
+                                       "angular acceleration limit (rad/s²)")
+    jerk_max_mps3: float = _lim(TABLE_6_1.jerk_max_mps3, "(0, 1000]",
+                                "linear jerk limit (m/s³; MPC jerk_limits only)")
+    ang_jerk_max_radps3: float = _lim(TABLE_6_1.ang_jerk_max_radps3, "(0, 1000]",
+                                      "angular jerk limit (rad/s³; MPC jerk_limits only)")
+    rate_limit: bool = field(default=True, metadata={
+        "doc": "acceleration limits on (false: speed limits only, drive and controllers)"})
 
     def __post_init__(self) -> None:
         _check(20 <= self.mass_kg <= 300, "robot.mass_kg", "in [20, 300] kg")
@@ -153,6 +176,19 @@ class RobotSpec:
         _check(self.omega_max_radps > 0, "robot.omega_max_radps", "> 0")
         _check(self.accel_max_mps2 > 0, "robot.accel_max_mps2", "> 0")
         _check(self.ang_accel_max_radps2 > 0, "robot.ang_accel_max_radps2", "> 0")
+
+    def limits(self) -> RobotLimits:
+        """The limits the planner and the controllers use (acceleration ∞ without rate limit)."""
+        inf = float("inf")
+        return RobotLimits(
+            v_max_mps=self.v_max_mps,
+            v_min_mps=self.v_min_mps,
+            omega_max_radps=self.omega_max_radps,
+            accel_max_mps2=self.accel_max_mps2 if self.rate_limit else inf,
+            ang_accel_max_radps2=self.ang_accel_max_radps2 if self.rate_limit else inf,
+            jerk_max_mps3=self.jerk_max_mps3,
+            ang_jerk_max_radps3=self.ang_jerk_max_radps3,
+        )
 
 
 OBSTACLE_SHAPES = ("circle", "ellipse", "box", "wall")

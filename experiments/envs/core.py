@@ -38,7 +38,6 @@ results do not depend on machine load; the runner keeps the 50 ms deadline.
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import logging
 from dataclasses import dataclass, field
@@ -47,7 +46,7 @@ from typing import Any, Dict, Optional, Tuple, Union
 
 import numpy as np
 
-from experiments.config import ScenarioConfig, load_scenario, resolve_scenario
+from experiments.config import ScenarioConfig, load_scenario, resolve_scenario, with_overrides
 from experiments.envs.rewards import RewardConfig, RewardTracker, StepOutcome
 from experiments.wiring import GroundTruthView, build_detector, build_policy
 from pipeline.types import Obstacles, PeopleDetections, RobotState
@@ -160,24 +159,23 @@ def load_env_scenario(config: EnvConfig) -> ScenarioConfig:
     sc = config.scenario
     if not isinstance(sc, ScenarioConfig):
         sc = load_scenario(resolve_scenario(str(sc)))
+    over: Dict[str, Any] = {}
     if config.crowd_count is not None:
         if sc.crowd is None:
             raise ValueError(f"crowd_count: scenario {sc.name!r} has no [crowd] table")
-        sc = dataclasses.replace(sc, crowd=dataclasses.replace(
-            sc.crowd, count=int(config.crowd_count), density_ppsm=None))
+        over["crowd.count"] = int(config.crowd_count)
     if config.max_episode_s is not None:
-        sc = dataclasses.replace(sc, duration_s=float(config.max_episode_s))
+        over["duration_s"] = float(config.max_episode_s)
     if config.deterministic_pipeline:
-        pipe = copy.deepcopy(dict(sc.pipeline))
-        control = dict(pipe.get("control", {}))
-        control["deadline_ms"] = 1e9  # no wall-clock fallback: results independent of load
-        pipe["control"] = control
-        sc = dataclasses.replace(sc, pipeline=pipe)
-    rc = sc.render
-    over = {k: v for k, v in (("width", config.render_width), ("height", config.render_height),
-                              ("camera", config.render_camera)) if v is not None}
+        over["pipeline.deadline_ms"] = 1e9  # no wall-clock fallback: results independent of load
+    for key, v in (("width", config.render_width), ("height", config.render_height),
+                   ("camera", config.render_camera)):
+        if v is not None:
+            over[f"render.{key}"] = v
     if over:
-        sc = dataclasses.replace(sc, render=dataclasses.replace(rc, **over))
+        sc = with_overrides(sc, over, f"{sc.source} (environment overrides)")
+        if config.crowd_count is not None:  # a count replaces the file's density
+            sc = dataclasses.replace(sc, crowd=dataclasses.replace(sc.crowd, density_ppsm=None))
     return sc
 
 

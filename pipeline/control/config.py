@@ -5,7 +5,7 @@ Where a default deliberately differs from the thesis the field's comment says so
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Tuple
 
 from pipeline.types import RobotLimits
@@ -181,12 +181,15 @@ class ControlConfig:
 
     controller: str = "nmpc_velocity"
     horizon: int = 20
-    dt_s: float = 0.05
+    # Set by whoever wires the pipeline to a robot (experiments/: the robot spec, the control
+    # period sim.physics.control_dt_s and the step deadline pipeline.deadline_ms); the defaults
+    # serve standalone use.
+    dt_s: float = field(default=0.05, metadata={"derived": "sim.physics.control_dt_s"})
     integrator: str = "rk4"
     solver: str = "fatrop"
     warm_start: bool = True
-    deadline_ms: float = 50.0
-    limits: RobotLimits = RobotLimits()
+    deadline_ms: float = field(default=50.0, metadata={"derived": "pipeline.deadline_ms"})
+    limits: RobotLimits = field(default=RobotLimits(), metadata={"derived": "robot"})
     jit: bool = False
     max_iter: int = 100
     tol: float = 1e-6

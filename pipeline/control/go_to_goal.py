@@ -18,9 +18,11 @@ __all__ = ["GoToGoalConfig", "GoToGoalController"]
 
 @dataclass(frozen=True)
 class GoToGoalConfig:
+    """Gain of the heading error; the period and the limits are the robot's (set by the wiring)."""
+
     k_omega: float = 2.0
-    dt_s: float = 0.05
-    limits: RobotLimits = field(default_factory=RobotLimits)
+    dt_s: float = field(default=0.05, metadata={"derived": "sim.physics.control_dt_s"})
+    limits: RobotLimits = field(default_factory=RobotLimits, metadata={"derived": "robot"})
 
 
 class GoToGoalController:
