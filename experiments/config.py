@@ -93,7 +93,7 @@ class MetricsConfig:
     follow_side: str = field(default="left", metadata={
         "choices": ("left", "right", "behind"), "doc": "side of the target to follow on"})
     band_m: float = field(default=0.75, metadata={
-        "range": "(0, 10]", "doc": "half-width of the following band (m)"})
+        "range": "(0, inf)", "doc": "half-width of the following band (m)"})
     discomfort_m: float = field(default=0.2, metadata={
         "range": "[0, 5]", "doc": "surface distance counted as discomfort (m)"})
 

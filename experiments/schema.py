@@ -100,6 +100,14 @@ def check_range(value: float, spec: str) -> bool:
     return above and below
 
 
+def describe_range(spec: str) -> str:
+    """``"(0, inf)"`` → ``"> 0"``, ``"[0, inf)"`` → ``">= 0"``, otherwise ``"in [a, b]"``."""
+    lo, hi, lo_in, _ = _parse_interval(spec)
+    if math.isinf(hi) and not math.isinf(lo):
+        return f"{'>=' if lo_in else '>'} {spec.strip()[1:].split(',')[0].strip()} (range {spec})"
+    return f"in {spec}"
+
+
 def _convert(value: Any, tp: Any, key: str, source: str) -> Any:
     origin = typing.get_origin(tp)
     args = typing.get_args(tp)
@@ -109,6 +117,9 @@ def _convert(value: Any, tp: Any, key: str, source: str) -> Any:
     if origin in (Union, types.UnionType):
         if value is None and type(None) in args:
             return None
+        inner = [a for a in args if a is not type(None)]
+        if len(inner) == 1:  # Optional[X]: X's own message (it names the nested key)
+            return _convert(value, inner[0], key, source)
         for a in args:
             if a is type(None):
                 continue
@@ -169,7 +180,8 @@ def _check_metadata(f: dataclasses.Field, value: Any, key: str, source: str) -> 
     if spec is not None:
         for x in _numbers(value):
             if not check_range(x, spec):
-                raise ScenarioError(f"{source}: {key}: expected a value in {spec}, got {value!r}")
+                raise ScenarioError(f"{source}: {key}: expected a value {describe_range(spec)}, "
+                                    f"got {value!r}")
     choices = f.metadata.get("choices")
     if choices is not None and value is not None and value not in choices:
         raise ScenarioError(f"{source}: {key}: expected one of {', '.join(map(str, choices))}, "

@@ -35,8 +35,23 @@ def _run_bad(tmp_path, capsys, text):
     [
         ("[pipeline.control]\nhorizon = -1", ("pipeline.control", "horizon", ">= 1")),
         ("[pipeline.control]\nhorizon = 0", ("pipeline.control", "horizon", ">= 1")),
-        ("[pipeline.control]\ndt_s = 0", ("pipeline.control", "dt_s", "> 0")),
-        ("[pipeline.control]\ndt_s = 0.0", ("pipeline.control", "dt_s", "> 0")),
+        ("[pipeline.control]\ndt_s = 0.05", ("pipeline.control.dt_s", "sim.physics.control_dt_s")),
+        ("[pipeline.control]\ndeadline_ms = 9", ("pipeline.control.deadline_ms", "pipeline.deadline_ms")),
+        ("[pipeline.control.limits]\nv_max_mps = 1", ("pipeline.control.limits", "derived", "robot")),
+        ("[pipeline.go_to_goal]\ndt_s = 0.1", ("pipeline.go_to_goal.dt_s", "sim.physics.control_dt_s")),
+        ("[pipeline.planning]\nattractor = 'moon'", ("pipeline.planning", "attractor", "side")),
+        ("[pipeline.planning]\nmax_speed_mps = nan", ("pipeline.planning.max_speed_mps", "finite")),
+        ("[pipeline.perception.kmeans]\nn_clusters = 'ten'", ("pipeline.perception.kmeans.n_clusters", "integer")),
+        ("[pipeline.control.nmpc_velocity]\ngain_set = 'x'", ("pipeline.control", "gain_set", "tuned")),
+        ("[pipeline]\nblind_timeout_s = inf", ("pipeline.blind_timeout_s", "finite")),
+        ("[sim.people_detector]\nmiss_rate = 2.0", ("sim.people_detector", "miss_rate", "[0, 1]")),
+        ("[sim.people_detector]\nrate = 10", ("sim.people_detector.rate", "unknown key", "rate_hz")),
+        ("[robot]\nv_max_mps = inf", ("robot.v_max_mps", "finite")),
+        ("[robot]\nv_max_mps = 0.0", ("robot.v_max_mps", "(0, 10]")),
+        ("[robot]\naccel_max_mps2 = -1.0", ("robot.accel_max_mps2", "(0, 50]")),
+        ("[metrics]\nmax_jerk_mps3 = 1.0", ("metrics.max_jerk_mps3", "unknown key")),
+        ("[metrics]\nlost_target_distance_m = 1.0", ("metrics.lost_target_distance_m", "unknown key")),
+        ("[metrics]\nfollow_side = 'up'", ("metrics.follow_side", "left, right, behind")),
         ("[pipeline.control]\ncontroller = 'magic'", ("pipeline.control", "controller", "nmpc_velocity")),
         ("[pipeline.control]\nhorizont = 5", ("pipeline.control.horizont", "unknown key", "horizon")),
         ("[pipeline]\ndeadline_ms = 0", ("pipeline", "deadline_ms", "> 0")),
@@ -58,6 +73,22 @@ def test_out_of_range_values_name_key_and_range(tmp_path, capsys, extra, needles
     err = _run_bad(tmp_path, capsys, GOOD + "\n" + extra + "\n")
     for n in needles:
         assert n in err, (n, err)
+
+
+@pytest.mark.parametrize("top,needles", [
+    ("source = 'x'", ("source", "unknown key")),
+    ("seed = -1", ("seed", ">= 0")),
+    ("description = 3", ("description", "expected a string")),
+])
+def test_bad_top_level_keys(tmp_path, capsys, top, needles):
+    err = _run_bad(tmp_path, capsys, top + "\n" + GOOD)
+    for n in needles:
+        assert n in err, (n, err)
+
+
+def test_non_finite_duration_is_rejected(tmp_path, capsys):
+    err = _run_bad(tmp_path, capsys, GOOD.replace("duration_s = 0.2", "duration_s = nan"))
+    assert "duration_s" in err and "finite" in err
 
 
 def test_duration_zero_names_range(tmp_path, capsys):
@@ -125,3 +156,33 @@ def test_faults_on_a_controller_without_hooks(tmp_path, capsys):
     err = _run_bad(tmp_path, capsys, GOOD + "\n[pipeline]\ncontroller = 'go_to_goal'\n"
                    "[faults.solver]\nkind = 'fail'\n")
     assert "faults.solver" in err and "fault-injection hooks" in err
+
+
+@pytest.mark.parametrize("extra", [
+    "[pipeline.control]\nhorizon = 0",
+    "[sim.people_detector]\nmiss_rate = 2.0",
+    "[faults.solver]\nkind = 'slow'",
+    "[pipeline.perception]\nmethod = 'magic'",
+])
+def test_bad_sections_are_rejected_before_any_folder_exists(tmp_path, capsys, extra):
+    _run_bad(tmp_path, capsys, GOOD + "\n" + extra + "\n")
+    assert not (tmp_path / "runs").exists()
+
+
+@pytest.mark.parametrize("assignment,needles", [
+    ("robot.v_max_mps=-1", ("robot.v_max_mps", "(0, 10]")),
+    ("robot.v_max_mps=fast", ("robot.v_max_mps", "expected a number")),
+    ("pipeline.control.horizont=5", ("pipeline.control.horizont", "unknown key")),
+    ("nonsense", ("expected KEY=VALUE",)),
+])
+def test_bad_set_override_names_key_and_range(tmp_path, capsys, assignment, needles):
+    path = tmp_path / "ok.toml"
+    path.write_text(GOOD)
+    out = tmp_path / "runs"
+    code = main(["run", str(path), "--out", str(out), "--quiet", "--no-rerun", "--set", assignment])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1, err
+    assert str(path) in err
+    for n in needles:
+        assert n in err, (n, err)
+    assert not out.exists()
