@@ -266,15 +266,12 @@ def thesis_stack_config(ours, perception: str = "kmeans"):
     return dataclasses.replace(ours, perception=per, control=ctl, deadline_ms=1e9)
 
 
-def make_stack(scenario, seed: int, thesis: bool = False, thesis_perception: str = "kmeans",
-               **control_overrides):
+def make_stack(scenario, seed: int, thesis: bool = False, thesis_perception: str = "kmeans"):
     """The scenario's stack (``thesis=False``) or its thesis-equivalent configuration."""
     from experiments.wiring import build_policy
     from pipeline.stack import Stack
 
     cfg = build_policy(scenario, seed).stack.config
-    if control_overrides:
-        cfg = dataclasses.replace(cfg, control=dataclasses.replace(cfg.control, **control_overrides))
     goal = np.asarray(scenario.goal.position, float) if scenario.goal else None
     if not thesis:
         return Stack(cfg, seed=seed, goal_xy=goal)

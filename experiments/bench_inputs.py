@@ -59,20 +59,19 @@ class Recording:
 def bench_scenario(beams: int = 360, n_people: int = 10, name: str = DEFAULT_SCENARIO,
                    duration_s: Optional[float] = None) -> ScenarioConfig:
     """The scenario ``name`` with ``beams`` beams per LIDAR and ``n_people`` people in total."""
-    sc = load_scenario(resolve_scenario(name))
+    path = resolve_scenario(name)
+    sc = load_scenario(path)
     n_target = 1 if sc.target is not None else 0
     n_scripted = len(sc.pedestrians) + n_target
     if sc.crowd is None:
         raise ValueError(f"{name}: the bench scenario needs a [crowd] table")
-    count = max(0, int(n_people) - n_scripted)
-    crowd = dataclasses.replace(sc.crowd, count=count)
-    if getattr(crowd, "density_ppsm", None):
-        crowd = dataclasses.replace(crowd, density_ppsm=None)
-    sim = dataclasses.replace(sc.sim, lidar=dataclasses.replace(sc.sim.lidar, beams=int(beams)))
-    kw = {"crowd": crowd, "sim": sim}
+    over = [("crowd.count", max(0, int(n_people) - n_scripted)), ("sim.lidar.beams", int(beams))]
     if duration_s is not None:
-        kw["duration_s"] = float(duration_s)
-    return dataclasses.replace(sc, **kw)
+        over.append(("duration_s", float(duration_s)))
+    sc = load_scenario(path, over)  # the --set mechanism: validated like the file
+    if sc.crowd.density_ppsm is not None:  # a count replaces the file's density
+        sc = dataclasses.replace(sc, crowd=dataclasses.replace(sc.crowd, density_ppsm=None))
+    return sc
 
 
 def record_frames(beams: int = 360, n_people: int = 10, seconds: float = 5.0, seed: int = 0,

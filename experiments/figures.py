@@ -1,20 +1,21 @@
 """Thesis-style figures: of one run (path, inputs, input derivatives, compute time; thesis ch. 6
 and ch. 8 figure style), or, without a run, the DS streamline figures 5.2–5.17 of chapter 5.
 
-``qolo figures RUN`` reads ``trajectory.npz`` and ``scenario.json`` from a run directory and writes
+``qolo figures RUN`` reads ``trajectory.npz`` and ``config.toml`` from a run directory and writes
 PNGs into ``RUN/figures/`` (or ``--out``).
 """
 
 from __future__ import annotations
 
-import json
 import logging
+import tomllib
 from pathlib import Path
 from typing import List, Optional
 
 import numpy as np
 
 from experiments.schema import ScenarioError
+from sim.config import PhysicsConfig
 
 __all__ = ["write_figures", "plot_run"]
 
@@ -39,14 +40,15 @@ def plot_run(run_dir: Path, out_dir: Path) -> List[Path]:
         raise ScenarioError(f"{run_dir}: not a run directory (no trajectory.npz)")
     d = np.load(traj_path)
     scenario = {}
-    if (run_dir / "scenario.json").is_file():
-        scenario = json.loads((run_dir / "scenario.json").read_text())
+    if (run_dir / "config.toml").is_file():
+        scenario = tomllib.loads((run_dir / "config.toml").read_text(encoding="utf-8"))
     out_dir.mkdir(parents=True, exist_ok=True)
     t = d["t"]
     cmd = d["command"]
     timings = d["timings_ms"] if "timings_ms" in d.files else None
     ctrl_log = {"t_s": t, "pose": d["pose"], "measured_pose": d["pose_estimate"],
-                "v": cmd[:, 0], "omega": cmd[:, 1], "dt_s": np.array(0.05)}
+                "v": cmd[:, 0], "omega": cmd[:, 1], "dt_s": np.array(scenario.get("sim", {}).get("physics", {}).get(
+                    "control_dt_s", PhysicsConfig().control_dt_s))}
     if timings is not None:
         ctrl_log["solve_ms"] = timings[:, 2]
     ellipses = [(ob["center"], ob["semi_axes"] if ob["shape"] == "ellipse" else (ob["radius_m"],) * 2)

@@ -27,6 +27,7 @@ from typing import Any, Dict, List, Optional
 import numpy as np
 
 from experiments.config import MetricsConfig
+from pipeline.types import DEADLINE_MS
 from sim.constants import FOOTPRINT_RADIUS_M
 from sim.robot import footprint_segment
 
@@ -72,7 +73,7 @@ class MetricsRecorder:
     dt_s: float
     goal: Optional[np.ndarray] = None
     goal_tolerance_m: float = 0.3
-    deadline_ms: float = 50.0
+    deadline_ms: float = DEADLINE_MS
     t: List[float] = field(default_factory=list)
     pose: List[np.ndarray] = field(default_factory=list)
     cmd: List[tuple] = field(default_factory=list)

@@ -19,7 +19,7 @@ END = "<!-- config-reference:end -->"
 
 
 def _cell(text: str) -> str:
-    return text.replace("|", "\\|").replace("\n", " ")
+    return text.lstrip("- ").replace("``", "`").replace("|", "\\|").replace("\n", " ")
 
 
 def reference_markdown() -> str:

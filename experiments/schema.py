@@ -378,10 +378,37 @@ def _inner_dataclass(tp: Any) -> Optional[type]:
     return None
 
 
+_FIELD_COMMENT = re.compile(r"^\s+(\w+)\s*:[^#]*#\s*(.+?)\s*$")
+
+
+def _field_comments(cls: type) -> Dict[str, str]:
+    """``name: type = default  # meaning`` comments of a dataclass's source (meanings for fields
+    without ``metadata["doc"]``)."""
+    import inspect
+
+    try:
+        src = inspect.getsource(cls)
+    except (OSError, TypeError):
+        return {}
+    out: Dict[str, str] = {}
+    for line in src.splitlines():
+        m = _FIELD_COMMENT.match(line)
+        if m and not m.group(2).startswith(("noqa", "type:")):
+            out.setdefault(m.group(1), m.group(2))
+    # then the first sentence of the class docstring that names the field (``name``)
+    doc = " ".join((cls.__doc__ or "").split())
+    for sentence in re.split(r"(?<=[.;])\s+|\s+-\s+", doc):
+        for name in re.findall(r"``(\w+)``", sentence):
+            text = sentence if len(sentence) <= 160 else sentence[:157] + "..."
+            out.setdefault(name, text)
+    return out
+
+
 def reference_rows(cls: type, prefix: str = "") -> List[Dict[str, str]]:
     """One row per settable leaf key of ``cls``: key, type, default, range, meaning."""
     rows: List[Dict[str, str]] = []
     hints = typing.get_type_hints(cls)
+    comments = _field_comments(cls)
     for f in _settable(cls):
         key = f"{prefix}{f.name}"
         tp = hints[f.name]
@@ -398,7 +425,7 @@ def reference_rows(cls: type, prefix: str = "") -> List[Dict[str, str]]:
         else:
             shown = "—" if default is None else _scalar(_plain(default))
         rows.append({"key": key, "type": type_name(tp), "default": shown, "range": rng,
-                     "meaning": f.metadata.get("doc", "")})
+                     "meaning": f.metadata.get("doc", comments.get(f.name, ""))})
     return rows
 
 

@@ -26,6 +26,7 @@ from pipeline.perception import Perception, PerceptionConfig
 from pipeline.perception.enlargement import enlarge_obstacles
 from pipeline.planning import DSPlanner, PlannerConfig
 from pipeline.types import (
+    DEADLINE_MS,
     Command,
     CommandStatus,
     Obstacles,
@@ -89,7 +90,8 @@ class StackConfig:
     planning: PlannerConfig = field(default_factory=PlannerConfig)
     control: ControlConfig = field(default_factory=ControlConfig)
     go_to_goal: GoToGoalConfig = field(default_factory=GoToGoalConfig)
-    deadline_ms: float = 50.0
+    deadline_ms: float = field(default=DEADLINE_MS, metadata={
+        "range": "(0, inf)", "doc": "real-time budget of one step (ms); also the solver deadline"})
     field_grid: int = 9
     field_half_width_m: float = 3.0
     blind_timeout_s: float = 0.5

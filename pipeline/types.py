@@ -17,6 +17,8 @@ from typing import Mapping, Optional, Tuple
 import numpy as np
 
 __all__ = [
+    "CONTROL_PERIOD_S",
+    "DEADLINE_MS",
     "RobotLimits",
     "Scan",
     "RobotState",
@@ -73,6 +75,13 @@ def clip_scalar(x, lo, hi):
 
 def _set(obj, name: str, value) -> None:
     object.__setattr__(obj, name, value)
+
+
+#: The control period of the pipeline: 20 Hz (thesis Table 6.2).  Scenarios set it once, as
+#: ``sim.physics.control_dt_s``; the stages' defaults refer to this constant.
+CONTROL_PERIOD_S = 0.05
+#: The real-time budget of one pipeline step, the control period (thesis §3: 20 Hz loop).
+DEADLINE_MS = 50.0
 
 
 @dataclass(frozen=True)
@@ -473,7 +482,7 @@ class Command:
         cls,
         previous_v_mps: float = 0.0,
         previous_omega_radps: float = 0.0,
-        dt_s: float = 0.05,
+        dt_s: float = CONTROL_PERIOD_S,
         limits: RobotLimits = RobotLimits(),
         message: str = "",
     ) -> "Command":

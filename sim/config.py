@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Optional, Tuple
 
-from pipeline.types import RobotLimits
+from pipeline.types import CONTROL_PERIOD_S, RobotLimits
 from sim.crowd.spawn import CrowdSpec
 from sim.pedestrians import PedestrianSpec
 
@@ -40,7 +40,7 @@ class PhysicsConfig:
     integrator: str = "implicitfast"
     drive_dt_s: float = 0.01  # the wheel-command rate limiter runs at 100 Hz
     crowd_dt_s: float = 0.05  # crowd models step at 20 Hz; bodies are interpolated at 100 Hz
-    control_dt_s: float = 0.05  # 20 Hz (thesis Table 6.2)
+    control_dt_s: float = CONTROL_PERIOD_S  # 20 Hz (thesis Table 6.2)
 
     def __post_init__(self) -> None:
         _check(0 < self.timestep_s <= 0.02, "sim.physics.timestep_s", "in (0, 0.02] s")

@@ -8,7 +8,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Tuple
 
-from pipeline.types import RobotLimits
+from pipeline.types import CONTROL_PERIOD_S, DEADLINE_MS, RobotLimits
 
 __all__ = [
     "CONTROLLERS",
@@ -184,11 +184,11 @@ class ControlConfig:
     # Set by whoever wires the pipeline to a robot (experiments/: the robot spec, the control
     # period sim.physics.control_dt_s and the step deadline pipeline.deadline_ms); the defaults
     # serve standalone use.
-    dt_s: float = field(default=0.05, metadata={"derived": "sim.physics.control_dt_s"})
+    dt_s: float = field(default=CONTROL_PERIOD_S, metadata={"derived": "sim.physics.control_dt_s"})
     integrator: str = "rk4"
     solver: str = "fatrop"
     warm_start: bool = True
-    deadline_ms: float = field(default=50.0, metadata={"derived": "pipeline.deadline_ms"})
+    deadline_ms: float = field(default=DEADLINE_MS, metadata={"derived": "pipeline.deadline_ms"})
     limits: RobotLimits = field(default=RobotLimits(), metadata={"derived": "robot"})
     jit: bool = False
     max_iter: int = 100

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pipeline.types import Command, CommandStatus, PlannerOutput, RobotLimits, RobotState, wrap_angle
+from pipeline.types import CONTROL_PERIOD_S, Command, CommandStatus, PlannerOutput, RobotLimits, RobotState, wrap_angle
 
 __all__ = ["GoToGoalConfig", "GoToGoalController"]
 
@@ -21,7 +21,7 @@ class GoToGoalConfig:
     """Gain of the heading error; the period and the limits are the robot's (set by the wiring)."""
 
     k_omega: float = 2.0
-    dt_s: float = field(default=0.05, metadata={"derived": "sim.physics.control_dt_s"})
+    dt_s: float = field(default=CONTROL_PERIOD_S, metadata={"derived": "sim.physics.control_dt_s"})
     limits: RobotLimits = field(default_factory=RobotLimits, metadata={"derived": "robot"})
 
 

@@ -8,14 +8,13 @@ along the coasted target.
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import math
 
 import numpy as np
 import pytest
 
-from experiments.config import load_scenario, resolve_scenario
+from experiments.config import load_scenario, resolve_scenario, with_overrides
 from experiments.runner import run_episode
 from experiments.wiring import build_policy
 from pipeline.stack import Stack, StackConfig
@@ -40,7 +39,7 @@ class _MsgRecorder(_Recorder):
 def blind_run(tmp_path_factory):
     """``fault_lidar_dropout``'s scene with one 3 s total scan loss (``remove = true``) at 4 s."""
     sc = load_scenario(resolve_scenario("fault_lidar_dropout"))
-    sc = dataclasses.replace(sc, duration_s=END_S, faults={"lidar_dropout": {
+    sc = with_overrides(sc, {"duration_s": END_S, "faults.lidar_dropout": {
         "start_s": LOSS_START, "duration_s": LOSS_S, "remove": True}})
     pol = _MsgRecorder(build_policy(sc, sc.seed))
     logger = logging.getLogger("pipeline.stack")

@@ -45,8 +45,7 @@ CASES = {
 
 def _run(name, tmp_path):
     data = tomllib.loads(list_scenarios()[name].read_text())
-    ctrl = data.setdefault("pipeline", {}).setdefault("control", {})
-    ctrl["deadline_ms"] = 1.0e4  # 10 s: valid as a solver time limit too
+    data.setdefault("pipeline", {})["deadline_ms"] = 1.0e4  # 10 s: valid as a solver time limit too
     sc = parse_scenario(data, name)
     return run_episode(sc, seed=0, out_dir=tmp_path / name, rerun=False).metrics
 

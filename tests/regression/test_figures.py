@@ -11,7 +11,7 @@ def test_figures_of_a_run_are_written(tmp_path, capsys):
     data = tomllib.loads(list_scenarios()["thesis_ch6_static_ellipses"].read_text())
     data["duration_s"] = 2.0
     res = run_episode(parse_scenario(data, "t"), seed=0, out_dir=tmp_path / "run", rerun=False)
-    assert (res.out_dir / "scenario.json").is_file()
+    assert (res.out_dir / "config.toml").is_file()
     assert main(["figures", str(res.out_dir)]) == 0
     written = capsys.readouterr().out.split()
     names = {p.rsplit("/", 1)[-1] for p in written}

@@ -1,0 +1,58 @@
+"""A run folder's config.toml reproduces the run, and the robot's limits bind the whole pipeline.
+
+- ``qolo run RUN/config.toml`` gives the same metrics.json as the run that wrote it (apart from
+  the wall-clock fields ``compute``, ``realtime_factor``, ``wall_time_s``);
+- with ``[robot] v_max_mps = 0.4`` no command above 0.4 m/s is ever issued, whichever controller,
+  even when the DS planner asks for 1 m/s.
+"""
+
+from __future__ import annotations
+
+import json
+import tomllib
+
+import numpy as np
+import pytest
+
+from experiments.cli import main
+
+WALL_CLOCK = ("compute", "realtime_factor", "wall_time_s")
+
+
+def _metrics(run_dir):
+    m = json.loads((run_dir / "metrics.json").read_text())
+    return {k: v for k, v in m.items() if k not in WALL_CLOCK}
+
+
+def test_run_is_reproduced_from_its_own_config_toml(tmp_path, capsys):
+    common = ["--quiet", "--no-rerun"]
+    assert main(["run", "demo_crowd_follow", "--seed", "3", "--out", str(tmp_path / "a"),
+                 "--set", "duration_s=2.0", "--set", "pipeline.deadline_ms=10000",
+                 "--set", "sim.noise.input_frac=0.05", *common]) == 0
+    first = tmp_path / "a" / "demo_crowd_follow" / "3"
+    cfg = tomllib.loads((first / "config.toml").read_text())
+    assert cfg["seed"] == 3 and cfg["duration_s"] == 2.0 and cfg["sim"]["noise"]["input_frac"] == 0.05
+    assert not (first / "scenario.json").exists()
+    assert main(["run", str(first / "config.toml"), "--out", str(tmp_path / "b"), *common]) == 0
+    second = tmp_path / "b" / "demo_crowd_follow" / "3"
+    assert _metrics(second) == _metrics(first)
+    assert (second / "config.toml").read_text().split("\n", 2)[2] == \
+        (first / "config.toml").read_text().split("\n", 2)[2]  # same tree (header names the source)
+    capsys.readouterr()
+
+
+@pytest.mark.parametrize("controller", [
+    ["--set", "pipeline.control.controller=nmpc_velocity"],
+    ["--set", "pipeline.control.controller=stabilized_feedback"],
+    ["--set", "pipeline.controller=go_to_goal"],
+])
+def test_robot_speed_limit_binds_every_command(tmp_path, capsys, controller):
+    assert main(["run", "thesis_ch6_static_ellipses", "--out", str(tmp_path), "--quiet",
+                 "--no-rerun", "--set", "duration_s=4.0", "--set", "robot.v_max_mps=0.4",
+                 "--set", "pipeline.planning.max_speed_mps=1.0", *controller]) == 0
+    capsys.readouterr()
+    d = np.load(tmp_path / "thesis_ch6_static_ellipses" / "0" / "trajectory.npz")
+    v = d["command"][:, 0]
+    assert np.all(np.isfinite(v))
+    assert v.max() <= 0.4 + 1e-9, v.max()
+    assert v.max() > 0.3  # the limit is what binds (the planner asks for more)
