@@ -179,20 +179,25 @@ class ControlConfig:
     3–7 s; off by default).  ``max_iter`` bounds the solver's work so that an overrun is bounded.
     """
 
-    controller: str = "nmpc_velocity"
-    horizon: int = 20
+    controller: str = field(default="nmpc_velocity", metadata={
+        "choices": CONTROLLERS, "doc": "the low-level controller (thesis ch. 6)"})
+    horizon: int = field(default=20, metadata={"range": "[1, inf)",
+                                               "doc": "MPC horizon N (steps of the control period)"})
     # Set by whoever wires the pipeline to a robot (experiments/: the robot spec, the control
     # period sim.physics.control_dt_s and the step deadline pipeline.deadline_ms); the defaults
     # serve standalone use.
     dt_s: float = field(default=CONTROL_PERIOD_S, metadata={"derived": "sim.physics.control_dt_s"})
-    integrator: str = "rk4"
-    solver: str = "fatrop"
+    integrator: str = field(default="rk4", metadata={"choices": ("euler", "rk4"),
+                                                      "doc": "discretisation of the unicycle"})
+    solver: str = field(default="fatrop", metadata={"choices": SOLVERS,
+                                                    "doc": "NLP solver of the nMPC"})
     warm_start: bool = True
     deadline_ms: float = field(default=DEADLINE_MS, metadata={"derived": "pipeline.deadline_ms"})
     limits: RobotLimits = field(default=RobotLimits(), metadata={"derived": "robot"})
     jit: bool = False
-    max_iter: int = 100
-    tol: float = 1e-6
+    max_iter: int = field(default=100, metadata={"range": "[1, inf)",
+                                                 "doc": "solver iteration cap (bounds overruns)"})
+    tol: float = field(default=1e-6, metadata={"range": "(0, inf)", "doc": "solver tolerance"})
     nmpc_velocity: NmpcVelocityConfig = NmpcVelocityConfig()
     nmpc_position: NmpcPositionConfig = NmpcPositionConfig()
     bounded_mpc: BoundedMpcConfig = BoundedMpcConfig()

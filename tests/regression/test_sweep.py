@@ -155,6 +155,17 @@ def test_validation_errors_name_file_and_key(tmp_path):
     from experiments.cli import main
 
     assert main(["sweep", str(bad_key), "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    # every grid value of every section is validated up front: nothing runs, nothing is written
+    bad_late = _write(tmp_path, "bad3.toml", """
+        scenarios = ["short.toml"]
+        [grid]
+        robot.v_max_mps = [0.5, 1.0]
+        sim.people_detector.miss_rate = [0.1, 2.0]
+    """)
+    with pytest.raises(ScenarioError, match=r"bad3\.toml.*sim\.people_detector.*miss_rate"):
+        expand_cells(load_sweep(bad_late))
+    assert main(["sweep", str(bad_late), "--out", str(tmp_path / "o3"), "--quiet"]) == 2
+    assert not (tmp_path / "o3").exists()
 
 
 def test_cell_ids_deterministic(tmp_path):
