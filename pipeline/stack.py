@@ -84,7 +84,8 @@ class StackConfig:
 
     perception_source: str = "lidar"
     target_source: str = "perception"
-    target_exclusion_m: float = 0.6
+    target_exclusion_m: float = field(default=0.6, metadata={
+        "range": "[0, 10]", "doc": "LIDAR tracks this close to a ground-truth target are dropped (m)"})
     controller: Optional[str] = None
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
     planning: PlannerConfig = field(default_factory=PlannerConfig)
@@ -92,9 +93,12 @@ class StackConfig:
     go_to_goal: GoToGoalConfig = field(default_factory=GoToGoalConfig)
     deadline_ms: float = field(default=DEADLINE_MS, metadata={
         "range": "(0, inf)", "doc": "real-time budget of one step (ms); also the solver deadline"})
-    field_grid: int = 9
-    field_half_width_m: float = 3.0
-    blind_timeout_s: float = 0.5
+    field_grid: int = field(default=9, metadata={"range": "[0, 64]",
+                                                 "doc": "n×n DS-field arrows in the recording"})
+    field_half_width_m: float = field(default=3.0, metadata={"range": "(0, 50]",
+                                                             "doc": "half width of that grid (m)"})
+    blind_timeout_s: float = field(default=0.5, metadata={
+        "range": "[0, 60]", "doc": "brake after this long without usable LIDAR data (s)"})
 
     def __post_init__(self) -> None:
         if self.perception_source not in PERCEPTION_SOURCES:

@@ -43,6 +43,8 @@ def test_run_is_reproduced_from_its_own_config_toml(tmp_path, capsys):
 
 @pytest.mark.parametrize("controller", [
     ["--set", "pipeline.control.controller=nmpc_velocity"],
+    ["--set", "pipeline.control.controller=nmpc_position"],
+    ["--set", "pipeline.control.controller=bounded_mpc"],
     ["--set", "pipeline.control.controller=stabilized_feedback"],
     ["--set", "pipeline.controller=go_to_goal"],
 ])
