@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from experiments.cli import main
+from sim.config import TABLE_6_1, PhysicsConfig
 
 WALL_CLOCK = ("compute", "realtime_factor", "wall_time_s")
 
@@ -58,3 +59,21 @@ def test_robot_speed_limit_binds_every_command(tmp_path, capsys, controller):
     assert np.all(np.isfinite(v))
     assert v.max() <= 0.4 + 1e-9, v.max()
     assert v.max() > 0.3  # the limit is what binds (the planner asks for more)
+
+
+@pytest.mark.parametrize("rate_limit", [True, False])
+def test_rate_limit_key_switches_the_acceleration_limits_in_closed_loop(tmp_path, capsys, rate_limit):
+    """``robot.rate_limit = false``: speed limits only (thesis §6.4.1 Test 1), drive and MPC."""
+    flag = "true" if rate_limit else "false"
+    assert main(["run", "thesis_ch8_sim_target_test1", "--out", str(tmp_path), "--quiet",
+                 "--no-rerun", "--set", "duration_s=3.0", "--set", f"robot.rate_limit={flag}"]) == 0
+    capsys.readouterr()
+    d = np.load(tmp_path / "thesis_ch8_sim_target_test1" / "0" / "trajectory.npz")
+    cmd = d["command"]
+    assert np.all(np.isfinite(cmd)) and np.all(np.abs(cmd[:, 0]) <= TABLE_6_1.v_max_mps + 1e-9)
+    accel = np.abs(np.diff(cmd, axis=0)).max(axis=0) / PhysicsConfig().control_dt_s
+    a_max = np.array([TABLE_6_1.accel_max_mps2, TABLE_6_1.ang_accel_max_radps2])
+    if rate_limit:
+        assert np.all(accel <= a_max + 1e-6), accel
+    else:
+        assert np.any(accel > a_max), accel  # the MPC uses the freedom
