@@ -292,8 +292,11 @@ def _emit(table: Mapping[str, Any], path: List[str], lines: List[str]) -> None:
     for k, v in subs:
         p = path + [_key(k)]
         if isinstance(v, dict):
-            lines.append("")
-            lines.append(f"[{'.'.join(p)}]")
+            only_tables = bool(v) and all(isinstance(x, dict) or _is_table_array(x)
+                                          for x in v.values())
+            if not only_tables:  # a header of sub-tables only is implied by theirs
+                lines.append("")
+                lines.append(f"[{'.'.join(p)}]")
             _emit(v, p, lines)
         else:
             for item in v:
