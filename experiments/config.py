@@ -118,13 +118,16 @@ def derive_pipeline(pipeline: StackConfig, robot: RobotSpec, physics: PhysicsCon
     """The pipeline with the robot's limits, the control period and the deadline filled in.
 
     The controllers' (and the go-to-goal baseline's) limits are ``robot.limits()``, their period
-    ``sim.physics.control_dt_s``, the solver deadline ``pipeline.deadline_ms``: one definition
-    each, whatever the pipeline's standalone defaults are.
+    ``sim.physics.control_dt_s``, the solver deadline ``pipeline.deadline_ms`` and what it is judged
+    on (``pipeline.deadline_clock``, ``pipeline.model_solve_ms``): one definition each, whatever
+    the pipeline's standalone defaults are.
     """
     lim = robot.limits()
     dt = physics.control_dt_s
     control = dataclasses.replace(pipeline.control, limits=lim, dt_s=dt,
-                                  deadline_ms=pipeline.deadline_ms)
+                                  deadline_ms=pipeline.deadline_ms,
+                                  deadline_clock=pipeline.deadline_clock,
+                                  model_solve_ms=pipeline.model_solve_ms)
     g2g = dataclasses.replace(pipeline.go_to_goal, limits=lim, dt_s=dt)
     return dataclasses.replace(pipeline, control=control, go_to_goal=g2g)
 

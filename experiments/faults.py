@@ -26,7 +26,7 @@ while active it hits each control step with ``probability``.  Kinds and their ow
                           ±``jump_rad`` (drawn once per window); ``mode = "nan"`` makes it NaN
 ``solver``                the controller's solve is reported failed (``kind = "fail"``), returns
                           NaN (``"nan"``) or raises (``"exception"``)
-``deadline_overrun``      the solve takes ``delay_ms`` longer (sleep inside the timed section)
+``deadline_overrun``      the solve takes ``delay_ms`` longer (modelled; slept with deadline_clock "wall")
 ``stage_exception``       the ``stage`` (perception | planning | control) raises inside the stack
 ========================  ==================================================================
 

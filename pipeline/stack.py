@@ -26,6 +26,7 @@ from pipeline.perception import Perception, PerceptionConfig
 from pipeline.perception.enlargement import enlarge_obstacles
 from pipeline.planning import DSPlanner, PlannerConfig
 from pipeline.types import (
+    DEADLINE_CLOCKS,
     DEADLINE_MS,
     Command,
     CommandStatus,
@@ -93,6 +94,12 @@ class StackConfig:
     go_to_goal: GoToGoalConfig = field(default_factory=GoToGoalConfig)
     deadline_ms: float = field(default=DEADLINE_MS, metadata={
         "range": "(0, inf)", "doc": "real-time budget of one step (ms); also the solver deadline"})
+    deadline_clock: str = field(default="model", metadata={
+        "choices": DEADLINE_CLOCKS,
+        "doc": "what the deadline is judged on: 'model' (deterministic modelled compute time) or "
+               "'wall' (measured wall-clock: real-time emulation, results depend on machine load)"})
+    model_solve_ms: float = field(default=0.0, metadata={
+        "range": "[0, inf)", "doc": "modelled controller compute time per step with deadline_clock = 'model' (ms)"})
     field_grid: int = field(default=9, metadata={"range": "[0, 64]",
                                                  "doc": "n×n DS-field arrows in the recording"})
     field_half_width_m: float = field(default=3.0, metadata={"range": "(0, 50]",
@@ -111,6 +118,10 @@ class StackConfig:
             raise ValueError("controller: must be 'go_to_goal' or omitted (then control.controller)")
         if not self.deadline_ms > 0:
             raise ValueError("deadline_ms: must be > 0")
+        if self.deadline_clock not in DEADLINE_CLOCKS:
+            raise ValueError(f"deadline_clock: must be one of {', '.join(DEADLINE_CLOCKS)}")
+        if not (np.isfinite(self.model_solve_ms) and self.model_solve_ms >= 0):
+            raise ValueError("model_solve_ms: must be finite and >= 0")
         if not 0 <= self.field_grid <= 64:
             raise ValueError("field_grid: must be in [0, 64]")
         if not (np.isfinite(self.blind_timeout_s) and self.blind_timeout_s >= 0):
@@ -327,7 +338,10 @@ class Stack:
             cmd = self._brake(f"controller exception: {exc}")
         t3 = time.perf_counter()
         total_ms = (t3 - t0) * 1e3
-        if total_ms > cfg.deadline_ms:
+        # The step's compute time as judged: perception and planning are not modelled (0 ms), so a
+        # modelled step overruns exactly when its controller's modelled solve does.
+        judged_ms = total_ms if cfg.deadline_clock == "wall" else cmd.judged_ms
+        if judged_ms > cfg.deadline_ms:
             self.fault_counts["deadline"] = self.fault_counts.get("deadline", 0) + 1
         lim = cfg.control.limits
         v, w = lim.clip(cmd.v_mps, cmd.omega_radps)

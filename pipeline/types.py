@@ -18,6 +18,7 @@ import numpy as np
 
 __all__ = [
     "CONTROL_PERIOD_S",
+    "DEADLINE_CLOCKS",
     "DEADLINE_MS",
     "RobotLimits",
     "Scan",
@@ -82,6 +83,11 @@ def _set(obj, name: str, value) -> None:
 CONTROL_PERIOD_S = 0.05
 #: The real-time budget of one pipeline step, the control period (thesis §3: 20 Hz loop).
 DEADLINE_MS = 50.0
+#: What the deadline is judged on.  "model" (default): a deterministic compute-time model — each
+#: solve takes the configured modelled time (0 ms unless set) plus any injected delay — so a run
+#: is the same on an idle and on a loaded machine.  "wall": the measured wall-clock time
+#: (real-time emulation; results then depend on the machine and its load).
+DEADLINE_CLOCKS = ("model", "wall")
 
 
 @dataclass(frozen=True)
@@ -444,7 +450,9 @@ class Command:
     """A velocity command for the unicycle (Eq. 3.2) and how it was obtained.
 
     ``horizon_states[k] = (x, y, θ)`` and ``horizon_inputs[k] = (v, ω)`` are the controller's
-    predicted plan (None for controllers without one).  ``solve_ms`` is the controller's own time.
+    predicted plan (None for controllers without one).  ``solve_ms`` is the controller's own
+    wall-clock time; ``judged_ms`` the time its deadline was judged on (the modelled compute time,
+    or ``solve_ms`` with ``deadline_clock = "wall"``).
     The constructor refuses NaN/inf commands: a stage that cannot produce a finite command must
     return ``Command.brake(...)``.
     """
@@ -456,6 +464,7 @@ class Command:
     horizon_inputs: Optional[np.ndarray] = None
     solve_ms: float = 0.0
     message: str = ""
+    judged_ms: float = 0.0
 
     def __post_init__(self) -> None:
         v, w = float(self.v_mps), float(self.omega_radps)

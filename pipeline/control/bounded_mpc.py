@@ -85,7 +85,10 @@ class BoundedMpcQP:
         self.solver.setup(
             self.P, q0, self.A, l0, u0, verbose=False, eps_abs=c.eps_abs, eps_rel=c.eps_rel,
             max_iter=c.max_iter, warm_starting=True, polishing=False,
-            time_limit=min(float(config.deadline_ms) / 1000.0, 1.0e3),  # osqp rejects 0 (1.x)
+            # A wall-clock limit only in real-time emulation (it makes the result load-dependent);
+            # osqp 1.x rejects 0, so "no limit" is 1000 s.
+            time_limit=(min(float(config.deadline_ms) / 1000.0, 1.0e3)
+                        if config.deadline_clock == "wall" else 1.0e3),
         )
 
     def _vectors(self, x0: np.ndarray, x_ref: np.ndarray):

@@ -8,7 +8,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Tuple
 
-from pipeline.types import CONTROL_PERIOD_S, DEADLINE_MS, RobotLimits
+from pipeline.types import CONTROL_PERIOD_S, DEADLINE_CLOCKS, DEADLINE_MS, RobotLimits
 
 __all__ = [
     "CONTROLLERS",
@@ -159,8 +159,8 @@ class FaultInjection:
 
     Step indices count calls to ``step`` since the last ``reset`` (0-based).
     ``fail_steps``: the solver is reported failed; ``nan_steps``: the solution is replaced by NaN;
-    ``delay_steps``: ``delay_ms`` of sleep is added inside the timed section (an overrun when it
-    exceeds the deadline); ``raise_steps``: the solve raises an exception.
+    ``delay_steps``: the solve takes ``delay_ms`` longer, an overrun when that exceeds the deadline
+    (added to the modelled compute time, or slept with ``deadline_clock = "wall"``); ``raise_steps``: the solve raises an exception.
     """
 
     fail_steps: Tuple[int, ...] = ()
@@ -193,6 +193,8 @@ class ControlConfig:
                                                     "doc": "NLP solver of the nMPC"})
     warm_start: bool = True
     deadline_ms: float = field(default=DEADLINE_MS, metadata={"derived": "pipeline.deadline_ms"})
+    deadline_clock: str = field(default="model", metadata={"derived": "pipeline.deadline_clock"})
+    model_solve_ms: float = field(default=0.0, metadata={"derived": "pipeline.model_solve_ms"})
     limits: RobotLimits = field(default=RobotLimits(), metadata={"derived": "robot"})
     jit: bool = False
     max_iter: int = field(default=100, metadata={"range": "[1, inf)",

@@ -6,9 +6,11 @@
   they *issued*, not the measured twist (which is noisy); after :meth:`reset` the first step uses
   the measured twist, clipped to the limits;
 * validation of the inputs (non-finite state or DS velocity → fallback);
-* the deadline: the solve is timed; a result that arrives after ``deadline_ms`` is discarded
-  (the solver cannot be pre-empted, its work is bounded by ``max_iter``) — the robot then uses
-  what it would have used had the controller not answered in time;
+* the deadline: a result whose compute time exceeds ``deadline_ms`` is discarded (the solver
+  cannot be pre-empted, its work is bounded by ``max_iter``) — the robot then uses what it would
+  have used had the controller not answered in time.  The compute time is modelled by default
+  (``deadline_clock = "model"``: ``model_solve_ms`` plus any injected delay, so the outcome does not
+  depend on the machine or its load); ``"wall"`` judges the measured time (real-time emulation);
 * the fallback: the previous plan shifted by one step (status FALLBACK) while it lasts, otherwise
   a bounded brake at the acceleration limits (``Command.brake``, status BRAKE);
 * the final safety net: every command is clipped to the Table 6.1 speed limits and to the
@@ -98,7 +100,7 @@ class GuardedController:
         self._pending.extend([("nan", 0.0)] * count)
 
     def inject_delay(self, delay_ms: float, count: int = 1) -> None:
-        """The next ``count`` solves take ``delay_ms`` longer (sleep inside the timed section)."""
+        """The next ``count`` solves take ``delay_ms`` longer (modelled, or slept with "wall")."""
         self._pending.extend([("delay", float(delay_ms))] * count)
 
     def inject_exception(self, count: int = 1) -> None:
@@ -114,6 +116,7 @@ class GuardedController:
         t0 = time.perf_counter()
         prev = self._prev if self._prev is not None else self.limits.clip(*state.twist)
         fault, delay_ms = self._fault_for_step()
+        wall = self.config.deadline_clock == "wall"
         raw: Optional[RawSolution] = None
         reason = ""
         try:
@@ -123,7 +126,7 @@ class GuardedController:
                 raise RuntimeError("injected exception")
             else:
                 raw = self._solve(state, plan, t_s, prev)
-                if fault == "delay":
+                if fault == "delay" and wall:
                     time.sleep(delay_ms / 1000.0)
                 if fault == "fail":
                     raw.ok = False
@@ -140,6 +143,8 @@ class GuardedController:
                 _LOG.debug("%s: solve raised %r", self.name, exc)
             raw = None
         elapsed_ms = (time.perf_counter() - t0) * 1000.0
+        judged_ms = elapsed_ms if wall else self.config.model_solve_ms + (
+            delay_ms if fault == "delay" else 0.0)
         self._step_index += 1
 
         if raw is not None and not reason:
@@ -150,8 +155,9 @@ class GuardedController:
                 reason = f"solver failure: {raw.message}" if raw.message else "solver failure"
             elif not finite:
                 reason = f"non-finite solution {raw.message}".strip()
-            elif elapsed_ms > self.config.deadline_ms:
-                reason = f"overrun: {elapsed_ms:.2f} ms > deadline {self.config.deadline_ms:.2f} ms"
+            elif judged_ms > self.config.deadline_ms:
+                reason = (f"overrun: {judged_ms:.2f} ms ({self.config.deadline_clock}) > "
+                          f"deadline {self.config.deadline_ms:.2f} ms")
         if not reason:
             v, w = rate_limit(raw.v_mps, raw.omega_radps, prev, self.dt_s, self.limits)
             self._plan_states = raw.horizon_states
@@ -167,6 +173,7 @@ class GuardedController:
                 horizon_inputs=raw.horizon_inputs,
                 solve_ms=total_ms,
                 message=raw.message,
+                judged_ms=judged_ms,
             )
         self._on_failure()
         cmd = self._fallback(prev, reason)
@@ -180,6 +187,7 @@ class GuardedController:
             horizon_inputs=cmd.horizon_inputs,
             solve_ms=total_ms,
             message=cmd.message,
+            judged_ms=judged_ms,
         )
 
     # ------------------------------------------------------------------ internals

@@ -336,7 +336,8 @@ class _NmpcController(GuardedController):
         self.problem = problem or NmpcProblem(
             self.kind, config.horizon, config.dt_s, config.integrator, config.solver,
             config.limits, config.max_iter, config.tol, config.jit, sub.accel_weight,
-            sub.jerk_limits, config.deadline_ms / 1000.0,
+            sub.jerk_limits,
+            config.deadline_ms / 1000.0 if config.deadline_clock == "wall" else None,
         )
         self._w_prev: Optional[np.ndarray] = None
         self._prev_prev: Optional[np.ndarray] = None

@@ -28,7 +28,6 @@ def _run(tmp_path, seed, tag):
     m = json.loads((res.out_dir / "metrics.json").read_text())
     traj = np.load(res.out_dir / "trajectory.npz")
     m = {k: v for k, v in m.items() if k not in TIMING_KEYS}
-    m["pipeline"]["fault_counts"].pop("deadline", None)  # wall-clock: a loaded machine may miss one
     return m, traj
 
 

@@ -234,9 +234,9 @@ def test_solver_failure_nan_exception_and_overrun_fall_back_and_are_counted(tmp_
         assert w and all(r["status"] in ("fallback", "brake") for r in w), (t0, t1)
     nan_w = _window(rows, 4.0, 5.0)
     assert sum(r["status"] != "ok" for r in nan_w) >= 3  # probability 0.5
-    # every injected 80 ms overrun counts; on a loaded machine a few natural ones may add to it
-    assert m["pipeline"]["fault_counts"]["deadline"] >= _n(rows, 8.0, 9.0)
-    assert m["compute"]["deadline_misses"] >= _n(rows, 8.0, 9.0)
+    # the deadline is judged on the modelled compute time: exactly the injected 80 ms overruns count,
+    # however loaded the machine is (wall-clock misses are reported apart, under compute)
+    assert m["pipeline"]["fault_counts"]["deadline"] == _n(rows, 8.0, 9.0)
     assert m["solver_failures"] >= 60
     # the fallback brakes when no shifted plan is left: speed falls at most at the accel limit
     for a, b in zip(rows, rows[1:]):

@@ -82,12 +82,23 @@ def test_injected_overrun_is_discarded(controllers, kind):
     _assert_bounded(cmd, (last.v_mps, last.omega_radps))
 
 
-def test_overrun_without_previous_plan_brakes():
-    ctl = make_controller(ControlConfig(controller="stabilized_feedback", deadline_ms=1e-6))
+@pytest.mark.parametrize("clock,extra", [("model", {"model_solve_ms": 2.0}), ("wall", {})])
+def test_overrun_without_previous_plan_brakes(clock, extra):
+    # "model": a modelled 2 ms solve against a 1 ms budget; "wall": no real solve fits in 1 ns
+    deadline = 1.0 if clock == "model" else 1e-6
+    ctl = make_controller(ControlConfig(controller="stabilized_feedback", deadline_ms=deadline,
+                                        deadline_clock=clock, **extra))
     cmd = ctl.step(_state(twist=(1.0, -1.0)), PLAN, 0.0)
     assert cmd.status in (CommandStatus.FALLBACK, CommandStatus.BRAKE)
-    assert "overrun" in cmd.message
+    assert "overrun" in cmd.message and f"({clock})" in cmd.message
     _assert_bounded(cmd, (1.0, -1.0))
+
+
+def test_modelled_deadline_ignores_the_real_solve_time():
+    # a budget no real solve meets; with the modelled clock (0 ms per solve) nothing overruns
+    ctl = make_controller(ControlConfig(controller="stabilized_feedback", deadline_ms=1e-6))
+    cmd = ctl.step(_state(twist=(0.5, 0.0)), PLAN, 0.0)
+    assert cmd.status == CommandStatus.OK and cmd.judged_ms == 0.0 and cmd.solve_ms > 0.0
 
 
 @pytest.mark.parametrize("fault", ["nan", "exception"])
