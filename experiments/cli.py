@@ -1,4 +1,4 @@
-"""The ``qolo`` command line: run, demo, config, scenarios, figures, sweep, bench, soak.
+"""The ``qolo`` command line: run, demo, config, scenarios, figures, sweep, regress, bench, soak.
 
 Exit codes: 0 success, 2 bad input (scenario/config), 1 anything else.
 """
@@ -121,6 +121,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return run_sweep_cli(args)
 
 
+def cmd_regress(args: argparse.Namespace) -> int:
+    from experiments.regress import run_regress_cli
+
+    return run_regress_cli(args)
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from experiments.bench import run_bench_cli
 
@@ -174,6 +180,16 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--address", default=None, help="Ray cluster address (backend ray)")
     sw.add_argument("--workers", type=int, default=None, help="local workers (default: cores)")
     sw.add_argument("--quiet", action="store_true")
+    rg = sub.add_parser("regress", help="regression gates: a suite of scenarios x seeds vs a baseline")
+    rg.add_argument("suite", nargs="?", default="default",
+                    help="a suite file (.toml) or a name from experiments/suites/ (default: default)")
+    rg.add_argument("--baseline", default=None, help="baseline JSON (default: the suite's own)")
+    rg.add_argument("--update", action="store_true", help="rewrite the baseline from this run")
+    rg.add_argument("--out", default=None, help="output folder (default: runs/regress/<suite>)")
+    rg.add_argument("--workers", type=int, default=None, help="local workers (default: cores)")
+    rg.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a dotted key in every case (repeatable), e.g. to gate a change")
+    rg.add_argument("--quiet", action="store_true")
     b = sub.add_parser("bench", help="time every stage and the full step against thesis baselines")
     b.add_argument("--quick", action="store_true", help="fewer repeats (< 2 minutes)")
     b.add_argument("--json", default=None, help="write the results as JSON to this file")
@@ -204,6 +220,8 @@ def main(argv: Optional[List[str]] = None) -> int:
             return cmd_figures(args)
         if args.command == "sweep":
             return cmd_sweep(args)
+        if args.command == "regress":
+            return cmd_regress(args)
         if args.command == "bench":
             return cmd_bench(args)
         if args.command == "soak":
