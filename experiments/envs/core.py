@@ -296,6 +296,7 @@ class QoloCore:
         self._pipeline_cmd = np.zeros(2)
         self._outcome: Optional[StepOutcome] = None
         self._collisions = 0
+        self._failed = False
         return self._sense()
 
     def command_from_action(self, action) -> np.ndarray:
@@ -311,18 +312,40 @@ class QoloCore:
         return np.array([np.clip(a[0], *self.v_limits), np.clip(a[1], -self.omega_max, self.omega_max)])
 
     def step(self, action) -> Tuple[Dict[str, np.ndarray], float, bool, bool, Dict[str, Any]]:
-        """Apply ``action`` for one control period: (obs, reward, terminated, truncated, info)."""
+        """Apply ``action`` for one control period: (obs, reward, terminated, truncated, info).
+
+        The three phases are public so that the dm_control environment (``experiments.envs.dmc``)
+        runs them from its ``Task`` and ``Physics`` hooks: one episode loop for both APIs.
+        """
+        self.apply_action(action)
+        self.advance()
+        return self.finish_step()
+
+    def apply_action(self, action) -> np.ndarray:
+        """Phase 1: the action becomes the command held by the drive for the next period."""
         if self.world is None:
             raise RuntimeError("step() before reset()")
-        w = self.world
         cmd = self.command_from_action(action)
-        w.set_command(float(cmd[0]), float(cmd[1]))
-        failed = False
+        self.world.set_command(float(cmd[0]), float(cmd[1]))
+        self._last_cmd = cmd
+        self._failed = False
+        return cmd
+
+    def advance(self, duration_s: Optional[float] = None) -> None:
+        """Phase 2: the world advances one control period (or ``duration_s``) under the command."""
+        if self.world is None:
+            raise RuntimeError("step() before reset()")
         try:
-            w.advance()
+            self.world.advance(duration_s)
         except FloatingPointError as exc:
             log.warning("episode seed %s: %s; terminating", self.episode_seed, exc)
-            failed = True
+            self._failed = True
+
+    def finish_step(self) -> Tuple[Dict[str, np.ndarray], float, bool, bool, Dict[str, Any]]:
+        """Phase 3: reward and terminations on the ground truth, then the next observation."""
+        w = self.world
+        failed = self._failed
+        cmd = self._last_cmd
         self._steps += 1
         truth = w.robot_truth()
         peds = w.pedestrians()
@@ -332,7 +355,6 @@ class QoloCore:
                                  contacts.pedestrians, contacts.obstacles, physics_failed=failed)
         self._outcome = out
         self._collisions += out.new_collisions
-        self._last_cmd = cmd
         truncated = (not out.terminated) and self._steps >= self.max_steps
         obs = self._sense(truth) if not failed else self._zero_obs()
         info = self.step_info(out)
@@ -351,6 +373,11 @@ class QoloCore:
             "sim_time_s": float(self.world.time_s) if self.world else 0.0,
             "episode_seed": int(self.episode_seed if self.episode_seed is not None else -1),
         }
+
+    @property
+    def last_scans(self) -> Tuple[Any, ...]:
+        """The LIDAR scans of the last observation (``pipeline.types.Scan``, one per sensor)."""
+        return tuple(self._scans) if self.world is not None else ()
 
     # ------------------------------------------------------------------ sensing
     def _sense(self, truth: Optional[RobotState] = None) -> Dict[str, np.ndarray]:

@@ -6,7 +6,7 @@ one control period (Δt = 0.05 s) under the agent's command.
 
 Reward of one step (weights from :class:`RewardConfig`, all ≥ 0)::
 
-    r = w_band     · 1[e ≤ band_m]                        following band (target scenarios)
+    r = w_band     · tol(e; [0, band_m], band_margin_m)   following band (target scenarios)
       − w_error    · min(e, error_clip_m) / error_clip_m  following error, normalised to [0, 1]
       + w_progress · (d_prev − d)                         progress towards the goal (goal scenarios)
       + w_goal     · 1[goal reached]                      once, the step the goal is reached
@@ -15,7 +15,10 @@ Reward of one step (weights from :class:`RewardConfig`, all ≥ 0)::
       − w_smooth   · ((Δv / span_v)² + (Δω / span_ω)²) / 2     command smoothness, in [0, w_smooth]
       − w_lost     · 1[terminated because the target was lost or the physics failed]
 
-with ``e = ‖p_robot − p_follow‖`` the following error (``metrics.follow_point``: the target's
+with ``tol`` dm_control's ``utils.rewards.tolerance`` (1 inside the bounds; outside, 0 with the
+default ``band_margin_m = 0`` — the band indicator 1[e ≤ band_m] — or a Gaussian falloff reaching
+0.1 at ``band_margin_m`` beyond the band, a shaped alternative), ``e = ‖p_robot − p_follow‖`` the
+following error (``metrics.follow_point``: the target's
 true position offset by ``follow_offset_m`` to its ``follow_side``), ``band_m`` and
 ``discomfort_m`` from the scenario's ``[metrics]``, ``d`` the distance of the robot centre to the
 goal, ``c_ped`` the smallest footprint-capsule-to-pedestrian surface distance, ``n_new`` the
@@ -44,6 +47,8 @@ from typing import Dict, Optional, Tuple
 
 import numpy as np
 
+from dm_control.utils.rewards import tolerance
+
 from experiments.config import MetricsConfig
 from experiments.metrics import FOOTPRINT_RADIUS_M, capsule_point_distance, follow_point
 
@@ -55,6 +60,7 @@ class RewardConfig:
     """Weights and thresholds of the reward (see the module docstring for the formula)."""
 
     w_band: float = 1.0
+    band_margin_m: float = 0.0
     w_error: float = 0.5
     error_clip_m: float = 5.0
     w_progress: float = 1.0
@@ -69,7 +75,7 @@ class RewardConfig:
 
     def __post_init__(self) -> None:
         for name in ("w_band", "w_error", "w_progress", "w_goal", "w_collision", "w_discomfort",
-                     "w_smooth", "w_lost", "lost_patience_s"):
+                     "w_smooth", "w_lost", "lost_patience_s", "band_margin_m"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"rewards.{name}: must be >= 0")
         if not self.error_clip_m > 0:
@@ -141,7 +147,8 @@ class RewardTracker:
         # following
         e = self.follow_error(pose, positions, velocities, active, target_index)
         if np.isfinite(e):
-            terms["band"] = c.w_band * float(e <= self.metrics.band_m)
+            terms["band"] = c.w_band * float(tolerance(e, bounds=(0.0, self.metrics.band_m),
+                                                       margin=c.band_margin_m))
             terms["error"] = -c.w_error * min(e, c.error_clip_m) / c.error_clip_m
             self._lost_s = self._lost_s + self.dt_s if e > c.lost_error_m else 0.0
         # goal
@@ -164,7 +171,9 @@ class RewardTracker:
         if act.any():
             dist = capsule_point_distance(pose, positions[act]) - FOOTPRINT_RADIUS_M - radii[act]
             clearance = float(dist.min())
-        terms["discomfort"] = -c.w_discomfort * float(clearance < self.metrics.discomfort_m)
+        # 1[c_ped < discomfort_m]: outside the comfortable interval [discomfort_m, ∞)
+        comfortable = tolerance(clearance, bounds=(self.metrics.discomfort_m, np.inf))
+        terms["discomfort"] = -c.w_discomfort * (1.0 - float(comfortable))
         # smoothness of the executed command
         cmd = np.asarray(command, float)
         dv, dw = (cmd - self._prev_cmd) / self.command_span
