@@ -1,4 +1,4 @@
-"""The ``qolo`` command line: run, demo, config, scenarios, figures, sweep, bench, soak.
+"""The ``qolo`` command line: run, demo, config, scenarios, figures, sweep, bench, soak, view.
 
 Exit codes: 0 success, 2 bad input (scenario/config), 1 anything else.
 """
@@ -7,12 +7,14 @@ from __future__ import annotations
 
 import os
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported anywhere
+import sys  # noqa: E402
+
+# Before mujoco is imported anywhere: offscreen EGL, except for the interactive viewer (GLFW).
+os.environ.setdefault("MUJOCO_GL", "glfw" if sys.argv[1:2] == ["view"] else "egl")
 
 import argparse  # noqa: E402
 import json  # noqa: E402
 import logging  # noqa: E402
-import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import List, Optional  # noqa: E402
 
@@ -133,6 +135,29 @@ def cmd_soak(args: argparse.Namespace) -> int:
     return run_soak_cli(args)
 
 
+def _positive(text: str) -> float:
+    value = float(text)
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return value
+
+
+def _count(text: str) -> int:
+    value = int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
+    return value
+
+
+def cmd_view(args: argparse.Namespace) -> int:
+    from experiments.viewer import ViewerOptions, run_viewer
+
+    opts = ViewerOptions(seed=args.seed, speed=args.speed, paused=args.paused,
+                         max_steps=args.max_steps, crowd_count=args.crowd_count)
+    run_viewer(args.scenario, opts, on_event=lambda line: print(f"qolo view: {line}", flush=True))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="qolo", description="Qolo crowd-following testbed")
     p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
@@ -182,6 +207,14 @@ def build_parser() -> argparse.ArgumentParser:
     so.add_argument("--steps", type=int, default=10000)
     so.add_argument("--seed", type=int, default=0)
     so.add_argument("--out", default=None)
+    vw = sub.add_parser("view", help="the closed loop in an interactive viewer (Space pauses, "
+                                     "Right steps)")
+    vw.add_argument("scenario", help="a name from `qolo scenarios` or a path to a .toml file")
+    vw.add_argument("--seed", type=int, default=None, help="episode seed (default: the scenario's)")
+    vw.add_argument("--speed", type=_positive, default=1.0, help="pace, x real time")
+    vw.add_argument("--paused", action="store_true", help="start paused")
+    vw.add_argument("--max-steps", type=_count, default=None, help="pause after N control steps")
+    vw.add_argument("--crowd-count", type=_count, default=None, help="override the crowd's size")
     return p
 
 
@@ -208,6 +241,8 @@ def main(argv: Optional[List[str]] = None) -> int:
             return cmd_bench(args)
         if args.command == "soak":
             return cmd_soak(args)
+        if args.command == "view":
+            return cmd_view(args)
     except ScenarioError as exc:
         print(f"qolo: error: {exc}", file=sys.stderr)
         return 2
