@@ -18,6 +18,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
+import warnings
 from dataclasses import dataclass
 from typing import Any, Callable, Optional
 
@@ -25,12 +26,31 @@ import numpy as np
 
 from sim import constants as C
 
-__all__ = ["ViewerOptions", "PauseControl", "run_viewer", "KEY_SPACE", "KEY_RIGHT"]
+__all__ = ["ViewerOptions", "PauseControl", "run_viewer", "ViewerUnavailable", "KEY_SPACE",
+           "KEY_RIGHT"]
 
 log = logging.getLogger(__name__)
 
 KEY_SPACE = 32  # GLFW key codes, as the viewer's key_callback receives them
 KEY_RIGHT = 262
+
+
+class ViewerUnavailable(RuntimeError):
+    """No desktop display: GLFW cannot open a window."""
+
+
+def _require_display() -> None:
+    """Fail with one line before anything is built when GLFW cannot reach a display (the viewer's
+    own GLFW failure happens on its thread, where it cannot be reported cleanly)."""
+    import glfw
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        ok = glfw.init()  # the viewer initialises GLFW again: idempotent
+    if not ok:
+        why = "; ".join(str(w.message) for w in caught) or "glfw.init() failed"
+        raise ViewerUnavailable(f"the viewer needs a desktop display (GLFW: {why}); "
+                                "headless, use `qolo run SCENARIO --video`")
 
 
 @dataclass(frozen=True)
@@ -116,14 +136,19 @@ def run_viewer(scenario: Any, options: ViewerOptions = ViewerOptions(),
     ``on_event`` receives one line at every change of state ("running at step k", "paused at
     step k, t = … s", "episode over …"), ``launch`` is ``mujoco.viewer.launch_passive``.
     """
+    from experiments.config import ScenarioConfig, load_scenario, resolve_scenario
+
+    if not isinstance(scenario, ScenarioConfig):  # bad input is reported before any window
+        scenario = load_scenario(resolve_scenario(str(scenario)))
+    if launch is None:
+        _require_display()  # first: importing dm_control under MUJOCO_GL=glfw also opens GLFW
+        import mujoco.viewer
+
+        launch = mujoco.viewer.launch_passive
     import mujoco
 
     from experiments.envs.dmc import load
 
-    if launch is None:
-        import mujoco.viewer
-
-        launch = mujoco.viewer.launch_passive
     env = load(scenario, action_mode="residual", observations=("twist",),
                crowd_count=options.crowd_count)
     seed = env.core.scenario.seed if options.seed is None else options.seed

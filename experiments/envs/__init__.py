@@ -1,13 +1,15 @@
-"""Learning-environment interfaces over the testbed's scenarios (issue J).
+"""Learning-environment interfaces over the testbed's scenarios.
 
-- ``experiments.envs.dm.QoloEnv``: a ``dm_env.Environment``;
+- ``experiments.envs.dmc.load``: a ``dm_control.rl.control.Environment`` (Qolo as a dm_control
+  domain, with a named ``Physics`` over the simulator's model); ``experiments.envs.dm.QoloEnv``
+  is the same class under its dm_env name;
 - ``experiments.envs.gym.QoloGymEnv``: a ``gymnasium.Env``, registered as ``Qolo/Follow-v0``;
 - ``experiments.envs.core``: the shared episode logic and ``EnvConfig``;
 - ``experiments.envs.rewards``: the documented reward and terminations.
 
 Importing this package registers ``Qolo/Follow-v0`` with gymnasium when gymnasium is installed
-(gymnasium's convention; ``register_envs()`` does it explicitly and is idempotent).  Both
-adapters are optional dependencies (extra ``envs``): this package imports neither at import time.
+(gymnasium's convention; ``register_envs()`` does it explicitly and is idempotent).  gymnasium is
+an optional dependency (extra ``envs``); this package imports neither adapter at import time.
 
     import gymnasium, experiments.envs
     env = gymnasium.make("Qolo/Follow-v0", scenario="demo_crowd_follow", crowd_count=5)

@@ -81,6 +81,16 @@ class QoloPhysics(dm_mujoco.Physics):
         if self.data.ptr is not world.data:
             self._reload_from_data(wrapper.MjData(world.data))
 
+    def free_rendering(self) -> None:
+        """Free dm_control's rendering contexts (they are made on the first ``render``)."""
+        with self._contexts_lock:
+            if self._contexts:
+                self._free_rendering_contexts()
+
+    def contexts_in_use(self) -> bool:
+        """Whether dm_control's rendering contexts exist (after ``render``, until freed)."""
+        return bool(self._contexts)
+
     @property
     def world(self) -> World:
         return self._core.world
@@ -240,6 +250,8 @@ class QoloEnvironment(control.Environment):
         return self.core.render()
 
     def close(self) -> None:
+        """Free the renderers: dm_control's (``physics.render``) and ``sim.render``'s."""
+        self.physics.free_rendering()
         self.core.close()
 
 

@@ -136,6 +136,20 @@ def test_dm_control_and_gymnasium_run_the_same_episode():
     g.close()
 
 
+def test_dm_control_renders_the_world_by_camera_name():
+    """dm_control's own renderer draws the wrapped model (cameras of qolo.xml by name); close()
+    frees its context before sim.render's, so both renderers coexist in one process."""
+    env = dmc.load(seed=0, observations=("twist",), max_episode_s=0.2, render_width=64,
+                   render_height=48, **CHEAP)
+    env.reset(seed=0)
+    env.step(np.zeros(2, np.float32))
+    frame = env.physics.render(height=48, width=64, camera_id=C.FOLLOW_CAMERA)
+    assert frame.shape == (48, 64, 3) and frame.dtype == np.uint8 and frame.std() > 0
+    assert env.render().shape == (48, 64, 3)
+    env.close()
+    assert not env.physics.contexts_in_use()
+
+
 def test_termination_discount_zero_and_next_step_restarts():
     env = dmc.load(seed=0, observations=("twist",),
                    rewards={"lost_error_m": 0.5, "lost_patience_s": 0.1}, **CHEAP)
