@@ -1,4 +1,4 @@
-"""Episode logic shared by the dm_env and gymnasium environments (one implementation, two APIs).
+"""Episode logic shared by the dm_control and gymnasium environments (one implementation, two APIs).
 
 ``QoloCore`` steps the same ``World`` / people detector / pipeline ``Stack`` as
 ``experiments.runner.run_episode``; per control step (20 Hz):
