@@ -115,6 +115,14 @@ class QoloPhysics(dm_mujoco.Physics):
                              f"(one crowd period), got {nstep}")
         self._core.advance(n * self.timestep())
 
+    def reset(self, keyframe_id=None) -> None:
+        """Reset the world to its initial state (robot at its start, crowd re-spawned from the
+        world's generator): ``World.reset``, so the drive and crowd state stay consistent with
+        the MuJoCo state.  The model has no keyframes."""
+        if keyframe_id is not None:
+            raise ValueError("QoloPhysics.reset: the Qolo world has no keyframes")
+        self.world.reset()
+
     # ------------------------------------------------------------------ named accessors
     def robot_pose(self) -> np.ndarray:
         """Ground-truth (x, y, θ) of ``base_link`` (the free joint ``root``)."""

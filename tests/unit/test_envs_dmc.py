@@ -109,6 +109,20 @@ def test_one_environment_step_is_one_control_period_simulated_once(env):
         p.step(1)
 
 
+def test_physics_reset_resets_the_world_consistently(env):
+    env.reset(seed=6)
+    start = env.physics.robot_pose()
+    for _ in range(5):
+        env.step(np.array([1.0, 1.0], np.float32))
+    assert not np.allclose(env.physics.robot_pose(), start)
+    env.physics.reset()
+    assert env.physics.time() == 0.0 == env.core.world.time_s
+    np.testing.assert_allclose(env.physics.robot_pose(), start, atol=1e-9)
+    np.testing.assert_allclose(env.physics.robot_twist(), 0.0, atol=1e-9)
+    with pytest.raises(ValueError, match="keyframes"):
+        env.physics.reset(keyframe_id=0)
+
+
 def test_dm_control_and_gymnasium_run_the_same_episode():
     """Same seed, same actions: identical observations and rewards through both APIs."""
     from experiments.envs.gym import QoloGymEnv
