@@ -1,4 +1,4 @@
-"""Learning-environment interfaces (issue J): gymnasium + dm_env over the same scenarios.
+"""Learning-environment interfaces: gymnasium + dm_env over the same scenarios.
 
 Kept cheap (few pedestrians, short episodes, no video): the whole file runs in well under 90 s
 on 2 shared cores.  Skips when the optional ``envs`` extra (gymnasium, dm-env) is missing.
