@@ -3,7 +3,8 @@
 The loop is the dm_control environment (``experiments.envs.dmc``) with the pipeline as the agent
 (``residual`` actions of zero: the executed command is the pipeline's), drawn by
 ``mujoco.viewer.launch_passive`` over the world's own model and data, paced at ``speed`` × real
-time.  Keys (besides the viewer's own camera and visualisation keys):
+time.  As in the environments, the controller has no wall-clock deadline and a scenario's
+``[faults]`` are not injected (``qolo run`` does both).  Keys (besides the viewer's own camera and visualisation keys):
 
 - ``Space``: pause / resume;
 - ``→`` (right arrow): one control step (0.05 s) while paused.
