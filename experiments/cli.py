@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import os
 
-import sys  # noqa: E402
+import sys
 
 # Before mujoco is imported anywhere: offscreen EGL, except for the interactive viewer (GLFW).
 os.environ.setdefault("MUJOCO_GL", "glfw" if sys.argv[1:2] == ["view"] else "egl")

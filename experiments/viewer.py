@@ -138,9 +138,12 @@ def run_viewer(scenario: Any, options: ViewerOptions = ViewerOptions(),
     step k, t = … s", "episode over …"), ``launch`` is ``mujoco.viewer.launch_passive``.
     """
     from experiments.config import ScenarioConfig, load_scenario, resolve_scenario
+    from experiments.schema import ScenarioError
 
     if not isinstance(scenario, ScenarioConfig):  # bad input is reported before any window
         scenario = load_scenario(resolve_scenario(str(scenario)))
+    if options.crowd_count is not None and scenario.crowd is None:
+        raise ScenarioError(f"--crowd-count: scenario {scenario.name!r} has no [crowd] table")
     if launch is None:
         _require_display()  # first: importing dm_control under MUJOCO_GL=glfw also opens GLFW
         import mujoco.viewer

@@ -51,6 +51,8 @@ def test_view_bad_input_exits_2(capsys):
     with pytest.raises(SystemExit) as exc:
         main(["view", "demo_crowd_follow", "--speed", "0"])
     assert exc.value.code == 2
+    assert main(["view", "thesis_ch6_static_ellipses", "--crowd-count", "3"]) == 2
+    assert "--crowd-count" in capsys.readouterr().err
 
 
 def _start_xvfb():
