@@ -164,6 +164,23 @@ def test_dm_control_renders_the_world_by_camera_name():
     assert not env.physics.contexts_in_use()
 
 
+def test_dm_control_suite_wrappers_take_it():
+    """The suite's pixel and action-scale wrappers work on the environment unchanged."""
+    from dm_control.suite.wrappers import action_scale, pixels
+
+    env = dmc.load(seed=0, observations=("twist",), max_episode_s=0.2, **CHEAP)
+    wrapped = pixels.Wrapper(
+        action_scale.Wrapper(env, minimum=-np.ones(2), maximum=np.ones(2)), pixels_only=False,
+        render_kwargs=dict(height=32, width=48, camera_id=C.FOLLOW_CAMERA))
+    assert wrapped.observation_spec()["pixels"].shape == (32, 48, 3)
+    ts = wrapped.reset()
+    for _ in range(3):
+        ts = wrapped.step(np.array([1.0, 0.0]))  # scaled onto v_max, ω = 0
+    assert ts.observation["pixels"].shape == (32, 48, 3) and ts.observation["pixels"].std() > 0
+    np.testing.assert_allclose(env.last_info["command"], [env.core.v_limits[1], 0.0])
+    env.close()
+
+
 def test_termination_discount_zero_and_next_step_restarts():
     env = dmc.load(seed=0, observations=("twist",),
                    rewards={"lost_error_m": 0.5, "lost_patience_s": 0.1}, **CHEAP)
