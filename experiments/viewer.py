@@ -9,7 +9,9 @@ time.  As in the environments, the controller has no wall-clock deadline and a s
 - ``Space``: pause / resume;
 - ``→`` (right arrow): one control step (0.05 s) while paused.
 
-The camera tracks Qolo.  The episode ends paused on its last step (goal, lost target or time
+The camera tracks Qolo; the pipeline's view of the last step is drawn over the scene: LIDAR
+returns (red dots), tracked obstacles (translucent blue discs of their enlarged radius) and the
+target estimate (a green marker above it).  The episode ends paused on its last step (goal, lost target or time
 limit) and stays open until the window is closed; ``max_steps`` pauses earlier.  The viewer needs
 a desktop (GLFW on an X/Wayland display): run it with ``MUJOCO_GL=glfw`` (``qolo view`` does).
 """
@@ -119,6 +121,43 @@ def _status(env, steps: int, paused: bool, done: str) -> str:
             f"collisions {info.get('collisions', 0)}\nSpace: pause/run  Right: step")
 
 
+_MAX_SCAN_MARKERS = 360  # subsampled: the user scene holds a bounded number of geoms
+
+
+def _add_geom(scn, kind, size, pos, rgba) -> None:
+    import mujoco
+
+    if scn.ngeom >= scn.maxgeom:
+        return
+    mujoco.mjv_initGeom(scn.geoms[scn.ngeom], kind, np.asarray(size, float),
+                        np.asarray(pos, float), np.eye(3).ravel(), np.asarray(rgba, np.float32))
+    scn.ngeom += 1
+
+
+def _draw_perception(scn, info, z: float = 0.05) -> None:
+    """Replace the user scene's geoms with the pipeline's scan points, obstacles and target."""
+    import mujoco
+
+    scn.ngeom = 0
+    if info is None:
+        return
+    pts = info.scan_points
+    if pts is not None and len(pts):
+        pts = np.asarray(pts, float)[:: max(1, len(pts) // _MAX_SCAN_MARKERS)]
+        for p in pts[np.all(np.isfinite(pts), axis=1)]:
+            _add_geom(scn, mujoco.mjtGeom.mjGEOM_SPHERE, (0.03, 0, 0), (p[0], p[1], z),
+                      (1.0, 0.1, 0.1, 1.0))
+    ob = info.obstacles
+    for c, r in zip(np.asarray(ob.center, float).reshape(-1, 2), np.asarray(ob.radius_m, float)):
+        if np.all(np.isfinite(c)) and np.isfinite(r) and r > 0:
+            _add_geom(scn, mujoco.mjtGeom.mjGEOM_CYLINDER, (r, 0.005, 0), (c[0], c[1], z),
+                      (0.2, 0.4, 1.0, 0.35))
+    tgt = info.target
+    if tgt is not None and tgt.visible and np.all(np.isfinite(tgt.position)):
+        _add_geom(scn, mujoco.mjtGeom.mjGEOM_SPHERE, (0.1, 0, 0),
+                  (tgt.position[0], tgt.position[1], 2.0), (0.1, 0.9, 0.2, 1.0))
+
+
 def _track_robot(cam, model) -> None:
     import mujoco
 
@@ -168,6 +207,7 @@ def run_viewer(scenario: Any, options: ViewerOptions = ViewerOptions(),
     try:
         with handle.lock():
             _track_robot(handle.cam, model)
+            _draw_perception(handle.user_scn, env.core.last_stack_info)
         reported = None  # (paused, step) of the last event line
         t_next = time.monotonic()
         while handle.is_running():
@@ -185,6 +225,7 @@ def run_viewer(scenario: Any, options: ViewerOptions = ViewerOptions(),
                 continue
             with handle.lock():
                 ts = env.step(zero)
+                _draw_perception(handle.user_scn, env.core.last_stack_info)
             steps += 1
             if ts.last():
                 done = env.last_info["termination"] or "time limit"

@@ -379,6 +379,11 @@ class QoloCore:
         """The LIDAR scans of the last observation (``pipeline.types.Scan``, one per sensor)."""
         return tuple(self._scans) if self.world is not None else ()
 
+    @property
+    def last_stack_info(self):
+        """The pipeline's ``StepInfo`` of the last observation (None when the stack did not run)."""
+        return self._stack_info if self.world is not None else None
+
     # ------------------------------------------------------------------ sensing
     def _sense(self, truth: Optional[RobotState] = None) -> Dict[str, np.ndarray]:
         w = self.world

@@ -160,3 +160,29 @@ def test_view_without_a_display_fails_with_one_line(tmp_path):
     assert r.returncode == 1
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "needs a desktop display" in lines[0], r.stderr
+
+
+def test_perception_overlay_draws_scan_points_obstacles_and_target():
+    import mujoco
+
+    from experiments.envs.dmc import load
+    from experiments.viewer import _draw_perception
+
+    env = load("demo_crowd_follow", seed=0, action_mode="residual", observations=("twist",),
+               crowd_count=3)
+    env.reset(seed=0)
+    for _ in range(3):
+        env.step(np.zeros(2, np.float32))
+    info = env.core.last_stack_info
+    scn = mujoco.MjvScene(env.physics.model.ptr, maxgeom=2000)
+    _draw_perception(scn, info)
+    kinds = [int(scn.geoms[i].type) for i in range(scn.ngeom)]
+    spheres = kinds.count(int(mujoco.mjtGeom.mjGEOM_SPHERE))
+    discs = kinds.count(int(mujoco.mjtGeom.mjGEOM_CYLINDER))
+    n_points = len(info.scan_points)
+    assert n_points > 0 and spheres >= min(n_points, 360) // 2  # subsampled scan returns
+    assert discs == len(info.obstacles)
+    assert info.target is not None and info.target.visible  # the target's marker is a sphere too
+    _draw_perception(scn, None)  # no pipeline output: the overlay is cleared
+    assert scn.ngeom == 0
+    env.close()
