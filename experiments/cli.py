@@ -6,7 +6,6 @@ Exit codes: 0 success, 2 bad input (scenario/config), 1 anything else.
 from __future__ import annotations
 
 import os
-
 import sys
 
 # Before mujoco is imported anywhere: offscreen EGL, except for the interactive viewer (GLFW).
