@@ -1,14 +1,14 @@
-"""Video files: mediapy over the ffmpeg that the locked imageio-ffmpeg wheel ships."""
+"""Video files: mediapy over the ffmpeg that the locked imageio-ffmpeg wheel ships, streamed."""
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Iterable
+from typing import Iterable, Optional, Tuple
 
 import numpy as np
 
-__all__ = ["ffmpeg_exe", "read_video", "write_video"]
+__all__ = ["ffmpeg_exe", "read_video", "write_video", "VideoStream"]
 
 
 def ffmpeg_exe() -> str:
@@ -26,13 +26,82 @@ def _mediapy():
     return mediapy
 
 
+class VideoStream:
+    """An H.264 file written frame by frame: each frame goes to the ffmpeg pipe as it is added,
+    so memory does not grow with the video's length.  Written under a temporary name and renamed
+    on ``close()``; ``abort()`` (or an exception inside ``with``) removes the partial file.
+
+    ``crf`` None keeps mediapy's default quality; ``preset`` is x264's speed/size trade-off."""
+
+    def __init__(self, path: Path, shape: Tuple[int, int], fps: float,
+                 crf: Optional[int] = None, preset: Optional[str] = None) -> None:
+        self.path = Path(path)
+        self.shape = (int(shape[0]), int(shape[1]))
+        self.fps = float(fps)
+        self.frames_written = 0
+        self._tmp = self.path.with_name(f".{self.path.stem}.tmp{self.path.suffix}")
+        args = ["-preset", preset] if preset else []
+        self._writer = _mediapy().VideoWriter(str(self._tmp), self.shape, fps=self.fps, crf=crf,
+                                              ffmpeg_args=args)
+        self._writer.__enter__()
+        self._open = True
+
+    def add(self, frame: np.ndarray, repeat: int = 1) -> None:
+        """Append ``frame`` (H×W×3 uint8) ``repeat`` times."""
+        if frame.shape[:2] != self.shape:
+            raise ValueError(f"frame of shape {frame.shape[:2]}, the stream is {self.shape}")
+        for _ in range(int(repeat)):
+            self._writer.add_image(frame)
+            self.frames_written += 1
+
+    def close(self) -> Optional[Path]:
+        """Finish the file and rename it into place (None when no frame was written)."""
+        if not self._open:
+            return self.path if self.path.exists() else None
+        self._open = False
+        self._writer.__exit__(None, None, None)
+        if self.frames_written == 0:
+            self._tmp.unlink(missing_ok=True)
+            return None
+        os.replace(self._tmp, self.path)
+        return self.path
+
+    def abort(self) -> None:
+        """Stop the encoder and remove the partial file."""
+        if self._open:
+            self._open = False
+            try:
+                self._writer.__exit__(None, None, None)
+            finally:
+                self._tmp.unlink(missing_ok=True)
+
+    def __enter__(self) -> "VideoStream":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
+
+
 def write_video(path: Path, frames: Iterable[np.ndarray], fps: int) -> Path:
-    """Encode ``frames`` (H×W×3 uint8) as H.264 to ``path``, atomically (temporary name, rename)."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
-    _mediapy().write_video(str(tmp), list(frames), fps=fps)
-    os.replace(tmp, path)
-    return path
+    """Encode ``frames`` (H×W×3 uint8) as H.264 to ``path`` through a ``VideoStream``
+    (atomically: temporary name, rename)."""
+    stream: Optional[VideoStream] = None
+    try:
+        for frame in frames:
+            if stream is None:
+                stream = VideoStream(path, frame.shape[:2], fps)
+            stream.add(frame)
+    except BaseException:
+        if stream is not None:
+            stream.abort()
+        raise
+    if stream is None:
+        raise ValueError("write_video: no frames")
+    stream.close()
+    return Path(path)
 
 
 def read_video(path: Path) -> np.ndarray:

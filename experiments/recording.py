@@ -1,94 +1,223 @@
-"""rerun recording of an episode: robot, pedestrians, scans, obstacles, field, horizon, commands.
+"""rerun recording of an episode: static scene once, per-step data sent as columns, a blueprint.
 
-Saved to ``recording.rrd`` with ``rr.save``-style file sinks on a private ``RecordingStream`` (no
-global recording), timeline ``sim_time`` (seconds of simulated time).  Entities:
-``world/robot`` (footprint), ``world/pedestrians``, ``world/target``, ``world/scan``,
-``world/obstacles`` (tracked, enlarged radii), ``world/tracks`` (raw tracks with their ids),
-``world/target_estimate``, ``world/ds_field`` (arrows), ``world/horizon``,
-``commands/v``, ``commands/omega``, ``timing/<stage>_ms``.
+Saved to ``recording.rrd`` through a private ``RecordingStream`` (no global recording) with the
+default blueprint of ``experiments.blueprint``; timeline ``sim_time`` (simulated seconds).
+
+- static (logged once): ``world`` view coordinates (z up), ``world/static/obstacles`` (extruded
+  outlines), ``world/static/discs``, ``world/robot/body`` (footprint capsule and chassis, in the
+  robot frame), ``map/static/walls``, ``map/static/discs``;
+- per control step, buffered and sent with ``send_columns`` (one chunk per entity per flush):
+  ``world/robot`` (transform), ``world/pedestrians`` (capsules), ``world/scan``, ``world/horizon``;
+  ``map/robot`` (footprint), ``map/robot/heading``, ``map/pedestrians``, ``map/scan``,
+  ``map/obstacles`` (planner's obstacles, enlarged radii), ``map/tracks`` (ids), ``map/target_estimate``,
+  ``map/following_point``, ``map/horizon``, ``map/ds_field``; ``commands/{v,omega}``,
+  ``errors/{following_m,min_clearance_m}``, ``timing/<stage>_ms``; ``events`` (status changes).
 """
 
 from __future__ import annotations
 
+from collections import defaultdict
 from pathlib import Path
-from typing import Dict, Optional
+from typing import Any, Dict, List, Optional, Sequence
 
 import numpy as np
 import rerun as rr
 
-__all__ = ["Recorder"]
+from experiments.blueprint import default_blueprint
+from experiments.map_view import COLORS, FrameState, footprint_outline, static_outlines
+from sim import constants as C
+
+__all__ = ["Recorder", "FLUSH_EVERY_STEPS"]
+
+FLUSH_EVERY_STEPS = 1200  # buffered rows per entity before a send (60 s of simulated time at 20 Hz)
+_SCAN_Z, _HORIZON_Z = 0.40, 0.05
+
+
+class _Column:
+    """Rows of one entity: per row a time, a count of instances and each component's values."""
+
+    def __init__(self, archetype: Any, lists: Sequence[str] = ()) -> None:
+        self.archetype = archetype
+        self.lists = frozenset(lists)  # components passed as Python lists (strips, labels)
+        self.t: List[float] = []
+        self.n: List[int] = []
+        self.values: Dict[str, list] = defaultdict(list)
+
+    def add(self, t_s: float, n: int, **components: Any) -> None:
+        self.t.append(float(t_s))
+        self.n.append(int(n))
+        for k, v in components.items():
+            if k in self.lists:
+                self.values[k].extend(v)
+            else:
+                self.values[k].append(np.asarray(v))
+
+    def send(self, rec: rr.RecordingStream, entity: str) -> None:
+        if not self.t:
+            return
+        comps = {k: (v if k in self.lists else np.concatenate(v)) for k, v in self.values.items()}
+        rec.send_columns(entity, indexes=[rr.TimeColumn("sim_time", duration=np.asarray(self.t))],
+                         columns=self.archetype.columns(**comps).partition(self.n))
+        self.t, self.n, self.values = [], [], defaultdict(list)
+
+
+def _rgb(key: str) -> np.ndarray:
+    return np.asarray(COLORS[key], np.uint8)
+
+
+def _finite(a: Optional[np.ndarray], width: int) -> np.ndarray:
+    if a is None:
+        return np.zeros((0, width))
+    a = np.asarray(a, float).reshape(-1, width)
+    return a[np.all(np.isfinite(a), axis=1)]
 
 
 class Recorder:
-    """Logs one episode to an .rrd file."""
+    """Logs one episode to an .rrd file (``log_scene`` once, ``log_step`` per control step)."""
 
-    def __init__(self, path: Path, name: str, recording_id: str) -> None:
+    def __init__(self, path: Path, name: str, recording_id: str,
+                 flush_every_steps: int = FLUSH_EVERY_STEPS) -> None:
         self.path = Path(path)
         self.rec = rr.RecordingStream(application_id=f"qolo_{name}", recording_id=recording_id)
-        self.rec.save(str(self.path))
+        self.rec.save(str(self.path), default_blueprint=default_blueprint())
         self.rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        self.flush_every = int(flush_every_steps)
+        self._rows = 0
+        self._cols: Dict[str, _Column] = {}
+        self._last_status: Dict[str, str] = {}
 
-    def log_step(
-        self,
-        t_s: float,
-        pose: np.ndarray,
-        peds: np.ndarray,
-        ped_radii: np.ndarray,
-        target_index: int,
-        scan_points: Optional[np.ndarray],
-        command: tuple,
-        timings: Dict[str, float],
-        obstacles: Optional[np.ndarray] = None,
-        horizon: Optional[np.ndarray] = None,
-        field_points: Optional[np.ndarray] = None,
-        field_vectors: Optional[np.ndarray] = None,
-        status: str = "ok",
-        tracks=None,
-        target_estimate=None,
-    ) -> None:
+    def _col(self, entity: str, archetype: Any, lists: Sequence[str] = ()) -> _Column:
+        col = self._cols.get(entity)
+        if col is None:
+            col = self._cols[entity] = _Column(archetype, lists)
+        return col
+
+    # ------------------------------------------------------------------ static scene
+    def log_scene(self, obstacles: Sequence[Any], ped_heights: Optional[np.ndarray] = None) -> None:
+        """Static geometry, once: obstacles (2-D outlines, 3-D extruded walls) and Qolo's body."""
         rec = self.rec
-        rec.set_time("sim_time", duration=float(t_s))
+        self._ped_heights = None if ped_heights is None else np.asarray(ped_heights, float)
+        verts, tris, discs, disc_h, segs2d = [], [], [], [], []
+        for ob in obstacles:
+            walls, circles = static_outlines((ob,))
+            h = float(ob.height_m)
+            for a, b in walls:
+                k = len(verts)
+                verts += [[a[0], a[1], 0.0], [b[0], b[1], 0.0], [b[0], b[1], h], [a[0], a[1], h]]
+                tris += [[k, k + 1, k + 2], [k, k + 2, k + 3]]
+                segs2d.append(np.array([a, b]))
+            for c in circles:
+                discs.append(c)
+                disc_h.append(h)
+        grey = _rgb("obstacle")
+        if verts:
+            rec.log("world/static/obstacles", rr.Mesh3D(vertex_positions=np.asarray(verts),
+                                                        triangle_indices=np.asarray(tris),
+                                                        albedo_factor=[*grey.tolist(), 255]), static=True)
+            rec.log("map/static/walls", rr.LineStrips2D(segs2d, colors=grey, radii=0.03), static=True)
+        if discs:
+            d = np.asarray(discs)
+            rec.log("world/static/discs", rr.Cylinders3D(
+                lengths=disc_h, radii=d[:, 2], centers=np.column_stack([d[:, :2], np.asarray(disc_h) / 2]),
+                colors=grey, fill_mode="solid"), static=True)
+            rec.log("map/static/discs", rr.Points2D(d[:, :2], radii=d[:, 2], colors=grey), static=True)
+        length = C.FOOTPRINT_FRONT_X_M - C.FOOTPRINT_REAR_X_M
+        rec.log("world/robot/body", rr.Capsules3D(
+            lengths=[length], radii=[C.FOOTPRINT_RADIUS_M],
+            translations=[[C.FOOTPRINT_REAR_X_M, 0.0, C.FOOTPRINT_Z_M]],
+            rotation_axis_angles=[rr.RotationAxisAngle(axis=[0, 1, 0], degrees=90)],
+            colors=[[*COLORS["robot"], 90]]), static=True)
+        rec.log("world/robot/chassis", rr.Boxes3D(
+            centers=[[-0.22, 0, 0.12], [-0.30, 0, 0.48], [-0.22, 0, 0.82], [-0.42, 0, 1.05]],
+            half_sizes=[[0.33, 0.26, 0.04], [0.08, 0.18, 0.32], [0.18, 0.22, 0.04], [0.04, 0.22, 0.22]],
+            colors=[[40, 40, 45], [215, 215, 225], [230, 90, 25], [230, 90, 25]], fill_mode="solid"),
+            static=True)
+
+    # ------------------------------------------------------------------ per step
+    def log_step(self, state: FrameState, timings: Dict[str, float]) -> None:
+        t = state.t_s
+        pose = np.asarray(state.pose, float)
         c, s = np.cos(pose[2]), np.sin(pose[2])
-        t = np.linspace(0, 2 * np.pi, 33)
-        # Footprint capsule outline in the world frame.
-        front = np.stack([0.05 + 0.4 * np.cos(t[:17] - np.pi / 2), 0.4 * np.sin(t[:17] - np.pi / 2)], 1)
-        rear = np.stack([-0.5 + 0.4 * np.cos(t[16:] - np.pi / 2), 0.4 * np.sin(t[16:] - np.pi / 2)], 1)
-        loc = np.vstack([front, rear, front[:1]])
-        world = loc @ np.array([[c, s], [-s, c]]) + pose[:2]
-        rec.log("world/robot", rr.LineStrips2D([world], colors=[[40, 140, 255]]))
-        rec.log("world/robot/heading", rr.Arrows2D(origins=[pose[:2]], vectors=[[0.6 * c, 0.6 * s]]))
-        act = np.all(np.isfinite(peds), axis=1) if len(peds) else np.zeros(0, bool)
-        colors = np.tile(np.array([[240, 190, 50]], np.uint8), (len(peds), 1))
-        if 0 <= target_index < len(peds):
-            colors[target_index] = [30, 200, 60]
-        rec.log("world/pedestrians", rr.Points2D(peds[act], radii=ped_radii[act], colors=colors[act]))
-        if scan_points is not None:
-            rec.log("world/scan", rr.Points2D(scan_points, radii=0.02, colors=[[230, 40, 40]]))
-        if obstacles is not None:
-            ob = np.asarray(obstacles).reshape(-1, 3)
-            rec.log("world/obstacles", rr.Points2D(ob[:, :2], radii=ob[:, 2], colors=[[60, 90, 255]]))
-        if tracks is not None and len(tracks):
-            rec.log("world/tracks", rr.Points2D(
-                tracks.center, radii=tracks.radius_m, colors=[[120, 120, 255]],
-                labels=[str(int(i)) for i in tracks.track_id]))
-        if target_estimate is not None and np.all(np.isfinite(target_estimate)):
-            rec.log("world/target_estimate", rr.Points2D([target_estimate], radii=0.12,
-                                                         colors=[[0, 255, 0]]))
-        if horizon is not None:
-            rec.log("world/horizon", rr.LineStrips2D([np.asarray(horizon)[:, :2]], colors=[[30, 220, 30]]))
-        if field_points is not None and field_vectors is not None:
-            rec.log("world/ds_field", rr.Arrows2D(origins=field_points, vectors=field_vectors,
-                                                  colors=[[150, 150, 150]]))
-        rec.log("commands/v", rr.Scalars(float(command[0])))
-        rec.log("commands/omega", rr.Scalars(float(command[1])))
+        # 3-D
+        self._col("world/robot", rr.Transform3D).add(
+            t, 1, translation=[[pose[0], pose[1], 0.0]], quaternion=[[0.0, 0.0, np.sin(pose[2] / 2), np.cos(pose[2] / 2)]])
+        peds = np.asarray(state.peds, float).reshape(-1, 2)
+        act = np.all(np.isfinite(peds), axis=1)
+        radii = np.asarray(state.ped_radii, float)[act]
+        heights = (self._ped_heights[act] if getattr(self, "_ped_heights", None) is not None
+                   else np.full(act.sum(), 1.7))
+        colors = np.tile(_rgb("pedestrian"), (len(peds), 1))
+        if 0 <= state.target_index < len(peds):
+            colors[state.target_index] = _rgb("target")
+        self._col("world/pedestrians", rr.Capsules3D).add(
+            t, int(act.sum()), lengths=np.maximum(heights - 2 * radii, 0.02), radii=radii,
+            translations=np.column_stack([peds[act], radii]), colors=colors[act])
+        scan = _finite(state.scan_points, 2)
+        self._col("world/scan", rr.Points3D).add(
+            t, len(scan), positions=np.column_stack([scan, np.full(len(scan), _SCAN_Z)]))
+        self._col("map/scan", rr.Points2D).add(t, len(scan), positions=scan)
+        hz = _finite(None if state.horizon is None else np.asarray(state.horizon, float)[:, :2], 2)
+        strip3 = [np.column_stack([hz, np.full(len(hz), _HORIZON_Z)])] if len(hz) > 1 else []
+        self._col("world/horizon", rr.LineStrips3D, lists=("strips",)).add(t, len(strip3), strips=strip3)
+        self._col("map/horizon", rr.LineStrips2D, lists=("strips",)).add(
+            t, len(strip3), strips=[hz] if len(hz) > 1 else [])
+        # 2-D map
+        self._col("map/robot", rr.LineStrips2D, lists=("strips",)).add(t, 1, strips=[footprint_outline(pose)])
+        self._col("map/robot/heading", rr.Arrows2D).add(
+            t, 1, origins=[pose[:2]], vectors=[[0.6 * c, 0.6 * s]])
+        self._col("map/pedestrians", rr.Points2D).add(
+            t, int(act.sum()), positions=peds[act], radii=radii, colors=colors[act])
+        enl = _finite(state.enlarged, 3)
+        self._col("map/obstacles", rr.Points2D).add(t, len(enl), positions=enl[:, :2], radii=enl[:, 2])
+        if state.track_centers is not None and state.track_ids is not None:
+            ok = np.all(np.isfinite(np.asarray(state.track_centers, float)), axis=1)
+            self._col("map/tracks", rr.Points2D, lists=("labels",)).add(
+                t, int(ok.sum()), positions=np.asarray(state.track_centers, float)[ok],
+                radii=np.asarray(state.track_radii, float)[ok],
+                labels=[str(int(i)) for i in np.asarray(state.track_ids)[ok]])
+        else:
+            self._col("map/tracks", rr.Points2D, lists=("labels",)).add(
+                t, 0, positions=np.zeros((0, 2)), radii=np.zeros(0), labels=[])
+        for entity, p in (("map/target_estimate", state.target_estimate),
+                          ("map/following_point", state.following_point)):
+            q = _finite(p, 2)
+            self._col(entity, rr.Points2D).add(t, len(q), positions=q)
+        if state.field_points is not None and state.field_vectors is not None:
+            fp, fv = np.asarray(state.field_points, float), np.asarray(state.field_vectors, float)
+            n = np.linalg.norm(fv, axis=1, keepdims=True)
+            self._col("map/ds_field", rr.Arrows2D).add(
+                t, len(fp), origins=fp, vectors=0.25 * fv / np.maximum(n, 1e-9))
+        # time series
+        self._col("commands/v", rr.Scalars).add(t, 1, scalars=[state.command[0]])
+        self._col("commands/omega", rr.Scalars).add(t, 1, scalars=[state.command[1]])
+        if state.following_error_m is not None:
+            self._col("errors/following_m", rr.Scalars).add(t, 1, scalars=[state.following_error_m])
+        if state.min_clearance_m is not None:
+            self._col("errors/min_clearance_m", rr.Scalars).add(t, 1, scalars=[state.min_clearance_m])
         for k, v in timings.items():
-            rec.log(f"timing/{k}_ms", rr.Scalars(float(v)))
-        if status != "ok":
-            rec.log("events", rr.TextLog(f"command status {status}", level="WARN"))
+            self._col(f"timing/{k}_ms", rr.Scalars).add(t, 1, scalars=[float(v)])
+        # events: status changes only
+        for key, value in (("command", state.command_status), ("perception", state.perception_status)):
+            if self._last_status.get(key, "ok") != value:
+                level = "INFO" if value == "ok" else "WARN"
+                self._col("events", rr.TextLog, lists=("text", "level")).add(
+                    t, 1, text=[f"{key} status {self._last_status.get(key, 'ok')} → {value}"], level=[level])
+            self._last_status[key] = value
+        self._rows += 1
+        if self._rows >= self.flush_every:
+            self.flush()
+
+    def event(self, t_s: float, text: str, level: str = "INFO") -> None:
+        """One line in the event log."""
+        self._col("events", rr.TextLog, lists=("text", "level")).add(t_s, 1, text=[text], level=[level])
+
+    def flush(self) -> None:
+        """Send every buffered column (one chunk per entity)."""
+        for entity, col in self._cols.items():
+            col.send(self.rec, entity)
+        self._rows = 0
 
     def close(self) -> None:
+        self.flush()
         self.rec.flush()
-        try:
-            self.rec.disconnect()
-        except Exception:  # older SDKs have no disconnect on a stream; flushing is enough
-            pass
+        self.rec.disconnect()

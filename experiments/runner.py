@@ -21,6 +21,7 @@ import numpy as np
 
 from experiments.config import ScenarioConfig, to_toml
 from experiments.metrics import MetricsRecorder
+from experiments.video import frame_state
 from experiments.wiring import GroundTruthView, build_detector, build_policy
 from pipeline.types import PeopleDetections
 from sim.world import World
@@ -92,19 +93,18 @@ def run_episode(
 
         tmp_rrd = out_dir / ".recording.rrd.tmp"
         recorder = Recorder(tmp_rrd, scenario.name, f"{scenario.name}-{seed}")
+        recorder.log_scene(world.spec.obstacles)
         if hasattr(policy, "log_field"):
             policy.log_field = True
 
-    renderer, frames, video_error = None, [], None
+    composer, video_error = None, None
     if video:
-        from sim.render import Renderer, RenderUnavailable
+        from experiments.video import open_video
 
-        try:
-            renderer = Renderer(world.model, scenario.render)
-        except RenderUnavailable as exc:
-            video_error = str(exc)
-            log.warning("video disabled: %s", exc)
-    frame_every = max(1, int(round(1.0 / (scenario.render.fps * dt))))
+        composer, video_error = open_video(world.model, scenario.render, out_dir / "video.mp4", dt,
+                                           world.spec.obstacles)
+        if composer is not None and hasattr(policy, "log_field"):
+            policy.log_field = True  # the map draws the DS field
 
     traj = {k: [] for k in ("t", "pose", "pose_estimate", "twist", "command", "peds", "target_estimate",
                             "timings_ms")}
@@ -151,20 +151,12 @@ def run_episode(
         traj["timings_ms"].append([timings.get(k, np.nan) for k in ("perception", "planning", "control", "step")])
         te = info.get("target_position")
         traj["target_estimate"].append(te if te is not None else (np.nan, np.nan))
-        if recorder is not None:
-            recorder.log_step(
-                t_s, truth.pose, peds.positions, peds.radii, peds.target_index,
-                info.get("scan_points"), (cmd.v_mps, cmd.omega_radps), timings,
-                obstacles=info.get("obstacle_circles"), horizon=cmd.horizon_states,
-                field_points=info.get("field_points"), field_vectors=info.get("field_vectors"),
-                status=cmd.status.value, tracks=info.get("tracks"),
-                target_estimate=info.get("target_position"),
-            )
-        if renderer is not None and k % frame_every == 0:
-            frames.append(renderer.render(
-                world.data, points=info.get("scan_points"), circles=info.get("obstacle_circles"),
-                path=cmd.horizon_states,
-            ))
+        if recorder is not None or composer is not None:
+            shown = frame_state(t_s, truth.pose, cmd, info, peds, metrics, goal)
+            if recorder is not None:
+                recorder.log_step(shown, timings)
+            if composer is not None:
+                composer.step(world.data, shown)
         world.advance()
         if bar is not None:
             bar.update(1)
@@ -184,13 +176,7 @@ def run_episode(
     if injector is not None:
         summary["faults"] = injector.summary()
 
-    video_path = None
-    if renderer is not None:
-        renderer.close()
-        if frames:
-            from experiments.media import write_video
-
-            video_path = write_video(out_dir / "video.mp4", frames, scenario.render.fps)
+    video_path = composer.close() if composer is not None else None
     if recorder is not None:
         recorder.close()
         os.replace(out_dir / ".recording.rrd.tmp", rrd_path)

@@ -106,7 +106,9 @@ class StackPolicy:
         self._n += 1
         cmd, info = self.stack.step(scans, estimate, people, t_s, ground_truth=ground_truth,
                                     with_field=with_field)
-        return cmd, info.as_dict()
+        out = info.as_dict()
+        out["attractor"] = info.plan.attractor  # the following point the DS converges to
+        return cmd, out
 
 
 class PerceptionScorer:

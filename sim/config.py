@@ -228,22 +228,64 @@ class ObstacleSpec:
             _check(self.start != self.end, "obstacles.end", "different from start")
 
 
+RENDER_CAMERAS = ("high_chase", "follow", "top", "chase")
+RENDER_LAYOUTS = ("composite", "3d", "map")
+
+
 @dataclass(frozen=True)
 class RenderConfig:
-    """Offscreen video: size, frame rate, camera (``follow`` | ``top``), shadows (slow on llvmpipe)."""
+    """Offscreen video: frame size, frame rate, layout, camera, overlays, HUD.
 
-    width: int = 640
-    height: int = 480
+    ``width`` × ``height`` is the size of the video frame.  ``layout``: ``composite`` (the 3-D view
+    on the left, a top-down map on the right), ``3d`` or ``map`` alone.  ``camera``:
+    ``high_chase`` (a free camera behind and above the robot, heading smoothed over
+    ``chase_smoothing_s``, pedestrians between it and the robot drawn with ``occluder_alpha``),
+    or the model's ``follow`` / ``top`` / ``chase`` cameras.  The map shows ``map_span_m`` around
+    the robot and the last ``trail_s`` of its path.  ``antialias_samples`` (MSAA) multiplies
+    llvmpipe's cost (4 samples ≈ 2.6× a frame), so it is off by default.  Frames are sampled every 1/``fps`` s of
+    simulated time, so the video lasts as long as the simulated run at any ``fps``.  Shadows are
+    slow on llvmpipe (≈3× the cost of a frame).
+    """
+
+    width: int = 1280
+    height: int = 720
     fps: int = 20
-    camera: str = "follow"
+    camera: str = "high_chase"
     shadows: bool = False
     overlays: bool = True
+    layout: str = "composite"
+    hud: bool = True
+    map_span_m: float = 11.0
+    trail_s: float = 30.0
+    chase_distance_m: float = 6.0
+    chase_elevation_deg: float = -58.0
+    chase_smoothing_s: float = 1.5
+    occluder_alpha: float = 0.25
+    quality_crf: int = 23
+    antialias_samples: int = 0
 
     def __post_init__(self) -> None:
         _check(16 <= self.width <= 4096, "render.width", "in [16, 4096]")
         _check(16 <= self.height <= 4096, "render.height", "in [16, 4096]")
+        # H.264 (yuv420p) needs even sizes; the offscreen buffer is sized from these.
+        _check(self.width % 2 == 0, "render.width", "an even number of pixels")
+        _check(self.height % 2 == 0, "render.height", "an even number of pixels")
         _check(1 <= self.fps <= 120, "render.fps", "in [1, 120]")
-        _check(self.camera in ("follow", "top", "chase"), "render.camera", "'follow', 'top' or 'chase'")
+        _check(self.camera in RENDER_CAMERAS, "render.camera",
+               "one of " + ", ".join(f"'{c}'" for c in RENDER_CAMERAS))
+        _check(self.layout in RENDER_LAYOUTS, "render.layout",
+               "one of " + ", ".join(f"'{c}'" for c in RENDER_LAYOUTS))
+        if self.layout == "composite":
+            _check(self.width >= 64, "render.width", ">= 64 for the composite layout")
+        _check(1.0 <= self.map_span_m <= 200.0, "render.map_span_m", "in [1, 200] m")
+        _check(0.0 <= self.trail_s <= 3600.0, "render.trail_s", "in [0, 3600] s")
+        _check(0.5 <= self.chase_distance_m <= 50.0, "render.chase_distance_m", "in [0.5, 50] m")
+        _check(-90.0 <= self.chase_elevation_deg <= 0.0, "render.chase_elevation_deg",
+               "in [-90, 0] degrees (negative looks down)")
+        _check(0.0 <= self.chase_smoothing_s <= 10.0, "render.chase_smoothing_s", "in [0, 10] s")
+        _check(0.0 <= self.occluder_alpha <= 1.0, "render.occluder_alpha", "in [0, 1]")
+        _check(0 <= self.quality_crf <= 51, "render.quality_crf", "in [0, 51] (H.264 CRF)")
+        _check(self.antialias_samples in (0, 2, 4, 8), "render.antialias_samples", "0, 2, 4 or 8")
 
 
 @dataclass(frozen=True)

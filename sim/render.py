@@ -1,9 +1,11 @@
-"""Offscreen rendering through EGL (Mesa llvmpipe on CPU): follow / top-down cameras, overlays.
+"""Offscreen rendering through EGL (Mesa llvmpipe on CPU): a high chase camera that keeps the
+robot in view (occluding pedestrians drawn transparent), the model's cameras, 3-D overlays.
 
 ``MUJOCO_GL`` must be chosen before mujoco is first imported; the CLI and the tests set
 ``MUJOCO_GL=egl`` (unless the user set another backend).  ``check_egl()`` reports a clear error
-naming the Debian packages when EGL is missing.  Shadows dominate llvmpipe's cost (≈10 fps vs
-30–40 fps at 640×480), so they are off by default.
+naming the Debian packages when EGL is missing.  Shadows dominate llvmpipe's cost, so they are
+off by default.  The offscreen buffer is sized from the requested image (the model's
+``offwidth``/``offheight`` are raised to it), so any size ``RenderConfig`` accepts renders.
 """
 
 from __future__ import annotations
@@ -11,18 +13,22 @@ from __future__ import annotations
 import ctypes.util
 import logging
 import os
-from typing import Optional, Sequence
+from dataclasses import dataclass
+from typing import Optional, Sequence, Tuple
 
 import mujoco
 import numpy as np
 
+from sim import constants as C
 from sim.config import RenderConfig
 
-__all__ = ["Renderer", "RenderUnavailable", "check_egl", "EGL_PACKAGES"]
+__all__ = ["Renderer", "RenderUnavailable", "check_egl", "EGL_PACKAGES", "Visibility"]
 
 log = logging.getLogger(__name__)
 
 EGL_PACKAGES = "libegl1 libegl-mesa0 libopengl0 libgl1-mesa-dri"
+_RAY_GROUPS = np.array([1, 1, 0, 0, 0, 0], np.uint8)  # scene (people, obstacles) + robot visuals
+_MAX_SKIPS = 6  # transparent pedestrians a line of sight may pass through
 
 
 class RenderUnavailable(RuntimeError):
@@ -41,15 +47,39 @@ def check_egl() -> None:
         )
 
 
-class Renderer:
-    """Renders RGB frames of a model/data pair with optional scan/track overlays."""
+@dataclass(frozen=True)
+class Visibility:
+    """How much of the robot the last frame showed: its visual parts' centres that project into
+    the image, and of those the ones no opaque geom hides (pedestrians drawn transparent do not
+    hide).  ``pixels`` (K, 2) are the parts' image coordinates (column, row)."""
 
-    def __init__(self, model: mujoco.MjModel, config: RenderConfig) -> None:
+    in_frame: float
+    unoccluded: float
+    pixels: np.ndarray
+    transparent_pedestrians: int
+
+    @property
+    def visible(self) -> bool:
+        return self.in_frame >= 0.5 and self.unoccluded >= 0.5
+
+
+class Renderer:
+    """Renders RGB frames of a model/data pair with optional scan/track/horizon overlays."""
+
+    def __init__(self, model: mujoco.MjModel, config: RenderConfig,
+                 size: Optional[Tuple[int, int]] = None) -> None:
+        """``size`` (width, height) of the image; default the config's frame size."""
         check_egl()
         self.config = config
         self.model = model
+        self.width, self.height = size if size is not None else (config.width, config.height)
+        # The GL framebuffer is allocated from these when the context is made.
+        g = model.vis.global_
+        g.offwidth = max(int(g.offwidth), int(self.width))
+        g.offheight = max(int(g.offheight), int(self.height))
+        model.vis.quality.offsamples = int(config.antialias_samples)
         try:
-            self._r = mujoco.Renderer(model, height=config.height, width=config.width)
+            self._r = mujoco.Renderer(model, height=self.height, width=self.width)
         except Exception as exc:  # EGL present but no usable display/driver
             raise RenderUnavailable(
                 f"could not create an EGL context ({exc}); install `{EGL_PACKAGES}` "
@@ -57,11 +87,108 @@ class Renderer:
             ) from exc
         self._opt = mujoco.MjvOption()
         self._opt.geomgroup[:] = [1, 1, 1, 0, 0, 0]  # scene, robot visual, floor; no collision
+        self._base = model.body(C.BASE_BODY).id
+        self._root_dof = int(model.jnt_dofadr[model.joint(C.ROOT_JOINT).id])
+        self._robot_geoms = np.array([i for i in range(model.ngeom)
+                                      if model.geom_bodyid[i] == self._base and model.geom_group[i] == 1],
+                                     np.int64)
+        self._ped_geom = {model.geom(i).id: model.geom(i).bodyid[0] for i in range(model.ngeom)
+                          if model.geom(i).name.startswith("pedestrian_")}
         self._cam = mujoco.MjvCamera()
+        self._cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+        self._yaw: Optional[float] = None
+        self._t_last = -np.inf
+        self.last_visibility: Optional[Visibility] = None
 
-    def _camera(self, name: str):
-        return self.model.camera(name).id
+    # ------------------------------------------------------------------ camera
+    def _camera(self, data: mujoco.MjData):
+        if self.config.camera != "high_chase":
+            return self.model.camera(self.config.camera).id
+        pos = data.xpos[self._base]
+        R = data.xmat[self._base].reshape(3, 3)
+        heading = float(np.arctan2(R[1, 0], R[0, 0]))
+        vel = data.qvel[self._root_dof:self._root_dof + 2]  # free joint: world-frame velocity
+        # Behind the direction of travel (Qolo also drives backwards), else behind the heading.
+        yaw = float(np.arctan2(vel[1], vel[0])) if np.hypot(*vel) > 0.15 else heading
+        t = float(data.time)
+        if self._yaw is None or t < self._t_last:  # first frame or a new episode
+            self._yaw = heading
+        else:
+            tau = self.config.chase_smoothing_s
+            a = 1.0 if tau <= 0 else 1.0 - np.exp(-(t - self._t_last) / tau)
+            self._yaw += a * float(np.angle(np.exp(1j * (yaw - self._yaw))))
+        self._t_last = t
+        c = self._cam
+        ahead = 0.15 * self.config.chase_distance_m  # the robot sits below the image centre
+        c.lookat[:] = [pos[0] + ahead * np.cos(self._yaw), pos[1] + ahead * np.sin(self._yaw), 0.5]
+        c.distance = self.config.chase_distance_m
+        c.azimuth = float(np.degrees(self._yaw))
+        c.elevation = self.config.chase_elevation_deg
+        return c
 
+    # ------------------------------------------------------------------ occlusion
+    def _sight_lines(self, data: mujoco.MjData, transparent: set) -> Tuple[np.ndarray, set]:
+        """Cast a ray from the camera to each robot part: returns which reach it (passing
+        through ``transparent`` pedestrians) and the pedestrians that block some line."""
+        cam = np.asarray(self._r.scene.camera[0].pos, float).copy()
+        blockers: set = set()
+        seen = np.zeros(len(self._robot_geoms), bool)
+        gid = np.zeros(1, np.int32)
+        for k, g in enumerate(self._robot_geoms):
+            start = cam.copy()
+            target = data.geom_xpos[g]
+            exclude = -1
+            for _ in range(_MAX_SKIPS):
+                vec = target - start
+                dist = mujoco.mj_ray(self.model, data, start, vec, _RAY_GROUPS, 1, exclude, gid)
+                hit = int(gid[0])
+                if dist < 0 or dist >= 1.0 or self.model.geom_bodyid[hit] == self._base:
+                    seen[k] = True
+                    break
+                if hit in self._ped_geom:
+                    blockers.add(hit)
+                    if hit in transparent:
+                        start = start + dist * vec + 1e-3 * vec / np.linalg.norm(vec)
+                        exclude = int(self._ped_geom[hit])
+                        continue
+                break
+        return seen, blockers
+
+    def _project(self, pts: np.ndarray) -> np.ndarray:
+        """Image coordinates (column, row) of world points through the scene's GL camera."""
+        gc = self._r.scene.camera[0]
+        f, up = np.asarray(gc.forward), np.asarray(gc.up)
+        right = np.cross(f, up)
+        d = np.asarray(pts, float) - np.asarray(gc.pos)
+        z = d @ f
+        z = np.where(z > 1e-6, z, np.nan)
+        xn = (d @ right) * gc.frustum_near / z
+        yn = (d @ up) * gc.frustum_near / z
+        half = gc.frustum_width if gc.frustum_width > 0 else 0.5 * (gc.frustum_top - gc.frustum_bottom) * self.width / self.height
+        col = (xn - (gc.frustum_center - half)) / (2 * half) * self.width
+        row = (gc.frustum_top - yn) / (gc.frustum_top - gc.frustum_bottom) * self.height
+        return np.stack([col, row], axis=1)
+
+    def _apply_transparency(self, data: mujoco.MjData) -> Visibility:
+        scn = self._r.scene
+        alpha = self.config.occluder_alpha
+        transparent: set = set()
+        if alpha < 1.0 and self._ped_geom:
+            _, transparent = self._sight_lines(data, set())
+            if transparent:
+                for i in range(scn.ngeom):
+                    g = scn.geoms[i]
+                    if g.objtype == mujoco.mjtObj.mjOBJ_GEOM and g.objid in transparent:
+                        g.rgba[3] = alpha
+        seen, _ = self._sight_lines(data, transparent)
+        px = self._project(data.geom_xpos[self._robot_geoms])
+        inside = np.isfinite(px).all(1) & (px[:, 0] >= 0) & (px[:, 0] < self.width) \
+            & (px[:, 1] >= 0) & (px[:, 1] < self.height)
+        n = max(len(px), 1)
+        return Visibility(float(inside.sum() / n), float((seen & inside).sum() / n), px,
+                          len(transparent))
+
+    # ------------------------------------------------------------------ frames
     def render(
         self,
         data: mujoco.MjData,
@@ -71,22 +198,23 @@ class Renderer:
         z: float = 0.05,
     ) -> np.ndarray:
         """A frame (H, W, 3) uint8.  Overlays: scan ``points`` (M, 2) red dots, tracked obstacle
-        ``circles`` (K, 3: x, y, r) as rings, a planned ``path`` (N, 2) as a green polyline."""
+        ``circles`` (K, 3: x, y, r) as rings, a planned ``path`` (N, 2) as a green tube.
+        ``last_visibility`` tells how much of the robot the frame shows."""
         r = self._r
-        r.update_scene(data, camera=self._camera(self.config.camera), scene_option=self._opt)
+        r.update_scene(data, camera=self._camera(data), scene_option=self._opt)
         scn = r.scene
         scn.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = int(self.config.shadows)
+        self.last_visibility = self._apply_transparency(data)
         if self.config.overlays:
             if points is not None and len(points):
                 _add_markers(scn, points[:: max(1, len(points) // 400)], 0.03, [1, 0.1, 0.1, 1], z)
             if circles is not None:
+                ang = np.linspace(0, 2 * np.pi, 24)
+                unit = np.stack([np.cos(ang), np.sin(ang)], 1)
                 for c in np.asarray(circles).reshape(-1, 3):
-                    ring = c[:2] + c[2] * np.stack(
-                        [np.cos(np.linspace(0, 2 * np.pi, 24)), np.sin(np.linspace(0, 2 * np.pi, 24))], 1
-                    )
-                    _add_polyline(scn, ring, [0.2, 0.4, 1, 1], z)
+                    _add_polyline(scn, c[:2] + c[2] * unit, [0.2, 0.4, 1, 1], z)
             if path is not None and len(path) > 1:
-                _add_polyline(scn, np.asarray(path)[:, :2], [0.1, 0.9, 0.1, 1], z + 0.01)
+                _add_tube(scn, np.asarray(path)[:, :2], [0.1, 0.85, 0.1, 1], z + 0.02, 0.035)
         return r.render()
 
     def close(self) -> None:
@@ -107,14 +235,21 @@ def _add_markers(scn, pts: np.ndarray, size: float, rgba: Sequence[float], z: fl
 
 
 def _add_polyline(scn, pts: np.ndarray, rgba: Sequence[float], z: float) -> None:
+    _add_connectors(scn, pts, rgba, z, mujoco.mjtGeom.mjGEOM_LINE, 3.0)
+
+
+def _add_tube(scn, pts: np.ndarray, rgba: Sequence[float], z: float, radius: float) -> None:
+    _add_connectors(scn, pts, rgba, z, mujoco.mjtGeom.mjGEOM_CAPSULE, radius)
+
+
+def _add_connectors(scn, pts: np.ndarray, rgba: Sequence[float], z: float, kind, width: float) -> None:
+    col = np.asarray(rgba, np.float32)
     for a, b in zip(pts[:-1], pts[1:]):
         if scn.ngeom >= scn.maxgeom:
             return
-        if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+        if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))) or np.allclose(a, b):
             continue
         g = scn.geoms[scn.ngeom]
-        mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3),
-                            np.eye(3).ravel(), np.asarray(rgba, np.float32))
-        mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_LINE, 3.0,
-                             np.array([a[0], a[1], z]), np.array([b[0], b[1], z]))
+        mujoco.mjv_initGeom(g, kind, np.zeros(3), np.zeros(3), np.eye(3).ravel(), col)
+        mujoco.mjv_connector(g, kind, width, np.array([a[0], a[1], z]), np.array([b[0], b[1], z]))
         scn.ngeom += 1

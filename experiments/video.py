@@ -1,0 +1,187 @@
+"""The episode video: a 3-D view and the top-down map side by side with a HUD, streamed to the
+encoder as frames are rendered, sampled every 1/fps s of simulated time."""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+from collections import deque
+from pathlib import Path
+from typing import Any, Dict, Optional, Tuple
+
+import numpy as np
+from PIL import Image, ImageDraw
+
+from experiments.map_view import FrameState, MapView, font
+from experiments.media import VideoStream
+from sim.config import RenderConfig
+
+__all__ = ["VideoComposer", "frame_state", "panel_sizes", "open_video", "HUD_BOX"]
+
+log = logging.getLogger(__name__)
+
+HUD_BOX = (0.0, 0.0, 0.66, 0.25)  # HUD rectangle as fractions of the 3-D panel (x0, y0, x1, y1)
+
+
+def panel_sizes(config: RenderConfig) -> Tuple[Optional[Tuple[int, int]], Optional[Tuple[int, int]]]:
+    """(width, height) of the 3-D panel and of the map panel (None when the layout has none)."""
+    w, h = config.width, config.height
+    if config.layout == "3d":
+        return (w, h), None
+    if config.layout == "map":
+        return None, (w, h)
+    w3 = (w // 2) & ~1
+    return (w3, h), (w - w3, h)
+
+
+def frame_state(t_s: float, pose: np.ndarray, cmd: Any, info: Dict[str, Any], peds: Any,
+                metrics: Any, goal: Optional[np.ndarray]) -> FrameState:
+    """The ``FrameState`` of one control step from the runner's objects (command, the policy's
+    info dict, pedestrian truth, the metrics recorder's latest following error and clearances)."""
+    tracks = info.get("tracks")
+    has_tracks = tracks is not None and len(tracks) > 0
+    clear = [v for v in (metrics.ped_clear[-1] if metrics.ped_clear else np.inf,
+                         metrics.obs_clear[-1] if metrics.obs_clear else np.inf) if np.isfinite(v)]
+    return FrameState(
+        t_s=float(t_s), pose=np.asarray(pose, float), command=(float(cmd.v_mps), float(cmd.omega_radps)),
+        command_status=cmd.status.value, perception_status=str(info.get("perception_status", "ok")),
+        peds=peds.positions, ped_radii=peds.radii, target_index=int(peds.target_index),
+        trail=np.zeros((0, 2)), scan_points=info.get("scan_points"),
+        track_centers=tracks.center if has_tracks else None,
+        track_radii=tracks.radius_m if has_tracks else None,
+        track_ids=tracks.track_id if has_tracks else None,
+        enlarged=info.get("obstacle_circles"), field_points=info.get("field_points"),
+        field_vectors=info.get("field_vectors"), horizon=cmd.horizon_states,
+        target_estimate=info.get("target_position"), following_point=info.get("attractor"),
+        goal=goal,
+        following_error_m=metrics.follow_err[-1] if metrics.follow_err else None,
+        min_clearance_m=min(clear) if clear else None,
+    )
+
+
+class VideoComposer:
+    """Renders and encodes the episode video as it runs (memory does not grow with duration).
+
+    ``step(data, state)`` is called once per control step of length ``dt_s``; it writes every
+    frame whose sample time j/fps falls in [t, t + dt) — rendering once and repeating the frame
+    when fps exceeds the control rate, skipping the render when no sample falls in the step —
+    so the video lasts exactly as long as the simulated run.
+    """
+
+    def __init__(self, model: Any, config: RenderConfig, path: Path, dt_s: float,
+                 obstacles=()) -> None:
+        self.config = config
+        self.dt_s = float(dt_s)
+        size3d, sizemap = panel_sizes(config)
+        self.renderer = None
+        if size3d is not None:
+            from sim.render import Renderer
+
+            self.renderer = Renderer(model, config, size=size3d)
+        self.map = MapView(*sizemap, config.map_span_m, obstacles) if sizemap else None
+        self._size3d = size3d
+        self._trail: deque = deque(maxlen=max(2, int(round(config.trail_s / self.dt_s)) + 1))
+        self._field: Tuple[Optional[np.ndarray], Optional[np.ndarray]] = (None, None)
+        self._next = 0  # index of the next frame sample
+        self.frames_rendered = 0
+        self.frames_robot_visible = 0  # rendered 3-D frames whose Visibility says visible
+        fs = max(10, config.height // 36)
+        self._font = font(fs, mono=True)
+        self._font_big = font(int(fs * 1.35), mono=True)
+        self.stream = VideoStream(path, (config.height, config.width), config.fps,
+                                  crf=config.quality_crf, preset="veryfast")
+        self.last_frame: Optional[np.ndarray] = None
+
+    @property
+    def frames_written(self) -> int:
+        return self.stream.frames_written
+
+    def _due(self, t_s: float) -> int:
+        fps = self.config.fps
+        end = math.ceil((t_s + self.dt_s) * fps - 1e-6)  # samples j/fps < t + dt
+        return max(0, end - self._next)
+
+    def step(self, data: Any, state: FrameState) -> None:
+        self._trail.append(np.asarray(state.pose[:2], float))
+        if state.field_points is not None and state.field_vectors is not None:
+            self._field = (state.field_points, state.field_vectors)
+        n = self._due(state.t_s)
+        if n == 0:
+            return
+        state = dataclasses.replace(state, trail=np.asarray(self._trail), field_points=self._field[0],
+                                    field_vectors=self._field[1])
+        frame = self.compose(data, state)
+        self.stream.add(frame, repeat=n)
+        self._next += n
+
+    def compose(self, data: Any, state: FrameState) -> np.ndarray:
+        """One composite frame (H, W, 3) uint8 of ``state`` (``data``: the MuJoCo state)."""
+        parts = []
+        if self.renderer is not None:
+            parts.append(self.renderer.render(
+                data, points=state.scan_points, circles=state.enlarged, path=state.horizon))
+            vis = self.renderer.last_visibility
+            self.frames_robot_visible += int(vis is not None and vis.visible)
+        if self.map is not None:
+            parts.append(self.map.draw(state))
+        frame = parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)
+        if self.config.hud:
+            frame = self._hud(frame, state)
+        self.frames_rendered += 1
+        self.last_frame = frame
+        return frame
+
+    def _hud(self, frame: np.ndarray, state: FrameState) -> np.ndarray:
+        pw = self._size3d[0] if self._size3d else frame.shape[1]
+        h = frame.shape[0]
+        x0, y0, x1, y1 = (int(HUD_BOX[0] * pw), int(HUD_BOX[1] * h), int(HUD_BOX[2] * pw), int(HUD_BOX[3] * h))
+        frame = np.array(frame, copy=True)
+        box = frame[y0:y1, x0:x1].astype(np.uint16)
+        # Darkened, the scene shows through; the text is drawn on the box alone (cheaper).
+        img = Image.fromarray((box * 2 // 7 + 8).astype(np.uint8))
+        d = ImageDraw.Draw(img)
+        v, w = state.command
+        fe = "—" if state.following_error_m is None else f"{state.following_error_m:5.2f} m"
+        mc = "—" if state.min_clearance_m is None else f"{state.min_clearance_m:5.2f} m"
+        ok = (120, 230, 120)
+        warn = (255, 170, 60)
+        lines = [
+            (f"t = {state.t_s:6.2f} s", (255, 255, 255), self._font_big),
+            (f"v = {v:+5.2f} m/s    ω = {w:+5.2f} rad/s", (255, 255, 255), self._font),
+            (f"command: {state.command_status}", ok if state.command_status == "ok" else warn, self._font),
+            (f"perception: {state.perception_status}", ok if state.perception_status == "ok" else warn,
+             self._font),
+            (f"following error: {fe}", (255, 255, 255), self._font),
+            (f"min clearance: {mc}", warn if (state.min_clearance_m or 1.0) < 0.2 else (255, 255, 255),
+             self._font),
+        ]
+        y = 8
+        pad = max(2, (y1 - y0 - 16 - sum(f.size for _, _, f in lines)) // len(lines))
+        for text, col, f in lines:
+            d.text((10, y), text, font=f, fill=col)
+            y += f.size + pad
+        frame[y0:y1, x0:x1] = np.asarray(img)
+        return frame
+
+    def close(self) -> Optional[Path]:
+        if self.renderer is not None:
+            self.renderer.close()
+        return self.stream.close()
+
+    def abort(self) -> None:
+        if self.renderer is not None:
+            self.renderer.close()
+        self.stream.abort()
+
+
+def open_video(model: Any, config: RenderConfig, path: Path, dt_s: float,
+               obstacles=()) -> Tuple[Optional[VideoComposer], Optional[str]]:
+    """A ``VideoComposer``, or (None, why) when offscreen rendering is unavailable."""
+    from sim.render import RenderUnavailable
+
+    try:
+        return VideoComposer(model, config, path, dt_s, obstacles), None
+    except RenderUnavailable as exc:
+        log.warning("video disabled: %s", exc)
+        return None, str(exc)
