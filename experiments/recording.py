@@ -121,6 +121,22 @@ class Recorder:
                 lengths=disc_h, radii=d[:, 2], centers=np.column_stack([d[:, :2], np.asarray(disc_h) / 2]),
                 colors=grey, fill_mode="solid"), static=True)
             rec.log("map/static/discs", rr.Points2D(d[:, :2], radii=d[:, 2], colors=grey), static=True)
+        # Constant styling, once as static components (the per-step columns carry geometry only).
+        styles = {
+            "map/robot": rr.LineStrips2D.from_fields(colors=_rgb("robot"), radii=0.03),
+            "map/robot/heading": rr.Arrows2D.from_fields(colors=_rgb("robot")),
+            "map/scan": rr.Points2D.from_fields(colors=_rgb("scan"), radii=0.03),
+            "world/scan": rr.Points3D.from_fields(colors=_rgb("scan"), radii=0.03),
+            "map/obstacles": rr.Points2D.from_fields(colors=[[*COLORS["enlarged"], 110]]),
+            "map/tracks": rr.Points2D.from_fields(colors=[[*COLORS["track"], 160]]),
+            "map/target_estimate": rr.Points2D.from_fields(colors=_rgb("target_estimate"), radii=0.12),
+            "map/following_point": rr.Points2D.from_fields(colors=_rgb("following_point"), radii=0.12),
+            "map/horizon": rr.LineStrips2D.from_fields(colors=_rgb("horizon"), radii=0.04),
+            "world/horizon": rr.LineStrips3D.from_fields(colors=_rgb("horizon"), radii=0.04),
+            "map/ds_field": rr.Arrows2D.from_fields(colors=_rgb("field")),
+        }
+        for entity, style in styles.items():
+            rec.log(entity, style, static=True)
         length = C.FOOTPRINT_FRONT_X_M - C.FOOTPRINT_REAR_X_M
         rec.log("world/robot/body", rr.Capsules3D(
             lengths=[length], radii=[C.FOOTPRINT_RADIUS_M],

@@ -176,7 +176,10 @@ def run_episode(
     if injector is not None:
         summary["faults"] = injector.summary()
 
-    video_path = composer.close() if composer is not None else None
+    video_path = None
+    if composer is not None:
+        video_path = composer.close()
+        summary["video"] = composer.summary()
     if recorder is not None:
         recorder.close()
         os.replace(out_dir / ".recording.rrd.tmp", rrd_path)

@@ -90,7 +90,7 @@ class VideoComposer:
         self._font = font(fs, mono=True)
         self._font_big = font(int(fs * 1.35), mono=True)
         self.stream = VideoStream(path, (config.height, config.width), config.fps,
-                                  crf=config.quality_crf, preset="veryfast")
+                                  crf=config.quality_crf, preset=config.encoder_preset)
         self.last_frame: Optional[np.ndarray] = None
 
     @property
@@ -163,6 +163,14 @@ class VideoComposer:
             y += f.size + pad
         frame[y0:y1, x0:x1] = np.asarray(img)
         return frame
+
+    def summary(self) -> Dict[str, Any]:
+        """Frames written and rendered; the share of rendered 3-D frames that show the robot."""
+        out: Dict[str, Any] = {"frames_written": self.frames_written, "frames_rendered": self.frames_rendered,
+                               "fps": self.config.fps, "layout": self.config.layout}
+        if self.renderer is not None:
+            out["robot_visible_fraction"] = self.frames_robot_visible / max(self.frames_rendered, 1)
+        return out
 
     def close(self) -> Optional[Path]:
         if self.renderer is not None:

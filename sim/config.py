@@ -230,6 +230,7 @@ class ObstacleSpec:
 
 RENDER_CAMERAS = ("high_chase", "follow", "top", "chase")
 RENDER_LAYOUTS = ("composite", "3d", "map")
+X264_PRESETS = ("ultrafast", "superfast", "veryfast", "faster", "fast", "medium", "slow")
 
 
 @dataclass(frozen=True)
@@ -242,14 +243,16 @@ class RenderConfig:
     ``chase_smoothing_s``, pedestrians between it and the robot drawn with ``occluder_alpha``),
     or the model's ``follow`` / ``top`` / ``chase`` cameras.  The map shows ``map_span_m`` around
     the robot and the last ``trail_s`` of its path.  ``antialias_samples`` (MSAA) multiplies
-    llvmpipe's cost (4 samples ≈ 2.6× a frame), so it is off by default.  Frames are sampled every 1/``fps`` s of
+    llvmpipe's cost (4 samples ≈ 2.6× a frame), so it is off by default.  ``quality_crf`` and
+    ``encoder_preset`` are x264's quality and speed/size trade-off (``superfast``: ≈0.7× the CPU
+    of ``veryfast`` for ≈1.8× the file size).  Frames are sampled every 1/``fps`` s of
     simulated time, so the video lasts as long as the simulated run at any ``fps``.  Shadows are
     slow on llvmpipe (≈3× the cost of a frame).
     """
 
     width: int = 1280
     height: int = 720
-    fps: int = 20
+    fps: int = 15
     camera: str = "high_chase"
     shadows: bool = False
     overlays: bool = True
@@ -257,11 +260,12 @@ class RenderConfig:
     hud: bool = True
     map_span_m: float = 11.0
     trail_s: float = 30.0
-    chase_distance_m: float = 6.0
-    chase_elevation_deg: float = -58.0
+    chase_distance_m: float = 9.0
+    chase_elevation_deg: float = -62.0
     chase_smoothing_s: float = 1.5
     occluder_alpha: float = 0.25
     quality_crf: int = 23
+    encoder_preset: str = "superfast"
     antialias_samples: int = 0
 
     def __post_init__(self) -> None:
@@ -285,6 +289,8 @@ class RenderConfig:
         _check(0.0 <= self.chase_smoothing_s <= 10.0, "render.chase_smoothing_s", "in [0, 10] s")
         _check(0.0 <= self.occluder_alpha <= 1.0, "render.occluder_alpha", "in [0, 1]")
         _check(0 <= self.quality_crf <= 51, "render.quality_crf", "in [0, 51] (H.264 CRF)")
+        _check(self.encoder_preset in X264_PRESETS, "render.encoder_preset",
+               "one of " + ", ".join(X264_PRESETS))
         _check(self.antialias_samples in (0, 2, 4, 8), "render.antialias_samples", "0, 2, 4 or 8")
 
 

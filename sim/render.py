@@ -228,7 +228,7 @@ def _add_markers(scn, pts: np.ndarray, size: float, rgba: Sequence[float], z: fl
         if not np.all(np.isfinite(p)):
             continue
         mujoco.mjv_initGeom(
-            scn.geoms[scn.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE, np.array([size, 0, 0]),
+            scn.geoms[scn.ngeom], mujoco.mjtGeom.mjGEOM_BOX, np.array([size, size, size]),
             np.array([p[0], p[1], z]), np.eye(3).ravel(), np.asarray(rgba, np.float32),
         )
         scn.ngeom += 1
