@@ -123,9 +123,12 @@ def test_demo_video_shows_the_robot_and_the_hud(tmp_path):
     assert meta["frames_rendered"] == len(frames)
     assert meta["robot_visible_fraction"] >= 0.95, meta
     (w3, h), (wm, _) = panel_sizes(sc.render)
-    cy, cx = h // 2, w3 + wm // 2
-    centre = frames[:, cy - 6:cy + 7, cx - 6:cx + 7]
-    robot_in_map = _near(centre, COLORS["robot"]).mean(axis=(1, 2)) > 0.5
+    # The map is centred on the robot: its blue footprint fills most of a 0.35 m disc there
+    # (the heading, horizon and following point are drawn over part of it).
+    r_px = 0.35 * min(wm, h) / sc.render.map_span_m
+    yy, xx = np.mgrid[0:h, 0:wm]
+    disc = (xx - wm / 2) ** 2 + (yy - h / 2) ** 2 <= r_px ** 2
+    robot_in_map = _near(frames[:, :, w3:][:, disc], COLORS["robot"]).mean(axis=1) > 0.25
     assert robot_in_map.mean() >= 0.95, robot_in_map.mean()
     x0, y0, x1, y1 = (int(HUD_BOX[0] * w3), int(HUD_BOX[1] * h), int(HUD_BOX[2] * w3), int(HUD_BOX[3] * h))
     hud = frames[:, y0:y1, x0:x1].astype(int)
