@@ -99,6 +99,7 @@ GOALS = {
     "step.full.p99_ms": 5.0,
     "step.full.ratio": 10.0,
     "closed_loop.realtime_factor.20peds": 20.0,
+    "render.realtime_factor.composite": 3.0,
 }
 
 
@@ -135,6 +136,7 @@ class BenchConfig:
     closed_loop_thesis: bool = True
     step_gmm_lof_variant: bool = True
     render_frames: int = 60
+    composite_s: float = 30.0
     single_thread: bool = True
 
     @classmethod
@@ -147,7 +149,7 @@ class BenchConfig:
             quick=True, repeats=60, min_repeats=8, warmup=3, budget_s=0.8, capture_s=3.0,
             beams=(360,), perception_methods=("segments", "kmeans", "gmm", "gmm_lof"),
             detector_only=False, modulation_counts=(1, 20), overlap_counts=(10,), horizons=(20,),
-            control_steps=80, closed_loop_s=4.0, closed_loop_thesis=False, render_frames=12,
+            control_steps=80, closed_loop_s=4.0, closed_loop_thesis=False, render_frames=12, composite_s=3.0,
             step_gmm_lof_variant=False,
         )
 
@@ -519,6 +521,36 @@ def _bench_render(world, cfg: BenchConfig, rates: Dict[str, Any], skipped: Dict[
         r.close()
 
 
+def _bench_composite(cfg: BenchConfig, rates: Dict[str, Any], skipped: Dict[str, str]) -> None:
+    """``render.realtime_factor.composite``: ``composite_s`` of the demo scenario with the default
+    composite video and the rerun recording (the runner's loop: simulated / wall seconds).
+    ``.cpu``: simulated seconds / (CPU seconds of this process — every thread, llvmpipe's
+    included — plus the ffmpeg encoder's, shared by 2 cores): what 2 idle cores would give."""
+    import resource
+
+    from experiments.config import list_scenarios, load_scenario
+    from experiments.runner import run_episode
+    from experiments.wiring import build_policy
+
+    key = "render.realtime_factor.composite"
+    sc = dataclasses.replace(load_scenario(list_scenarios()[cfg.scenario]), duration_s=cfg.composite_s)
+    with tempfile.TemporaryDirectory(prefix="qolo-bench-video-") as tmp:
+        policy = build_policy(sc, cfg.seed)  # CasADi builds the solver outside the timed loop
+        ch0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        c0 = time.process_time()
+        r = run_episode(sc, seed=cfg.seed, out_dir=Path(tmp), video=True, rerun=True, policy=policy)
+        cpu = time.process_time() - c0
+        ch1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if r.video is None:
+        rates[key] = rates[key + ".cpu"] = None
+        skipped[key] = skipped[key + ".cpu"] = r.video_error or "no video written"
+        return
+    cpu += (ch1.ru_utime + ch1.ru_stime) - (ch0.ru_utime + ch0.ru_stime)
+    sim_s = float(r.metrics.get("sim_time_s", cfg.composite_s))
+    rates[key] = float(r.metrics["realtime_factor"])
+    rates[key + ".cpu"] = float(sim_s / max(cpu / 2.0, 1e-9))
+
+
 def _closed_loop_rtf(cfg: BenchConfig, thesis: bool = False) -> Tuple[float, float]:
     """Headless ``run_episode`` (no rerun, no video) of the bench scenario with ``crowd_people``.
 
@@ -694,6 +726,7 @@ def run_bench(cfg: BenchConfig = BenchConfig()) -> Dict[str, Any]:
         _bench_planning(cfg, results)
         _bench_control(cfg, results)
         _bench_sim(cfg, results, rates, skipped)
+        _bench_composite(cfg, rates, skipped)
         key = f"closed_loop.realtime_factor.{cfg.crowd_people}peds"
         rates[key], rates[key + ".cpu"] = _closed_loop_rtf(cfg)
         if cfg.closed_loop_thesis:
@@ -721,12 +754,14 @@ def goal_report(results: Dict[str, Any], rates: Dict[str, Any]) -> Dict[str, Any
         "step.full.p99_ms": step.get("p99_ms"),
         "step.full.ratio": step.get("ratio"),
         "closed_loop.realtime_factor.20peds": rates.get("closed_loop.realtime_factor.20peds"),
+        "render.realtime_factor.composite": rates.get("render.realtime_factor.composite"),
     }
     cpu_vals = {
         "step.full.median_ms": step.get("cpu_median_ms"),
         "step.full.p99_ms": step.get("cpu_p99_ms"),
         "step.full.ratio": None,
         "closed_loop.realtime_factor.20peds": rates.get("closed_loop.realtime_factor.20peds.cpu"),
+        "render.realtime_factor.composite": rates.get("render.realtime_factor.composite.cpu"),
     }
     out = {}
     for k, goal in GOALS.items():

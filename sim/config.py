@@ -243,9 +243,10 @@ class RenderConfig:
     ``chase_smoothing_s``, pedestrians between it and the robot drawn with ``occluder_alpha``),
     or the model's ``follow`` / ``top`` / ``chase`` cameras.  The map shows ``map_span_m`` around
     the robot and the last ``trail_s`` of its path.  ``antialias_samples`` (MSAA) multiplies
-    llvmpipe's cost (4 samples ≈ 2.6× a frame), so it is off by default.  ``quality_crf`` and
-    ``encoder_preset`` are x264's quality and speed/size trade-off (``superfast``: ≈0.7× the CPU
-    of ``veryfast`` for ≈1.8× the file size).  Frames are sampled every 1/``fps`` s of
+    llvmpipe's cost (4 samples ≈ 2.6× a frame), so it is off by default.
+    ``floor_texture`` draws the model's checker floor (≈1.5× a frame on llvmpipe) instead of a
+    plain floor with a 1 m grid.  ``quality_crf`` and ``encoder_preset`` are x264's quality and
+    speed/size trade-off (``superfast``: ≈0.7× the CPU of ``veryfast`` for ≈1.8× the size).  Frames are sampled every 1/``fps`` s of
     simulated time, so the video lasts as long as the simulated run at any ``fps``.  Shadows are
     slow on llvmpipe (≈3× the cost of a frame).
     """
@@ -267,6 +268,7 @@ class RenderConfig:
     quality_crf: int = 23
     encoder_preset: str = "superfast"
     antialias_samples: int = 0
+    floor_texture: bool = False
 
     def __post_init__(self) -> None:
         _check(16 <= self.width <= 4096, "render.width", "in [16, 4096]")

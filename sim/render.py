@@ -10,6 +10,7 @@ off by default.  The offscreen buffer is sized from the requested image (the mod
 
 from __future__ import annotations
 
+import copy
 import ctypes.util
 import logging
 import os
@@ -28,6 +29,8 @@ log = logging.getLogger(__name__)
 
 EGL_PACKAGES = "libegl1 libegl-mesa0 libopengl0 libgl1-mesa-dri"
 _RAY_GROUPS = np.array([1, 1, 0, 0, 0, 0], np.uint8)  # scene (people, obstacles) + robot visuals
+_FLOOR_RGBA = np.array([0.22, 0.29, 0.37, 1.0], np.float32)
+_GRID_RGBA = np.array([0.55, 0.62, 0.70, 1.0], np.float32)
 _MAX_SKIPS = 6  # transparent pedestrians a line of sight may pass through
 
 
@@ -74,12 +77,23 @@ class Renderer:
         self.model = model
         self.width, self.height = size if size is not None else (config.width, config.height)
         # The GL framebuffer is allocated from these when the context is made.
-        g = model.vis.global_
+        # The renderer draws a copy of the model (same structure, so the world's data fits it)
+        # whose visual settings may differ: buffer size, samples, floor.
+        vis_model = copy.deepcopy(model)
+        g = vis_model.vis.global_
         g.offwidth = max(int(g.offwidth), int(self.width))
         g.offheight = max(int(g.offheight), int(self.height))
-        model.vis.quality.offsamples = int(config.antialias_samples)
+        vis_model.vis.quality.offsamples = int(config.antialias_samples)
+        if not config.floor_texture:
+            # The mip-mapped checker texture is ≈35 % of a frame on llvmpipe: a plain floor with
+            # 1 m grid lines drawn as overlays keeps the sense of motion for less.
+            mat = int(vis_model.geom(C.FLOOR_GEOM).matid[0])
+            if mat >= 0:
+                vis_model.mat_texid[mat] = -1
+                vis_model.mat_rgba[mat] = _FLOOR_RGBA
+        self._grid = not config.floor_texture
         try:
-            self._r = mujoco.Renderer(model, height=self.height, width=self.width)
+            self._r = mujoco.Renderer(vis_model, height=self.height, width=self.width)
         except Exception as exc:  # EGL present but no usable display/driver
             raise RenderUnavailable(
                 f"could not create an EGL context ({exc}); install `{EGL_PACKAGES}` "
@@ -205,6 +219,8 @@ class Renderer:
         scn = r.scene
         scn.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = int(self.config.shadows)
         self.last_visibility = self._apply_transparency(data)
+        if self._grid:
+            _add_grid(scn, data.xpos[self._base][:2], int(np.ceil(1.2 * self.config.chase_distance_m)))
         if self.config.overlays:
             if points is not None and len(points):
                 _add_markers(scn, points[:: max(1, len(points) // 400)], 0.03, [1, 0.1, 0.1, 1], z)
@@ -232,6 +248,22 @@ def _add_markers(scn, pts: np.ndarray, size: float, rgba: Sequence[float], z: fl
             np.array([p[0], p[1], z]), np.eye(3).ravel(), np.asarray(rgba, np.float32),
         )
         scn.ngeom += 1
+
+
+def _add_grid(scn, centre: np.ndarray, half: int) -> None:
+    """1 m grid lines on the floor, ``half`` metres either side of ``centre``."""
+    x0, y0 = np.floor(centre).astype(int)
+    lo, hi = -half, half
+    for k in range(lo, hi + 1):
+        for a, b in (((x0 + k, y0 + lo), (x0 + k, y0 + hi)), ((x0 + lo, y0 + k), (x0 + hi, y0 + k))):
+            if scn.ngeom >= scn.maxgeom:
+                return
+            g = scn.geoms[scn.ngeom]
+            mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3),
+                                np.eye(3).ravel(), _GRID_RGBA)
+            mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_LINE, 1.5,
+                                 np.array([a[0], a[1], 0.002]), np.array([b[0], b[1], 0.002]))
+            scn.ngeom += 1
 
 
 def _add_polyline(scn, pts: np.ndarray, rgba: Sequence[float], z: float) -> None:

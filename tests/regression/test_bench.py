@@ -51,7 +51,7 @@ def test_every_figure_finite_and_positive(quick_doc):
             assert r["ratio"] == pytest.approx(r["baseline_median_ms"] / r["median_ms"])
     for name, v in doc["rates"].items():
         if v is None:  # only rendering may be skipped (no EGL), and then with a reason
-            assert name == "render.fps.640x480", name
+            assert name.startswith("render."), name
             assert doc["skipped"].get(name)
         else:
             assert _pos(v), (name, v)
