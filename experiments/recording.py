@@ -85,6 +85,7 @@ class Recorder:
         self._rows = 0
         self._cols: Dict[str, _Column] = {}
         self._last_status: Dict[str, str] = {}
+        self._ped_heights: Optional[np.ndarray] = None  # None: 1.7 m, the crowd's height
 
     def _col(self, entity: str, archetype: Any, lists: Sequence[str] = ()) -> _Column:
         col = self._cols.get(entity)
@@ -160,8 +161,7 @@ class Recorder:
         peds = np.asarray(state.peds, float).reshape(-1, 2)
         act = np.all(np.isfinite(peds), axis=1)
         radii = np.asarray(state.ped_radii, float)[act]
-        heights = (self._ped_heights[act] if getattr(self, "_ped_heights", None) is not None
-                   else np.full(act.sum(), 1.7))
+        heights = self._ped_heights[act] if self._ped_heights is not None else np.full(act.sum(), 1.7)
         colors = np.tile(_rgb("pedestrian"), (len(peds), 1))
         if 0 <= state.target_index < len(peds):
             colors[state.target_index] = _rgb("target")

@@ -7,6 +7,7 @@ import dataclasses
 import logging
 import math
 from collections import deque
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, Dict, Optional, Tuple
 
@@ -75,10 +76,18 @@ class VideoComposer:
         self.dt_s = float(dt_s)
         size3d, sizemap = panel_sizes(config)
         self.renderer = None
+        # One worker thread owns the GL context and draws, composes and encodes a frame while the
+        # simulation goes on (MuJoCo's rendering releases the GIL); at most one frame in flight.
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="qolo-video")
+        self._pending: Optional[Future] = None
         if size3d is not None:
             from sim.render import Renderer
 
-            self.renderer = Renderer(model, config, size=size3d)
+            try:
+                self.renderer = self._pool.submit(Renderer, model, config, size3d).result()
+            except BaseException:
+                self._pool.shutdown()
+                raise
         self.map = MapView(*sizemap, config.map_span_m, obstacles) if sizemap else None
         self._size3d = size3d
         self._trail: deque = deque(maxlen=max(2, int(round(config.trail_s / self.dt_s)) + 1))
@@ -111,18 +120,30 @@ class VideoComposer:
             return
         state = dataclasses.replace(state, trail=np.asarray(self._trail), field_points=self._field[0],
                                     field_vectors=self._field[1])
-        frame = self.compose(data, state)
-        self.stream.add(frame, repeat=n)
+        self._wait()  # the scene is reused: the previous frame must be drawn first
+        self._prepare(data, state)
+        self._pending = self._pool.submit(self._finish, state, n)
         self._next += n
 
-    def compose(self, data: Any, state: FrameState) -> np.ndarray:
-        """One composite frame (H, W, 3) uint8 of ``state`` (``data``: the MuJoCo state)."""
-        parts = []
+    def _wait(self) -> None:
+        if self._pending is not None:
+            pending, self._pending = self._pending, None
+            pending.result()  # re-raises a failure of the worker
+
+    def _prepare(self, data: Any, state: FrameState) -> None:
         if self.renderer is not None:
-            parts.append(self.renderer.render(
-                data, points=state.scan_points, circles=state.enlarged, path=state.horizon))
+            self.renderer.prepare(data, points=state.scan_points, circles=state.enlarged, path=state.horizon)
             vis = self.renderer.last_visibility
             self.frames_robot_visible += int(vis is not None and vis.visible)
+
+    def _finish(self, state: FrameState, repeat: int) -> None:
+        frame = self._compose_prepared(state)
+        self.stream.add(frame, repeat=repeat)
+
+    def _compose_prepared(self, state: FrameState) -> np.ndarray:
+        parts = []
+        if self.renderer is not None:
+            parts.append(self.renderer.draw())
         if self.map is not None:
             parts.append(self.map.draw(state))
         frame = parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)
@@ -131,6 +152,12 @@ class VideoComposer:
         self.frames_rendered += 1
         self.last_frame = frame
         return frame
+
+    def compose(self, data: Any, state: FrameState) -> np.ndarray:
+        """One composite frame (H, W, 3) uint8 of ``state`` (``data``: the MuJoCo state)."""
+        self._wait()
+        self._prepare(data, state)
+        return self._pool.submit(self._compose_prepared, state).result()
 
     def _hud(self, frame: np.ndarray, state: FrameState) -> np.ndarray:
         pw = self._size3d[0] if self._size3d else frame.shape[1]
@@ -168,19 +195,32 @@ class VideoComposer:
         """Frames written and rendered; the share of rendered 3-D frames that show the robot."""
         out: Dict[str, Any] = {"frames_written": self.frames_written, "frames_rendered": self.frames_rendered,
                                "fps": self.config.fps, "layout": self.config.layout}
-        if self.renderer is not None:
+        if self._size3d is not None:
             out["robot_visible_fraction"] = self.frames_robot_visible / max(self.frames_rendered, 1)
         return out
 
     def close(self) -> Optional[Path]:
-        if self.renderer is not None:
-            self.renderer.close()
+        try:
+            self._wait()
+        except BaseException:
+            self.abort()
+            raise
+        self._release()
         return self.stream.close()
 
     def abort(self) -> None:
-        if self.renderer is not None:
-            self.renderer.close()
+        try:
+            self._wait()
+        except Exception:  # aborting anyway: the partial file is removed below
+            log.debug("video worker failed while aborting", exc_info=True)
+        self._release()
         self.stream.abort()
+
+    def _release(self) -> None:
+        if self.renderer is not None:
+            self._pool.submit(self.renderer.close).result()  # in the thread owning the context
+            self.renderer = None
+        self._pool.shutdown()
 
 
 def open_video(model: Any, config: RenderConfig, path: Path, dt_s: float,

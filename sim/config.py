@@ -253,7 +253,7 @@ class RenderConfig:
 
     width: int = 1280
     height: int = 720
-    fps: int = 15
+    fps: int = 10
     camera: str = "high_chase"
     shadows: bool = False
     overlays: bool = True

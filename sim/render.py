@@ -214,6 +214,19 @@ class Renderer:
         """A frame (H, W, 3) uint8.  Overlays: scan ``points`` (M, 2) red dots, tracked obstacle
         ``circles`` (K, 3: x, y, r) as rings, a planned ``path`` (N, 2) as a green tube.
         ``last_visibility`` tells how much of the robot the frame shows."""
+        self.prepare(data, points, circles, path, z)
+        return self.draw()
+
+    def prepare(
+        self,
+        data: mujoco.MjData,
+        points: Optional[np.ndarray] = None,
+        circles: Optional[np.ndarray] = None,
+        path: Optional[np.ndarray] = None,
+        z: float = 0.05,
+    ) -> None:
+        """Build the scene of ``data`` with its overlays (CPU only: reads ``data``, no GL call);
+        ``draw()`` rasterises it, possibly in the thread that created the renderer."""
         r = self._r
         r.update_scene(data, camera=self._camera(data), scene_option=self._opt)
         scn = r.scene
@@ -231,7 +244,10 @@ class Renderer:
                     _add_polyline(scn, c[:2] + c[2] * unit, [0.2, 0.4, 1, 1], z)
             if path is not None and len(path) > 1:
                 _add_tube(scn, np.asarray(path)[:, :2], [0.1, 0.85, 0.1, 1], z + 0.02, 0.035)
-        return r.render()
+
+    def draw(self) -> np.ndarray:
+        """Rasterise the prepared scene (GL: in the thread that created this renderer)."""
+        return self._r.render()
 
     def close(self) -> None:
         self._r.close()

@@ -7,6 +7,7 @@ import io
 import json
 import os
 import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -37,6 +38,19 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+def _stop(proc: subprocess.Popen) -> None:
+    """End ``proc`` and everything it started (its own session: the ``rerun`` entry point runs
+    the viewer server as a child process; Chromium runs renderer processes)."""
+    try:
+        os.killpg(proc.pid, signal.SIGTERM)
+        proc.wait(15)
+    except ProcessLookupError:
+        pass
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(15)
+
+
 def _browser() -> str:
     exe = shutil.which("chromium") or shutil.which("chromium-browser")
     if exe is None:
@@ -57,7 +71,7 @@ def _content(png: bytes) -> dict:
 
 async def _screenshot(browser: str, url: str, user_dir: Path, deadline_s: float):
     proc = subprocess.Popen([browser, *CHROMIUM_FLAGS, f"--user-data-dir={user_dir}", "about:blank"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     import websockets
 
     try:
@@ -96,11 +110,7 @@ async def _screenshot(browser: str, url: str, user_dir: Path, deadline_s: float)
                     break
             return png, seen, events
     finally:
-        proc.terminate()
-        try:
-            proc.wait(15)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+        _stop(proc)
 
 
 def _failed_requests(events) -> list:
@@ -152,7 +162,7 @@ def test_web_viewer_shows_map_and_3d_view_without_error(tmp_path):
     server = subprocess.Popen(
         [str(rerun), "--serve-web", "--bind", "127.0.0.1", "--web-viewer-port", str(web), "--port", str(grpc),
          "--renderer", "webgl", str(res.recording)],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env={**os.environ, "RERUN_ANALYTICS": "0"})
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     try:
         t0 = time.monotonic()
         while True:
@@ -166,8 +176,7 @@ def test_web_viewer_shows_map_and_3d_view_without_error(tmp_path):
                "&renderer=webgl")
         png, seen, events = asyncio.run(_screenshot(browser, url, tmp_path / "chromium", 300.0))
     finally:
-        server.terminate()
-        server.wait(15)
+        _stop(server)
     (tmp_path / "viewer.png").write_bytes(png)
     assert seen["map"] > 300 and seen["3d"] > 300, seen  # pedestrians drawn in both views
     assert [u for u in _failed_requests(events) if _is_local(u)] == []  # viewer and data loaded
