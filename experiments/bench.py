@@ -523,7 +523,8 @@ def _bench_render(world, cfg: BenchConfig, rates: Dict[str, Any], skipped: Dict[
 
 def _bench_composite(cfg: BenchConfig, rates: Dict[str, Any], skipped: Dict[str, str]) -> None:
     """``render.realtime_factor.composite``: ``composite_s`` of the demo scenario with the default
-    composite video and the rerun recording (the runner's loop: simulated / wall seconds).
+    composite video and the rerun recording (the runner's loop: simulated / wall seconds), after a
+    0.5 s warm-up run.
     ``.cpu``: simulated seconds / (CPU seconds of this process — every thread, llvmpipe's
     included — plus the ffmpeg encoder's, shared by 2 cores): what 2 idle cores would give."""
     import resource
@@ -535,10 +536,13 @@ def _bench_composite(cfg: BenchConfig, rates: Dict[str, Any], skipped: Dict[str,
     key = "render.realtime_factor.composite"
     sc = dataclasses.replace(load_scenario(list_scenarios()[cfg.scenario]), duration_s=cfg.composite_s)
     with tempfile.TemporaryDirectory(prefix="qolo-bench-video-") as tmp:
-        policy = build_policy(sc, cfg.seed)  # CasADi builds the solver outside the timed loop
+        # Warm-up (imports, the EGL driver, fonts), then CasADi builds the solver outside the run.
+        run_episode(dataclasses.replace(sc, duration_s=0.5), seed=cfg.seed, out_dir=Path(tmp) / "warm",
+                    video=True, rerun=True)
+        policy = build_policy(sc, cfg.seed)
         ch0 = resource.getrusage(resource.RUSAGE_CHILDREN)
         c0 = time.process_time()
-        r = run_episode(sc, seed=cfg.seed, out_dir=Path(tmp), video=True, rerun=True, policy=policy)
+        r = run_episode(sc, seed=cfg.seed, out_dir=Path(tmp) / "run", video=True, rerun=True, policy=policy)
         cpu = time.process_time() - c0
         ch1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     if r.video is None:
