@@ -246,7 +246,8 @@ class RenderConfig:
     llvmpipe's cost (4 samples ≈ 2.6× a frame), so it is off by default.
     ``floor_texture`` draws the model's checker floor (≈1.5× a frame on llvmpipe) instead of a
     plain floor with a 1 m grid.  ``quality_crf`` and ``encoder_preset`` are x264's quality and
-    speed/size trade-off (``superfast``: ≈0.7× the CPU of ``veryfast`` for ≈1.8× the size).  Frames are sampled every 1/``fps`` s of
+    speed/size trade-off (``ultrafast``: ≈0.45× the CPU of ``veryfast`` for ≈3× the size; the
+    encoder is a third of the CPU of a composite frame otherwise).  Frames are sampled every 1/``fps`` s of
     simulated time, so the video lasts as long as the simulated run at any ``fps``.  Shadows are
     slow on llvmpipe (≈3× the cost of a frame).
     """
@@ -265,8 +266,8 @@ class RenderConfig:
     chase_elevation_deg: float = -62.0
     chase_smoothing_s: float = 1.5
     occluder_alpha: float = 0.25
-    quality_crf: int = 23
-    encoder_preset: str = "superfast"
+    quality_crf: int = 25
+    encoder_preset: str = "ultrafast"
     antialias_samples: int = 0
     floor_texture: bool = False
 
