@@ -186,7 +186,8 @@ class MapView:
         # robot
         poly = self._px(footprint_outline(state.pose), centre)
         d.polygon([tuple(p) for p in poly], fill=COLORS["robot"], outline=(10, 40, 120))
-        head = self._px(state.pose[:2] + 0.7 * np.array([np.cos(state.pose[2]), np.sin(state.pose[2])]), centre)[0]
+        ahead = 0.7 * np.array([np.cos(state.pose[2]), np.sin(state.pose[2])])
+        head = self._px(state.pose[:2] + ahead, centre)[0]
         rc = self._px(state.pose[:2], centre)[0]
         d.line([tuple(rc), tuple(head)], fill=(255, 255, 255), width=3)
         # MPC horizon

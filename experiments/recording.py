@@ -157,7 +157,8 @@ class Recorder:
         c, s = np.cos(pose[2]), np.sin(pose[2])
         # 3-D
         self._col("world/robot", rr.Transform3D).add(
-            t, 1, translation=[[pose[0], pose[1], 0.0]], quaternion=[[0.0, 0.0, np.sin(pose[2] / 2), np.cos(pose[2] / 2)]])
+            t, 1, translation=[[pose[0], pose[1], 0.0]],
+            quaternion=[[0.0, 0.0, np.sin(pose[2] / 2), np.cos(pose[2] / 2)]])  # xyzw, about z
         peds = np.asarray(state.peds, float).reshape(-1, 2)
         act = np.all(np.isfinite(peds), axis=1)
         radii = np.asarray(state.ped_radii, float)[act]
@@ -217,7 +218,8 @@ class Recorder:
             if self._last_status.get(key, "ok") != value:
                 level = "INFO" if value == "ok" else "WARN"
                 self._col("events", rr.TextLog, lists=("text", "level")).add(
-                    t, 1, text=[f"{key} status {self._last_status.get(key, 'ok')} → {value}"], level=[level])
+                    t, 1, text=[f"{key} status {self._last_status.get(key, 'ok')} → {value}"],
+                    level=[level])
             self._last_status[key] = value
         self._rows += 1
         if self._rows >= self.flush_every:

@@ -162,7 +162,8 @@ class VideoComposer:
     def _hud(self, frame: np.ndarray, state: FrameState) -> np.ndarray:
         pw = self._size3d[0] if self._size3d else frame.shape[1]
         h = frame.shape[0]
-        x0, y0, x1, y1 = (int(HUD_BOX[0] * pw), int(HUD_BOX[1] * h), int(HUD_BOX[2] * pw), int(HUD_BOX[3] * h))
+        x0, y0 = int(HUD_BOX[0] * pw), int(HUD_BOX[1] * h)
+        x1, y1 = int(HUD_BOX[2] * pw), int(HUD_BOX[3] * h)
         frame = np.array(frame, copy=True)
         box = frame[y0:y1, x0:x1].astype(np.uint16)
         # Darkened, the scene shows through; the text is drawn on the box alone (cheaper).

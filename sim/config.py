@@ -239,7 +239,8 @@ class RenderConfig:
 
     ``width`` × ``height`` is the size of the video frame.  ``layout``: ``composite`` (the 3-D view
     on the left, a top-down map on the right), ``3d`` or ``map`` alone.  ``camera``:
-    ``high_chase`` (a free camera behind and above the robot, heading smoothed over
+    ``high_chase`` (a free camera ``chase_distance_m`` behind the robot's direction of travel,
+    looking ``chase_pitch_deg`` below the horizon, heading smoothed over
     ``chase_smoothing_s``, pedestrians between it and the robot drawn with ``occluder_alpha``),
     or the model's ``follow`` / ``top`` / ``chase`` cameras.  The map shows ``map_span_m`` around
     the robot and the last ``trail_s`` of its path.  ``antialias_samples`` (MSAA) multiplies
@@ -263,7 +264,7 @@ class RenderConfig:
     map_span_m: float = 11.0
     trail_s: float = 30.0
     chase_distance_m: float = 9.0
-    chase_elevation_deg: float = -62.0
+    chase_pitch_deg: float = 62.0
     chase_smoothing_s: float = 1.5
     occluder_alpha: float = 0.25
     quality_crf: int = 25
@@ -287,8 +288,8 @@ class RenderConfig:
         _check(1.0 <= self.map_span_m <= 200.0, "render.map_span_m", "in [1, 200] m")
         _check(0.0 <= self.trail_s <= 3600.0, "render.trail_s", "in [0, 3600] s")
         _check(0.5 <= self.chase_distance_m <= 50.0, "render.chase_distance_m", "in [0.5, 50] m")
-        _check(-90.0 <= self.chase_elevation_deg <= 0.0, "render.chase_elevation_deg",
-               "in [-90, 0] degrees (negative looks down)")
+        _check(0.0 <= self.chase_pitch_deg <= 90.0, "render.chase_pitch_deg",
+               "in [0, 90] degrees below the horizon")
         _check(0.0 <= self.chase_smoothing_s <= 10.0, "render.chase_smoothing_s", "in [0, 10] s")
         _check(0.0 <= self.occluder_alpha <= 1.0, "render.occluder_alpha", "in [0, 1]")
         _check(0 <= self.quality_crf <= 51, "render.quality_crf", "in [0, 51] (H.264 CRF)")

@@ -137,7 +137,7 @@ class Renderer:
         c.lookat[:] = [pos[0] + ahead * np.cos(self._yaw), pos[1] + ahead * np.sin(self._yaw), 0.5]
         c.distance = self.config.chase_distance_m
         c.azimuth = float(np.degrees(self._yaw))
-        c.elevation = self.config.chase_elevation_deg
+        c.elevation = -self.config.chase_pitch_deg  # MuJoCo: negative looks down
         return c
 
     # ------------------------------------------------------------------ occlusion
@@ -178,7 +178,8 @@ class Renderer:
         z = np.where(z > 1e-6, z, np.nan)
         xn = (d @ right) * gc.frustum_near / z
         yn = (d @ up) * gc.frustum_near / z
-        half = gc.frustum_width if gc.frustum_width > 0 else 0.5 * (gc.frustum_top - gc.frustum_bottom) * self.width / self.height
+        half = gc.frustum_width if gc.frustum_width > 0 else \
+            0.5 * (gc.frustum_top - gc.frustum_bottom) * self.width / self.height
         col = (xn - (gc.frustum_center - half)) / (2 * half) * self.width
         row = (gc.frustum_top - yn) / (gc.frustum_top - gc.frustum_bottom) * self.height
         return np.stack([col, row], axis=1)
