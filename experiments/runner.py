@@ -107,7 +107,8 @@ def run_episode(
     frame_every = max(1, int(round(1.0 / (scenario.render.fps * dt))))
 
     traj = {k: [] for k in ("t", "pose", "pose_estimate", "twist", "command", "peds", "target_estimate",
-                            "timings_ms")}
+                            "timings_ms", "heading_reference")}
+    circles = []  # the enlarged obstacle circles the planner saw, one (K, 3) array a step
     bar = _progress(n_steps, progress, scenario.name)
     wall0 = time.perf_counter()
     reached_at = None
@@ -151,6 +152,8 @@ def run_episode(
         traj["timings_ms"].append([timings.get(k, np.nan) for k in ("perception", "planning", "control", "step")])
         te = info.get("target_position")
         traj["target_estimate"].append(te if te is not None else (np.nan, np.nan))
+        traj["heading_reference"].append(info.get("heading_reference", np.nan))
+        circles.append(info.get("obstacle_circles"))
         if recorder is not None:
             recorder.log_step(
                 t_s, truth.pose, peds.positions, peds.radii, peds.target_index,
@@ -199,6 +202,7 @@ def run_episode(
         tmp_npz,
         **{k: np.asarray(v, dtype=float) for k, v in traj.items()},
         ped_radii=world.radii, target_index=np.array(world.target_index),
+        obstacle_circles=_padded(circles),
     )
     os.replace(tmp_npz, out_dir / "trajectory.npz")
     resolved = dataclasses.replace(scenario, seed=seed)
@@ -207,6 +211,15 @@ def run_episode(
                   f"(from {scenario.source}); `qolo run {out_dir / 'config.toml'}` reproduces it"))
     atomic_write_text(out_dir / "metrics.json", json.dumps(summary, indent=2, sort_keys=True))
     return EpisodeResult(out_dir, summary, video_path, rrd_path if rerun else None, video_error)
+
+
+def _padded(per_step: list) -> np.ndarray:
+    """(T, K, 3) array of per-step (x, y, r) circles, NaN-padded to the most seen in a step."""
+    rows = [np.zeros((0, 3)) if c is None else np.asarray(c, float).reshape(-1, 3) for c in per_step]
+    out = np.full((len(rows), max((len(r) for r in rows), default=0), 3), np.nan)
+    for k, r in enumerate(rows):
+        out[k, :len(r)] = r
+    return out
 
 
 def _path_efficiency(peds_per_step: list, n_peds: int) -> Dict[str, Any]:

@@ -18,7 +18,7 @@ from sim.config import ObstacleSpec
 from sim.people_detector import SimulatedPeopleDetector
 from sim.world import PedestrianTruth
 
-__all__ = ["GroundTruthView", "build_detector", "build_policy"]
+__all__ = ["GroundTruthView", "build_detector", "build_policy", "reference_heading"]
 
 
 @dataclass(frozen=True)
@@ -106,7 +106,25 @@ class StackPolicy:
         self._n += 1
         cmd, info = self.stack.step(scans, estimate, people, t_s, ground_truth=ground_truth,
                                     with_field=with_field)
-        return cmd, info.as_dict()
+        out = info.as_dict()
+        out["heading_reference"] = reference_heading(self.stack.config.control, estimate.pose,
+                                                     info.plan)
+        return cmd, out
+
+
+def reference_heading(control: Any, pose: np.ndarray, plan: Any) -> float:
+    """The desired heading the low-level controller is given at this step (for the figures and
+    the regression tests): the velocity nMPC's heading method (Eq. 6.49 velocity, Eq. 6.50 target,
+    Eq. 6.51-6.53 sigmoid), the DS direction (Eq. 6.32) for the other controllers; NaN without a
+    finite pose or plan."""
+    from pipeline.control.references import heading_reference
+
+    if not (np.all(np.isfinite(pose)) and np.all(np.isfinite(plan.xi_dot))):
+        return float("nan")
+    c = control.nmpc_velocity
+    method = c.heading if control.controller == "nmpc_velocity" else "velocity"
+    return heading_reference(method, pose, plan.xi_dot, plan.attractor_velocity, plan.attractor,
+                             c.sigmoid_s, c.sigmoid_n, c.reverse_flip, c.min_speed_for_heading_mps)
 
 
 class PerceptionScorer:
