@@ -6,8 +6,8 @@ the comment beside each.  The controllers' 50 ms wall-clock deadline is lifted h
 loaded CI machine cannot change the trajectory (deadline misses are still counted from the step
 timings, and asserted loosely: timing belongs to `qolo bench`).
 
-The thesis reports that in ch. 8 Test 4 its robot "enters into one of the (enlarged) obstacles";
-ours stays 0.53 m clear of every walker at seed 0 (an earlier revision met one head-on).
+The ch. 8 obstacle entries of §8.1 Tests 1, 3, 4, 5 are asserted over seeds in
+test_thesis_ch8.py; here the same scenarios only keep their following and contact thresholds.
 """
 
 import tomllib
@@ -23,14 +23,16 @@ CASES = {
     "thesis_ch6_static_ellipses": dict(collisions=0, jerk=30.0, goal_by_s=24.0),
     # measured: mean 0.37, p95 1.58, jerk 28–33
     "thesis_ch6_moving_target": dict(collisions=0, mean=0.6, p95=2.0, jerk=45.0),
-    # measured (Tests 1–3): mean 0.69–0.92, p95 1.34–1.35, jerk 60 (= ±1.5 m/s² reversal in a step)
-    "thesis_ch8_sim_target_test1": dict(collisions=0, mean=1.3, p95=1.9, jerk=61.0),
+    # measured (seed 0): Test 1 mean 1.40, p95 2.29 (a walker crosses ahead, 6-7 s); Test 2 mean
+    # 0.70, p95 1.34; Test 3 mean 1.61, p95 2.37 (crossing walker, then reverses); jerk 60 (= ±1.5
+    # m/s² reversal in a step)
+    "thesis_ch8_sim_target_test1": dict(collisions=0, mean=1.8, p95=2.8, jerk=61.0),
     "thesis_ch8_sim_target_test2": dict(collisions=0, mean=1.3, p95=1.9, jerk=61.0),
-    "thesis_ch8_sim_target_test3": dict(collisions=0, mean=1.3, p95=1.9, jerk=61.0),
-    # measured: mean 0.66, p95 1.42, jerk 32 (an earlier revision met a walker head-on once)
-    "thesis_ch8_sim_target_test4": dict(collisions=0, mean=1.2, p95=2.0, jerk=45.0),
-    # measured: mean 0.64, p95 1.41, jerk 37
-    "thesis_ch8_sim_target_test5": dict(collisions=0, mean=1.2, p95=2.0, jerk=45.0),
+    "thesis_ch8_sim_target_test3": dict(collisions=0, mean=2.0, p95=2.9, jerk=61.0),
+    # measured: Test 4 mean 1.28, p95 1.99, jerk 60; Test 5 mean 1.29, p95 2.08, jerk 50 (both
+    # with the crossing walker of §8.1)
+    "thesis_ch8_sim_target_test4": dict(collisions=0, mean=1.7, p95=2.6, jerk=61.0),
+    "thesis_ch8_sim_target_test5": dict(collisions=0, mean=1.7, p95=2.6, jerk=61.0),
     # measured: mean 1.16–1.19, p95 1.97, jerk 51–60
     "thesis_ch8_detected_target_test1": dict(collisions=0, mean=1.6, p95=2.5, jerk=61.0),
     "thesis_ch8_detected_target_test2": dict(collisions=0, mean=1.6, p95=2.5, jerk=61.0),
