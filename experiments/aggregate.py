@@ -297,6 +297,11 @@ def summary_lines(agg: Optional[Aggregate], max_groups: int = 20) -> List[str]:
         lines.append(f"  {_label(g, varying)} [n={g['n']}{fail}]: {vals}")
     if len(groups) > max_groups:
         lines.append(f"  ... {len(groups) - max_groups} more groups in groups.csv")
+    n_distinct = _distinct_results(groups, agg.summary_metrics)
+    if n_distinct is not None and n_distinct < len(groups):
+        lines.append(f"distinct results   {n_distinct} of {len(groups)} groups give different "
+                     f"({', '.join(agg.summary_metrics)}) means (6 significant digits): some "
+                     "parameters have no effect there")
     failed = [r for r in agg.results if r["status"] != "ok"]
     for r in failed[:10]:
         lines.append(f"  FAILED {r['dir']}: {r['error']} (see cells/{r['dir']}/traceback.txt)")
@@ -309,6 +314,18 @@ def summary_lines(agg: Optional[Aggregate], max_groups: int = 20) -> List[str]:
                                  for m in agg.summary_metrics))
         lines.append(f"pareto front       {len(agg.pareto)} groups (pareto.csv)")
     return lines
+
+
+def _distinct_results(groups: Sequence[Mapping[str, Any]], metrics: Sequence[str]) -> Optional[int]:
+    """How many groups differ in their summary-metric means (to 6 significant digits); None
+    when a mean is missing."""
+    seen = set()
+    for g in groups:
+        vals = [g.get(f"{m}.mean") for m in metrics]
+        if any(not isinstance(v, (int, float)) or not math.isfinite(v) for v in vals):
+            return None
+        seen.add(tuple(float(f"{float(v):.6g}") for v in vals))
+    return len(seen)
 
 
 def plot_summary(agg: Aggregate, terms, path: Path, title: str) -> Path:
