@@ -1,8 +1,10 @@
-"""Thesis-style figures: of one run (path, inputs, input derivatives, compute time; thesis ch. 6
-and ch. 8 figure style), or, without a run, the DS streamline figures 5.2–5.17 of chapter 5.
+"""Thesis-style figures: of one run (path, inputs, input derivatives, compute time, heading vs
+desired heading, snapshots every 0.75 s; thesis ch. 6 and ch. 8 figure style), of a gain-grid
+sweep (Fig. 6.16), or, without a run, the DS streamline figures 5.2–5.17 of chapter 5.
 
 ``qolo figures RUN`` reads ``trajectory.npz`` and ``config.toml`` from a run directory and writes
-PNGs into ``RUN/figures/`` (or ``--out``).
+PNGs into ``RUN/figures/`` (or ``--out``); ``qolo figures SWEEP_DIR`` (a folder whose
+``results.csv`` has k1, k2, k3 and the two costs) writes ``fig6_16_gain_grid.png``.
 """
 
 from __future__ import annotations
@@ -15,6 +17,11 @@ from typing import List, Optional
 import numpy as np
 
 from experiments.schema import ScenarioError
+from experiments.thesis_figures import (
+    is_gain_grid_sweep,
+    write_gain_grid_figure,
+    write_run_thesis_figures,
+)
 from sim.config import PhysicsConfig
 
 __all__ = ["write_figures", "plot_run"]
@@ -101,15 +108,19 @@ def plot_run(run_dir: Path, out_dir: Path) -> List[Path]:
         fig.savefig(p, dpi=110)
         plt.close(fig)
         paths.append(p)
+    paths += write_run_thesis_figures({k: d[k] for k in d.files}, out_dir, name)
     return paths
 
 
 def write_figures(run_dir: Optional[Path], out_dir: Optional[Path]) -> List[Path]:
-    """Figures of a run, or (no run) the chapter-5 DS streamline figures."""
+    """Figures of a run, of a gain-grid sweep folder (Fig. 6.16), or (no run) the chapter-5 DS
+    streamline figures."""
     if run_dir is not None:
         run_dir = Path(run_dir)
         if not run_dir.is_dir():
             raise ScenarioError(f"{run_dir}: no such run directory")
+        if is_gain_grid_sweep(run_dir):
+            return write_gain_grid_figure(run_dir, Path(out_dir) if out_dir else None)
         return plot_run(run_dir, Path(out_dir) if out_dir else run_dir / "figures")
     from pipeline.planning.figures import plot_thesis_figures
 

@@ -20,10 +20,10 @@ import pytest
 
 from experiments.config import list_scenarios, parse_scenario
 from experiments.runner import run_episode
+from experiments.thesis_figures import inside_walker_circle
 
 SEEDS = (0, 1, 2)
 DURATION_S = 15.0
-WALKER_MATCH_M = 0.6  # a perceived circle belongs to a walker whose true centre is this close
 
 
 def _run(name, seed, tmp_path, **planning):
@@ -35,21 +35,6 @@ def _run(name, seed, tmp_path, **planning):
     res = run_episode(parse_scenario(data, name), seed=seed, out_dir=tmp_path / f"{name}-{seed}",
                       rerun=False)
     return res.metrics, dict(np.load(res.out_dir / "trajectory.npz"))
-
-
-def inside_walker_circle(traj) -> np.ndarray:
-    """Per step: the robot's centre lies inside an enlarged obstacle circle the planner was given
-    that belongs to a walker (not the target)."""
-    pose, peds, circ = traj["pose"], traj["peds"], traj["obstacle_circles"]
-    ti = int(traj["target_index"])
-    walkers = np.array([i for i in range(peds.shape[1]) if i != ti])
-    if circ.shape[1] == 0 or walkers.size == 0:
-        return np.zeros(len(pose), bool)
-    d_robot = np.linalg.norm(circ[:, :, :2] - pose[:, None, :2], axis=2)
-    d_walker = np.linalg.norm(circ[:, :, None, :2] - peds[:, None, walkers], axis=3).min(axis=2)
-    with np.errstate(invalid="ignore"):
-        hit = (d_robot < circ[:, :, 2]) & (d_walker < WALKER_MATCH_M)
-    return hit.any(axis=1)
 
 
 def _entry_story(m, traj):
