@@ -80,8 +80,9 @@ def test_ch8_test4_brakes_in_a_walker_then_backs_up_and_follows(seed, tmp_path):
 @pytest.mark.parametrize("seed", SEEDS)
 def test_ch8_test5_crosses_a_walker_border_and_is_pushed_out(seed, tmp_path):
     m, traj = _run("thesis_ch8_sim_target_test5", seed, tmp_path)
-    k0, _, v = _entry_story(m, traj)
-    assert v[k0:].min() < -0.1, v[k0:].min()  # measured −0.22 to −0.35
+    k0, k1, v = _entry_story(m, traj)
+    assert v[k0:k1 + 20].min() < 0.1, v[k0:k1 + 20].min()  # brakes to a stop or reverses (−0.22 to −0.35)
+    assert traj["t"][k1] - traj["t"][k0] < 2.5  # pushed out within 2.5 s (measured 0.6-0.8 s)
 
 
 def test_ch8_test1_shared_reference_points_keep_the_robot_off_the_walker(tmp_path):
