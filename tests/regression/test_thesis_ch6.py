@@ -13,9 +13,17 @@ from experiments.thesis_checks import CHECKS, main
 
 def _metrics(name, tmp_path):
     data = tomllib.loads(list_scenarios()[name].read_text())
-    data["pipeline"]["control"]["deadline_ms"] = 1.0e4  # no load-dependent fallbacks
+    data.setdefault("pipeline", {})["deadline_ms"] = 1.0e4  # no load-dependent fallbacks
     return run_episode(parse_scenario(data, name), seed=0, out_dir=tmp_path / name,
                        rerun=False).metrics
+
+
+def test_position_nmpc_with_speed_limits_only_reaches_the_goal_with_unbounded_accelerations(tmp_path):
+    """§6.4.1 Test 1 (``robot.rate_limit = false``; measured: goal at 13.6 s, peak accelerations
+    3.0 m/s² and 6.9 rad/s², beyond Table 6.1's 1.5 and 3.5)."""
+    m = _metrics("thesis_ch6_limits_test1", tmp_path)
+    assert m["goal"]["reached"] and m["collisions"] == 0, m["goal"]
+    assert m["motion"]["max_accel"] > 1.5 + 0.2 or m["motion"]["max_ang_accel"] > 3.5 + 0.5, m["motion"]
 
 
 def test_position_nmpc_with_acceleration_limits_reaches_the_goal(tmp_path):

@@ -30,7 +30,7 @@ def _run(name, seed, tmp_path, **planning):
     data = tomllib.loads(list_scenarios()[name].read_text())
     data["duration_s"] = DURATION_S
     pipe = data.setdefault("pipeline", {})
-    pipe.setdefault("control", {})["deadline_ms"] = 1.0e4  # no load-dependent fallbacks
+    pipe["deadline_ms"] = 1.0e4  # no load-dependent fallbacks
     pipe.setdefault("planning", {}).update(planning)
     res = run_episode(parse_scenario(data, name), seed=seed, out_dir=tmp_path / f"{name}-{seed}",
                       rerun=False)

@@ -29,7 +29,7 @@ def test4_run(tmp_path_factory):
     """§8.1 Test 4 cut at 10 s: the crossing walker's entry happens about 7 s in."""
     data = tomllib.loads(list_scenarios()["thesis_ch8_sim_target_test4"].read_text())
     data["duration_s"] = 10.0
-    data["pipeline"]["control"]["deadline_ms"] = 1.0e4
+    data.setdefault("pipeline", {})["deadline_ms"] = 1.0e4
     out = tmp_path_factory.mktemp("fig") / "run"
     res = run_episode(parse_scenario(data, "t4"), seed=0, out_dir=out, rerun=False)
     d = np.load(res.out_dir / "trajectory.npz")
