@@ -13,7 +13,7 @@ import numpy as np
 from pipeline.control.unicycle import UnicycleSim
 from pipeline.types import PlannerOutput, RobotState
 
-__all__ = ["run_closed_loop", "moving_attractor_ds"]
+__all__ = ["run_closed_loop", "moving_attractor_ds", "straight_target_ds"]
 
 DsFn = Callable[[np.ndarray, float], PlannerOutput]
 
@@ -35,6 +35,28 @@ def moving_attractor_ds(
         if n > max_speed_mps:
             v *= max_speed_mps / n
         return PlannerOutput(xi_dot=v, attractor=att, attractor_velocity=att_v)
+
+    return ds
+
+
+def straight_target_ds(
+    attractor0=(-0.45, 0.5), velocity=(0.3, 0.0), gain: float = 1.0, max_speed_mps: float = 0.5,
+) -> DsFn:
+    """A target walking a straight line at constant velocity (§6.5.1: 0.3 m/s along +x): linear
+    DS (Eq. 5.25) towards the attractor plus its feed-forward velocity (Eq. 5.29), saturated.
+
+    From the §6.5.1 start [0, −0.5, 0] the default attractor makes the first DS velocity point
+    ≈99° from the robot's heading, slightly behind it, as the planner's does in that scenario."""
+    a0 = np.asarray(attractor0, dtype=float)
+    va = np.asarray(velocity, dtype=float)
+
+    def ds(position: np.ndarray, t_s: float) -> PlannerOutput:
+        att = a0 + va * t_s
+        v = -gain * (np.asarray(position, float)[:2] - att) + va
+        n = float(np.hypot(*v))
+        if n > max_speed_mps:
+            v *= max_speed_mps / n
+        return PlannerOutput(xi_dot=v, attractor=att, attractor_velocity=va)
 
     return ds
 

@@ -62,6 +62,16 @@ class NmpcVelocityConfig:
     N = 7 starts to oscillate on a moving target (0.5: ω std 1.1 rad/s), so keep it ≤ 0.1;
     0 gives the literal thesis cost.  ``reverse_flip``: the thesis says "θ_mod = −θ_mod" when |θ_mod − θ_target| > π/2;
     negating an angle has no geometric meaning, we read it as "drive backwards" (θ_mod + π).
+    ``travel_direction`` (not in the thesis): the solve restricts the sign of v to the direction
+    the heading reference implies when starting from rest, and makes the robot turn round (sign
+    restricted, heading weighted like the velocity) when it faces more than
+    ``direction_trigger_rad`` away from θ_ref within ``direction_attractor_m`` of the attractor
+    (:func:`~pipeline.control.references.travel_direction`; braking from the current speed stays
+    feasible).  The thesis cost is symmetric under (v, θ) → (−v, θ + π); with the thesis gains
+    (q_θ = 1 against q_V = 10) the heading term cannot pay for the ≈2 s turn round within the
+    horizon, and the first solve from rest picks its branch from the DS alone: on the §6.5.1
+    moving target N = 15 and 20 started backwards and kept reversing, heading π off.  ``False``
+    is the literal thesis cost.
     """
 
     heading: str = "velocity"
@@ -72,6 +82,12 @@ class NmpcVelocityConfig:
     reverse_flip: bool = True
     min_speed_for_heading_mps: float = 0.02
     jerk_limits: bool = False  # Eq. 6.58–6.59 (Table 6.1 jerk); off: see nmpc.py
+    jerk_scope: str = "applied"  # or "plan" (Eq. 6.58 literally), see nmpc.py
+    travel_direction: bool = True
+    direction_trigger_rad: float = 2.356  # 3π/4
+    direction_margin_rad: float = 0.2
+    direction_at_rest_mps: float = 0.05
+    direction_attractor_m: float = 0.5
 
 
 @dataclass(frozen=True)
@@ -96,6 +112,7 @@ class NmpcPositionConfig:
     lookahead_steps: int = 1
     accel_weight: float = 1e-3
     jerk_limits: bool = False  # Eq. 6.39–6.40 (§6.4 Test 3); off: see nmpc.py
+    jerk_scope: str = "applied"  # or "plan" (Eq. 6.39 literally), see nmpc.py
 
 
 @dataclass(frozen=True)
@@ -222,6 +239,9 @@ class ControlConfig:
             raise ValueError(f"heading {self.nmpc_velocity.heading!r} not in {HEADING_METHODS}")
         if self.nmpc_velocity.gain_set not in GAIN_SETS:
             raise ValueError(f"gain_set {self.nmpc_velocity.gain_set!r} not in {tuple(GAIN_SETS)}")
+        for sub in (self.nmpc_velocity, self.nmpc_position):
+            if sub.jerk_scope not in ("applied", "plan"):
+                raise ValueError(f"jerk_scope {sub.jerk_scope!r} not in ('applied', 'plan')")
         if self.nmpc_position.reference not in ("ramp", "next_pose"):
             raise ValueError("nmpc_position.reference must be 'ramp' or 'next_pose'")
         if not self.bounded_mpc.epsilon_m > 0.0:

@@ -14,6 +14,10 @@ Transcription (multiple shooting, built once with CasADi ``nlpsol``):
 * jerk limits (Eq. 6.34, 6.39–6.40; Table 6.1: 0.1 m/s³, 0.05 rad/s³) are optional
   (``jerk_limits``, off by default): the state then also carries the previous acceleration and
   |a_k − a_{k−1}| ≤ h·jerk (≡ |U_{k+1} − 2U_k + U_{k−1}| ≤ h²·jerk) is a single-stage inequality.
+  ``jerk_scope = "applied"`` also limits a_0 against the acceleration of the last two issued
+  commands (the applied commands then respect the jerk limit); ``"plan"`` is Eq. 6.39 / 6.58
+  literally: U_1 − 2U_0 + U_prev involves no command before U_prev, so a_0 is free and the jerk
+  limit shapes the plan only.
   (Eq. 6.40 in the thesis has ``u_{k−1}`` where U_{i−1} is meant; we implement the intended
   second difference.)  At 20 Hz these limits allow Δa ≤ 0.005 m/s² per step: the robot barely
   moves in 25 s (the thesis reports that in §6.4 Test 3) and a state the previous acceleration
@@ -49,7 +53,9 @@ import numpy as np
 
 from pipeline.control.config import GAIN_SETS, ControlConfig
 from pipeline.control.guard import GuardedController, RawSolution
-from pipeline.control.references import heading_reference, reference_positions, unwrap_near
+from pipeline.control.references import (
+    heading_reference, implied_direction, reference_positions, travel_direction, unwrap_near,
+)
 from pipeline.types import PlannerOutput, RobotLimits, RobotState
 
 __all__ = ["NmpcProblem", "NmpcVelocityController", "NmpcPositionController"]
@@ -112,12 +118,18 @@ class NmpcProblem:
         accel_weight: float = 0.1,
         jerk_limits: bool = False,
         time_limit_s: Optional[float] = None,
+        jerk_scope: str = "applied",
     ) -> None:
         if kind not in ("velocity", "position"):
             raise ValueError(f"unknown nMPC kind {kind!r}")
         self.kind, self.N, self.dt, self.solver_name = kind, int(horizon), float(dt_s), solver
         self.limits = limits
         self.jerk = bool(jerk_limits)
+        if jerk_scope not in ("applied", "plan"):
+            raise ValueError(f"unknown jerk_scope {jerk_scope!r}")
+        # "plan" is Eq. 6.58–6.59 literally: the first planned step is limited against U_prev
+        # only, so the jerk shapes the plan but not the sequence of applied commands
+        self.jerk_applied = self.jerk and jerk_scope == "applied"
         self.nx = nx = NX + (NU if self.jerk else 0)
         N, dt = self.N, self.dt
         t0 = time.perf_counter()
@@ -168,8 +180,9 @@ class NmpcProblem:
             if self.jerk:  # Eq. 6.39–6.40: |a_k − a_{k−1}| ≤ h·jerk (= |ΔΔU| ≤ h²·jerk)
                 g.append(A[k] - S[k][NX:])
                 eq += [False] * NU
-                lbg += list(-hj)
-                ubg += list(hj)
+                free = k == 0 and not self.jerk_applied
+                lbg += [-np.inf] * NU if free else list(-hj)
+                ubg += [np.inf] * NU if free else list(hj)
         w.append(S[N])
         self._w = ca.vertcat(*w)
         nlp = {"x": self._w, "p": p, "f": J, "g": ca.vertcat(*g)}
@@ -286,6 +299,32 @@ class NmpcProblem:
         states[0] = state0
         return self.pack(states, accels)
 
+    def travel_bounds(self, state0: np.ndarray, direction: int) -> Tuple[np.ndarray, np.ndarray]:
+        """Speed bounds restricted to one direction of travel (+1 forward, −1 backward, 0 free).
+
+        Stage k's speed may still have the other sign while the robot brakes from ``v_prev`` at
+        the fastest feasible rate (the acceleration limit, and with jerk limits the acceleration
+        ramp from the previous acceleration), so the restriction never makes the problem
+        infeasible; from then on |v| keeps the chosen sign.
+        """
+        lbx, ubx = self.lbx.copy(), self.ubx.copy()
+        if direction == 0:
+            return lbx, ubx
+        lim, h, stride = self.limits, self.dt, self.nx + NU
+        a_max = lim.accel_max_mps2
+        ramp = np.full(self.N, a_max)
+        if self.jerk_applied:  # |a_k − a_{k−1}| ≤ h·jerk: the braking acceleration builds up
+            a_prev = float(state0[NX]) * direction
+            ramp = np.minimum(a_max, a_prev + h * lim.jerk_max_mps3 * np.arange(1, self.N + 1))
+        # fastest change of v towards the chosen sign: v_prev + h·Σ ramp (Eq. 6.37 discretised)
+        reach = direction * float(state0[3]) + h * np.cumsum(ramp)
+        idx = np.arange(1, self.N + 1) * stride + 3
+        if direction > 0:
+            lbx[idx] = np.maximum(lim.v_min_mps, np.minimum(0.0, reach))
+        else:
+            ubx[idx] = np.minimum(lim.v_max_mps, np.maximum(0.0, -reach))
+        return lbx, ubx
+
     # ------------------------------------------------------------------ solve
     def _bounds(self) -> Dict:
         """The bounds as CasADi DMs, converted once (again if an array is replaced)."""
@@ -304,15 +343,22 @@ class NmpcProblem:
         ref,
         weights,
         guess: Optional[np.ndarray] = None,
+        direction: int = 0,
     ) -> Dict:
-        """Solve once. ``ref`` is ``v_ref`` (2,) or ``p_ref`` (N+1, 2) depending on the kind."""
+        """Solve once. ``ref`` is ``v_ref`` (2,) or ``p_ref`` (N+1, 2) depending on the kind;
+        ``direction`` restricts the direction of travel (:meth:`travel_bounds`)."""
         state0 = np.asarray(state0, dtype=float).ravel()
         ref = np.asarray(ref, dtype=float).ravel()
         if ref.size != self._n_ref:
             raise ValueError(f"ref has {ref.size} values, expected {self._n_ref}")
         p = np.concatenate([state0, [float(theta_ref)], ref, np.asarray(weights, float)])
         x0 = guess if guess is not None else self.initial_guess(state0)
-        sol = self.solver(x0=x0, p=p, **self._bounds())
+        if direction:
+            lbx, ubx = self.travel_bounds(state0, direction)
+            bounds = dict(self._bounds(), lbx=lbx, ubx=ubx)
+        else:
+            bounds = self._bounds()
+        sol = self.solver(x0=x0, p=p, **bounds)
         stats = self.solver.stats()
         w = np.asarray(sol["x"]).ravel()
         states, accels = self.unpack(w)
@@ -338,14 +384,17 @@ class _NmpcController(GuardedController):
             config.limits, config.max_iter, config.tol, config.jit, sub.accel_weight,
             sub.jerk_limits,
             config.deadline_ms / 1000.0 if config.deadline_clock == "wall" else None,
+            sub.jerk_scope,
         )
         self._w_prev: Optional[np.ndarray] = None
         self._prev_prev: Optional[np.ndarray] = None
+        self._direction_held = 0
         super().__init__(config)
 
     def _reset_impl(self) -> None:
         self._w_prev = None
         self._prev_prev = None
+        self._direction_held = 0
 
     def _on_failure(self) -> None:
         self._w_prev = None
@@ -355,6 +404,11 @@ class _NmpcController(GuardedController):
 
     def _references(self, state: RobotState, plan: PlannerOutput) -> Tuple[float, np.ndarray]:
         raise NotImplementedError
+
+    def _direction(self, theta_ref: float, state0: np.ndarray,
+                   plan: PlannerOutput) -> Tuple[int, bool]:
+        """Sign restriction of v for this solve (0: free) and whether the robot is turning round."""
+        return 0, False
 
     def _solve(self, state, plan, t_s, prev) -> RawSolution:
         prev = np.asarray(prev, dtype=float)
@@ -371,7 +425,12 @@ class _NmpcController(GuardedController):
         guess = None
         if self.config.warm_start and self._w_prev is not None:
             guess = self.problem.shift(self._w_prev, state0)
-        res = self.problem.solve(state0, theta_ref, ref, self._weights(), guess)
+        direction, turning_round = self._direction(theta_ref, state0, plan)
+        weights = self._weights()
+        if turning_round:  # the heading weighs like the velocity until the robot faces θ_ref
+            weights = weights.copy()
+            weights[0] = max(weights[0], weights[1])
+        res = self.problem.solve(state0, theta_ref, ref, weights, guess, direction)
         if res["success"]:
             self._w_prev = res["w"]
         return RawSolution(
@@ -401,6 +460,18 @@ class NmpcVelocityController(_NmpcController):
             c.sigmoid_s, c.sigmoid_n, c.reverse_flip, c.min_speed_for_heading_mps,
         )
         return theta_ref, np.asarray(plan.xi_dot, dtype=float)
+
+    def _direction(self, theta_ref: float, state0: np.ndarray, plan: PlannerOutput) -> Tuple[int, bool]:
+        c = self.config.nmpc_velocity
+        if not c.travel_direction:
+            return 0, False
+        implied = implied_direction(plan.xi_dot, theta_ref, c.direction_margin_rad,
+                                    c.min_speed_for_heading_mps)
+        direction, self._direction_held = travel_direction(
+            implied, theta_ref, float(state0[2]), float(state0[3]),
+            float(np.hypot(*(state0[:2] - plan.attractor))), self._direction_held,
+            c.direction_trigger_rad, c.direction_at_rest_mps, c.direction_attractor_m)
+        return direction, self._direction_held != 0
 
 
 class NmpcPositionController(_NmpcController):

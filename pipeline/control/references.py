@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Tuple
+
 import numpy as np
 
 from pipeline.types import wrap_angle
@@ -12,6 +14,8 @@ __all__ = [
     "sigmoid_heading",
     "heading_reference",
     "unwrap_near",
+    "implied_direction",
+    "travel_direction",
     "reference_positions",
 ]
 
@@ -77,6 +81,49 @@ def heading_reference(method: str, pose, xi_dot, target_velocity, attractor, s, 
 def unwrap_near(angle_rad: float, reference_rad: float) -> float:
     """``angle`` + 2πk within π of ``reference`` (makes (θ − θ_ref)² meaningful)."""
     return float(reference_rad + wrap_angle(angle_rad - reference_rad))
+
+
+def implied_direction(xi_dot, theta_ref: float, margin_rad: float = 0.2,
+                      min_speed: float = 1e-3) -> int:
+    """The direction of travel a heading reference implies for a DS velocity: +1 forward when ξ̇
+    points within π/2 − ``margin_rad`` of ``theta_ref``, −1 beyond π/2 + ``margin_rad`` (the rule
+    of the sigmoid heading's flip, Eq. 6.51–6.53), 0 in between or when ‖ξ̇‖ < ``min_speed``."""
+    xi_dot = np.asarray(xi_dot, dtype=float)
+    if not np.all(np.isfinite(xi_dot)) or np.hypot(*xi_dot) < min_speed:
+        return 0
+    band = float(np.sin(margin_rad))
+    c = float(np.cos(np.arctan2(xi_dot[1], xi_dot[0]) - theta_ref))
+    return 1 if c > band else (-1 if c < -band else 0)
+
+
+def travel_direction(implied: int, theta_ref: float, heading_rad: float, v_prev: float,
+                     attractor_distance_m: float, held: int = 0,
+                     trigger_rad: float = 0.75 * np.pi, at_rest_mps: float = 0.05,
+                     attractor_m: float = 0.5) -> Tuple[int, int]:
+    """(direction imposed on this solve, direction held for the next): +1, −1 or 0 (free).
+
+    The velocity cost of Eq. 6.48 is the same for (v, θ) and (−v, θ + π), and with the thesis
+    gains the heading term (q_θ = 1 against q_V = 10) rarely decides between the two branches:
+    the nMPC keeps the one its warm start is on.  The ``implied`` direction
+    (:func:`implied_direction`) is imposed
+
+    * forward when starting from rest (|v_prev| < ``at_rest_mps``), for that step: otherwise
+      the first solve picks a branch from the DS alone and the warm start carries it on (a
+      backward start is left to the nMPC);
+    * when the robot, within ``attractor_m`` of the attractor, faces more than ``trigger_rad``
+      away from ``theta_ref``: it turns round, and the direction is held (``held``) until it
+      faces within π/2 of ``theta_ref`` or the DS stops implying it.  Further from the attractor
+      it may keep reversing — as in thesis §8.1 Test 3, "reverses until it reaches the
+      attractor, then turns round".
+    """
+    facing = abs(float(wrap_angle(heading_rad - theta_ref)))
+    if held != 0 and implied == held and facing > 0.5 * np.pi:
+        return held, held
+    if implied != 0 and facing > trigger_rad and attractor_distance_m < attractor_m:
+        return implied, implied
+    if implied > 0 and abs(v_prev) < at_rest_mps:
+        return 1, 0
+    return 0, 0
 
 
 def reference_positions(position, xi_dot, dt_s: float, n_stages: int, mode: str = "ramp",

@@ -147,3 +147,37 @@ def test_velocity_nmpc_follows_a_moving_attractor_without_oscillating(heading, g
     assert dist[-200:].mean() < 0.2
     assert log["omega"][-200:].std() < 0.05
     assert np.all(log["status"] == "ok")
+
+
+def _follow_straight_target(horizon, heading, travel_direction=True):
+    from pipeline.control.closed_loop import run_closed_loop as run
+    from pipeline.control.closed_loop import straight_target_ds
+
+    cfg = ControlConfig(horizon=horizon, deadline_ms=1e4, nmpc_velocity=NmpcVelocityConfig(
+        heading=heading, gain_set="thesis", travel_direction=travel_direction))
+    log = run(make_controller(cfg), straight_target_ds(), duration_s=8.0)
+    settled = log["t_s"] >= 3.0  # the DS points behind the robot at the start: it may back off
+    reverse_share = float(np.mean(log["v"][settled] < -1e-3))
+    heading_error = np.abs(np.angle(np.exp(1j * log["pose"][settled, 2])))  # target heads +x
+    return log, reverse_share, float(np.degrees(heading_error.mean()))
+
+
+@pytest.mark.parametrize("heading", ["target", "sigmoid"])
+@pytest.mark.parametrize("horizon", [7, 10, 15, 20, 40])
+def test_velocity_nmpc_follows_a_walking_target_forwards_at_every_horizon(horizon, heading):
+    """§6.5.1 Tests 2–4 (thesis gains q_θ = 1, q_V = 10): the target walks along +x at 0.3 m/s and
+    the first DS velocity points slightly behind the robot.  Every horizon ends up driving
+    forwards, facing the target's heading."""
+    log, reverse_share, heading_error_deg = _follow_straight_target(horizon, heading)
+    assert reverse_share <= 0.02, f"reversing in {reverse_share:.0%} of the steps after 3 s"
+    assert heading_error_deg < 45.0  # reversing with the heading π off: ≈150–180°
+    assert log["v"][-40:].mean() > 0.2  # keeps up with the walker
+    assert np.all(log["status"] == "ok")
+
+
+def test_thesis_cost_without_direction_choice_keeps_reversing():
+    """Why ``travel_direction`` exists: the literal thesis cost (symmetric under v → −v,
+    θ → θ + π) keeps the reversing branch it starts on, heading about π off the target's."""
+    _, reverse_share, heading_error_deg = _follow_straight_target(20, "target",
+                                                                  travel_direction=False)
+    assert reverse_share > 0.9 and heading_error_deg > 150.0

@@ -233,3 +233,23 @@ def test_nmpc_as_named_casadi_function(problems):
              guess=p.initial_guess(s0))
     ref = p.solve(s0, 0.6, [0.4, 0.3], _weights())
     assert np.allclose(np.asarray(out["inputs"]).T, ref["inputs"], atol=1e-6)
+
+
+def test_jerk_scope_plan_limits_the_plan_but_not_the_first_step_eq_6_58():
+    """Eq. 6.58 has U_1 − 2U_0 + U_prev: no command before U_prev, so a_0 is free of the previous
+    acceleration while every later second difference of the plan is jerk-limited."""
+    from pipeline.control.nmpc import NmpcProblem
+
+    lim = RobotLimits()
+    s0 = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])  # at rest, previous acceleration 0
+    out = {}
+    for scope in ("applied", "plan"):
+        p = NmpcProblem("velocity", 10, 0.05, jerk_limits=True, jerk_scope=scope)
+        res = p.solve(s0, 0.0, [0.5, 0.0], _weights())
+        assert res["success"]
+        a = res["accels"]
+        assert np.all(np.abs(np.diff(a, axis=0)) <= 0.05 * np.array(
+            [lim.jerk_max_mps3, lim.ang_jerk_max_radps3]) + 1e-6)
+        out[scope] = a[0, 0]
+    assert abs(out["applied"]) <= 0.05 * lim.jerk_max_mps3 + 1e-6
+    assert out["plan"] > 10 * 0.05 * lim.jerk_max_mps3  # the first step accelerates freely
