@@ -442,6 +442,11 @@ def _bench_control(cfg: BenchConfig, res: Dict[str, Any]) -> None:
             fig = _control_figure(conf, cfg)
             res[f"control.{c}.N{n}"] = _result(fig, base[c], notes[c], baseline_failures=base[c]["failures"])
             log.info("control %s: %.3f ms", name, fig["median_ms"])
+    for c in ("nmpc_velocity", "nmpc_position"):  # real-time iteration (one SQP step per period)
+        if c in cfg.controllers and 20 in cfg.horizons:
+            fig = _control_figure(ControlConfig(controller=c, horizon=20, solver="rti"), cfg)
+            res[f"control.{c}.N20.rti"] = _result(fig, base[c], notes[c],
+                                                  baseline_failures=base[c]["failures"])
 
 
 def _bench_step(rec, cfg: BenchConfig, res: Dict[str, Any]) -> None:
@@ -467,6 +472,12 @@ def _bench_step(rec, cfg: BenchConfig, res: Dict[str, Any]) -> None:
     res[name] = _result(figs[0], figs[1], "thesis stack: K-means + loop modulation + IPOPT cold N = 15",
                         baseline_stages_median_ms={k: figs[1][f"{k}_median_ms"]
                                                    for k in ("perception", "planning", "control")})
+    if rec.beams == 360:  # the same stack with the real-time-iteration nMPC
+        stack = make_stack(rec.scenario, cfg.seed, solver="rti")
+        rp = _Replay(rec.frames, lambda fr, stack=stack: stack.step(
+            fr.scans, fr.robot, fr.people, fr.t_s)[0], stack.reset)
+        res[name + ".rti"] = _result(measure(rp, cfg, rp.before), figs[1],
+                                     "thesis stack: K-means + loop modulation + IPOPT cold N = 15")
     if len(figs) > 2:  # informational: the thesis stack with its GMM + LOF perception instead
         res[name + ".vs_thesis_gmm_lof"] = _result(
             figs[0], figs[2], "thesis stack with LOF + GMM(15) perception + loop modulation + IPOPT cold N = 15",
@@ -763,6 +774,7 @@ README_RESULTS = (
     "planning.modulation.1", "planning.modulation.20", "planning.modulation.50",
     "planning.reference_points.10", "planning.reference_points.20",
     "control.nmpc_velocity.N15", "control.nmpc_velocity.N20", "control.nmpc_position.N20",
+    "control.nmpc_velocity.N20.rti", "control.nmpc_position.N20.rti", "step.full.rti",
     "control.bounded_mpc.N20",
     "sim.physics_step.20peds", "sim.control_period.20peds", "sim.lidar_scan.2x360", "sim.lidar_scan.2x720",
 )

@@ -26,7 +26,8 @@ __all__ = [
 ]
 
 CONTROLLERS = ("nmpc_velocity", "nmpc_position", "bounded_mpc", "stabilized_feedback", "flatness")
-SOLVERS = ("fatrop", "ipopt")
+SOLVERS = ("fatrop", "ipopt", "rti")
+RTI_QP_SOLVERS = ("hpipm", "qrqp", "osqp", "proxqp")
 HEADING_METHODS = ("velocity", "target", "sigmoid")
 
 
@@ -191,9 +192,11 @@ class FaultInjection:
 class ControlConfig:
     """Top-level low-level control configuration (thesis ch. 6; frequencies of Table 6.2).
 
-    ``solver`` "fatrop" (default: fastest robust one measured on this machine, DESIGN §4) or
-    "ipopt" (exact Hessian: the thesis baseline).  ``jit`` compiles the NLP functions to C (build
-    3–7 s; off by default).  ``max_iter`` bounds the solver's work so that an overrun is bounded.
+    ``solver`` "fatrop" (default: converged solves, the fastest robust NLP solver measured on
+    this machine), "ipopt" (exact Hessian: the thesis baseline) or "rti" (real-time iteration:
+    ``rti_iterations`` Gauss–Newton SQP steps per control step on a QP solved by ``rti_qpsol``,
+    HPIPM by default; a cold start iterates to convergence, see :mod:`pipeline.control.rti`).
+    ``jit`` compiles the NLP functions to C (build 3–7 s; off by default).  ``max_iter`` bounds the solver's work so that an overrun is bounded.
     """
 
     controller: str = field(default="nmpc_velocity", metadata={
@@ -217,6 +220,10 @@ class ControlConfig:
     max_iter: int = field(default=100, metadata={"range": "[1, inf)",
                                                  "doc": "solver iteration cap (bounds overruns)"})
     tol: float = field(default=1e-6, metadata={"range": "(0, inf)", "doc": "solver tolerance"})
+    rti_qpsol: str = field(default="hpipm", metadata={"choices": RTI_QP_SOLVERS,
+                                                      "doc": "QP solver of the real-time iteration"})
+    rti_iterations: int = field(default=1, metadata={"range": "[1, inf)",
+                                                     "doc": "SQP steps per control step (rti)"})
     nmpc_velocity: NmpcVelocityConfig = NmpcVelocityConfig()
     nmpc_position: NmpcPositionConfig = NmpcPositionConfig()
     bounded_mpc: BoundedMpcConfig = BoundedMpcConfig()
@@ -229,6 +236,10 @@ class ControlConfig:
             raise ValueError(f"controller {self.controller!r} not in {CONTROLLERS}")
         if self.solver not in SOLVERS:
             raise ValueError(f"solver {self.solver!r} not in {SOLVERS}")
+        if self.rti_qpsol not in RTI_QP_SOLVERS:
+            raise ValueError(f"rti_qpsol {self.rti_qpsol!r} not in {RTI_QP_SOLVERS}")
+        if self.rti_iterations < 1:
+            raise ValueError("rti_iterations must be >= 1")
         if self.integrator not in ("euler", "rk4"):
             raise ValueError(f"integrator {self.integrator!r} not in ('euler', 'rk4')")
         if self.horizon < 1:

@@ -119,6 +119,8 @@ class NmpcProblem:
         jerk_limits: bool = False,
         time_limit_s: Optional[float] = None,
         jerk_scope: str = "applied",
+        qpsol: str = "hpipm",
+        rti_iterations: int = 1,
     ) -> None:
         if kind not in ("velocity", "position"):
             raise ValueError(f"unknown nMPC kind {kind!r}")
@@ -148,21 +150,30 @@ class NmpcProblem:
         self._n_ref = int(ref.numel())
 
         J = 0
+        R = []  # the same cost as weighted residuals, J = ‖R‖² (Gauss–Newton form for the RTI)
+        sw = ca.sqrt(weights)
+        sa = float(np.sqrt(accel_weight))
         for k in range(N + 1):
             th = S[k][2]
             if kind == "velocity":
                 J += weights[0] * (th - theta_ref) ** 2
+                R.append(sw[0] * (th - theta_ref))
             else:
                 J += weights[0] * (S[k][0] - ref[2 * k]) ** 2
                 J += weights[1] * (S[k][1] - ref[2 * k + 1]) ** 2
                 J += weights[2] * (th - theta_ref) ** 2
+                R += [sw[0] * (S[k][0] - ref[2 * k]), sw[1] * (S[k][1] - ref[2 * k + 1]),
+                      sw[2] * (th - theta_ref)]
             if k < N:
                 u = S[k][3:5] + dt * A[k]
                 if kind == "velocity":
                     J += weights[1] * (u[0] * ca.cos(th) - ref[0]) ** 2
                     J += weights[2] * (u[0] * ca.sin(th) - ref[1]) ** 2
+                    R += [sw[1] * (u[0] * ca.cos(th) - ref[0]), sw[2] * (u[0] * ca.sin(th) - ref[1])]
                 J += weights[3] * u[0] ** 2 + weights[4] * u[1] ** 2
                 J += accel_weight * ca.sumsqr(A[k])
+                R += [sw[3] * u[0], sw[4] * u[1], sa * A[k][0], sa * A[k][1]]
+        self.residuals = ca.vertcat(*R)
 
         w, g, eq, lbg, ubg = [], [], [], [], []
         hj = dt * np.array([limits.jerk_max_mps3, limits.ang_jerk_max_radps3])
@@ -186,6 +197,7 @@ class NmpcProblem:
         w.append(S[N])
         self._w = ca.vertcat(*w)
         nlp = {"x": self._w, "p": p, "f": J, "g": ca.vertcat(*g)}
+        self.nlp = nlp
         self.n_w = int(self._w.numel())
         self.n_g = int(nlp["g"].numel())
 
@@ -200,6 +212,8 @@ class NmpcProblem:
                     "fatrop": {"print_level": -1, "max_iter": int(max_iter), "tol": float(tol)},
                 }
             )
+        elif solver == "rti":
+            pass
         elif solver == "ipopt":
             opts["ipopt"] = {
                 "print_level": 0,
@@ -211,7 +225,8 @@ class NmpcProblem:
                 opts["ipopt"]["max_wall_time"] = float(time_limit_s)
         else:
             raise ValueError(f"unknown solver {solver!r}")
-        self.solver = ca.nlpsol(f"nmpc_{kind}", solver, nlp, opts)
+        self.rti = None
+        self.solver = None if solver == "rti" else ca.nlpsol(f"nmpc_{kind}", solver, nlp, opts)
 
         # bounds: stage 0 free (fixed by the equality), speeds on s_1..s_N, accelerations on a_k
         lbx = np.full(self.n_w, -np.inf)
@@ -227,6 +242,10 @@ class NmpcProblem:
                 ubx[i + nx + 1] = limits.ang_accel_max_radps2
         self.lbx, self.ubx = lbx, ubx
         self.lbg, self.ubg = np.array(lbg), np.array(ubg)
+        if solver == "rti":
+            from pipeline.control.rti import RtiSolver
+
+            self.rti = RtiSolver(self, qpsol, rti_iterations, jit)
         self.build_s = time.perf_counter() - t0
         _LOG.debug("built %s nMPC N=%d with %s in %.2f s", kind, N, solver, self.build_s)
 
@@ -237,6 +256,8 @@ class NmpcProblem:
         ``states`` (nx × N+1), ``accels`` (2 × N).  For code generation or embedding in a larger
         CasADi graph; the Python API (:meth:`solve`) adds status and warm-start handling.
         """
+        if self.solver is None:
+            raise ValueError("as_function needs an NLP solver (fatrop or ipopt), not the RTI")
         nx, N = self.nx, self.N
         s0 = ca.MX.sym("state0", nx)
         th = ca.MX.sym("theta_ref")
@@ -353,6 +374,8 @@ class NmpcProblem:
             raise ValueError(f"ref has {ref.size} values, expected {self._n_ref}")
         p = np.concatenate([state0, [float(theta_ref)], ref, np.asarray(weights, float)])
         x0 = guess if guess is not None else self.initial_guess(state0)
+        if self.rti is not None:
+            return self.rti.solve(state0, theta_ref, ref, weights, guess, direction)
         if direction:
             lbx, ubx = self.travel_bounds(state0, direction)
             bounds = dict(self._bounds(), lbx=lbx, ubx=ubx)
@@ -384,7 +407,7 @@ class _NmpcController(GuardedController):
             config.limits, config.max_iter, config.tol, config.jit, sub.accel_weight,
             sub.jerk_limits,
             config.deadline_ms / 1000.0 if config.deadline_clock == "wall" else None,
-            sub.jerk_scope,
+            sub.jerk_scope, config.rti_qpsol, config.rti_iterations,
         )
         self._w_prev: Optional[np.ndarray] = None
         self._prev_prev: Optional[np.ndarray] = None

@@ -181,3 +181,35 @@ def test_thesis_cost_without_direction_choice_keeps_reversing():
     _, reverse_share, heading_error_deg = _follow_straight_target(20, "target",
                                                                   travel_direction=False)
     assert reverse_share > 0.9 and heading_error_deg > 150.0
+
+
+@pytest.mark.parametrize("controller", ["nmpc_velocity", "nmpc_position"])
+def test_real_time_iteration_commands_agree_with_the_converged_solve(controller):
+    """``solver = "rti"`` (one Gauss–Newton SQP step per control step) against fatrop solved to
+    convergence, on the same closed loop: after a 1 s warm-up the commands agree within
+    0.01 m/s and 0.01 rad/s (measured ≈2e-3), and the paths within 1 mm."""
+    from pipeline.control.closed_loop import moving_attractor_ds
+    from pipeline.control.closed_loop import run_closed_loop as run
+
+    logs = {}
+    for solver in ("fatrop", "rti"):
+        cfg = ControlConfig(controller=controller, horizon=20, solver=solver, deadline_ms=1e4)
+        logs[solver] = run(make_controller(cfg), moving_attractor_ds(), duration_s=15.0)
+        assert np.all(logs[solver]["status"] == "ok")
+    warm = logs["rti"]["t_s"] >= 1.0
+    assert np.max(np.abs(logs["rti"]["v"] - logs["fatrop"]["v"])[warm]) < 0.01
+    assert np.max(np.abs(logs["rti"]["omega"] - logs["fatrop"]["omega"])[warm]) < 0.01
+    assert np.max(np.abs(logs["rti"]["pose"][:, :2] - logs["fatrop"]["pose"][:, :2])) < 1e-3
+
+
+def test_real_time_iteration_cold_start_converges_to_the_nlp_solution():
+    """Without a warm start the RTI iterates its Gauss–Newton steps to convergence: the same
+    optimum as fatrop (to the NLP tolerance)."""
+    from pipeline.control.nmpc import NmpcProblem
+
+    weights = np.array([1.0, 100.0, 100.0, 0.25, 0.25])
+    s0 = np.array([0.0, 0.0, 0.2, 0.3, 0.0])
+    ref = NmpcProblem("velocity", 20, 0.05).solve(s0, 0.6, [0.4, 0.3], weights)
+    rti = NmpcProblem("velocity", 20, 0.05, solver="rti").solve(s0, 0.6, [0.4, 0.3], weights)
+    assert rti["success"] and rti["iterations"] > 1
+    assert np.allclose(rti["inputs"], ref["inputs"], atol=1e-5)
