@@ -83,7 +83,7 @@ class NmpcVelocityConfig:
     reverse_flip: bool = True
     min_speed_for_heading_mps: float = 0.02
     jerk_limits: bool = False  # Eq. 6.58–6.59 (Table 6.1 jerk); off: see nmpc.py
-    jerk_scope: str = "applied"  # or "plan" (Eq. 6.58 literally), see nmpc.py
+    jerk_scope: str = "plan"  # Eq. 6.58 literally (or "applied"), see nmpc.py
     travel_direction: bool = True
     direction_trigger_rad: float = 2.356  # 3π/4
     direction_margin_rad: float = 0.2
@@ -113,7 +113,7 @@ class NmpcPositionConfig:
     lookahead_steps: int = 1
     accel_weight: float = 1e-3
     jerk_limits: bool = False  # Eq. 6.39–6.40 (§6.4 Test 3); off: see nmpc.py
-    jerk_scope: str = "applied"  # or "plan" (Eq. 6.39 literally), see nmpc.py
+    jerk_scope: str = "plan"  # Eq. 6.39 literally (or "applied"), see nmpc.py
 
 
 @dataclass(frozen=True)
@@ -192,11 +192,11 @@ class FaultInjection:
 class ControlConfig:
     """Top-level low-level control configuration (thesis ch. 6; frequencies of Table 6.2).
 
-    ``solver`` "fatrop" (default: converged solves, the fastest robust NLP solver measured on
-    this machine), "ipopt" (exact Hessian: the thesis baseline) or "rti" (real-time iteration:
-    ``rti_iterations`` Gauss–Newton SQP steps per control step on a QP solved by ``rti_qpsol``,
-    HPIPM by default; a cold start iterates to convergence, see :mod:`pipeline.control.rti`).
-    ``jit`` compiles the NLP functions to C (build 3–7 s; off by default).  ``max_iter`` bounds the solver's work so that an overrun is bounded.
+    ``solver`` "rti" (default: real-time iteration, ``rti_iterations`` Gauss–Newton SQP steps per
+    control step on a QP solved by ``rti_qpsol``, HPIPM by default; a cold start iterates to
+    convergence, see :mod:`pipeline.control.rti`), "fatrop" (solved to convergence) or "ipopt"
+    (exact Hessian: the thesis baseline).  ``jit`` compiles the NLP functions to C (build 3–7 s;
+    off by default).  ``max_iter`` bounds the solver's work so that an overrun is bounded.
     """
 
     controller: str = field(default="nmpc_velocity", metadata={
@@ -209,8 +209,8 @@ class ControlConfig:
     dt_s: float = field(default=CONTROL_PERIOD_S, metadata={"derived": "sim.physics.control_dt_s"})
     integrator: str = field(default="rk4", metadata={"choices": ("euler", "rk4"),
                                                       "doc": "discretisation of the unicycle"})
-    solver: str = field(default="fatrop", metadata={"choices": SOLVERS,
-                                                    "doc": "NLP solver of the nMPC"})
+    solver: str = field(default="rti", metadata={"choices": SOLVERS,
+                                                 "doc": "solver of the nMPC"})
     warm_start: bool = True
     deadline_ms: float = field(default=DEADLINE_MS, metadata={"derived": "pipeline.deadline_ms"})
     deadline_clock: str = field(default="model", metadata={"derived": "pipeline.deadline_clock"})

@@ -21,7 +21,9 @@ Transcription (multiple shooting, built once with CasADi ``nlpsol``):
   (Eq. 6.40 in the thesis has ``u_{k−1}`` where U_{i−1} is meant; we implement the intended
   second difference.)  At 20 Hz these limits allow Δa ≤ 0.005 m/s² per step: the robot barely
   moves in 25 s (the thesis reports that in §6.4 Test 3) and a state the previous acceleration
-  cannot brake from in time is infeasible (the guard then falls back).
+  cannot brake from in time is infeasible (the guard then falls back) — with
+  ``jerk_scope = "applied"``; the thesis's own form (``"plan"``, the default) leaves the applied
+  commands' jerk free, which is how its robot reached the goal with these limits (§6.5.1 Test 1).
 
 Costs:
 
@@ -118,7 +120,7 @@ class NmpcProblem:
         accel_weight: float = 0.1,
         jerk_limits: bool = False,
         time_limit_s: Optional[float] = None,
-        jerk_scope: str = "applied",
+        jerk_scope: str = "plan",
         qpsol: str = "hpipm",
         rti_iterations: int = 1,
     ) -> None:

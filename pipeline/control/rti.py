@@ -29,7 +29,7 @@ class RtiSolver:
     """Gauss–Newton SQP steps on an :class:`NmpcProblem`'s NLP; :meth:`solve` like the problem's."""
 
     def __init__(self, problem, qpsol: str = "hpipm", iterations: int = 1,
-                 jit: bool = False, cold_iterations: int = 15, cold_tol: float = 1e-8) -> None:
+                 jit: bool = False, cold_iterations: int = 10, cold_tol: float = 1e-6) -> None:
         if qpsol not in QP_SOLVERS:
             raise ValueError(f"unknown QP solver {qpsol!r}, expected one of {QP_SOLVERS}")
         self.problem = problem
@@ -62,7 +62,7 @@ class RtiSolver:
             ng_k = nu if problem.jerk else 0
             qp_opts.update({"N": n, "nx": [nx] * (n + 1), "nu": [nu] * n + [0],
                             "ng": [nx + ng_k] + [ng_k] * (n - 1) + [0],
-                            "hpipm": {"mode": "speed_abs"}})
+                            "hpipm": {"mode": "speed_abs", "iter_max": 60}})
         elif qpsol == "qrqp":
             qp_opts.update({"print_iter": False, "print_header": False, "print_info": False})
         elif qpsol == "osqp":

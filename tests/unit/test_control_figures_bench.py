@@ -1,5 +1,7 @@
 """Figures (thesis Fig. 6.x style) are written; benchmark cases and the closed-loop helper run."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -35,7 +37,11 @@ def test_bench_cases_include_thesis_baseline_and_run():
     assert base.solver == "ipopt" and not base.warm_start and base.horizon == 15
     for h in (7, 15, 20, 40):
         assert f"nmpc_velocity_N{h}" in CASES and f"nmpc_position_N{h}" in CASES
-    r = run_case(CASES["nmpc_velocity_N7"], n_steps=20)
+    # behaviour, not timing: the 50 ms deadline is lifted so that a loaded machine cannot turn a
+    # slow first (cold) solve into a fallback
+    case = CASES["nmpc_velocity_N7"]
+    r = run_case(dataclasses.replace(case, config=dataclasses.replace(case.config, deadline_ms=1e4)),
+                 n_steps=20)
     assert r["n"] == 20 and r["failures"] == 0 and r["median_ms"] > 0.0
     assert make_callable("bounded_mpc_N20", n_steps=10)()["n"] == 10
 

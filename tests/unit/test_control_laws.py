@@ -215,7 +215,7 @@ def test_optional_jerk_limits_eq_6_39_hold_in_closed_loop():
     from pipeline.control.closed_loop import moving_attractor_ds, run_closed_loop
 
     cfg = ControlConfig(horizon=10, deadline_ms=1e4,
-                        nmpc_velocity=NmpcVelocityConfig(jerk_limits=True))
+                        nmpc_velocity=NmpcVelocityConfig(jerk_limits=True, jerk_scope="applied"))
     log = run_closed_loop(make_controller(cfg), moving_attractor_ds(), duration_s=5.0)
     assert np.all(log["status"] == "ok")
     u = np.stack([log["v"], log["omega"]], axis=1)
