@@ -442,11 +442,12 @@ def _bench_control(cfg: BenchConfig, res: Dict[str, Any]) -> None:
             fig = _control_figure(conf, cfg)
             res[f"control.{c}.N{n}"] = _result(fig, base[c], notes[c], baseline_failures=base[c]["failures"])
             log.info("control %s: %.3f ms", name, fig["median_ms"])
-    for c in ("nmpc_velocity", "nmpc_position"):  # real-time iteration (one SQP step per period)
-        if c in cfg.controllers and 20 in cfg.horizons:
-            fig = _control_figure(ControlConfig(controller=c, horizon=20, solver="rti"), cfg)
-            res[f"control.{c}.N20.rti"] = _result(fig, base[c], notes[c],
-                                                  baseline_failures=base[c]["failures"])
+    for c in ("nmpc_velocity", "nmpc_position"):  # the real-time iteration and the converged
+        if c in cfg.controllers and 20 in cfg.horizons:  # solve, side by side
+            for solver in ("rti", "fatrop"):
+                fig = _control_figure(ControlConfig(controller=c, horizon=20, solver=solver), cfg)
+                res[f"control.{c}.N20.{solver}"] = _result(fig, base[c], notes[c],
+                                                           baseline_failures=base[c]["failures"])
 
 
 def _bench_step(rec, cfg: BenchConfig, res: Dict[str, Any]) -> None:
@@ -774,7 +775,8 @@ README_RESULTS = (
     "planning.modulation.1", "planning.modulation.20", "planning.modulation.50",
     "planning.reference_points.10", "planning.reference_points.20",
     "control.nmpc_velocity.N15", "control.nmpc_velocity.N20", "control.nmpc_position.N20",
-    "control.nmpc_velocity.N20.rti", "control.nmpc_position.N20.rti", "step.full.rti",
+    "control.nmpc_velocity.N20.rti", "control.nmpc_velocity.N20.fatrop",
+    "control.nmpc_position.N20.rti", "control.nmpc_position.N20.fatrop", "step.full.rti",
     "control.bounded_mpc.N20",
     "sim.physics_step.20peds", "sim.control_period.20peds", "sim.lidar_scan.2x360", "sim.lidar_scan.2x720",
 )

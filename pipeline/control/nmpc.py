@@ -367,9 +367,11 @@ class NmpcProblem:
         weights,
         guess: Optional[np.ndarray] = None,
         direction: int = 0,
+        warm_from: Optional[np.ndarray] = None,
     ) -> Dict:
         """Solve once. ``ref`` is ``v_ref`` (2,) or ``p_ref`` (N+1, 2) depending on the kind;
-        ``direction`` restricts the direction of travel (:meth:`travel_bounds`)."""
+        ``direction`` restricts the direction of travel (:meth:`travel_bounds`); ``warm_from`` (a
+        previous solution ``w``) warm-starts from it shifted by one stage (:meth:`shift`)."""
         state0 = np.asarray(state0, dtype=float).ravel()
         ref = np.asarray(ref, dtype=float).ravel()
         if ref.size != self._n_ref:
@@ -377,7 +379,9 @@ class NmpcProblem:
         p = np.concatenate([state0, [float(theta_ref)], ref, np.asarray(weights, float)])
         x0 = guess if guess is not None else self.initial_guess(state0)
         if self.rti is not None:
-            return self.rti.solve(state0, theta_ref, ref, weights, guess, direction)
+            return self.rti.solve(state0, theta_ref, ref, weights, guess, direction, warm_from)
+        if warm_from is not None:
+            guess = self.shift(warm_from, state0)
         if direction:
             lbx, ubx = self.travel_bounds(state0, direction)
             bounds = dict(self._bounds(), lbx=lbx, ubx=ubx)
@@ -447,15 +451,13 @@ class _NmpcController(GuardedController):
         self._prev_prev = prev
         theta_ref, ref = self._references(state, plan)
         theta_ref = unwrap_near(theta_ref, state.pose[2])
-        guess = None
-        if self.config.warm_start and self._w_prev is not None:
-            guess = self.problem.shift(self._w_prev, state0)
+        warm = self._w_prev if self.config.warm_start else None
         direction, turning_round = self._direction(theta_ref, state0, plan)
         weights = self._weights()
         if turning_round:  # the heading weighs like the velocity until the robot faces θ_ref
             weights = weights.copy()
             weights[0] = max(weights[0], weights[1])
-        res = self.problem.solve(state0, theta_ref, ref, weights, guess, direction)
+        res = self.problem.solve(state0, theta_ref, ref, weights, None, direction, warm)
         if res["success"]:
             self._w_prev = res["w"]
         return RawSolution(

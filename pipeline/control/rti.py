@@ -56,6 +56,22 @@ class RtiSolver:
             ["w", "p", "lbx_abs", "ubx_abs", "lbg", "ubg"],
             ["h", "g", "a", "lba", "uba", "lbx", "ubx"], opts)
 
+        # warm start: the previous solution shifted by one stage inside CasADi (Python's
+        # conversion of a vector costs more than the shift), then linearised, in one call
+        n, nx, stride = problem.N, problem.nx, problem.nx + 2
+        w_prev, s0 = ca.SX.sym("w_prev", w.numel()), p[:nx]
+        st = [w_prev[k * stride: k * stride + nx] for k in range(1, n + 1)] + [w_prev[n * stride:]]
+        ac = [w_prev[k * stride + nx: (k + 1) * stride] for k in range(1, n)] + \
+            [w_prev[(n - 1) * stride + nx: n * stride]]
+        off = s0[:3] - st[0][:3]
+        st = [s0] + [ca.vertcat(x[:3] + off, x[3:]) for x in st[1:]]
+        w0 = ca.vertcat(*[e for k in range(n) for e in (st[k], ac[k])], st[n])
+        lin_w0 = self.linearise(w0, p, lbx, ubx, lbg, ubg)
+        self.linearise_shifted = ca.Function(
+            "rti_lin_shifted", [w_prev, p, lbx, ubx, lbg, ubg], list(lin_w0) + [w0],
+            ["w_prev", "p", "lbx_abs", "ubx_abs", "lbg", "ubg"],
+            ["h", "g", "a", "lba", "uba", "lbx", "ubx", "w0"], opts)
+        self._last: Optional[tuple] = None  # (numpy solution returned, its CasADi copy)
         qp_opts: Dict = {"error_on_fail": False}
         if qpsol == "hpipm":  # the stage structure: [gap_k, stage-k constraints] row blocks
             n, nx, nu = problem.N, problem.nx, 2
@@ -72,8 +88,9 @@ class RtiSolver:
                                              "a": ca.Sparsity(jg.sparsity())}, qp_opts)
         self.qpsol = qpsol
     def solve(self, state0, theta_ref: float, ref, weights, guess: Optional[np.ndarray] = None,
-              direction: int = 0) -> Dict:
-        """``iterations`` SQP steps from ``guess``; without a guess (cold start) up to
+              direction: int = 0, warm_from: Optional[np.ndarray] = None) -> Dict:
+        """``iterations`` SQP steps from ``guess``, or from ``warm_from`` (a previous solution)
+        shifted by :meth:`NmpcProblem.shift`'s rule; without either (cold start) up to
         ``cold_iterations`` until the step is below ``cold_tol``.  The problem's result dict."""
         pr = self.problem
         state0 = np.asarray(state0, dtype=float).ravel()
@@ -81,16 +98,29 @@ class RtiSolver:
         if ref.size != pr._n_ref:
             raise ValueError(f"ref has {ref.size} values, expected {pr._n_ref}")
         p = ca.DM(np.concatenate([state0, [float(theta_ref)], ref, np.asarray(weights, float)]))
-        w = ca.DM(np.asarray(guess if guess is not None else pr.initial_guess(state0), float))
+        shifted = None
+        if warm_from is not None:
+            if self._last is not None and warm_from is self._last[0]:
+                shifted = self._last[1]
+            else:
+                guess = pr.shift(warm_from, state0)
+        cold = guess is None and shifted is None
+        w = None if shifted is not None else ca.DM(
+            np.asarray(guess if guess is not None else pr.initial_guess(state0), float))
         bounds = pr._bounds()  # CasADi copies of the problem's bounds, made once
         if direction:
             lbx, ubx = (ca.DM(b) for b in pr.travel_bounds(state0, direction))
         else:
             lbx, ubx = bounds["lbx"], bounds["ubx"]
         ok, status, done = True, "rti", 0
-        for _ in range(self.iterations if guess is not None else self.cold_iterations):
-            qp_in = self.linearise(w=w, p=p, lbx_abs=lbx, ubx_abs=ubx, lbg=bounds["lbg"],
-                                   ubg=bounds["ubg"])
+        for _ in range(self.cold_iterations if cold else self.iterations):
+            if w is None:
+                qp_in = self.linearise_shifted(w_prev=shifted, p=p, lbx_abs=lbx, ubx_abs=ubx,
+                                               lbg=bounds["lbg"], ubg=bounds["ubg"])
+                w = qp_in.pop("w0")
+            else:
+                qp_in = self.linearise(w=w, p=p, lbx_abs=lbx, ubx_abs=ubx, lbg=bounds["lbg"],
+                                       ubg=bounds["ubg"])
             dw = self.qp(**qp_in)["x"]
             stats = self.qp.stats()
             ok = bool(stats["success"])
@@ -99,9 +129,13 @@ class RtiSolver:
                 break
             w = w + dw
             done += 1
-            if guess is None and float(ca.mmax(ca.fabs(dw))) < self.cold_tol:
+            if cold and float(ca.mmax(ca.fabs(dw))) < self.cold_tol:
                 break
+        if w is None:
+            w = shifted
+        w_dm = w
         w = w.full().ravel()
+        self._last = (w, w_dm) if ok else None
         states, accels = pr.unpack(w)
         inputs = states[:-1, 3:5] + pr.dt * accels
         return {"w": w, "states": states, "accels": accels, "inputs": inputs,
