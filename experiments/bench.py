@@ -266,12 +266,16 @@ def thesis_stack_config(ours, perception: str = "kmeans"):
     return dataclasses.replace(ours, perception=per, control=ctl, deadline_ms=1e9)
 
 
-def make_stack(scenario, seed: int, thesis: bool = False, thesis_perception: str = "kmeans"):
-    """The scenario's stack (``thesis=False``) or its thesis-equivalent configuration."""
+def make_stack(scenario, seed: int, thesis: bool = False, thesis_perception: str = "kmeans",
+               solver: Optional[str] = None):
+    """The scenario's stack (``thesis=False``) or its thesis-equivalent configuration;
+    ``solver`` replaces the nMPC's solver of the scenario's stack."""
     from experiments.wiring import build_policy
     from pipeline.stack import Stack
 
     cfg = build_policy(scenario, seed).stack.config
+    if solver is not None:
+        cfg = dataclasses.replace(cfg, control=dataclasses.replace(cfg.control, solver=solver))
     goal = np.asarray(scenario.goal.position, float) if scenario.goal else None
     if not thesis:
         return Stack(cfg, seed=seed, goal_xy=goal)
@@ -473,12 +477,12 @@ def _bench_step(rec, cfg: BenchConfig, res: Dict[str, Any]) -> None:
     res[name] = _result(figs[0], figs[1], "thesis stack: K-means + loop modulation + IPOPT cold N = 15",
                         baseline_stages_median_ms={k: figs[1][f"{k}_median_ms"]
                                                    for k in ("perception", "planning", "control")})
-    if rec.beams == 360:  # the same stack with the real-time-iteration nMPC
-        stack = make_stack(rec.scenario, cfg.seed, solver="rti")
+    if rec.beams == 360:  # the same stack with the nMPC solved to convergence (fatrop)
+        stack = make_stack(rec.scenario, cfg.seed, solver="fatrop")
         rp = _Replay(rec.frames, lambda fr, stack=stack: stack.step(
             fr.scans, fr.robot, fr.people, fr.t_s)[0], stack.reset)
-        res[name + ".rti"] = _result(measure(rp, cfg, rp.before), figs[1],
-                                     "thesis stack: K-means + loop modulation + IPOPT cold N = 15")
+        res[name + ".fatrop"] = _result(measure(rp, cfg, rp.before), figs[1],
+                                        "thesis stack: K-means + loop modulation + IPOPT cold N = 15")
     if len(figs) > 2:  # informational: the thesis stack with its GMM + LOF perception instead
         res[name + ".vs_thesis_gmm_lof"] = _result(
             figs[0], figs[2], "thesis stack with LOF + GMM(15) perception + loop modulation + IPOPT cold N = 15",
@@ -776,7 +780,7 @@ README_RESULTS = (
     "planning.reference_points.10", "planning.reference_points.20",
     "control.nmpc_velocity.N15", "control.nmpc_velocity.N20", "control.nmpc_position.N20",
     "control.nmpc_velocity.N20.rti", "control.nmpc_velocity.N20.fatrop",
-    "control.nmpc_position.N20.rti", "control.nmpc_position.N20.fatrop", "step.full.rti",
+    "control.nmpc_position.N20.rti", "control.nmpc_position.N20.fatrop", "step.full.fatrop",
     "control.bounded_mpc.N20",
     "sim.physics_step.20peds", "sim.control_period.20peds", "sim.lidar_scan.2x360", "sim.lidar_scan.2x720",
 )

@@ -29,7 +29,7 @@ class RtiSolver:
     """Gauss–Newton SQP steps on an :class:`NmpcProblem`'s NLP; :meth:`solve` like the problem's."""
 
     def __init__(self, problem, qpsol: str = "hpipm", iterations: int = 1,
-                 jit: bool = False, cold_iterations: int = 10, cold_tol: float = 1e-6) -> None:
+                 jit: bool = False, cold_iterations: int = 5, cold_tol: float = 1e-6) -> None:
         if qpsol not in QP_SOLVERS:
             raise ValueError(f"unknown QP solver {qpsol!r}, expected one of {QP_SOLVERS}")
         self.problem = problem

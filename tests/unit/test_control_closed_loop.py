@@ -202,14 +202,18 @@ def test_real_time_iteration_commands_agree_with_the_converged_solve(controller)
     assert np.max(np.abs(logs["rti"]["pose"][:, :2] - logs["fatrop"]["pose"][:, :2])) < 1e-3
 
 
-def test_real_time_iteration_cold_start_converges_to_the_nlp_solution():
-    """Without a warm start the RTI iterates its Gauss–Newton steps to convergence: the same
-    optimum as fatrop (to the NLP tolerance)."""
+def test_real_time_iteration_steps_converge_to_the_nlp_solution():
+    """Iterated, the RTI's Gauss–Newton steps reach fatrop's optimum (to the NLP tolerance); the
+    controller's cold start runs ``cold_iterations`` (5) of them, the warm steps one."""
     from pipeline.control.nmpc import NmpcProblem
+    from pipeline.control.rti import RtiSolver
 
     weights = np.array([1.0, 100.0, 100.0, 0.25, 0.25])
     s0 = np.array([0.0, 0.0, 0.2, 0.3, 0.0])
     ref = NmpcProblem("velocity", 20, 0.05).solve(s0, 0.6, [0.4, 0.3], weights)
-    rti = NmpcProblem("velocity", 20, 0.05, solver="rti").solve(s0, 0.6, [0.4, 0.3], weights)
-    assert rti["success"] and rti["iterations"] > 1
+    problem = NmpcProblem("velocity", 20, 0.05, solver="rti")
+    rti = RtiSolver(problem, cold_iterations=30, cold_tol=1e-9).solve(
+        s0, 0.6, [0.4, 0.3], weights)
+    assert rti["success"] and 1 < rti["iterations"] < 30
     assert np.allclose(rti["inputs"], ref["inputs"], atol=1e-5)
+    assert problem.solve(s0, 0.6, [0.4, 0.3], weights)["iterations"] <= 5
