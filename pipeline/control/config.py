@@ -84,7 +84,7 @@ class NmpcVelocityConfig:
     min_speed_for_heading_mps: float = 0.02
     jerk_limits: bool = False  # Eq. 6.58–6.59 (Table 6.1 jerk); off: see nmpc.py
     jerk_scope: str = "plan"  # Eq. 6.58 literally (or "applied"), see nmpc.py
-    travel_direction: bool = True
+    travel_direction: bool = False
     direction_trigger_rad: float = 2.356  # 3π/4
     direction_margin_rad: float = 0.2
     direction_at_rest_mps: float = 0.05
@@ -192,9 +192,9 @@ class FaultInjection:
 class ControlConfig:
     """Top-level low-level control configuration (thesis ch. 6; frequencies of Table 6.2).
 
-    ``solver`` "rti" (default: real-time iteration, ``rti_iterations`` Gauss–Newton SQP steps per
-    control step on a QP solved by ``rti_qpsol``, HPIPM by default; a cold start iterates to
-    convergence, see :mod:`pipeline.control.rti`), "fatrop" (solved to convergence) or "ipopt"
+    ``solver`` "fatrop" (default: solved to convergence), "rti" (real-time iteration,
+    ``rti_iterations`` Gauss–Newton SQP steps per control step on a QP solved by ``rti_qpsol``,
+    HPIPM by default; a cold start runs 5, see :mod:`pipeline.control.rti`) or "ipopt"
     (exact Hessian: the thesis baseline).  ``jit`` compiles the NLP functions to C (build 3–7 s;
     off by default).  ``max_iter`` bounds the solver's work so that an overrun is bounded.
     """
@@ -209,8 +209,8 @@ class ControlConfig:
     dt_s: float = field(default=CONTROL_PERIOD_S, metadata={"derived": "sim.physics.control_dt_s"})
     integrator: str = field(default="rk4", metadata={"choices": ("euler", "rk4"),
                                                       "doc": "discretisation of the unicycle"})
-    solver: str = field(default="rti", metadata={"choices": SOLVERS,
-                                                 "doc": "solver of the nMPC"})
+    solver: str = field(default="fatrop", metadata={"choices": SOLVERS,
+                                                    "doc": "solver of the nMPC"})
     warm_start: bool = True
     deadline_ms: float = field(default=DEADLINE_MS, metadata={"derived": "pipeline.deadline_ms"})
     deadline_clock: str = field(default="model", metadata={"derived": "pipeline.deadline_clock"})
