@@ -26,7 +26,8 @@ __all__ = [
 ]
 
 CONTROLLERS = ("nmpc_velocity", "nmpc_position", "bounded_mpc", "stabilized_feedback", "flatness")
-SOLVERS = ("fatrop", "ipopt")
+SOLVERS = ("fatrop", "ipopt", "rti")
+RTI_QP_SOLVERS = ("hpipm", "qrqp", "osqp", "proxqp")
 HEADING_METHODS = ("velocity", "target", "sigmoid")
 
 
@@ -43,7 +44,10 @@ class VelocityGains:
 
 #: The two gain sets of the brief: thesis Test 2/3 (Eq. 6.65) and the later tuned set.
 GAIN_SETS = {
+    # Eq. 6.65, the gains of §6.5.1 Tests 2-4 and of ch. 8's first runs
     "thesis": VelocityGains(q_theta=1.0, q_vx=10.0, q_vy=10.0, r_v=0.5, r_omega=0.5),
+    # Eq. 6.63, §6.5.1 Test 1 with every Table 6.1 constraint: a stronger heading weight
+    "eq_6_63": VelocityGains(q_theta=2.0, q_vx=10.0, q_vy=10.0, r_v=0.5, r_omega=0.5),
     "tuned": VelocityGains(q_theta=4.0, q_vx=8.0, q_vy=8.0, r_v=0.5, r_omega=1.5),
 }
 
@@ -55,13 +59,23 @@ class NmpcVelocityConfig:
     ``heading``: "velocity" (Eq. 6.49), "target" (Eq. 6.50, uses
     ``PlannerOutput.attractor_velocity`` as the target's velocity) or "sigmoid" (Eq. 6.51–6.53,
     slope ``sigmoid_s``, half distance ``sigmoid_n``).  ``gain_set`` names an entry of
-    :data:`GAIN_SETS` ("thesis" | "tuned").  ``accel_weight`` penalises the accelerations
+    :data:`GAIN_SETS` ("thesis" | "eq_6_63" | "tuned").  ``accel_weight`` penalises the accelerations
     ‖a_k‖² (not in the thesis, whose R weighs the commands, not their rate): 0.1 halves the
     derivative cost of Eq. 6.21 under the thesis noise in the ch. 6 ellipse scenario (1519 → 664
     at N = 20, 906 → 440 at N = 7) with the same path and goal; from ≈0.2 the short horizon
     N = 7 starts to oscillate on a moving target (0.5: ω std 1.1 rad/s), so keep it ≤ 0.1;
     0 gives the literal thesis cost.  ``reverse_flip``: the thesis says "θ_mod = −θ_mod" when |θ_mod − θ_target| > π/2;
     negating an angle has no geometric meaning, we read it as "drive backwards" (θ_mod + π).
+    ``travel_direction`` (not in the thesis): the solve restricts the sign of v to the direction
+    the heading reference implies when starting from rest, and makes the robot turn round (sign
+    restricted, heading weighted like the velocity) when it faces more than
+    ``direction_trigger_rad`` away from θ_ref within ``direction_attractor_m`` of the attractor
+    (:func:`~pipeline.control.references.travel_direction`; braking from the current speed stays
+    feasible).  The thesis cost is symmetric under (v, θ) → (−v, θ + π); with the thesis gains
+    (q_θ = 1 against q_V = 10) the heading term cannot pay for the ≈2 s turn round within the
+    horizon, and the first solve from rest picks its branch from the DS alone: on the §6.5.1
+    moving target N = 15 and 20 started backwards and kept reversing, heading π off.  ``False``
+    is the literal thesis cost.
     """
 
     heading: str = "velocity"
@@ -72,6 +86,12 @@ class NmpcVelocityConfig:
     reverse_flip: bool = True
     min_speed_for_heading_mps: float = 0.02
     jerk_limits: bool = False  # Eq. 6.58–6.59 (Table 6.1 jerk); off: see nmpc.py
+    jerk_scope: str = "plan"  # Eq. 6.58 literally (or "applied"), see nmpc.py
+    travel_direction: bool = False
+    direction_trigger_rad: float = 2.356  # 3π/4
+    direction_margin_rad: float = 0.2
+    direction_at_rest_mps: float = 0.05
+    direction_attractor_m: float = 0.5
 
 
 @dataclass(frozen=True)
@@ -96,6 +116,7 @@ class NmpcPositionConfig:
     lookahead_steps: int = 1
     accel_weight: float = 1e-3
     jerk_limits: bool = False  # Eq. 6.39–6.40 (§6.4 Test 3); off: see nmpc.py
+    jerk_scope: str = "plan"  # Eq. 6.39 literally (or "applied"), see nmpc.py
 
 
 @dataclass(frozen=True)
@@ -174,9 +195,11 @@ class FaultInjection:
 class ControlConfig:
     """Top-level low-level control configuration (thesis ch. 6; frequencies of Table 6.2).
 
-    ``solver`` "fatrop" (default: fastest robust one measured on this machine, DESIGN §4) or
-    "ipopt" (exact Hessian: the thesis baseline).  ``jit`` compiles the NLP functions to C (build
-    3–7 s; off by default).  ``max_iter`` bounds the solver's work so that an overrun is bounded.
+    ``solver`` "fatrop" (default: solved to convergence), "rti" (real-time iteration,
+    ``rti_iterations`` Gauss–Newton SQP steps per control step on a QP solved by ``rti_qpsol``,
+    HPIPM by default; a cold start runs 5, see :mod:`pipeline.control.rti`) or "ipopt"
+    (exact Hessian: the thesis baseline).  ``jit`` compiles the NLP functions to C (build 3–7 s;
+    off by default).  ``max_iter`` bounds the solver's work so that an overrun is bounded.
     """
 
     controller: str = field(default="nmpc_velocity", metadata={
@@ -190,7 +213,7 @@ class ControlConfig:
     integrator: str = field(default="rk4", metadata={"choices": ("euler", "rk4"),
                                                       "doc": "discretisation of the unicycle"})
     solver: str = field(default="fatrop", metadata={"choices": SOLVERS,
-                                                    "doc": "NLP solver of the nMPC"})
+                                                    "doc": "solver of the nMPC"})
     warm_start: bool = True
     deadline_ms: float = field(default=DEADLINE_MS, metadata={"derived": "pipeline.deadline_ms"})
     deadline_clock: str = field(default="model", metadata={"derived": "pipeline.deadline_clock"})
@@ -200,6 +223,10 @@ class ControlConfig:
     max_iter: int = field(default=100, metadata={"range": "[1, inf)",
                                                  "doc": "solver iteration cap (bounds overruns)"})
     tol: float = field(default=1e-6, metadata={"range": "(0, inf)", "doc": "solver tolerance"})
+    rti_qpsol: str = field(default="hpipm", metadata={"choices": RTI_QP_SOLVERS,
+                                                      "doc": "QP solver of the real-time iteration"})
+    rti_iterations: int = field(default=1, metadata={"range": "[1, inf)",
+                                                     "doc": "SQP steps per control step (rti)"})
     nmpc_velocity: NmpcVelocityConfig = NmpcVelocityConfig()
     nmpc_position: NmpcPositionConfig = NmpcPositionConfig()
     bounded_mpc: BoundedMpcConfig = BoundedMpcConfig()
@@ -212,6 +239,10 @@ class ControlConfig:
             raise ValueError(f"controller {self.controller!r} not in {CONTROLLERS}")
         if self.solver not in SOLVERS:
             raise ValueError(f"solver {self.solver!r} not in {SOLVERS}")
+        if self.rti_qpsol not in RTI_QP_SOLVERS:
+            raise ValueError(f"rti_qpsol {self.rti_qpsol!r} not in {RTI_QP_SOLVERS}")
+        if self.rti_iterations < 1:
+            raise ValueError("rti_iterations must be >= 1")
         if self.integrator not in ("euler", "rk4"):
             raise ValueError(f"integrator {self.integrator!r} not in ('euler', 'rk4')")
         if self.horizon < 1:
@@ -222,6 +253,9 @@ class ControlConfig:
             raise ValueError(f"heading {self.nmpc_velocity.heading!r} not in {HEADING_METHODS}")
         if self.nmpc_velocity.gain_set not in GAIN_SETS:
             raise ValueError(f"gain_set {self.nmpc_velocity.gain_set!r} not in {tuple(GAIN_SETS)}")
+        for sub in (self.nmpc_velocity, self.nmpc_position):
+            if sub.jerk_scope not in ("applied", "plan"):
+                raise ValueError(f"jerk_scope {sub.jerk_scope!r} not in ('applied', 'plan')")
         if self.nmpc_position.reference not in ("ramp", "next_pose"):
             raise ValueError("nmpc_position.reference must be 'ramp' or 'next_pose'")
         if not self.bounded_mpc.epsilon_m > 0.0:

@@ -147,3 +147,73 @@ def test_velocity_nmpc_follows_a_moving_attractor_without_oscillating(heading, g
     assert dist[-200:].mean() < 0.2
     assert log["omega"][-200:].std() < 0.05
     assert np.all(log["status"] == "ok")
+
+
+def _follow_straight_target(horizon, heading, travel_direction=True):
+    from pipeline.control.closed_loop import run_closed_loop as run
+    from pipeline.control.closed_loop import straight_target_ds
+
+    cfg = ControlConfig(horizon=horizon, deadline_ms=1e4, nmpc_velocity=NmpcVelocityConfig(
+        heading=heading, gain_set="thesis", travel_direction=travel_direction))
+    log = run(make_controller(cfg), straight_target_ds(), duration_s=8.0)
+    settled = log["t_s"] >= 3.0  # the DS points behind the robot at the start: it may back off
+    reverse_share = float(np.mean(log["v"][settled] < -1e-3))
+    heading_error = np.abs(np.angle(np.exp(1j * log["pose"][settled, 2])))  # target heads +x
+    return log, reverse_share, float(np.degrees(heading_error.mean()))
+
+
+@pytest.mark.parametrize("heading", ["target", "sigmoid"])
+@pytest.mark.parametrize("horizon", [7, 10, 15, 20, 40])
+def test_velocity_nmpc_follows_a_walking_target_forwards_at_every_horizon(horizon, heading):
+    """§6.5.1 Tests 2–4 (thesis gains q_θ = 1, q_V = 10): the target walks along +x at 0.3 m/s and
+    the first DS velocity points slightly behind the robot.  Every horizon ends up driving
+    forwards, facing the target's heading."""
+    log, reverse_share, heading_error_deg = _follow_straight_target(horizon, heading)
+    assert reverse_share <= 0.02, f"reversing in {reverse_share:.0%} of the steps after 3 s"
+    assert heading_error_deg < 45.0  # reversing with the heading π off: ≈150–180°
+    assert log["v"][-40:].mean() > 0.2  # keeps up with the walker
+    assert np.all(log["status"] == "ok")
+
+
+def test_thesis_cost_without_direction_choice_keeps_reversing():
+    """Why ``travel_direction`` exists: the literal thesis cost (symmetric under v → −v,
+    θ → θ + π) keeps the reversing branch it starts on, heading about π off the target's."""
+    _, reverse_share, heading_error_deg = _follow_straight_target(20, "target",
+                                                                  travel_direction=False)
+    assert reverse_share > 0.9 and heading_error_deg > 150.0
+
+
+@pytest.mark.parametrize("controller", ["nmpc_velocity", "nmpc_position"])
+def test_real_time_iteration_commands_agree_with_the_converged_solve(controller):
+    """``solver = "rti"`` (one Gauss–Newton SQP step per control step) against fatrop solved to
+    convergence, on the same closed loop: after a 1 s warm-up the commands agree within
+    0.01 m/s and 0.01 rad/s (measured ≈2e-3), and the paths within 1 mm."""
+    from pipeline.control.closed_loop import moving_attractor_ds
+    from pipeline.control.closed_loop import run_closed_loop as run
+
+    logs = {}
+    for solver in ("fatrop", "rti"):
+        cfg = ControlConfig(controller=controller, horizon=20, solver=solver, deadline_ms=1e4)
+        logs[solver] = run(make_controller(cfg), moving_attractor_ds(), duration_s=15.0)
+        assert np.all(logs[solver]["status"] == "ok")
+    warm = logs["rti"]["t_s"] >= 1.0
+    assert np.max(np.abs(logs["rti"]["v"] - logs["fatrop"]["v"])[warm]) < 0.01
+    assert np.max(np.abs(logs["rti"]["omega"] - logs["fatrop"]["omega"])[warm]) < 0.01
+    assert np.max(np.abs(logs["rti"]["pose"][:, :2] - logs["fatrop"]["pose"][:, :2])) < 1e-3
+
+
+def test_real_time_iteration_steps_converge_to_the_nlp_solution():
+    """Iterated, the RTI's Gauss–Newton steps reach fatrop's optimum (to the NLP tolerance); the
+    controller's cold start runs ``cold_iterations`` (5) of them, the warm steps one."""
+    from pipeline.control.nmpc import NmpcProblem
+    from pipeline.control.rti import RtiSolver
+
+    weights = np.array([1.0, 100.0, 100.0, 0.25, 0.25])
+    s0 = np.array([0.0, 0.0, 0.2, 0.3, 0.0])
+    ref = NmpcProblem("velocity", 20, 0.05).solve(s0, 0.6, [0.4, 0.3], weights)
+    problem = NmpcProblem("velocity", 20, 0.05, solver="rti")
+    rti = RtiSolver(problem, cold_iterations=30, cold_tol=1e-9).solve(
+        s0, 0.6, [0.4, 0.3], weights)
+    assert rti["success"] and 1 < rti["iterations"] < 30
+    assert np.allclose(rti["inputs"], ref["inputs"], atol=1e-5)
+    assert problem.solve(s0, 0.6, [0.4, 0.3], weights)["iterations"] <= 5
