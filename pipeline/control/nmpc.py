@@ -377,11 +377,11 @@ class NmpcProblem:
         if ref.size != self._n_ref:
             raise ValueError(f"ref has {ref.size} values, expected {self._n_ref}")
         p = np.concatenate([state0, [float(theta_ref)], ref, np.asarray(weights, float)])
-        x0 = guess if guess is not None else self.initial_guess(state0)
         if self.rti is not None:
             return self.rti.solve(state0, theta_ref, ref, weights, guess, direction, warm_from)
-        if warm_from is not None:
+        if warm_from is not None:  # before x0: the shifted previous solution is the initial guess
             guess = self.shift(warm_from, state0)
+        x0 = guess if guess is not None else self.initial_guess(state0)
         if direction:
             lbx, ubx = self.travel_bounds(state0, direction)
             bounds = dict(self._bounds(), lbx=lbx, ubx=ubx)

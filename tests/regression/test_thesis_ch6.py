@@ -42,6 +42,17 @@ def test_position_nmpc_with_jerk_limits_does_not_reach_the_goal(tmp_path):
     assert m["motion"]["distance_cost"] > 2.5 * 1487.0
 
 
+def test_position_nmpc_with_plan_scope_jerk_limits_reaches_the_goal(tmp_path):
+    """Eq. 6.39 literally (``jerk_scope = "plan"``: the jerk of the plan, not of the applied
+    commands) does not stop the robot (measured: goal at 18.0 s, distance cost 1844): a
+    difference from the thesis, which found Test 3 unusable."""
+    data = tomllib.loads(list_scenarios()["thesis_ch6_limits_test3"].read_text())
+    data["pipeline"]["control"]["nmpc_position"]["jerk_scope"] = "plan"
+    data["pipeline"]["deadline_ms"] = 1.0e4
+    m = run_episode(parse_scenario(data, "plan"), seed=0, out_dir=tmp_path, rerun=False).metrics
+    assert m["goal"]["reached"] and m["collisions"] == 0, m["goal"]
+
+
 def test_flatness_with_the_thesis_k_diverges_and_our_default_reaches():
     """§6.1.1 Test 3 fed by the DS: k = 10 (thesis) vs k = distance to the next pose (ours)."""
     thesis = CHECKS["6.1.1_test3_flatness_ds_n10_k10"]()
