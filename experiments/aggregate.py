@@ -24,12 +24,13 @@ import csv
 import json
 import logging
 import math
-import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
+
+from experiments.io import atomic_path, atomic_write_text
 
 __all__ = ["Aggregate", "aggregate_sweep", "flatten_metrics", "summary_lines", "write_table",
            "read_csv_table", "group_stats"]
@@ -102,13 +103,11 @@ def _cell_str(v: Any) -> str:
 def write_table(rows: Sequence[Mapping[str, Any]], path_csv: Path, first: Sequence[str]) -> List[Path]:
     """CSV (stdlib) and, when pyarrow imports, Parquet next to it; both written atomically."""
     cols = _columns(rows, first)
-    tmp = path_csv.with_name(f".{path_csv.name}.tmp")
-    with open(tmp, "w", newline="", encoding="utf-8") as fh:
+    with atomic_path(path_csv) as tmp, open(tmp, "w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
         w.writerow(cols)
         for r in rows:
             w.writerow([_cell_str(r.get(c)) for c in cols])
-    os.replace(tmp, path_csv)
     written = [path_csv]
     try:
         import pyarrow as pa
@@ -129,9 +128,8 @@ def write_table(rows: Sequence[Mapping[str, Any]], path_csv: Path, first: Sequen
             else:
                 arrays[c] = pa.array([None if v is None else str(v) for v in vals], pa.string())
         pq_path = path_csv.with_suffix(".parquet")
-        tmpq = pq_path.with_name(f".{pq_path.name}.tmp")
-        pq.write_table(pa.table(arrays), tmpq)
-        os.replace(tmpq, pq_path)
+        with atomic_path(pq_path) as tmpq:
+            pq.write_table(pa.table(arrays), tmpq)
         written.append(pq_path)
     except Exception as exc:  # noqa: BLE001 - Parquet is optional, the CSV is the table
         log.warning("parquet not written: %s", exc)
@@ -232,24 +230,18 @@ def aggregate_sweep(spec: Any, cells: Sequence[Any], out_dir: Path) -> Aggregate
                                   "definition": "argmin over groups of sum(w * mean / median(|mean|))"
                                   if spec.objective.normalize else "argmin over groups of sum(w * mean)"},
                     "best": best, "pareto_size": len(pareto)}
-        _atomic_text(out_dir / "best.json", json.dumps(best_doc, indent=2, default=str, allow_nan=True))
+        atomic_write_text(out_dir / "best.json", json.dumps(best_doc, indent=2, default=str, allow_nan=True))
         files.append(out_dir / "best.json")
         if pareto:
             files += write_table(pareto, out_dir / "pareto.csv", ["scenario", "n", "objective"])[:1]
     agg = Aggregate(tuple(rows), tuple(groups), tuple(spec.summary_metrics), best, tuple(pareto), ())
-    _atomic_text(out_dir / "summary.txt", "\n".join(summary_lines(agg)) + "\n")
+    atomic_write_text(out_dir / "summary.txt", "\n".join(summary_lines(agg)) + "\n")
     files.append(out_dir / "summary.txt")
     try:
         files.append(plot_summary(agg, spec.objective.terms, out_dir / "summary.png", spec.name))
     except Exception as exc:  # noqa: BLE001 - a figure never fails the sweep
         log.warning("summary.png not written: %s", exc)
     return Aggregate(agg.results, agg.groups, agg.summary_metrics, best, tuple(pareto), tuple(files))
-
-
-def _atomic_text(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
 
 
 def _varying(groups: Sequence[Mapping[str, Any]]) -> List[str]:
@@ -383,8 +375,7 @@ def plot_summary(agg: Aggregate, terms, path: Path, title: str) -> Path:
         ax.axis("off")
     fig.suptitle(f"sweep {title}: group means ± 95 % CI", fontsize=10)
     fig.tight_layout()
-    tmp = path.with_name(f".{path.stem}.tmp.png")
-    fig.savefig(tmp, dpi=110)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
-    os.replace(tmp, path)
     return path

@@ -594,43 +594,38 @@ def _closed_loop_rtf(cfg: BenchConfig, thesis: bool = False) -> Tuple[float, flo
 
 
 def closed_loop_breakdown(cfg: BenchConfig, seconds: float = 10.0) -> Dict[str, float]:
-    """Mean thread-CPU ms per control step of each part of the closed loop (the runner's order).
+    """Mean thread-CPU ms per control step of each part of the episode loop
+    (``experiments.episode.Episode``: observe, stack step, record, advance).
 
-    Same scenario, seed and stack as the real-time-factor run, without the metrics recorder;
-    ``crowd_step`` / ``physics_5_steps`` split ``advance`` (5 crowd steps of 5 physics steps each).
+    Same scenario, seed and stack as the real-time-factor run; ``record`` is the contacts, the
+    per-step measures, the metrics and the perception scorer; ``advance.crowd_steps`` /
+    ``advance.physics_steps`` split ``advance`` (5 crowd steps of 5 physics steps each).
     """
     import mujoco
 
     from experiments.bench_inputs import bench_scenario
-    from experiments.wiring import GroundTruthView, StackPolicy, build_detector
-    from sim.world import World
+    from experiments.episode import Episode
+    from experiments.wiring import StackPolicy
 
     sc = bench_scenario(360, cfg.crowd_people, cfg.scenario)
-    world = World(sc.world_spec(), np.random.default_rng(cfg.seed))
-    det = build_detector(sc, np.random.default_rng([cfg.seed, 1]))
-    pol = StackPolicy(make_stack(sc, cfg.seed))
-    scorer = pol.make_evaluator()
-    parts = ("robot_state", "scans", "people_detector", "stack_step", "contacts", "perception_scorer", "advance")
+    ep = Episode(sc, cfg.seed, StackPolicy(make_stack(sc, cfg.seed)))
+    ep.reset()
+    world = ep.world
+    parts = ("observe", "stack_step", "record", "advance")
     acc = {k: [] for k in parts}
 
-    def timed(key, fn):
+    def timed(key, fn, *args):
         c0 = time.thread_time()
-        out = fn()
+        out = fn(*args)
         acc[key].append(time.thread_time() - c0)
         return out
 
     for _ in range(max(1, int(round(seconds / sc.sim.physics.control_dt_s)))):
-        truth, est = timed("robot_state", lambda: (lambda t: (t, world.robot_estimate(t)))(world.robot_truth()))
-        scans = timed("scans", lambda: world.scans(est))
-        peds = world.pedestrians()
-        people = timed("people_detector", lambda: det.step(truth.t_s, truth.pose, peds.positions, peds.active))
-        gt = GroundTruthView(peds=peds, robot=truth, obstacles=world.spec.obstacles)
-        cmd, info = timed("stack_step", lambda: pol.step(scans, est, people, truth.t_s, ground_truth=gt))
-        world.set_command(cmd.v_mps, cmd.omega_radps)
-        timed("contacts", world.contacts)
-        if scorer is not None:
-            timed("perception_scorer", lambda: scorer(info, gt))
-        timed("advance", world.advance)
+        obs = timed("observe", ep.observe)
+        dec = timed("stack_step", ep.decide, obs)
+        ep.apply(dec.command.v_mps, dec.command.omega_radps)
+        timed("record", ep.record, obs, dec)
+        timed("advance", ep.advance)
     out = {k: float(np.mean(v) * 1e3) for k, v in acc.items() if v}
     ph = sc.sim.physics
     crowd, phys = [], []
@@ -644,7 +639,7 @@ def closed_loop_breakdown(cfg: BenchConfig, seconds: float = 10.0) -> Dict[str, 
         phys.append(time.thread_time() - c0)
     out["advance.crowd_steps"] = float(np.median(crowd) * 1e3 * ph.crowd_steps_per_control_step)
     out["advance.physics_steps"] = float(np.median(phys) * 1e3 * ph.crowd_steps_per_control_step)
-    out["total_without_metrics"] = float(sum(out[k] for k in parts if k in out))
+    out["total"] = float(sum(out[k] for k in parts if k in out))
     return out
 
 

@@ -1,8 +1,11 @@
-"""Fault injection for robustness runs: sensor, detector, pose and compute faults (DESIGN §6).
+"""Fault injection for robustness runs: sensor, detector, pose and compute faults.
 
-A scenario's ``[faults]`` table holds one sub-table (or an array of tables) per fault kind; the
-runner calls :func:`build_fault_injector` once and then, every control step and before the policy,
-``scans, people, est = injector.apply(k, t_s, scans, people, est)``.
+A scenario's ``[faults]`` table holds one sub-table (or an array of tables) per fault kind.  The
+:class:`FaultInjector` is the first hook of every ``experiments.episode.Episode`` of a scenario
+with faults: before the policy (``on_observation``) each fault active at that step edits the
+observation through its own :meth:`Fault.apply` (scans, people detections, pose estimate) or arms
+a compute fault in the stack; after the policy (``on_decision``) the injector counts the status of
+the command the faults produced.
 
 Every fault has the same timing parameters (:class:`FaultWindow`): it is *active* in
 ``[start_s, start_s + duration_s)``, repeated every ``period_s`` seconds when ``period_s > 0``;
@@ -45,8 +48,7 @@ Example::
 
 ``summary()`` (written to ``metrics.json["faults"]``) counts, per kind, the windows opened and the
 steps hit, the status of the command and of perception at those steps, and the stack's own fault
-counts.  Faults that touch the stack (compute faults, ``missed_target``) need a policy with a
-``.stack`` (``experiments.wiring.StackPolicy``).
+counts.  Compute faults need a policy with a pipeline stack (``experiments.wiring.StackPolicy``).
 """
 
 from __future__ import annotations
@@ -59,7 +61,7 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from experiments.schema import CustomTable, ScenarioError, parse_dataclass, to_table
-from pipeline.types import PeopleDetections, RobotState, Scan
+from pipeline.types import PeopleDetections, RobotState, Scan, sensor_world_pose
 
 __all__ = [
     "FAULT_KINDS",
@@ -77,8 +79,8 @@ __all__ = [
     "StageExceptionFault",
     "FaultsConfig",
     "FaultInjector",
+    "FaultState",
     "parse_faults",
-    "build_fault_injector",
 ]
 
 _SENSORS = ("front", "rear")
@@ -124,6 +126,12 @@ class FaultWindow:
             return i if dt - i * self.period_s < self.duration_s else -1
         return 0 if dt < self.duration_s else -1
 
+    def apply(self, st: "FaultState", obs: Any, ctx: "FaultInjector") -> Any:
+        """The observation (``experiments.episode.Observation``) with this fault applied, at a
+        step it hits; ``st`` is the fault's own per-episode state, ``ctx`` the injector (its
+        ``rng``, ``stack``, ``stage_proxies``, ``target_estimate``)."""
+        raise NotImplementedError
+
 
 def _check_sensors(sensors: Sequence[str]) -> None:
     _need(set(sensors) <= set(_SENSORS), "sensors", "a list drawn from 'front', 'rear'")
@@ -147,6 +155,24 @@ class LidarDropoutFault(FaultWindow):
                   "pairs [lo, hi] of angles in rad with lo < hi <= lo + 2π")
         _need(not (self.remove and self.sectors), "remove", "false when sectors are given")
 
+    def apply(self, st: "FaultState", obs: Any, ctx: "FaultInjector") -> Any:
+        out = []
+        for s in obs.scans:
+            if not _sensor_ok(self, s):
+                out.append(s)
+            elif self.remove:
+                continue
+            elif not self.sectors:
+                out.append(dataclasses.replace(s, ranges_m=np.full(s.n_beams, np.inf)))
+            else:
+                r = np.array(s.ranges_m, float)
+                for lo, hi in self.sectors:
+                    span = hi - lo
+                    d = np.mod(s.angles_rad - lo, 2 * np.pi)
+                    r[d <= span + 1e-12] = np.inf
+                out.append(dataclasses.replace(s, ranges_m=r))
+        return dataclasses.replace(obs, scans=tuple(out))
+
 
 @dataclass(frozen=True)
 class NanRangesFault(FaultWindow):
@@ -160,6 +186,19 @@ class NanRangesFault(FaultWindow):
         _check_fraction(self.fraction)
         _need(self.value in ("nan", "inf", "-inf", "mixed"), "value",
               "one of 'nan', 'inf', '-inf', 'mixed'")
+
+    def apply(self, st: "FaultState", obs: Any, ctx: "FaultInjector") -> Any:
+        rng = ctx.rng
+
+        def corrupt(r: np.ndarray) -> None:
+            m = rng.random(r.shape[0]) < self.fraction
+            if self.value == "mixed":
+                vals = np.array([np.nan, np.inf, -np.inf])[rng.integers(0, 3, r.shape[0])]
+                r[m] = vals[m]
+            else:
+                r[m] = float(self.value)
+
+        return dataclasses.replace(obs, scans=_map_ranges(self, obs.scans, corrupt))
 
 
 @dataclass(frozen=True)
@@ -176,6 +215,15 @@ class RangeSpikesFault(FaultWindow):
         _need(_finite(self.min_m) and _finite(self.max_m) and self.min_m <= self.max_m,
               "min_m", "a finite number <= max_m")
 
+    def apply(self, st: "FaultState", obs: Any, ctx: "FaultInjector") -> Any:
+        rng = ctx.rng
+
+        def spike(r: np.ndarray) -> None:
+            m = rng.random(r.shape[0]) < self.fraction
+            r[m] = rng.uniform(self.min_m, self.max_m, int(m.sum()))
+
+        return dataclasses.replace(obs, scans=_map_ranges(self, obs.scans, spike))
+
 
 @dataclass(frozen=True)
 class TimestampJitterFault(FaultWindow):
@@ -187,6 +235,20 @@ class TimestampJitterFault(FaultWindow):
         _need(_finite(self.std_s) and self.std_s > 0, "std_s", "a number > 0 s")
         _need(_finite(self.max_s) and self.max_s > 0, "max_s", "a number > 0 s")
 
+    def apply(self, st: "FaultState", obs: Any, ctx: "FaultInjector") -> Any:
+        rng = ctx.rng
+
+        def jit(t: float) -> float:
+            return float(t + np.clip(rng.normal(0.0, self.std_s), -self.max_s, self.max_s))
+
+        scans = tuple(dataclasses.replace(s, t_s=jit(s.t_s)) for s in obs.scans)
+        people = obs.people
+        if people is not None:
+            people = dataclasses.replace(people, t_s=jit(people.t_s))
+        est = obs.estimate
+        est = RobotState(t_s=jit(est.t_s), pose=est.pose, twist=est.twist)
+        return dataclasses.replace(obs, scans=scans, people=people, estimate=est)
+
 
 @dataclass(frozen=True)
 class FrozenScanFault(FaultWindow):
@@ -195,6 +257,14 @@ class FrozenScanFault(FaultWindow):
     def __post_init__(self) -> None:
         super().__post_init__()
         _check_sensors(self.sensors)
+
+    def apply(self, st: "FaultState", obs: Any, ctx: "FaultInjector") -> Any:
+        if st.frozen is None:
+            st.frozen = obs.scans
+            return obs
+        frozen = {s.sensor: s for s in st.frozen}
+        out = tuple(frozen.get(s.sensor, s) if _sensor_ok(self, s) else s for s in obs.scans)
+        return dataclasses.replace(obs, scans=out)
 
 
 @dataclass(frozen=True)
@@ -207,6 +277,22 @@ class FalsePositivesFault(FaultWindow):
         _need(1 <= self.count <= 1000, "count", "an integer in [1, 1000]")
         _need(0 < self.radius_m <= 100, "radius_m", "in (0, 100] m")
 
+    def apply(self, st: "FaultState", obs: Any, ctx: "FaultInjector") -> Any:
+        rng, people = ctx.rng, obs.people
+        c = np.asarray(obs.estimate.pose[:2], float)
+        if not np.all(np.isfinite(c)):
+            c = np.zeros(2)
+        rad = self.radius_m * np.sqrt(rng.random(self.count))
+        ang = rng.uniform(-np.pi, np.pi, self.count)
+        fake = c + np.column_stack([rad * np.cos(ang), rad * np.sin(ang)])
+        base = people.positions if people is not None else np.zeros((0, 2))
+        conf = people.confidence if people is not None else np.zeros(0)
+        people = PeopleDetections(
+            t_s=obs.t_s, positions=np.vstack([base, fake]),
+            confidence=np.concatenate([conf, rng.uniform(0.3, 1.0, self.count)]), fresh=True,
+        )
+        return dataclasses.replace(obs, people=people)
+
 
 @dataclass(frozen=True)
 class MissedTargetFault(FaultWindow):
@@ -215,6 +301,31 @@ class MissedTargetFault(FaultWindow):
     def __post_init__(self) -> None:
         super().__post_init__()
         _need(0 < self.radius_m <= 5, "radius_m", "in (0, 5] m")
+
+    def apply(self, st: "FaultState", obs: Any, ctx: "FaultInjector") -> Any:
+        tgt = ctx.target_estimate(obs.t_s)
+        if tgt is None:
+            return obs
+        people, est = obs.people, obs.estimate
+        if people is not None and len(people):
+            keep = np.linalg.norm(people.positions - tgt, axis=1) > self.radius_m
+            people = PeopleDetections(t_s=people.t_s, positions=people.positions[keep],
+                                      confidence=people.confidence[keep], fresh=people.fresh)
+        out = []
+        for s in obs.scans:
+            sp = _scan_world_pose(s, est)
+            if not np.all(np.isfinite(sp)) or s.n_beams == 0:
+                out.append(s)
+                continue
+            r = np.array(s.ranges_m, float)
+            a = sp[2] + s.angles_rad
+            with np.errstate(invalid="ignore"):
+                ex = sp[0] + r * np.cos(a)
+                ey = sp[1] + r * np.sin(a)
+                hit = np.isfinite(r) & (np.hypot(ex - tgt[0], ey - tgt[1]) <= self.radius_m)
+            r[hit] = np.inf
+            out.append(dataclasses.replace(s, ranges_m=r))
+        return dataclasses.replace(obs, scans=tuple(out), people=people)
 
 
 @dataclass(frozen=True)
@@ -230,6 +341,19 @@ class PoseJumpFault(FaultWindow):
               "in [0, 2π] rad")
         _need(self.mode in ("offset", "nan"), "mode", "'offset' or 'nan'")
 
+    def apply(self, st: "FaultState", obs: Any, ctx: "FaultInjector") -> Any:
+        est = obs.estimate
+        if self.mode == "nan":
+            pose = np.full(3, np.nan)
+        else:
+            if st.offset is None:
+                rng = ctx.rng
+                a = rng.uniform(-np.pi, np.pi)
+                st.offset = np.array([self.jump_m * math.cos(a), self.jump_m * math.sin(a),
+                                      rng.choice([-1.0, 1.0]) * self.jump_rad])
+            pose = np.asarray(est.pose, float) + st.offset
+        return dataclasses.replace(obs, estimate=RobotState(t_s=est.t_s, pose=pose, twist=est.twist))
+
 
 @dataclass(frozen=True)
 class SolverFault(FaultWindow):
@@ -238,6 +362,12 @@ class SolverFault(FaultWindow):
     def __post_init__(self) -> None:
         super().__post_init__()
         _need(self.kind in ("fail", "nan", "exception"), "kind", "one of 'fail', 'nan', 'exception'")
+
+    def apply(self, st: "FaultState", obs: Any, ctx: "FaultInjector") -> Any:
+        ctrl = ctx.stack.controller
+        {"fail": ctrl.inject_failure, "nan": ctrl.inject_nan,
+         "exception": ctrl.inject_exception}[self.kind](1)
+        return obs
 
 
 @dataclass(frozen=True)
@@ -248,6 +378,10 @@ class DeadlineOverrunFault(FaultWindow):
         super().__post_init__()
         _need(_finite(self.delay_ms) and 0 < self.delay_ms <= 5000, "delay_ms", "in (0, 5000] ms")
 
+    def apply(self, st: "FaultState", obs: Any, ctx: "FaultInjector") -> Any:
+        ctx.stack.controller.inject_delay(self.delay_ms, 1)
+        return obs
+
 
 @dataclass(frozen=True)
 class StageExceptionFault(FaultWindow):
@@ -257,6 +391,10 @@ class StageExceptionFault(FaultWindow):
         super().__post_init__()
         _need(self.stage in ("perception", "planning", "control"), "stage",
               "one of 'perception', 'planning', 'control'")
+
+    def apply(self, st: "FaultState", obs: Any, ctx: "FaultInjector") -> Any:
+        ctx.stage_proxies[self.stage].armed = 1
+        return obs
 
 
 #: ``[faults.<kind>]`` → its config class.
@@ -362,7 +500,9 @@ def _wrap_stage(stack: Any, attr: str) -> _FaultyStage:
 
 # ---------------------------------------------------------------------------------- injector
 @dataclass
-class _State:
+class FaultState:
+    """Per-episode state of one configured fault: its windows, hits and what it froze or drew."""
+
     kind: str
     cfg: FaultWindow
     window: int = -1
@@ -391,43 +531,38 @@ def _sensor_ok(cfg: Any, scan: Scan) -> bool:
     return not sensors or scan.sensor in sensors
 
 
-def _sensor_world_pose(scan: Scan, est: RobotState) -> np.ndarray:
+def _scan_world_pose(scan: Scan, est: RobotState) -> np.ndarray:
+    """The sensor's world pose: the scan's own ``origin_pose``, else composed from the estimate."""
     if scan.origin_pose is not None:
         return np.asarray(scan.origin_pose, float)
-    x, y, th = (float(v) for v in est.pose)
-    mx, my, mth = (float(v) for v in scan.mount_pose)
-    c, s = math.cos(th), math.sin(th)
-    return np.array([x + c * mx - s * my, y + s * mx + c * my, th + mth])
+    return sensor_world_pose(est.pose, scan.mount_pose)
 
 
 class FaultInjector:
-    """Applies the configured faults every control step (deterministic given its ``rng``)."""
+    """The episode hook that applies the configured faults (deterministic given its ``rng``)."""
 
-    def __init__(self, config: FaultsConfig, rng: np.random.Generator, policy: Any = None,
+    def __init__(self, config: FaultsConfig, rng: np.random.Generator, stack: Any = None,
                  source: str = "<memory>") -> None:
         self.config = config
         self.rng = rng
-        self.states = [_State(kind, cfg) for kind, cfg in config.faults]
-        self.stack = getattr(policy, "stack", None)
+        self.states = [FaultState(kind, cfg) for kind, cfg in config.faults]
+        self.stack = stack
         self._perception: Optional[_FaultyStage] = None
-        self._stage_proxies: Dict[str, _FaultyStage] = {}
-        self._pending: List[str] = []  # kinds hit at the previous step (outcome not seen yet)
+        self.stage_proxies: Dict[str, _FaultyStage] = {}
+        self._pending: List[str] = []  # kinds hit at this step (outcome counted after the policy)
         self.outcome: Dict[str, Dict[str, int]] = {}
         self.perception_outcome: Dict[str, Dict[str, int]] = {}
         self.nonfinite_commands = 0
-        self._truth: Any = None
+        self._truth: Any = None  # the ground truth of the previous step (missed_target)
         kinds = {k for k, _ in config.faults}
-        needs_stack = kinds & set(_COMPUTE_KINDS)
+        needs_stack = kinds & {*_COMPUTE_KINDS, "missed_target"}
         if self.stack is None:
-            if needs_stack or "missed_target" in kinds:
-                k = sorted(needs_stack | ({"missed_target"} & kinds))[0]
-                raise ScenarioError(f"{source}: faults.{k}: needs the pipeline stack policy")
+            if needs_stack:
+                raise ScenarioError(
+                    f"{source}: faults.{sorted(needs_stack)[0]}: needs the pipeline stack policy")
             return
-        if hasattr(self.stack, "perception"):
-            self._perception = _wrap_stage(self.stack, "perception")
-        if "missed_target" in kinds:
-            self._spy_ground_truth()
-        ctrl = getattr(self.stack, "controller", None)
+        self._perception = _wrap_stage(self.stack, "perception")
+        ctrl = self.stack.controller
         if "solver" in kinds or "deadline_overrun" in kinds:
             if not all(hasattr(ctrl, m) for m in ("inject_failure", "inject_nan", "inject_delay",
                                                   "inject_exception")):
@@ -440,49 +575,14 @@ class FaultInjector:
             if isinstance(cfg, StageExceptionFault):
                 attr = {"perception": "perception", "planning": "planner",
                         "control": "controller"}[cfg.stage]
-                self._stage_proxies[cfg.stage] = _wrap_stage(self.stack, attr)
-        if "perception" in self._stage_proxies:
-            self._perception = self._stage_proxies["perception"]
+                self.stage_proxies[cfg.stage] = _wrap_stage(self.stack, attr)
+        if "perception" in self.stage_proxies:
+            self._perception = self.stage_proxies["perception"]
 
-    def _spy_ground_truth(self) -> None:
-        """Remember the ground truth the runner hands to the stack (experiments/ may hold it), so
-        that a missed target is the *real* person, not only where perception believes it is."""
-        inner = self.stack.step
-
-        def step(*args: Any, **kwargs: Any) -> Any:
-            self._truth = kwargs.get("ground_truth")
-            return inner(*args, **kwargs)
-
-        self.stack.step = step
-
-    # ------------------------------------------------------------------ outcome bookkeeping
-    def _collect_outcome(self) -> None:
-        if not self._pending or self.stack is None:
-            self._pending = []
-            return
-        cmd = getattr(self.stack, "_last_cmd", None)
-        status = "none" if cmd is None else cmd.status.value
-        if cmd is not None and not (math.isfinite(cmd.v_mps) and math.isfinite(cmd.omega_radps)):
-            self.nonfinite_commands += 1
-        last = self._perception.last if self._perception is not None else None
-        pstatus = getattr(last, "status", "n/a") if last is not None else "n/a"
-        for kind in self._pending:
-            d = self.outcome.setdefault(kind, {})
-            d[status] = d.get(status, 0) + 1
-            p = self.perception_outcome.setdefault(kind, {})
-            p[pstatus] = p.get(pstatus, 0) + 1
-        self._pending = []
-
-    def _target_estimate(self, t_s: float) -> Optional[np.ndarray]:
-        """The target's position now: ground truth of the last step moved on at its velocity,
-        else the perception stage's last estimate."""
-        tgt = None
-        gt = self._truth
-        if gt is not None and hasattr(gt, "target"):
-            try:
-                tgt = gt.target()
-            except Exception:  # noqa: BLE001 - a view without a target
-                tgt = None
+    def target_estimate(self, t_s: float) -> Optional[np.ndarray]:
+        """The target's position now: the ground truth of the previous step moved on at its
+        velocity (the *real* person), else the perception stage's last estimate."""
+        tgt = self._truth.target() if self._truth is not None else None
         if tgt is not None:
             dt = t_s - float(tgt.t_s) if _finite(t_s) and _finite(float(tgt.t_s)) else 0.0
             p = np.asarray(tgt.position, float) + np.asarray(tgt.velocity, float) * max(dt, 0.0)
@@ -495,20 +595,16 @@ class FaultInjector:
         p = np.asarray(tgt.position, float)
         return p if np.all(np.isfinite(p)) else None
 
-    # ------------------------------------------------------------------ the step
-    def apply(self, k: int, t_s: float, scans: Sequence[Scan], people: Optional[PeopleDetections],
-              est: RobotState):
-        """Faulty ``(scans, people, est)`` for control step ``k`` at ``t_s``."""
-        self._collect_outcome()
-        scans = tuple(scans)
+    # ------------------------------------------------------------------ episode hook
+    def on_observation(self, obs: Any) -> Any:
+        """The observation with every fault that hits this step applied, in configuration order."""
         hit_kinds: List[str] = []
         for st in self.states:
-            w = st.cfg.window_index(t_s)
+            w = st.cfg.window_index(obs.t_s)
             if w < 0:
                 st.window = -1
                 continue
-            onset = w != st.window
-            if onset:
+            if w != st.window:  # a new window opens
                 st.window = w
                 st.windows += 1
                 st.frozen = None
@@ -517,126 +613,34 @@ class FaultInjector:
                 continue
             st.hits += 1
             hit_kinds.append(st.kind)
-            scans, people, est = self._apply_one(st, t_s, scans, people, est)
+            obs = st.cfg.apply(st, obs, self)
         self._pending = hit_kinds
-        return scans, people, est
+        return obs
 
-    def _apply_one(self, st: _State, t_s: float, scans: Tuple[Scan, ...],
-                   people: Optional[PeopleDetections], est: RobotState):
-        cfg, rng = st.cfg, self.rng
-        if isinstance(cfg, LidarDropoutFault):
-            out = []
-            for s in scans:
-                if not _sensor_ok(cfg, s):
-                    out.append(s)
-                elif cfg.remove:
-                    continue
-                elif not cfg.sectors:
-                    out.append(dataclasses.replace(s, ranges_m=np.full(s.n_beams, np.inf)))
-                else:
-                    r = np.array(s.ranges_m, float)
-                    for lo, hi in cfg.sectors:
-                        span = hi - lo
-                        d = np.mod(s.angles_rad - lo, 2 * np.pi)
-                        r[d <= span + 1e-12] = np.inf
-                    out.append(dataclasses.replace(s, ranges_m=r))
-            return tuple(out), people, est
-        if isinstance(cfg, NanRangesFault):
-            def corrupt(r: np.ndarray) -> None:
-                m = rng.random(r.shape[0]) < cfg.fraction
-                if cfg.value == "mixed":
-                    vals = np.array([np.nan, np.inf, -np.inf])[rng.integers(0, 3, r.shape[0])]
-                    r[m] = vals[m]
-                else:
-                    r[m] = float(cfg.value)
+    def on_decision(self, obs: Any, decision: Any) -> None:
+        """Count the status of the command (and of perception) at the steps a fault hit."""
+        self._truth = obs.ground_truth
+        pending, self._pending = self._pending, []
+        if not pending or self.stack is None:
+            return
+        cmd = decision.command
+        status = cmd.status.value
+        if not (math.isfinite(cmd.v_mps) and math.isfinite(cmd.omega_radps)):
+            self.nonfinite_commands += 1
+        last = self._perception.last if self._perception is not None else None
+        pstatus = getattr(last, "status", "n/a") if last is not None else "n/a"
+        for kind in pending:
+            d = self.outcome.setdefault(kind, {})
+            d[status] = d.get(status, 0) + 1
+            p = self.perception_outcome.setdefault(kind, {})
+            p[pstatus] = p.get(pstatus, 0) + 1
 
-            return _map_ranges(cfg, scans, corrupt), people, est
-        if isinstance(cfg, RangeSpikesFault):
-            def spike(r: np.ndarray) -> None:
-                m = rng.random(r.shape[0]) < cfg.fraction
-                r[m] = rng.uniform(cfg.min_m, cfg.max_m, int(m.sum()))
-
-            return _map_ranges(cfg, scans, spike), people, est
-        if isinstance(cfg, TimestampJitterFault):
-            def jit(t: float) -> float:
-                return float(t + np.clip(rng.normal(0.0, cfg.std_s), -cfg.max_s, cfg.max_s))
-
-            scans = tuple(dataclasses.replace(s, t_s=jit(s.t_s)) for s in scans)
-            if people is not None:
-                people = dataclasses.replace(people, t_s=jit(people.t_s))
-            est = RobotState(t_s=jit(est.t_s), pose=est.pose, twist=est.twist)
-            return scans, people, est
-        if isinstance(cfg, FrozenScanFault):
-            if st.frozen is None:
-                st.frozen = scans
-                return scans, people, est
-            frozen = {s.sensor: s for s in st.frozen}
-            out = tuple(frozen.get(s.sensor, s) if _sensor_ok(cfg, s) else s for s in scans)
-            return out, people, est
-        if isinstance(cfg, FalsePositivesFault):
-            c = np.asarray(est.pose[:2], float)
-            if not np.all(np.isfinite(c)):
-                c = np.zeros(2)
-            rad = cfg.radius_m * np.sqrt(rng.random(cfg.count))
-            ang = rng.uniform(-np.pi, np.pi, cfg.count)
-            fake = c + np.column_stack([rad * np.cos(ang), rad * np.sin(ang)])
-            base = people.positions if people is not None else np.zeros((0, 2))
-            conf = people.confidence if people is not None else np.zeros(0)
-            people = PeopleDetections(
-                t_s=t_s, positions=np.vstack([base, fake]),
-                confidence=np.concatenate([conf, rng.uniform(0.3, 1.0, cfg.count)]), fresh=True,
-            )
-            return scans, people, est
-        if isinstance(cfg, MissedTargetFault):
-            tgt = self._target_estimate(t_s)
-            if tgt is None:
-                return scans, people, est
-            if people is not None and len(people):
-                keep = np.linalg.norm(people.positions - tgt, axis=1) > cfg.radius_m
-                people = PeopleDetections(t_s=people.t_s, positions=people.positions[keep],
-                                          confidence=people.confidence[keep], fresh=people.fresh)
-            out = []
-            for s in scans:
-                sp = _sensor_world_pose(s, est)
-                if not np.all(np.isfinite(sp)) or s.n_beams == 0:
-                    out.append(s)
-                    continue
-                r = np.array(s.ranges_m, float)
-                a = sp[2] + s.angles_rad
-                with np.errstate(invalid="ignore"):
-                    ex = sp[0] + r * np.cos(a)
-                    ey = sp[1] + r * np.sin(a)
-                    hit = np.isfinite(r) & (np.hypot(ex - tgt[0], ey - tgt[1]) <= cfg.radius_m)
-                r[hit] = np.inf
-                out.append(dataclasses.replace(s, ranges_m=r))
-            return tuple(out), people, est
-        if isinstance(cfg, PoseJumpFault):
-            if cfg.mode == "nan":
-                pose = np.full(3, np.nan)
-            else:
-                if st.offset is None:
-                    a = rng.uniform(-np.pi, np.pi)
-                    st.offset = np.array([cfg.jump_m * math.cos(a), cfg.jump_m * math.sin(a),
-                                          rng.choice([-1.0, 1.0]) * cfg.jump_rad])
-                pose = np.asarray(est.pose, float) + st.offset
-            return scans, people, RobotState(t_s=est.t_s, pose=pose, twist=est.twist)
-        ctrl = getattr(self.stack, "controller", None)
-        if isinstance(cfg, SolverFault):
-            {"fail": ctrl.inject_failure, "nan": ctrl.inject_nan,
-             "exception": ctrl.inject_exception}[cfg.kind](1)
-            return scans, people, est
-        if isinstance(cfg, DeadlineOverrunFault):
-            ctrl.inject_delay(cfg.delay_ms, 1)
-            return scans, people, est
-        if isinstance(cfg, StageExceptionFault):
-            self._stage_proxies[cfg.stage].armed = 1
-            return scans, people, est
-        raise TypeError(f"unknown fault config {type(cfg).__name__}")  # pragma: no cover
+    def on_step(self, record: Any) -> None:
+        """Nothing after the step: the outcome was counted in ``on_decision``."""
 
     # ------------------------------------------------------------------ report
     def summary(self) -> Dict[str, Any]:
         """Per kind: windows, injected steps, command/perception status at those steps."""
-        self._collect_outcome()
         kinds = sorted({st.kind for st in self.states})
         injected = {k: sum(st.hits for st in self.states if st.kind == k) for k in kinds}
         windows = {k: sum(st.windows for st in self.states if st.kind == k) for k in kinds}
@@ -650,8 +654,3 @@ class FaultInjector:
             "stack_fault_counts": stack_counts,
             "nonfinite_commands": self.nonfinite_commands,
         }
-
-
-def build_fault_injector(scenario: Any, rng: np.random.Generator, policy: Any = None) -> FaultInjector:
-    """The runner's hook: the injector of ``scenario.faults`` (validated when it was loaded)."""
-    return FaultInjector(scenario.faults, rng, policy, scenario.source)

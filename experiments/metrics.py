@@ -31,7 +31,9 @@ from pipeline.types import DEADLINE_MS
 from sim.constants import FOOTPRINT_RADIUS_M
 from sim.robot import footprint_segment
 
-__all__ = ["MetricsRecorder", "capsule_point_distance", "follow_point", "FOOTPRINT_RADIUS_M"]
+__all__ = ["MetricsRecorder", "StepMeasures", "StepMeter", "capsule_point_distance", "follow_point",
+           "FOOTPRINT_RADIUS_M"]
+
 
 def capsule_point_distance(pose: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Distance (m) from each point (P, 2) to the footprint capsule's axis segment of ``pose``."""
@@ -65,9 +67,97 @@ def _stats(x: List[float]) -> Dict[str, float]:
     }
 
 
+@dataclass(frozen=True)
+class StepMeasures:
+    """What one control step measured on the ground truth (one definition: metrics.json and the
+    environments' rewards both read it).
+
+    ``surface_m``: surface distance footprint → every pedestrian (inf when absent);
+    ``clearance_pedestrians_m``: its minimum over the pedestrians *other than the target* (inf when
+    none); ``clearance_target_m``: the target's (None without an active target);
+    ``discomfort``: ``clearance_pedestrians_m < discomfort_m`` (the target excluded: following keeps
+    the robot close to it on purpose); ``follow_error_m``: ‖p_robot − p_follow‖ (NaN without an
+    active target); ``new_contacts_pedestrians`` / ``new_contacts_obstacles``: contact events (not in
+    contact at the previous step); ``goal_distance_m``: robot centre to the goal (None without one);
+    ``density_2_5m`` / ``density_5m``: people per m² whose centre is within 2.5 / 5 m (None when
+    nobody is present).
+    """
+
+    surface_m: np.ndarray
+    clearance_pedestrians_m: float
+    clearance_target_m: Optional[float]
+    discomfort: bool
+    follow_error_m: float
+    new_contacts_pedestrians: int
+    new_contacts_obstacles: int
+    goal_distance_m: Optional[float]
+    density_2_5m: Optional[float]
+    density_5m: Optional[float]
+
+    @property
+    def new_contacts(self) -> int:
+        return self.new_contacts_pedestrians + self.new_contacts_obstacles
+
+
+class StepMeter:
+    """Per-episode state of the per-step measures (previous contacts, the target's last heading)."""
+
+    def __init__(self, config: MetricsConfig, goal: Optional[np.ndarray] = None) -> None:
+        self.config = config
+        self.goal = None if goal is None else np.asarray(goal, float)
+        self.reset()
+
+    def reset(self) -> None:
+        self._prev_contacts: frozenset = frozenset()
+        self._last_dir = np.array([1.0, 0.0])
+
+    def measure(self, pose_true: np.ndarray, ped_positions: np.ndarray, ped_radii: np.ndarray,
+                ped_active: np.ndarray, target_index: int, target_velocity: Optional[np.ndarray],
+                contacts_peds: np.ndarray, contacts_obs: np.ndarray) -> StepMeasures:
+        pose = np.asarray(pose_true, dtype=float)
+        act = np.asarray(ped_active, bool)
+        # Surface distance of every present pedestrian, once; target / others / per-pedestrian
+        # minima are all read from it.
+        surf = np.full(act.shape[0], np.inf)
+        if act.any():
+            surf[act] = capsule_point_distance(pose, ped_positions[act]) - FOOTPRINT_RADIUS_M - ped_radii[act]
+        target_clear = None
+        if 0 <= target_index < len(act) and act[target_index]:
+            target_clear = float(surf[target_index])
+        others = act.copy()
+        if 0 <= target_index < len(act):
+            others[target_index] = False
+        clear = float(surf[others].min()) if others.any() else np.inf
+        d25 = d5 = None
+        if act.any():
+            dp = ped_positions[act] - pose[:2]
+            centre_d = np.sqrt(dp[:, 0] * dp[:, 0] + dp[:, 1] * dp[:, 1])
+            d25 = float((centre_d <= 2.5).sum() / (np.pi * 2.5**2))
+            d5 = float((centre_d <= 5.0).sum() / (np.pi * 5.0**2))
+        now = frozenset([("p", int(i)) for i in contacts_peds] + [("o", int(j)) for j in contacts_obs])
+        new = now - self._prev_contacts
+        self._prev_contacts = now
+        err = float("nan")
+        if target_index >= 0 and target_velocity is not None and act[target_index]:
+            tv = np.asarray(target_velocity, float)
+            sp = float(np.hypot(*tv))
+            if sp > 0.05:
+                self._last_dir = tv / sp
+            fp = follow_point(ped_positions[target_index], tv, self.config, self._last_dir)
+            err = float(np.linalg.norm(pose[:2] - fp))
+        goal_d = None if self.goal is None else float(np.linalg.norm(pose[:2] - self.goal))
+        return StepMeasures(
+            surface_m=surf, clearance_pedestrians_m=clear, clearance_target_m=target_clear,
+            discomfort=bool(clear < self.config.discomfort_m), follow_error_m=err,
+            new_contacts_pedestrians=sum(1 for k, _ in new if k == "p"),
+            new_contacts_obstacles=sum(1 for k, _ in new if k == "o"),
+            goal_distance_m=goal_d, density_2_5m=d25, density_5m=d5,
+        )
+
+
 @dataclass
 class MetricsRecorder:
-    """Accumulates one episode; ``summary()`` returns the metrics.json dict."""
+    """Accumulates one episode's :class:`StepMeasures`; ``summary()`` returns the metrics.json dict."""
 
     config: MetricsConfig
     dt_s: float
@@ -96,8 +186,6 @@ class MetricsRecorder:
     density_25: List[float] = field(default_factory=list)
     density_5: List[float] = field(default_factory=list)
     target_dist_cost: float = 0.0
-    _prev_contacts: frozenset = frozenset()
-    _last_dir: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0]))
     detection: Dict[str, Any] = field(default_factory=dict)
     extra: Dict[str, Any] = field(default_factory=dict)
 
@@ -107,77 +195,45 @@ class MetricsRecorder:
         pose_true: np.ndarray,
         command: tuple,
         status: str,
-        ped_positions: np.ndarray,
-        ped_radii: np.ndarray,
-        ped_active: np.ndarray,
-        target_index: int,
-        target_velocity: Optional[np.ndarray],
-        contacts_peds: np.ndarray,
-        contacts_obs: np.ndarray,
+        m: StepMeasures,
         contact_force_n: float,
         obstacle_clearance_m: float,
         timings_ms: Dict[str, float],
         target_visible: Optional[bool],
     ) -> None:
+        """Add one control step: the executed command and its status, the step's measures."""
         self.t.append(float(t_s))
-        pose = np.asarray(pose_true, dtype=float)
-        self.pose.append(pose.copy())
+        self.pose.append(np.asarray(pose_true, dtype=float).copy())
         self.cmd.append((float(command[0]), float(command[1])))
         self.status.append(status)
-        act = np.asarray(ped_active, bool)
-        # Surface distance of every present pedestrian, once; target / others / per-pedestrian
-        # minima are all read from it.
-        surf = np.full(act.shape[0], np.inf)
-        if act.any():
-            surf[act] = capsule_point_distance(pose, ped_positions[act]) - FOOTPRINT_RADIUS_M - ped_radii[act]
         if self.ped_min_clear is None:
-            self.ped_min_clear = surf.copy()
+            self.ped_min_clear = m.surface_m.copy()
         else:
-            np.minimum(self.ped_min_clear, surf, out=self.ped_min_clear)
-        if 0 <= target_index < len(act) and act[target_index]:
-            self.target_clear.append(float(surf[target_index]))
-        others = act.copy()
-        if 0 <= target_index < len(act):
-            others[target_index] = False
-        if others.any():
-            dist = surf[others]
-            self.ped_clear.append(float(dist.min()))
-            if dist.min() < self.config.discomfort_m:
-                self.discomfort_steps += 1
-        else:
-            self.ped_clear.append(np.inf)
-        if act.any():
-            pts = ped_positions[act]
-            dp = pts - pose[:2]
-            centre_d = np.sqrt(dp[:, 0] * dp[:, 0] + dp[:, 1] * dp[:, 1])
-            self.density_25.append(float((centre_d <= 2.5).sum() / (np.pi * 2.5**2)))
-            self.density_5.append(float((centre_d <= 5.0).sum() / (np.pi * 5.0**2)))
+            np.minimum(self.ped_min_clear, m.surface_m, out=self.ped_min_clear)
+        if m.clearance_target_m is not None:
+            self.target_clear.append(m.clearance_target_m)
+        self.ped_clear.append(m.clearance_pedestrians_m)
+        self.discomfort_steps += int(m.discomfort)
+        if m.density_2_5m is not None:
+            self.density_25.append(m.density_2_5m)
+            self.density_5.append(m.density_5m)
         self.obs_clear.append(float(obstacle_clearance_m))
         self.contact_force.append(float(contact_force_n))
-        now = frozenset([("p", int(i)) for i in contacts_peds] + [("o", int(j)) for j in contacts_obs])
-        new = now - self._prev_contacts
-        self.collisions += len(new)
-        self.ped_collisions += sum(1 for k, _ in new if k == "p")
-        self.obstacle_collisions += sum(1 for k, _ in new if k == "o")
-        self._prev_contacts = now
+        self.collisions += m.new_contacts
+        self.ped_collisions += m.new_contacts_pedestrians
+        self.obstacle_collisions += m.new_contacts_obstacles
         for k in self.timings:
             if k in timings_ms:
                 self.timings[k].append(float(timings_ms[k]))
         if status in ("fallback", "brake"):
             self.solver_failures += 1
-        if target_index >= 0 and target_velocity is not None and act[target_index]:
-            tv = np.asarray(target_velocity, float)
-            sp = float(np.hypot(*tv))
-            if sp > 0.05:
-                self._last_dir = tv / sp
-            fp = follow_point(ped_positions[target_index], tv, self.config, self._last_dir)
-            err = float(np.linalg.norm(pose[:2] - fp))
-            self.follow_err.append(err)
-            self.target_dist_cost += err
+        if np.isfinite(m.follow_error_m):
+            self.follow_err.append(m.follow_error_m)
+            self.target_dist_cost += m.follow_error_m
         if target_visible is not None:
             self.target_visible.append(bool(target_visible))
-        if self.goal is not None and self.goal_time is None:
-            if float(np.linalg.norm(pose[:2] - self.goal)) <= self.goal_tolerance_m:
+        if self.goal_time is None and m.goal_distance_m is not None:
+            if m.goal_distance_m <= self.goal_tolerance_m:
                 self.goal_time = float(t_s)
 
     @property

@@ -1,8 +1,8 @@
 """Soak test: many control steps in a dense crowd with every fault injector firing at random.
 
 ``run_soak(steps, seed, out_dir)`` runs the shipped ``fault_soak_dense_crowd`` scenario (its
-duration set to ``steps`` control steps) through the normal runner with a monitoring wrapper
-around the policy, and returns a report: steps run, wall time, RSS at the start / end (psutil),
+duration set to ``steps`` control steps) through the normal runner with a monitoring episode
+hook, and returns a report: steps run, wall time, RSS at the start / end (psutil),
 exceptions that escaped the loop, non-finite or out-of-limit commands, the command status counts,
 the faults injected and whether ``metrics.json`` is complete.  ``qolo soak`` prints it and writes
 ``soak.json`` beside the run's outputs; its exit code is 0 when the soak passed.
@@ -19,6 +19,8 @@ import time
 import traceback
 from pathlib import Path
 from typing import Any, Dict, List, Optional
+
+from experiments.episode import Hook
 
 __all__ = ["SOAK_SCENARIO", "METRICS_KEYS", "run_soak", "run_soak_cli", "rss_mb"]
 
@@ -51,33 +53,24 @@ def rss_mb() -> float:
         return float("nan")
 
 
-class _Monitor:
-    """Wraps the policy: checks every command, samples RSS; everything else is the policy's."""
+class _Monitor(Hook):
+    """Episode hook: checks every command against the robot's limits, samples RSS."""
 
-    def __init__(self, policy: Any) -> None:
-        self.policy = policy
-        self.stack = getattr(policy, "stack", None)
+    def __init__(self, limits: Any) -> None:
         self.steps = 0
         self.nonfinite = 0
         self.out_of_limits = 0
         self.status: Dict[str, int] = {}
         self.perception_status: Dict[str, int] = {}
         self.rss: List[tuple] = []
-        lim = getattr(getattr(getattr(self.stack, "config", None), "control", None), "limits", None)
-        self.limits = lim
+        self.limits = limits
 
-    def describe(self) -> dict:
-        return self.policy.describe()
-
-    def make_evaluator(self):
-        return getattr(self.policy, "make_evaluator", lambda: None)()
-
-    def step(self, scans, estimate, people, t_s, ground_truth=None):
-        cmd, info = self.policy.step(scans, estimate, people, t_s, ground_truth=ground_truth)
+    def on_decision(self, obs: Any, decision: Any) -> None:
+        cmd, info = decision.command, decision.info
         v, w = float(cmd.v_mps), float(cmd.omega_radps)
         if not (math.isfinite(v) and math.isfinite(w)):
             self.nonfinite += 1
-        elif self.limits is not None and not (
+        elif not (
             self.limits.v_min_mps - 1e-9 <= v <= self.limits.v_max_mps + 1e-9
             and abs(w) <= self.limits.omega_max_radps + 1e-9
         ):
@@ -89,7 +82,6 @@ class _Monitor:
         if self.steps % _RSS_EVERY == 0:
             self.rss.append((self.steps, rss_mb()))
         self.steps += 1
-        return cmd, info
 
 
 def run_soak(steps: int = 10000, seed: int = 0, out_dir: Optional[Path] = None,
@@ -107,13 +99,14 @@ def run_soak(steps: int = 10000, seed: int = 0, out_dir: Optional[Path] = None,
     scenario = dataclasses.replace(base, duration_s=steps * dt)
     out_dir = Path(out_dir) if out_dir is not None else Path("runs") / "soak" / str(seed)
     rss_start = rss_mb()
-    monitor = _Monitor(build_policy(scenario, seed))
+    policy = build_policy(scenario, seed)
+    monitor = _Monitor(policy.stack.config.control.limits)
     t0 = time.perf_counter()
     exceptions: List[str] = []
     metrics: Dict[str, Any] = {}
     try:
         res = run_episode(scenario, seed=seed, out_dir=out_dir, video=False, rerun=False,
-                          progress=progress, policy=monitor)
+                          progress=progress, policy=policy, hooks=[monitor])
         metrics = res.metrics
     except Exception as exc:  # noqa: BLE001 - the soak reports whatever escaped the loop
         exceptions.append(f"{type(exc).__name__}: {exc}")
@@ -161,7 +154,7 @@ def run_soak(steps: int = 10000, seed: int = 0, out_dir: Optional[Path] = None,
         and growth_2nd_half < max(50.0, 0.25 * (samples[0][1] if samples else 100.0))
     )
     out_dir.mkdir(parents=True, exist_ok=True)
-    from experiments.runner import atomic_write_text
+    from experiments.io import atomic_write_text
 
     atomic_write_text(out_dir / "soak.json", json.dumps(report, indent=2, sort_keys=True))
     return report

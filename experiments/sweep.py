@@ -98,6 +98,8 @@ from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
+from experiments.io import atomic_write_text
+
 from experiments.schema import (
     ScenarioError,
     apply_override,
@@ -557,9 +559,7 @@ def execute_cell(cell_desc: Dict[str, Any], cells_dir: Optional[str], backend: s
 
 
 def _atomic_json(path: Path, obj: Any) -> None:
-    t = path.with_name(f".{path.name}.tmp")
-    t.write_text(json.dumps(obj, indent=2, sort_keys=True, default=_json_default), encoding="utf-8")
-    os.replace(t, path)
+    atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=True, default=_json_default))
 
 
 def _json_default(o: Any) -> Any:

@@ -141,18 +141,18 @@ def _draw_perception(scn, info, z: float = 0.05) -> None:
     scn.ngeom = 0
     if info is None:
         return
-    pts = info.scan_points
+    pts = info["scan_points"]
     if pts is not None and len(pts):
         pts = np.asarray(pts, float)[:: max(1, len(pts) // _MAX_SCAN_MARKERS)]
         for p in pts[np.all(np.isfinite(pts), axis=1)]:
             _add_geom(scn, mujoco.mjtGeom.mjGEOM_SPHERE, (0.03, 0, 0), (p[0], p[1], z),
                       (1.0, 0.1, 0.1, 1.0))
-    ob = info.obstacles
+    ob = info["obstacles"]
     for c, r in zip(np.asarray(ob.center, float).reshape(-1, 2), np.asarray(ob.radius_m, float)):
         if np.all(np.isfinite(c)) and np.isfinite(r) and r > 0:
             _add_geom(scn, mujoco.mjtGeom.mjGEOM_CYLINDER, (r, 0.005, 0), (c[0], c[1], z),
                       (0.2, 0.4, 1.0, 0.35))
-    tgt = info.target
+    tgt = info["target"]
     if tgt is not None and tgt.visible and np.all(np.isfinite(tgt.position)):
         _add_geom(scn, mujoco.mjtGeom.mjGEOM_SPHERE, (0.1, 0, 0),
                   (tgt.position[0], tgt.position[1], 2.0), (0.1, 0.9, 0.2, 1.0))

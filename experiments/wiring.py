@@ -85,30 +85,29 @@ def build_policy(scenario: ScenarioConfig, seed: int) -> Any:
 
 
 class StackPolicy:
-    """Adapts ``pipeline.stack.Stack`` to the runner (info dict for logging and metrics)."""
+    """The pipeline stack as an episode policy (``experiments.episode.Policy``): the stack's
+    command and its step info as a dict (for logging and metrics)."""
 
     def __init__(self, stack: Any) -> None:
         self.stack = stack
-        self.log_field = False  # the runner turns it on when it records to rerun
-        self.field_every = 5  # DS-field arrows every 5th control step (4 Hz): they cost ~1 ms
-        self._n = 0
+
+    def reset(self) -> None:
+        self.stack.reset()
 
     def describe(self) -> dict:
         return self.stack.describe()
 
-    def make_evaluator(self):
+    def make_evaluator(self) -> Optional["PerceptionScorer"]:
         if self.stack.config.perception_source != "lidar":
             return None
         return PerceptionScorer(self.stack.config.perception.analysis_rad_m)
 
-    def step(self, scans, estimate, people, t_s, ground_truth: Optional[GroundTruthView] = None):
-        with_field = self.log_field and self._n % self.field_every == 0
-        self._n += 1
-        cmd, info = self.stack.step(scans, estimate, people, t_s, ground_truth=ground_truth,
-                                    with_field=with_field)
+    def step(self, obs: Any, with_field: bool = False):
+        cmd, info = self.stack.step(obs.scans, obs.estimate, obs.people, obs.t_s,
+                                    ground_truth=obs.ground_truth, with_field=with_field)
         out = info.as_dict()
         out["attractor"] = info.plan.attractor  # the following point the DS converges to
-        out["heading_reference"] = reference_heading(self.stack.config.control, estimate.pose,
+        out["heading_reference"] = reference_heading(self.stack.config.control, obs.estimate.pose,
                                                      info.plan)
         return cmd, out
 
@@ -133,7 +132,7 @@ class PerceptionScorer:
 
     A pedestrian counts as *visible* when a LIDAR return lies within its radius + 0.15 m of its
     centre (occluded people are not expected to be detected); precision and recall are computed
-    within ``analysis_rad_m`` of the robot (DESIGN §4, pipeline.perception.evaluation).
+    within ``analysis_rad_m`` of the robot (``pipeline.perception.evaluation``).
     """
 
     def __init__(self, analysis_rad_m: float) -> None:

@@ -167,6 +167,9 @@ class StepInfo:
             "errors": list(self.errors),
             "tracks": self.tracks if self.tracks is not None else ob,
             "target": self.target,
+            "obstacles": ob,
+            "raw_obstacles": self.raw_obstacles,
+            "plan": self.plan,
         }
 
 

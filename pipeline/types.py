@@ -31,6 +31,7 @@ __all__ = [
     "Command",
     "StepTimings",
     "wrap_angle",
+    "sensor_world_pose",
 ]
 
 
@@ -62,6 +63,20 @@ def _frozen_array(value, shape_tail: Tuple[int, ...], name: str, dtype=np.float6
             raise ValueError(f"{name}: expected shape {shape_tail} (-1 = any), got {arr.shape}")
     arr.setflags(write=False)
     return arr
+
+
+def sensor_world_pose(robot_pose, mount_pose) -> np.ndarray:
+    """World pose (x, y, yaw) of a sensor mounted at ``mount_pose`` (robot frame) on a robot at
+    ``robot_pose`` (Eq. 7.28, sensor frame to world frame).  The one composition used by the
+    simulated LIDARs, the perception and the fault injection.
+
+    Non-finite inputs give a non-finite pose (the caller falls back to the robot pose), silently.
+    """
+    x, y, th = (float(v) for v in robot_pose)
+    mx, my, myaw = (float(v) for v in mount_pose)
+    with np.errstate(invalid="ignore", over="ignore"):
+        c, s = np.cos(th), np.sin(th)
+        return np.array([x + c * mx - s * my, y + s * mx + c * my, th + myaw])
 
 
 def clip_scalar(x, lo, hi):

@@ -17,7 +17,7 @@ from typing import Dict, Tuple
 import mujoco
 import numpy as np
 
-from pipeline.types import RobotState, Scan
+from pipeline.types import RobotState, Scan, sensor_world_pose
 from sim import constants as C
 from sim.config import LidarConfig
 from sim.robot import yaw_from_quat
@@ -116,7 +116,6 @@ class Lidar:
         """One scan per enabled sensor with noise; ``origin_pose`` from the pose estimate."""
         out = []
         cfg = self.config
-        x, y, th = estimate.pose
         for s in cfg.enabled:
             r = self.raw_ranges(data, s)
             if cfg.range_noise_std_m > 0:
@@ -125,9 +124,7 @@ class Lidar:
                 r[hit] = np.clip(r[hit], 0.0, cfg.max_range_m)
             if cfg.dropout_prob > 0:
                 r[rng.random(r.shape[0]) < cfg.dropout_prob] = np.inf
-            mx, my, myaw = self.mount_poses[s]
-            c, sn = np.cos(th), np.sin(th)
-            origin = (x + c * mx - sn * my, y + sn * mx + c * my, th + myaw)
+            origin = sensor_world_pose(estimate.pose, self.mount_poses[s])
             out.append(
                 Scan(
                     t_s=float(data.time),

@@ -1,16 +1,19 @@
 """Episode logic shared by the dm_control and gymnasium environments (one implementation, two APIs).
 
-``QoloCore`` steps the same ``World`` / people detector / pipeline ``Stack`` as
-``experiments.runner.run_episode``; per control step (20 Hz):
+``QoloCore`` drives an ``experiments.episode.Episode`` (the runner's episode loop: the same
+``World``, people detector, pipeline stack, fault hooks and per-step measures), with the agent's
+action in place of the policy's command; per control step (20 Hz):
 
 1. the agent's action becomes a command (``direct``: the action *is* (v, ω); ``residual``: the
    action is added to the pipeline's command computed on the current observation), clipped to the
    robot's Table 6.1 limits (|v| ≤ 1.5 m/s, |ω| ≤ 3 rad/s by default); non-finite entries are 0;
    with ``normalize_actions`` the action in [-1, 1]² is first mapped onto the bounds;
 2. the world advances one control period (physics ≈500 Hz, crowd 100 Hz);
-3. the reward and terminations are computed from the ground truth (``experiments.envs.rewards``);
-4. the next observation is sensed: scans, the noisy pose estimate, people detections and, when an
-   observation or the action mode needs it, one step of the pipeline stack.
+3. the next observation is sensed (``Episode.observe``: scans, the noisy pose estimate, people
+   detections, faults), and the reward and terminations are computed from the step's measures
+   on the ground truth (``Episode.measure``, ``experiments.envs.rewards``);
+4. when an observation or the action mode needs it, the pipeline stack steps on that observation
+   (``Episode.decide``).
 
 Observations (a dict; the keys are chosen with ``EnvConfig.observations``; everything float32,
 positions and velocities in the *robot frame* of the pose estimate, x forward, y left):
@@ -48,8 +51,9 @@ import numpy as np
 
 from experiments.config import ScenarioConfig, load_scenario, resolve_scenario, with_overrides
 from experiments.envs.rewards import RewardConfig, RewardTracker, StepOutcome
-from experiments.wiring import GroundTruthView, build_detector, build_policy
-from pipeline.types import Obstacles, PeopleDetections, RobotState
+from experiments.episode import Episode, Observation
+from experiments.wiring import GroundTruthView, build_policy
+from pipeline.types import Obstacles, RobotState
 from sim.world import World
 
 __all__ = ["EnvConfig", "QoloCore", "ArraySpec", "make_config", "load_env_scenario",
@@ -215,13 +219,12 @@ class QoloCore:
         self._lidar_n = self._lidar_sizes()
         self._obs_specs = self._build_observation_specs()
         self.world: Optional[World] = None
-        self._detector = None
+        self.episode: Optional[Episode] = None
         self._renderer = None
         self._renderer_model = None
         self._tracker = RewardTracker(
-            config.rewards, sc.metrics, self.dt_s, self.goal,
-            sc.goal.tolerance_m if sc.goal else 0.3,
-            (float(r.v_max_mps - r.v_min_mps), float(2.0 * r.omega_max_radps)),
+            config.rewards, self.dt_s, sc.goal.tolerance_m if sc.goal else 0.3,
+            (float(r.v_max_mps - r.v_min_mps), float(2.0 * r.omega_max_radps)), sc.metrics.band_m,
         )
         self._steps = 0
         self._pipeline_cmd = np.zeros(2)
@@ -286,18 +289,18 @@ class QoloCore:
         """Start an episode with a world seeded by ``seed``; returns the first observation."""
         seed = int(seed)
         self.episode_seed = seed
-        self.world = World(self.scenario.world_spec(), np.random.default_rng(seed))
-        self._detector = build_detector(self.scenario, np.random.default_rng([seed, 1]))
-        if self.needs_stack:
-            self.policy.stack.reset()
-        self._tracker.reset(self.world.robot_truth().pose)
+        ep = self.episode = Episode(self.scenario, seed, self.policy if self.needs_stack else False)
+        ep.reset(reset_policy=True)
+        self.world = ep.world
+        pose = self.world.robot_truth().pose
+        self._tracker.reset(None if self.goal is None else float(np.linalg.norm(pose[:2] - self.goal)))
         self._steps = 0
         self._last_cmd = np.zeros(2)
         self._pipeline_cmd = np.zeros(2)
         self._outcome: Optional[StepOutcome] = None
         self._collisions = 0
         self._failed = False
-        return self._sense()
+        return self._sense(ep.observe())
 
     def command_from_action(self, action) -> np.ndarray:
         a = np.asarray(action, dtype=float).reshape(-1)
@@ -326,7 +329,7 @@ class QoloCore:
         if self.world is None:
             raise RuntimeError("step() before reset()")
         cmd = self.command_from_action(action)
-        self.world.set_command(float(cmd[0]), float(cmd[1]))
+        self.episode.apply(cmd[0], cmd[1])
         self._last_cmd = cmd
         self._failed = False
         return cmd
@@ -336,27 +339,27 @@ class QoloCore:
         if self.world is None:
             raise RuntimeError("step() before reset()")
         try:
-            self.world.advance(duration_s)
+            self.episode.advance(duration_s)
         except FloatingPointError as exc:
             log.warning("episode seed %s: %s; terminating", self.episode_seed, exc)
             self._failed = True
 
     def finish_step(self) -> Tuple[Dict[str, np.ndarray], float, bool, bool, Dict[str, Any]]:
-        """Phase 3: reward and terminations on the ground truth, then the next observation."""
-        w = self.world
+        """Phase 3: the next observation, reward and terminations on the ground truth (the step's
+        ``StepMeasures``), then the pipeline on the observation."""
+        ep = self.episode
         failed = self._failed
         cmd = self._last_cmd
         self._steps += 1
-        truth = w.robot_truth()
-        peds = w.pedestrians()
-        contacts = w.contacts()
-        out = self._tracker.step(truth.pose, (cmd[0], cmd[1]), peds.positions, peds.velocities,
-                                 peds.radii, peds.active, peds.target_index,
-                                 contacts.pedestrians, contacts.obstacles, physics_failed=failed)
+        obs = None if failed else ep.observe()
+        truth = obs.truth if obs is not None else self.world.robot_truth()
+        peds = obs.peds if obs is not None else self.world.pedestrians()
+        _, m = ep.measure(truth, peds)
+        out = self._tracker.step(m, (cmd[0], cmd[1]), physics_failed=failed)
         self._outcome = out
         self._collisions += out.new_collisions
         truncated = (not out.terminated) and self._steps >= self.max_steps
-        obs = self._sense(truth) if not failed else self._zero_obs()
+        obs = self._sense(obs) if obs is not None else self._zero_obs()
         info = self.step_info(out)
         return obs, out.reward, out.terminated, truncated, info
 
@@ -381,26 +384,20 @@ class QoloCore:
 
     @property
     def last_stack_info(self):
-        """The pipeline's ``StepInfo`` of the last observation (None when the stack did not run)."""
+        """The pipeline's step info of the last observation (``StepInfo.as_dict()``: scan points,
+        obstacles, target, plan, ...; None when the stack did not run)."""
         return self._stack_info if self.world is not None else None
 
     # ------------------------------------------------------------------ sensing
-    def _sense(self, truth: Optional[RobotState] = None) -> Dict[str, np.ndarray]:
-        w = self.world
-        truth = truth or w.robot_truth()
-        est = w.robot_estimate(truth)
-        scans = w.scans(est)
-        peds = w.pedestrians()
-        gt = GroundTruthView(peds=peds, robot=truth, obstacles=self.scenario.obstacles)
+    def _sense(self, obs: Observation) -> Dict[str, np.ndarray]:
         info = None
         if self.needs_stack:
-            people = (self._detector.step(truth.t_s, truth.pose, peds.positions, peds.active)
-                      if self._detector is not None else PeopleDetections.empty(truth.t_s))
-            cmd, info = self.policy.stack.step(scans, est, people, truth.t_s, ground_truth=gt)
-            self._pipeline_cmd = np.array([cmd.v_mps, cmd.omega_radps], float)
+            dec = self.episode.decide(obs)
+            info = dec.info
+            self._pipeline_cmd = np.array([dec.command.v_mps, dec.command.omega_radps], float)
         self._stack_info = info
-        self._scans = scans
-        return self._observe(scans, est, truth, gt, info)
+        self._scans = obs.scans
+        return self._observe(obs.scans, obs.estimate, obs.truth, obs.ground_truth, info)
 
     def _observe(self, scans, est: RobotState, truth: RobotState, gt: GroundTruthView,
                  info) -> Dict[str, np.ndarray]:
@@ -417,7 +414,7 @@ class QoloCore:
             elif key == "obstacles":
                 obs[key], obs["obstacles_mask"] = self._obstacles(est, truth, gt, info)
             elif key == "ds_velocity":
-                obs[key] = _rot_to_robot(est.pose, info.plan.xi_dot)[0]
+                obs[key] = _rot_to_robot(est.pose, info["plan"].xi_dot)[0]
             elif key == "pipeline_command":
                 obs[key] = self._pipeline_cmd.copy()
             elif key == "goal":
@@ -459,7 +456,7 @@ class QoloCore:
         if self.config.target_source == "ground_truth":
             tgt, pose = gt.target(), truth.pose
         else:
-            tgt, pose = (info.target if info is not None else None), est.pose
+            tgt, pose = (info["target"] if info is not None else None), est.pose
         if tgt is None or not tgt.visible or not np.all(np.isfinite(tgt.position)):
             return np.zeros(5)
         p = _to_robot(pose, tgt.position)[0]
@@ -473,7 +470,7 @@ class QoloCore:
             pose = truth.pose
         else:
             obs = Obstacles.empty() if info is None else (
-                info.raw_obstacles if info.raw_obstacles is not None else info.obstacles)
+                info["raw_obstacles"] if info["raw_obstacles"] is not None else info["obstacles"])
             pose = est.pose
         rows = np.zeros((K, 5))
         mask = np.zeros(K)
@@ -504,9 +501,9 @@ class QoloCore:
         points = None
         path = None
         if info is not None:
-            ob = info.obstacles
+            ob = info["obstacles"]
             circles = np.column_stack([ob.center, ob.radius_m]) if len(ob) else None
-            points = info.scan_points
+            points = info["scan_points"]
         return self._renderer.render(self.world.data, points=points, circles=circles, path=path)
 
     def close_renderer(self) -> None:
@@ -520,3 +517,4 @@ class QoloCore:
     def close(self) -> None:
         self.close_renderer()
         self.world = None
+        self.episode = None

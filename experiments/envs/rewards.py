@@ -1,8 +1,9 @@
 """Rewards and terminations of the Qolo learning environments, built on the episode metrics.
 
-Every quantity below is the one ``experiments.metrics`` reports (same follow point, same surface
-distances, same contact events), evaluated on the ground truth *after* the physics has advanced
-one control period (Δt = 0.05 s) under the agent's command.
+Every quantity below is read from the step's ``experiments.metrics.StepMeasures``, the per-step
+computation metrics.json is made of (same follow point, same surface distances, same discomfort,
+same contact events), evaluated on the ground truth *after* the physics has advanced one control
+period (Δt = 0.05 s) under the agent's command.
 
 Reward of one step (weights from :class:`RewardConfig`, all ≥ 0)::
 
@@ -21,7 +22,9 @@ default ``band_margin_m = 0`` — the band indicator 1[e ≤ band_m] — or a Ga
 following error (``metrics.follow_point``: the target's
 true position offset by ``follow_offset_m`` to its ``follow_side``), ``band_m`` and
 ``discomfort_m`` from the scenario's ``[metrics]``, ``d`` the distance of the robot centre to the
-goal, ``c_ped`` the smallest footprint-capsule-to-pedestrian surface distance, ``n_new`` the
+goal, ``c_ped`` the smallest footprint-capsule-to-pedestrian surface distance over the pedestrians
+other than the target (as ``discomfort_frequency`` in metrics.json: following keeps the robot
+close to the target on purpose), ``n_new`` the
 contacts that were not present at the previous step (``metrics.collisions`` counts the same
 events), and Δv, Δω the change of the executed (clipped) command between two steps, scaled by
 the span of the command box (span_v = v_max − v_min = 3 m/s, span_ω = 2 ω_max = 6 rad/s with the
@@ -49,8 +52,7 @@ import numpy as np
 
 from dm_control.utils.rewards import tolerance
 
-from experiments.config import MetricsConfig
-from experiments.metrics import FOOTPRINT_RADIUS_M, capsule_point_distance, follow_point
+from experiments.metrics import StepMeasures
 
 __all__ = ["RewardConfig", "RewardTracker", "StepOutcome"]
 
@@ -94,86 +96,57 @@ class StepOutcome:
     reason: str  # "" | "goal" | "target_lost" | "collision" | "physics"
     follow_error_m: float  # NaN when the scenario has no (active) target
     new_collisions: int
-    min_clearance_m: float
+    min_clearance_m: float  # pedestrians other than the target (as metrics.json)
     goal_reached: bool
 
 
 class RewardTracker:
-    """Per-episode state of the reward (previous contacts, goal distance, lost timer)."""
+    """Per-episode state of the reward (goal distance, previous command, lost timer)."""
 
-    def __init__(self, config: RewardConfig, metrics: MetricsConfig, dt_s: float,
-                 goal_xy: Optional[np.ndarray], goal_tolerance_m: float,
-                 command_span: Tuple[float, float]) -> None:
+    def __init__(self, config: RewardConfig, dt_s: float, goal_tolerance_m: float,
+                 command_span: Tuple[float, float], band_m: float) -> None:
         self.config = config
-        self.metrics = metrics
         self.dt_s = float(dt_s)
-        self.goal_xy = None if goal_xy is None else np.asarray(goal_xy, float)
         self.goal_tolerance_m = float(goal_tolerance_m)
+        self.band_m = float(band_m)
         self.command_span = np.array([float(command_span[0]), float(command_span[1])])
         if not np.all(self.command_span > 0):
             raise ValueError("command_span: two values > 0")
-        self.reset(np.zeros(3))
+        self.reset(None)
 
-    def reset(self, robot_pose: np.ndarray) -> None:
-        self._prev_contacts: frozenset = frozenset()
-        self._last_dir = np.array([1.0, 0.0])
+    def reset(self, goal_distance_m: Optional[float]) -> None:
+        """A new episode; ``goal_distance_m``: the robot's initial distance to the goal (or None)."""
         self._prev_cmd = np.zeros(2)
         self._lost_s = 0.0
         self._goal_done = False
-        self._prev_goal_d = (
-            float(np.linalg.norm(np.asarray(robot_pose, float)[:2] - self.goal_xy))
-            if self.goal_xy is not None else 0.0
-        )
+        self._prev_goal_d = 0.0 if goal_distance_m is None else float(goal_distance_m)
 
-    def follow_error(self, pose: np.ndarray, positions: np.ndarray, velocities: np.ndarray,
-                     active: np.ndarray, target_index: int) -> float:
-        """Following error (m) as in ``experiments.metrics``; NaN without an active target."""
-        if target_index < 0 or not bool(active[target_index]):
-            return float("nan")
-        tv = np.asarray(velocities[target_index], float)
-        sp = float(np.hypot(*tv))
-        if sp > 0.05:
-            self._last_dir = tv / sp
-        fp = follow_point(positions[target_index], tv, self.metrics, self._last_dir)
-        return float(np.linalg.norm(np.asarray(pose, float)[:2] - fp))
-
-    def step(self, pose: np.ndarray, command: Tuple[float, float], positions: np.ndarray,
-             velocities: np.ndarray, radii: np.ndarray, active: np.ndarray, target_index: int,
-             contact_peds: np.ndarray, contact_obs: np.ndarray,
+    def step(self, m: StepMeasures, command: Tuple[float, float],
              physics_failed: bool = False) -> StepOutcome:
+        """The reward of one step from its measures ``m`` and the executed ``command``."""
         c = self.config
-        pose = np.asarray(pose, float)
         terms: Dict[str, float] = {}
         # following
-        e = self.follow_error(pose, positions, velocities, active, target_index)
+        e = m.follow_error_m
         if np.isfinite(e):
-            terms["band"] = c.w_band * float(tolerance(e, bounds=(0.0, self.metrics.band_m),
+            terms["band"] = c.w_band * float(tolerance(e, bounds=(0.0, self.band_m),
                                                        margin=c.band_margin_m))
             terms["error"] = -c.w_error * min(e, c.error_clip_m) / c.error_clip_m
             self._lost_s = self._lost_s + self.dt_s if e > c.lost_error_m else 0.0
         # goal
         reached = False
-        if self.goal_xy is not None:
-            d = float(np.linalg.norm(pose[:2] - self.goal_xy))
+        if m.goal_distance_m is not None:
+            d = m.goal_distance_m
             terms["progress"] = c.w_progress * (self._prev_goal_d - d)
             self._prev_goal_d = d
             if not self._goal_done and d <= self.goal_tolerance_m:
                 reached = self._goal_done = True
                 terms["goal"] = c.w_goal
         # collisions (events, as metrics.collisions)
-        now = frozenset([("p", int(i)) for i in contact_peds] + [("o", int(j)) for j in contact_obs])
-        n_new = len(now - self._prev_contacts)
-        self._prev_contacts = now
+        n_new = m.new_contacts
         terms["collision"] = -c.w_collision * n_new
-        # discomfort (surface distance to the nearest pedestrian, target included as in metrics)
-        act = np.asarray(active, bool)
-        clearance = float("inf")
-        if act.any():
-            dist = capsule_point_distance(pose, positions[act]) - FOOTPRINT_RADIUS_M - radii[act]
-            clearance = float(dist.min())
-        # 1[c_ped < discomfort_m]: outside the comfortable interval [discomfort_m, ∞)
-        comfortable = tolerance(clearance, bounds=(self.metrics.discomfort_m, np.inf))
-        terms["discomfort"] = -c.w_discomfort * (1.0 - float(comfortable))
+        # discomfort (as metrics.discomfort_frequency: pedestrians other than the target)
+        terms["discomfort"] = -c.w_discomfort * float(m.discomfort)
         # smoothness of the executed command
         cmd = np.asarray(command, float)
         dv, dw = (cmd - self._prev_cmd) / self.command_span
@@ -194,5 +167,5 @@ class RewardTracker:
             terms["lost"] = -c.w_lost
         reward = float(sum(terms.values()))
         return StepOutcome(reward=reward, terms=terms, terminated=bool(reason), reason=reason,
-                           follow_error_m=e, new_collisions=n_new, min_clearance_m=clearance,
-                           goal_reached=reached)
+                           follow_error_m=e, new_collisions=n_new,
+                           min_clearance_m=m.clearance_pedestrians_m, goal_reached=reached)

@@ -8,7 +8,7 @@ from typing import Sequence
 
 import numpy as np
 
-from pipeline.types import Scan
+from pipeline.types import Scan, sensor_world_pose
 
 __all__ = ["ScanPoints", "scans_to_points", "sensor_world_pose"]
 
@@ -68,18 +68,6 @@ class ScanPoints:
             beam_step_rad=_ro(np.array([np.deg2rad(1.0)])),
             status="ok" if m else "empty_scan",
         )
-
-
-def sensor_world_pose(robot_pose, mount_pose) -> np.ndarray:
-    """World pose (x, y, yaw) of a sensor mounted at ``mount_pose`` on a robot at ``robot_pose``.
-
-    Non-finite inputs give a non-finite pose (the caller falls back to the robot pose), silently.
-    """
-    x, y, th = (float(v) for v in robot_pose)
-    mx, my, myaw = (float(v) for v in mount_pose)
-    with np.errstate(invalid="ignore", over="ignore"):
-        c, s = np.cos(th), np.sin(th)
-        return np.array([x + c * mx - s * my, y + s * mx + c * my, th + myaw])
 
 
 def scans_to_points(

@@ -28,11 +28,10 @@ END_S = 12.0  # past the chooser's lost_timeout_s (5 s): the search around the p
 
 
 class _MsgRecorder(_Recorder):
-    def step(self, scans, est, people, t_s, ground_truth=None):
-        cmd, info = super().step(scans, est, people, t_s, ground_truth=ground_truth)
-        self.rows[-1]["message"] = cmd.message
+    def on_decision(self, obs, decision):
+        super().on_decision(obs, decision)
+        self.rows[-1]["message"] = decision.command.message
         self.rows[-1]["blind_count"] = self.stack.fault_counts.get("blind", 0)
-        return cmd, info
 
 
 @pytest.fixture(scope="module")
@@ -41,7 +40,8 @@ def blind_run(tmp_path_factory):
     sc = load_scenario(resolve_scenario("fault_lidar_dropout"))
     sc = with_overrides(sc, {"duration_s": END_S, "faults.lidar_dropout": {
         "start_s": LOSS_START, "duration_s": LOSS_S, "remove": True}})
-    pol = _MsgRecorder(build_policy(sc, sc.seed))
+    policy = build_policy(sc, sc.seed)
+    pol = _MsgRecorder(policy.stack)
     logger = logging.getLogger("pipeline.stack")
     records = []
 
@@ -53,7 +53,7 @@ def blind_run(tmp_path_factory):
     logger.addHandler(h)
     try:
         res = run_episode(sc, out_dir=tmp_path_factory.mktemp("blind") / "blind", rerun=False,
-                          policy=pol)
+                          policy=policy, hooks=[pol])
     finally:
         logger.removeHandler(h)
     _assert_safe(pol.rows, res.metrics)

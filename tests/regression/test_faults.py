@@ -30,6 +30,7 @@ from experiments.faults import (
     TimestampJitterFault,
     parse_faults,
 )
+from experiments.episode import Hook, Observation
 from experiments.runner import run_episode
 from experiments.wiring import build_policy
 from pipeline.types import PeopleDetections, RobotLimits, RobotState, Scan, Target
@@ -37,43 +38,36 @@ from pipeline.types import PeopleDetections, RobotLimits, RobotState, Scan, Targ
 LIM = RobotLimits()
 
 
-class _Recorder:
-    """Policy wrapper that keeps, per step, the command and what perception said."""
+class _Recorder(Hook):
+    """Episode hook that keeps, per step, the command and what perception said."""
 
-    def __init__(self, policy):
-        self.policy = policy
-        self.stack = policy.stack
+    def __init__(self, stack):
+        self.stack = stack
         self.rows = []
 
-    def describe(self):
-        return self.policy.describe()
-
-    def make_evaluator(self):
-        return None
-
-    def step(self, scans, est, people, t_s, ground_truth=None):
-        cmd, info = self.policy.step(scans, est, people, t_s, ground_truth=ground_truth)
-        tgt = ground_truth.target() if ground_truth is not None else None
+    def on_decision(self, obs, decision):
+        cmd, info = decision.command, decision.info
+        tgt = obs.ground_truth.target()
         pts = info.get("scan_points")
         self.rows.append(dict(
-            t=t_s, v=cmd.v_mps, w=cmd.omega_radps, status=cmd.status.value,
+            t=obs.t_s, v=cmd.v_mps, w=cmd.omega_radps, status=cmd.status.value,
             perception=info["perception_status"], stack=info["status"],
             visible=bool(info["target_visible"]), track=info["target_track_id"],
             est=None if info["target_position"] is None else np.array(info["target_position"]),
             truth=None if tgt is None else np.array(tgt.position),
             points_finite=pts is None or bool(np.all(np.isfinite(pts))),
         ))
-        return cmd, info
 
 
 def _run(name, tmp_path, duration_s=None):
     sc = load_scenario(resolve_scenario(name))
     if duration_s is not None:
         sc = dataclasses.replace(sc, duration_s=duration_s)
-    pol = _Recorder(build_policy(sc, sc.seed))
-    res = run_episode(sc, out_dir=tmp_path / name, rerun=False, policy=pol)
-    _assert_safe(pol.rows, res.metrics)
-    return pol.rows, res.metrics
+    pol = build_policy(sc, sc.seed)
+    rec = _Recorder(pol.stack)
+    res = run_episode(sc, out_dir=tmp_path / name, rerun=False, policy=pol, hooks=[rec])
+    _assert_safe(rec.rows, res.metrics)
+    return rec.rows, res.metrics
 
 
 def _assert_safe(rows, m):
@@ -398,12 +392,20 @@ def _inj(*faults, seed=0):
 EST = RobotState(t_s=1.0, pose=np.zeros(3))
 
 
+def _apply(inj, k, t_s, scans, people, est):
+    """(scans, people, estimate) after the injector's ``on_observation`` at step ``k``."""
+    obs = Observation(k=k, t_s=t_s, truth=est, estimate=est, scans=tuple(scans),
+                      people=people, peds=None, ground_truth=None)
+    out = inj.on_observation(obs)
+    return out.scans, out.people, out.estimate
+
+
 def test_window_timing_and_probability():
     f = LidarDropoutFault(start_s=1.0, duration_s=0.5, period_s=2.0)
     assert [f.window_index(t) for t in (0.9, 1.0, 1.4, 1.6, 3.1, 5.2)] == [-1, 0, 0, -1, 1, 2]
     assert f.window_index(float("nan")) == -1
     inj = _inj(("nan_ranges", NanRangesFault(probability=0.3, fraction=1.0)))
-    hits = sum(bool(np.isnan(inj.apply(k, 0.05 * k, (_scan(),), None, EST)[0][0].ranges_m).all())
+    hits = sum(bool(np.isnan(_apply(inj, k, 0.05 * k, (_scan(),), None, EST)[0][0].ranges_m).all())
                for k in range(400))
     assert 80 <= hits <= 160
     assert inj.summary()["injected_steps"]["nan_ranges"] == hits
@@ -411,31 +413,31 @@ def test_window_timing_and_probability():
 
 def test_injector_transforms():
     scans = (_scan(), _scan(sensor="rear"))
-    s, _, _ = _inj(("d", LidarDropoutFault(sensors=("front",), sectors=((-0.5, 0.5),)))).apply(
-        0, 1.0, scans, None, EST)
+    s, _, _ = _apply(_inj(("d", LidarDropoutFault(sensors=("front",), sectors=((-0.5, 0.5),)))),
+                     0, 1.0, scans, None, EST)
     a = s[0].angles_rad
     assert np.all(np.isinf(s[0].ranges_m[np.abs(a) <= 0.5 - 1e-9]))
     assert np.all(s[0].ranges_m[np.abs(a) > 0.5 + 1e-9] == 3.0) and np.all(s[1].ranges_m == 3.0)
-    s, _, _ = _inj(("d", LidarDropoutFault(remove=True))).apply(0, 1.0, scans, None, EST)
+    s, _, _ = _apply(_inj(("d", LidarDropoutFault(remove=True))), 0, 1.0, scans, None, EST)
     assert s == ()
-    s, _, _ = _inj(("s", RangeSpikesFault(fraction=1.0, min_m=0.1, max_m=0.2))).apply(
+    s, _, _ = _apply(_inj(("s", RangeSpikesFault(fraction=1.0, min_m=0.1, max_m=0.2))),
         0, 1.0, scans, None, EST)
     assert np.all((s[0].ranges_m >= 0.1) & (s[0].ranges_m <= 0.2))
-    s, p, e = _inj(("j", TimestampJitterFault(std_s=10.0, max_s=0.2))).apply(
+    s, p, e = _apply(_inj(("j", TimestampJitterFault(std_s=10.0, max_s=0.2))),
         0, 1.0, scans, PeopleDetections.empty(1.0), EST)
     assert all(abs(x.t_s - 1.0) <= 0.2 for x in (*s, p, e))
     inj = _inj(("f", FrozenScanFault()))
-    first, _, _ = inj.apply(0, 1.0, scans, None, EST)
-    later, _, _ = inj.apply(1, 1.05, (_scan(r=1.0), _scan(r=1.0, sensor="rear")), None, EST)
+    first, _, _ = _apply(inj, 0, 1.0, scans, None, EST)
+    later, _, _ = _apply(inj, 1, 1.05, (_scan(r=1.0), _scan(r=1.0, sensor="rear")), None, EST)
     assert later[0] is first[0] and later[1] is first[1]
-    _, p, _ = _inj(("fp", FalsePositivesFault(count=7, radius_m=2.0))).apply(
+    _, p, _ = _apply(_inj(("fp", FalsePositivesFault(count=7, radius_m=2.0))),
         0, 1.0, scans, PeopleDetections(1.0, positions=[[5.0, 5.0]]), EST)
     assert len(p) == 8 and np.all(np.linalg.norm(p.positions[1:], axis=1) <= 2.0)
-    _, _, e = _inj(("p", PoseJumpFault(mode="nan"))).apply(0, 1.0, scans, None, EST)
+    _, _, e = _apply(_inj(("p", PoseJumpFault(mode="nan"))), 0, 1.0, scans, None, EST)
     assert np.all(np.isnan(e.pose))
     inj = _inj(("p", PoseJumpFault(jump_m=1.0, jump_rad=0.2)))
-    _, _, e1 = inj.apply(0, 1.0, scans, None, EST)
-    _, _, e2 = inj.apply(1, 1.05, scans, None, EST)
+    _, _, e1 = _apply(inj, 0, 1.0, scans, None, EST)
+    _, _, e2 = _apply(inj, 1, 1.05, scans, None, EST)
     assert np.hypot(*e1.pose[:2]) == pytest.approx(1.0) and abs(e1.pose[2]) == pytest.approx(0.2)
     assert np.allclose(e1.pose, e2.pose)  # one offset per window
 
@@ -451,7 +453,7 @@ def test_missed_target_masks_returns_and_detections_near_the_estimate():
 
     inj._perception = _Proxy()
     scans = (_scan(),)
-    s, p, _ = inj.apply(0, 1.0, scans, PeopleDetections(1.0, positions=[[3.1, 0.0], [0.0, 3.0]]),
+    s, p, _ = _apply(inj, 0, 1.0, scans, PeopleDetections(1.0, positions=[[3.1, 0.0], [0.0, 3.0]]),
                         EST)
     r = s[0].ranges_m
     ex = np.cos(s[0].angles_rad) * 3.0
