@@ -1,6 +1,7 @@
 """Perception (thesis ch. 7): scans to obstacles and the target."""
 
 from pipeline.perception.common import Detections
+from pipeline.perception.detectors import DETECTORS, Detector, DetectorSpec
 from pipeline.perception.evaluation import DetectionEvaluator
 from pipeline.perception.stage import (
     METHODS,
@@ -11,6 +12,9 @@ from pipeline.perception.stage import (
 )
 
 __all__ = [
+    "DETECTORS",
+    "Detector",
+    "DetectorSpec",
     "METHODS",
     "Detections",
     "DetectionEvaluator",

@@ -138,6 +138,7 @@ class GMMDetector:
         self.reset()
 
     def reset(self) -> None:
+        self.walls = Detections.empty()  # emits no static segments (Detector protocol)
         self.model = None
         self.t_reset = None
 

@@ -169,6 +169,7 @@ class KMeansDetector:
         self.reset()
 
     def reset(self) -> None:
+        self.walls = Detections.empty()  # emits no static segments (Detector protocol)
         self.old_vect: Optional[np.ndarray] = None
         self.slots = np.zeros(0, np.int64)
 

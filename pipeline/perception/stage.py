@@ -11,28 +11,25 @@ from typing import Optional, Sequence, Tuple
 import numpy as np
 
 from pipeline.perception.common import Detections, SingleThread
-from pipeline.perception.dbscan import DBSCANConfig, detect_dbscan
+from pipeline.perception.dbscan import DBSCANConfig
+from pipeline.perception.detectors import DETECTORS, make_detector
 from pipeline.perception.enlargement import ENLARGEMENTS, enlarge_obstacles
-from pipeline.perception.gmm import GMMApproachConfig, GMMConfig, GMMDetector, detect_gmm_approach
-from pipeline.perception.kmeans import KMeansConfig, KMeansDetector
+from pipeline.perception.gmm import GMMApproachConfig, GMMConfig
+from pipeline.perception.kmeans import KMeansConfig
 from pipeline.perception.lof import LOFConfig
-from pipeline.perception.scan_points import ScanPoints, scans_to_points
-from pipeline.perception.segmentation import SegmentationConfig, detect_segments
+from pipeline.perception.scan_points import scans_to_points
+from pipeline.perception.segmentation import SegmentationConfig
 from pipeline.perception.target_choice import TargetChoiceConfig, TargetChooser
 from pipeline.perception.tracking import MultiTargetTracker, TrackerConfig, TrackSet
 from pipeline.perception.velocity import VELOCITY_FILTERS
 from pipeline.types import Obstacles, PeopleDetections, RobotState, Scan, Target
 
-__all__ = ["METHODS", "PerceptionConfig", "PerceptionOutput", "Perception", "make_detector"]
+__all__ = ["METHODS", "PerceptionConfig", "PerceptionOutput", "Perception", "make_detector"]  # make_detector: re-exported
 
 _LOG = logging.getLogger(__name__)
 
-#: Detection methods.  "segments" (default, ours): adjacent-beam segmentation + radius-prior
-#: circle fit; "dbscan": DBSCAN clusters + the same circle fit; "kmeans": thesis §7.3
-#: (K = 10, Alg 11 fusion, spherical r = max distance); "gmm": thesis §7.2.3 GMM(15) + Alg 9
-#: fusion; "gmm_lof": LOF outlier removal then GMM (the thesis' Python path); "gmm_approach1" /
-#: "gmm_approach2": §7.2.1/§7.2.2 with the people detections as known centroids.
-METHODS = ("segments", "dbscan", "kmeans", "gmm", "gmm_lof", "gmm_approach1", "gmm_approach2")
+#: Detection methods: the names of the detector registry (``pipeline.perception.detectors``).
+METHODS = tuple(DETECTORS)
 
 
 @dataclass(frozen=True)
@@ -105,69 +102,6 @@ class PerceptionOutput:
         return self.track_set.to_obstacles(self.track_mask)
 
 
-class _SegmentsDetector:
-    def __init__(self, cfg: SegmentationConfig):
-        self.cfg = cfg
-        self.reset()
-
-    def reset(self) -> None:
-
-        self.walls = Detections.empty()
-
-    def detect(self, sp: ScanPoints, t_s: float, people) -> Detections:
-        if not self.cfg.emit_walls:
-            return detect_segments(sp, self.cfg)
-        out: list = []
-        det = detect_segments(sp, self.cfg, walls_out=out)
-        self.walls = out[0] if out else Detections.empty()
-        return det
-
-
-class _DBSCANDetector:
-    def __init__(self, cfg: DBSCANConfig, seg: SegmentationConfig):
-        self.cfg, self.seg = cfg, seg
-
-    def reset(self) -> None:
-        pass
-
-    def detect(self, sp: ScanPoints, t_s: float, people) -> Detections:
-        return detect_dbscan(sp.points, sp.viewpoints, self.cfg, self.seg)
-
-
-class _GMMApproachDetector:
-    def __init__(self, cfg: GMMApproachConfig, approach: int, seed: int, shrink_m: float):
-        self.cfg, self.approach, self.seed, self.shrink_m = cfg, approach, seed, shrink_m
-
-    def reset(self) -> None:
-        pass
-
-    def detect(self, sp: ScanPoints, t_s: float, people) -> Detections:
-        if people is None or len(people) == 0:
-            return Detections.empty()
-        return detect_gmm_approach(sp.points, people.positions, self.approach, self.cfg, self.seed)
-
-
-def make_detector(config: PerceptionConfig, seed: int = 0):
-    """The stateful detector object of ``config.method`` (``detect(ScanPoints, t_s, people)``)."""
-    m = config.method
-    if m == "segments":
-        return _SegmentsDetector(config.segmentation)
-    if m == "dbscan":
-        return _DBSCANDetector(config.dbscan, config.segmentation)
-    if m == "kmeans":
-        return KMeansDetector(config.kmeans, seed)
-    if m == "gmm":
-        return GMMDetector(config.gmm, seed, lof=None)
-    if m == "gmm_lof":
-        return GMMDetector(config.gmm, seed, lof=config.lof)
-    if m == "gmm_approach1":
-        return _GMMApproachDetector(config.gmm_approach, 1, seed,
-                                    config.robot_radius_m + config.safety_margin_m)
-    if m == "gmm_approach2":
-        return _GMMApproachDetector(config.gmm_approach, 2, seed, 0.0)
-    raise ValueError(m)
-
-
 class Perception:
     """Perception stage with explicit state (detector warm starts, tracks, target choice)."""
 
@@ -176,8 +110,9 @@ class Perception:
         self.seed = int(seed)
         self._tracker_cfg = dataclasses.replace(config.tracker, velocity_filter=config.velocity_filter)
         self._target_cfg = dataclasses.replace(config.target, initial_target_hint=config.initial_target_hint)
+        self._spec = DETECTORS[config.method]
         self.detector = make_detector(config, self.seed)
-        self._threads = SingleThread(config.limit_threads and config.method != "segments")
+        self._threads = SingleThread(config.limit_threads and self._spec.threaded)
         self.tracker = MultiTargetTracker(self._tracker_cfg)
         self.chooser = TargetChooser(self._target_cfg)
 
@@ -193,7 +128,7 @@ class Perception:
         cfg = self.config
         t = float(t_s) if t_s is not None and np.isfinite(t_s) else float("nan")
         pose = robot.pose if robot is not None else np.full(3, np.nan)
-        shrink = cfg.robot_radius_m + cfg.safety_margin_m if cfg.method == "gmm_approach1" else 0.0
+        shrink = self._spec.shrink_m(cfg)
         sp = scans_to_points(scans, pose, cfg.max_view_rad_m, cfg.analysis_rad_m, shrink_m=shrink)
         status = sp.status
         det = None
@@ -212,7 +147,7 @@ class Perception:
         show = tracks.output_mask(self._tracker_cfg.output_max_misses)
         is_target = show & (tracks.track_id == target.track_id) & (target.track_id >= 0)
         raw = tracks.to_obstacles(show & ~is_target if cfg.exclude_target else show)
-        walls = getattr(self.detector, "walls", None) if len(sp) else None
+        walls = self.detector.walls if len(sp) else None
         if walls is not None and len(walls):  # static, untracked (emit_walls)
             raw = Obstacles.concatenate([raw, Obstacles(center=walls.center, axes_m=walls.axes_m,
                                                         angle_rad=walls.angle_rad)])

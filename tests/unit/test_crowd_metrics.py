@@ -1,30 +1,44 @@
-"""Crowd metrics: density around the robot, discomfort, pedestrians' path efficiency."""
+"""Per-step crowd measures (density around the robot, discomfort) and pedestrians' path efficiency."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from sim.crowd.metrics import crowd_density, density_around, discomfort, path_efficiency
+from sim.crowd.metrics import path_efficiency
+
+
+def _meter(discomfort_m=0.2):
+    from experiments.config import MetricsConfig
+    from experiments.metrics import StepMeter
+
+    return StepMeter(MetricsConfig(discomfort_m=discomfort_m))
+
+
+def _measure(meter, pos, radii, target_index=-1, pose=(0.0, 0.0, 0.0)):
+    pos = np.asarray(pos, float)
+    act = np.all(np.isfinite(pos), axis=1)
+    return meter.measure(np.asarray(pose), pos, np.asarray(radii, float), act, target_index,
+                         None if target_index < 0 else np.zeros(2), np.zeros(0), np.zeros(0))
 
 
 def test_density_counts_present_people_within_the_radius():
-    pos = np.array([[[1.0, 0.0], [0.0, 2.4], [3.0, 0.0], [np.nan, np.nan]]])
-    d = density_around(np.zeros((1, 2)), pos, 2.5)
-    assert d[0] == pytest.approx(2 / (np.pi * 2.5**2))
-    out = crowd_density(np.zeros((1, 2)), pos)
-    assert out["r5"]["mean_ppsm"] == pytest.approx(3 / (np.pi * 25.0))
+    m = _measure(_meter(), [[1.0, 0.0], [0.0, 2.4], [3.0, 0.0], [np.nan, np.nan]], [0.3] * 4)
+    assert m.density_2_5m == pytest.approx(2 / (np.pi * 2.5**2))
+    assert m.density_5m == pytest.approx(3 / (np.pi * 25.0))
 
 
-def test_discomfort_uses_the_capsule_surface_distance():
-    seg = np.array([[[0.05, 0.0], [-0.5, 0.0]]] * 4)
-    # Beside the rear disc at surface distances 0.5, 0.15, 0.1 and absent.
-    y = np.array([1.2, 0.85, 0.8, np.nan])
-    pos = np.stack([np.full(4, -0.5), y], axis=-1)[:, None, :]
-    out = discomfort(seg, 0.4, pos, np.array([0.3]))
-    assert out["steps"] == 2
-    assert out["frequency"] == pytest.approx(2 / 3)
-    assert out["min_distance_m"] == pytest.approx(0.1)
+def test_discomfort_uses_the_capsule_surface_distance_and_excludes_the_target():
+    meter = _meter()
+    # Beside the rear disc (x = -0.5) at surface distances 0.5, 0.15, 0.1 and absent.
+    flags = [_measure(meter, [[-0.5, y]], [0.3]).discomfort for y in (1.2, 0.85, 0.8, np.nan)]
+    assert flags == [False, True, True, False]
+    m = _measure(meter, [[-0.5, 0.8]], [0.3])
+    assert m.clearance_pedestrians_m == pytest.approx(0.1)
+    # the same person as the target: its clearance is reported apart, no discomfort
+    m = _measure(meter, [[-0.5, 0.8]], [0.3], target_index=0)
+    assert not m.discomfort and m.clearance_target_m == pytest.approx(0.1)
+    assert m.clearance_pedestrians_m == np.inf
 
 
 def test_path_efficiency_is_one_for_straight_paths_and_splits_reused_bodies():
