@@ -762,7 +762,7 @@ def run_bench(cfg: BenchConfig = BenchConfig()) -> Dict[str, Any]:
 
 
 def goal_report(results: Dict[str, Any], rates: Dict[str, Any]) -> Dict[str, Any]:
-    """Each goal of issue [H] with the measured value and whether it is met."""
+    """Each performance goal (``GOALS``) with the measured value and whether it is met."""
     step = results.get("step.full", {})
     vals = {
         "step.full.median_ms": step.get("median_ms"),

@@ -1,4 +1,4 @@
-"""Episode metrics (DESIGN §5): recorded every control step, summarised into metrics.json.
+"""Episode metrics: measured every control step, summarised into metrics.json.
 
 Definitions (frames and formulas; the README's metrics table repeats them):
 - ``min_clearance_m`` covers pedestrians other than the target and static obstacles; the target's

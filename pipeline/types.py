@@ -1,4 +1,4 @@
-"""Contracts between the simulator and the pipeline stages (DESIGN §2).
+"""Contracts between the simulator and the pipeline stages: the data passed between them.
 
 Plain frozen dataclasses of numpy arrays; numpy and the standard library only, so that both ``sim``
 and ``pipeline`` can import them.  Everything is in the world frame (REP-103: x forward, y left,
@@ -109,7 +109,8 @@ DEADLINE_CLOCKS = ("model", "wall")
 class RobotLimits:
     """Qolo's command limits, thesis Table 6.1 (speed, acceleration, jerk).
 
-    ``v_min_mps`` is the backward limit; the thesis allows ``-v_max``, Qolo's public limit is -0.7.
+    ``v_min_mps`` (<= 0) is the backward speed limit; its default is the thesis's -v_max (-1.5 m/s).
+    The scenario's ``[robot]`` sets all of them (``robot.v_min_mps`` etc.).
     """
 
     v_max_mps: float = 1.5

@@ -79,7 +79,7 @@ class PhysicsConfig:
 
 @dataclass(frozen=True)
 class LidarConfig:
-    """Front and rear LIDARs (DESIGN §3): beams over ``fov_rad`` each, ranges clipped at max.
+    """Front and rear LIDARs: beams over ``fov_rad`` each, ranges clipped at max.
 
     ``backend``: ``"multiray"`` casts all beams of a sensor with one ``mj_multiRay`` call at the
     control rate (fastest, measured); ``"rangefinder"`` reads a ring of MuJoCo rangefinder sensors

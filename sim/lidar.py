@@ -1,4 +1,4 @@
-"""Front and rear LIDARs: ray-cast scans with occlusion, range noise and dropouts (DESIGN §3).
+"""Front and rear LIDARs: ray-cast scans with occlusion, range noise and dropouts.
 
 Two backends over the same mount sites:
 - ``multiray`` (default): one ``mj_multiRay`` call per sensor at the control rate.  MuJoCo's

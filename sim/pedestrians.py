@@ -1,4 +1,4 @@
-"""Pedestrian motion models: the common interface and the scripted models (DESIGN §3, thesis Eq. 8.2).
+"""Pedestrian motion models: the common interface and the scripted models (thesis Eq. 8.2, sinusoidal target velocity).
 
 Every motion model moves a *group* of pedestrians, vectorised over the group: it receives a
 ``CrowdContext`` (the state of every pedestrian, the robot and the static map) and returns the new

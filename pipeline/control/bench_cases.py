@@ -1,4 +1,4 @@
-"""Deterministic benchmark cases of the low-level controllers, for ``qolo bench`` (DESIGN §5).
+"""Deterministic benchmark cases of the low-level controllers, for ``qolo bench``.
 
 Each case is a controller configuration driven in closed loop on the ideal unicycle by a
 deterministic moving-attractor DS (:func:`~pipeline.control.closed_loop.moving_attractor_ds`) for

@@ -12,7 +12,7 @@ constraint matrix are constant, so it is set up once in osqp and only q, l, u ch
 warm started with the shifted previous solution.  The two channels decouple (block-diagonal).
 
 The decision variables are the body-frame commands themselves, so the rate limits are plain
-bounds on U: the pitfall noted in DESIGN §4 (rate-limiting world-frame point velocities with
+bounds on U: a known pitfall (rate-limiting world-frame point velocities with
 R(θ_k)ᵀ(w_k − w_{k−1}) blocks turning) cannot occur in this formulation.
 
 The stack evaluates the DS at the robot centre; ``plan.xi_dot`` is used as V_P (an approximation

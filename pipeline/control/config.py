@@ -42,7 +42,7 @@ class VelocityGains:
     r_omega: float = 0.5
 
 
-#: The two gain sets of the brief: thesis Test 2/3 (Eq. 6.65) and the later tuned set.
+#: The two gain sets: thesis Test 2/3 (Eq. 6.65, stabilized-feedback gains) and the later tuned set.
 GAIN_SETS = {
     # Eq. 6.65, the gains of §6.5.1 Tests 2-4 and of ch. 8's first runs
     "thesis": VelocityGains(q_theta=1.0, q_vx=10.0, q_vy=10.0, r_v=0.5, r_omega=0.5),

@@ -1,4 +1,4 @@
-"""``make_controller``: the one entry point the stack uses (DESIGN §2, §4)."""
+"""``make_controller``: the one entry point the stack uses to build its low-level controller."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Real-time guard shared by every controller (DESIGN §4: "within its deadline or falls back").
+"""Real-time guard shared by every controller: a command within its deadline, or a fallback.
 
 :class:`GuardedController` owns everything that is not the control law itself:
 

@@ -8,7 +8,7 @@ Transcription (multiple shooting, built once with CasADi ``nlpsol``):
   (Eq. 6.25) or RK4 (Eq. 6.26–6.27) under zero-order hold of ``u_k``;
 * with the previous command in the state, the rate limits of Eq. 6.37–6.38 (|U_k − U_{k−1}| ≤ h·acc)
   become plain bounds on ``a_k`` and the speed limits of Eq. 6.36 bounds on ``s_{k+1}[3:5]``: every
-  constraint is single-stage, which is what fatrop's structure detection needs (DESIGN §4);
+  constraint is single-stage, which is what fatrop's structure detection needs;
 * ``s_0 = (ξ_0, U_prev)`` is an equality constraint (Eq. 6.41) placed after the stage-0 gap
   (fatrop's ordering ``[gap0 lincon0 gap1 …]``), the dynamics are equalities (Eq. 6.42);
 * jerk limits (Eq. 6.34, 6.39–6.40; Table 6.1: 0.1 m/s³, 0.05 rad/s³) are optional

@@ -1,4 +1,4 @@
-"""Detection and tracking evaluation against ground truth: precision, recall, centroid error, ID switches, target-lost frames (DESIGN §4 perception, §5 metrics)."""
+"""Detection and tracking evaluation against ground truth: precision, recall, centroid error, ID switches, target-lost frames."""
 
 from __future__ import annotations
 

@@ -173,7 +173,7 @@ def _fig_robot_shape(plt):
     from matplotlib.patches import Circle, FancyBboxPatch
 
     fig, ax = plt.subplots(figsize=(5, 5))
-    # Qolo footprint (DESIGN §3: capsule front +0.05 m, rear −0.50 m, radius 0.40 m)
+    # Qolo footprint (sim/constants.py: capsule front +0.05 m, rear −0.50 m, radius 0.40 m)
     ax.add_patch(FancyBboxPatch((-0.5, -0.3), 0.55, 0.6, boxstyle="round,pad=0.05", fc="0.8", ec="k"))
     ax.add_patch(Circle((-0.225, 0.0), 0.4 + 0.2, fill=False, ls="--", ec="b", label="r_robot (Eq. 5.31)"))
     ax.plot(0, 0, "k+")

@@ -1,4 +1,4 @@
-"""Reactive and replayed crowds (DESIGN §3 Pedestrians): social force, ORCA, ETH/UCY replay.
+"""Reactive and replayed crowds: social force, ORCA, ETH/UCY replay.
 
 ``build_crowd(spec, first_index, rng, data_dir)`` turns a scenario's ``[crowd]`` table
 (``CrowdSpec``) into one vectorised ``MotionModel`` plus the body radii; the world calls it.

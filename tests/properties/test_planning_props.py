@@ -1,4 +1,4 @@
-"""Hypothesis properties of the DS modulation and the planner (DESIGN §6)."""
+"""Hypothesis properties of the DS modulation and the planner."""
 
 from __future__ import annotations
 

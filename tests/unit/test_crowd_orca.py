@@ -1,4 +1,4 @@
-"""ORCA pedestrians: collision-free circle crossing, robot awareness, LP fallback (issue [B])."""
+"""ORCA pedestrians: collision-free circle crossing, robot awareness, LP fallback."""
 
 from __future__ import annotations
 

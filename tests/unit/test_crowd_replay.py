@@ -1,4 +1,4 @@
-"""ETH/UCY replay: positions, absence, slot reuse, crop, replaced pedestrian (issue [B])."""
+"""ETH/UCY replay: positions, absence, slot reuse, crop, replaced pedestrian."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Social-force pedestrians: goals, no overlap, robot awareness, obstacles (issue [B])."""
+"""Social-force pedestrians: goals, no overlap, robot awareness, obstacles."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Crowd spawning: no overlaps, density → count, clear zone around the robot (issue [B])."""
+"""Crowd spawning: no overlaps, density → count, clear zone around the robot."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Simulated people detector: 10 Hz, misses, false positives, noise (thesis §3.1; issue [B])."""
+"""Simulated people detector: 10 Hz, misses, false positives, noise (thesis §3.1)."""
 
 from __future__ import annotations
 
