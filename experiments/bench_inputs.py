@@ -18,12 +18,10 @@ import logging
 from dataclasses import dataclass
 from typing import Optional, Tuple
 
-import numpy as np
 
 from experiments.config import ScenarioConfig, load_scenario, resolve_scenario
-from experiments.wiring import build_detector, build_policy
+from experiments.episode import Episode
 from pipeline.types import PeopleDetections, RobotState, Scan
-from sim.world import World
 
 __all__ = ["Frame", "Recording", "bench_scenario", "record_frames"]
 
@@ -78,23 +76,16 @@ def record_frames(beams: int = 360, n_people: int = 10, seconds: float = 5.0, se
                   name: str = DEFAULT_SCENARIO) -> Recording:
     """Run the scenario's world in closed loop with its own stack and record every control step."""
     sc = bench_scenario(beams, n_people, name)
-    rng = np.random.default_rng(seed)
-    world = World(sc.world_spec(), rng)
-    detector = build_detector(sc, np.random.default_rng([seed, 1]))
-    policy = build_policy(sc, seed)
-    dt = sc.sim.physics.control_dt_s
+    ep = Episode(sc, seed)
+    ep.reset()
     frames = []
-    for _ in range(max(1, int(round(seconds / dt)))):
-        truth = world.robot_truth()
-        est = world.robot_estimate(truth)
-        t_s = truth.t_s
-        scans = tuple(world.scans(est))
-        peds = world.pedestrians()
-        people = detector.step(t_s, truth.pose, peds.positions, peds.active)
-        frames.append(Frame(t_s, scans, est, people))
-        cmd, _ = policy.step(scans, est, people, t_s)
-        world.set_command(cmd.v_mps, cmd.omega_radps)
-        world.advance()
+    for _ in range(max(1, int(round(seconds / ep.dt_s)))):
+        obs = ep.observe()
+        frames.append(Frame(obs.t_s, obs.scans, obs.estimate, obs.people))
+        dec = ep.decide(obs)
+        ep.apply(dec.command.v_mps, dec.command.omega_radps)
+        ep.advance()
+    world = ep.world
     log.info("recorded %d frames of %s (2x%d beams, %d people)", len(frames), sc.name, beams,
              world.n_peds)
     return Recording(sc, int(beams), int(world.n_peds), tuple(frames))

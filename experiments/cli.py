@@ -12,7 +12,6 @@ import sys
 os.environ.setdefault("MUJOCO_GL", "glfw" if sys.argv[1:2] == ["view"] else "egl")
 
 import argparse  # noqa: E402
-import json  # noqa: E402
 import logging  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import List, Optional  # noqa: E402

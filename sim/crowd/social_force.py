@@ -50,7 +50,6 @@ from typing import Tuple
 import numpy as np
 
 from sim.crowd.goal_seeking import GoalSeekingCrowd
-from sim.crowd.geometry import closest_point_on_segment
 from sim.pedestrians import CrowdContext
 
 __all__ = ["SocialForceConfig", "SocialForceMotion", "ON_GOAL_CHOICES"]

@@ -1,0 +1,296 @@
+"""Sweep files: the validated spec (scenarios, seeds, ``[set]``, ``[grid]``, ``[cases]``, objective).
+
+The file format is documented in :mod:`experiments.sweep`.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import logging
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Dict, List, Mapping, Optional, Tuple
+
+import numpy as np
+
+from experiments.schema import (
+    ScenarioError,
+    read_toml,
+    resolve_named_file,
+    shipped_files,
+)
+
+log = logging.getLogger(__name__)
+
+
+SWEEP_DIR = Path(__file__).resolve().parent / "sweeps"
+#: Metrics that depend on the wall clock (differ between runs/backends); excluded from comparisons.
+WALL_CLOCK_KEYS = ("compute", "realtime_factor", "wall_time_s", "pipeline.fault_counts.deadline")
+_TOP_KEYS = {"name", "description", "kind", "scenarios", "function", "seeds", "set", "grid",
+             "cases", "objective", "summary", "episode"}
+_GENERATORS = ("linspace", "arange")
+DEFAULT_SUMMARY = ("success", "collisions", "min_clearance_m", "target.mean_error_m",
+                   "motion.distance_cost", "motion.derivative_cost")
+
+
+# --------------------------------------------------------------------------- the spec
+@dataclass(frozen=True)
+class Objective:
+    """Best group = argmin Σ_i w_i · mean_i (/ median over groups of mean_i when ``normalize``).
+
+    A negative weight maximises its metric (e.g. ``success = -1``).  With two or more terms the
+    Pareto front (non-dominated groups, all terms minimised where w > 0) is reported too.
+    """
+
+    terms: Tuple[Tuple[str, float], ...] = ()
+    normalize: bool = True
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """A validated sweep file.  Values are stored as canonical JSON (hashable, frozen)."""
+
+    name: str
+    source: str
+    kind: str = "episode"
+    description: str = ""
+    scenarios: Tuple[str, ...] = ()  # resolved paths
+    function: Optional[str] = None
+    seeds: Optional[Tuple[int, ...]] = None
+    fixed_json: str = "{}"
+    grid: Tuple[Tuple[str, str], ...] = ()  # (dotted key, JSON list of values)
+    cases_json: str = "[]"
+    objective: Objective = Objective()
+    summary_metrics: Tuple[str, ...] = DEFAULT_SUMMARY
+    rerun: bool = False
+    video: bool = False
+
+    @property
+    def fixed(self) -> Dict[str, Any]:
+        return json.loads(self.fixed_json)
+
+    @property
+    def cases(self) -> List[Dict[str, Any]]:
+        return json.loads(self.cases_json)
+
+    def grid_values(self) -> List[Tuple[str, List[Any]]]:
+        return [(k, json.loads(v)) for k, v in self.grid]
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One unit of work: (scenario or function, overrides, seed) with a deterministic id."""
+
+    kind: str
+    scenario: str  # scenario name, or the function's qualified name
+    params_json: str  # the varying + fixed overrides, canonical JSON {dotted key: value}
+    seed: int
+    cell_id: str
+    dirname: str
+    payload_json: str  # what the worker needs: effective scenario document / function params
+
+    @property
+    def params(self) -> Dict[str, Any]:
+        return json.loads(self.params_json)
+
+    def describe(self) -> Dict[str, Any]:
+        return {"id": self.cell_id, "dir": self.dirname, "kind": self.kind,
+                "scenario": self.scenario, "params": self.params, "seed": self.seed}
+
+
+def canonical(x: Any) -> str:
+    return json.dumps(x, sort_keys=True, separators=(",", ":"), allow_nan=False)
+
+
+def _flatten_table(table: Mapping[str, Any], prefix: str = "") -> List[Tuple[str, Any]]:
+    """Nested TOML tables → [(dotted key, leaf)]; generator tables are leaves."""
+    out = []
+    for k, v in table.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict) and not _is_generator(v):
+            out.extend(_flatten_table(v, key + "."))
+        else:
+            out.append((key, v))
+    return out
+
+
+def _is_generator(v: Any) -> bool:
+    return isinstance(v, dict) and len(v) == 1 and next(iter(v)) in _GENERATORS
+
+
+def _expand_values(v: Any, where: str) -> List[Any]:
+    if _is_generator(v):
+        (gen, args), = v.items()
+        if (not isinstance(args, list) or len(args) != 3
+                or any(isinstance(a, bool) or not isinstance(a, (int, float)) for a in args)):
+            raise ScenarioError(f"{where}: {{{gen} = [start, stop, {'num' if gen == 'linspace' else 'step'}]}}"
+                                f": expected a list of 3 numbers, got {args!r}")
+        if gen == "linspace":
+            if not isinstance(args[2], int) or args[2] < 1:
+                raise ScenarioError(f"{where}: linspace count must be an integer >= 1")
+            vals = np.linspace(args[0], args[1], args[2])
+        else:
+            if args[2] == 0:
+                raise ScenarioError(f"{where}: arange step must not be 0")
+            vals = np.arange(args[0], args[1], args[2])
+        ints = all(isinstance(a, int) for a in args)
+        return [int(x) if ints else float(x) for x in vals]
+    if not isinstance(v, list) or not v:
+        raise ScenarioError(f"{where}: expected a non-empty list of candidate values "
+                            f"(or {{linspace = [a, b, n]}} / {{arange = [a, b, step]}}), got {v!r}")
+    return list(v)
+
+
+def list_sweeps() -> Dict[str, Path]:
+    """Shipped sweep files by name (the file stem)."""
+    return shipped_files(SWEEP_DIR)
+
+
+def resolve_sweep(name_or_path: str) -> Path:
+    return resolve_named_file(name_or_path, SWEEP_DIR, "sweep")
+
+
+def load_sweep(path: Path) -> SweepSpec:
+    data = read_toml(path, "sweep")
+    return parse_sweep(data, str(path))
+
+
+def import_callable(ref: str, source: str) -> Callable:
+    mod, _, attr = ref.partition(":")
+    if not mod or not attr:
+        raise ScenarioError(f"{source}: function: expected 'package.module:callable', got {ref!r}")
+    try:
+        fn = getattr(importlib.import_module(mod), attr)
+    except (ImportError, AttributeError) as exc:
+        raise ScenarioError(f"{source}: function: cannot import {ref!r}: {exc}") from exc
+    if not callable(fn):
+        raise ScenarioError(f"{source}: function: {ref!r} is not callable")
+    return fn
+
+
+def parse_sweep(data: Mapping[str, Any], source: str) -> SweepSpec:
+    """Validate a sweep document (structure only; :func:`expand_cells` validates every cell)."""
+    from experiments.config import resolve_scenario
+
+    unknown = sorted(set(data) - _TOP_KEYS)
+    if unknown:
+        raise ScenarioError(f"{source}: {unknown[0]}: unknown key; allowed top-level keys: "
+                            f"{', '.join(sorted(_TOP_KEYS))}")
+    kw: Dict[str, Any] = {"source": source}
+    name = data.get("name", Path(source).stem)
+    if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_.-]+", name):
+        raise ScenarioError(f"{source}: name: expected a non-empty string of [A-Za-z0-9_.-], got {name!r}")
+    kw["name"] = name
+    if not isinstance(data.get("description", ""), str):
+        raise ScenarioError(f"{source}: description: expected a string")
+    kw["description"] = data.get("description", "")
+    kind = data.get("kind", "episode")
+    if kind not in ("episode", "function"):
+        raise ScenarioError(f"{source}: kind: expected 'episode' or 'function', got {kind!r}")
+    kw["kind"] = kind
+    base = Path(source).resolve().parent
+    if kind == "episode":
+        if "function" in data:
+            raise ScenarioError(f"{source}: function: only for kind = 'function'")
+        scen = data.get("scenarios")
+        if isinstance(scen, str):
+            scen = [scen]
+        if not isinstance(scen, list) or not scen or not all(isinstance(s, str) for s in scen):
+            raise ScenarioError(f"{source}: scenarios: expected a non-empty list of scenario names or paths")
+        paths = []
+        for i, s in enumerate(scen):
+            rel = base / s
+            try:
+                p = resolve_scenario(str(rel)) if (s.endswith(".toml") and rel.is_file()) else resolve_scenario(s)
+            except ScenarioError as exc:
+                raise ScenarioError(f"{source}: scenarios[{i}]: {exc}") from exc
+            paths.append(str(Path(p).resolve()))
+        kw["scenarios"] = tuple(paths)
+    else:
+        if "scenarios" in data:
+            raise ScenarioError(f"{source}: scenarios: not used by kind = 'function'")
+        ref = data.get("function")
+        if not isinstance(ref, str):
+            raise ScenarioError(f"{source}: function: expected 'package.module:callable'")
+        import_callable(ref, source)
+        kw["function"] = ref
+    if "seeds" in data:
+        s = data["seeds"]
+        if isinstance(s, int) and not isinstance(s, bool) and s >= 1:
+            seeds = tuple(range(s))
+        elif (isinstance(s, list) and s
+              and all(isinstance(x, int) and not isinstance(x, bool) and x >= 0 for x in s)):
+            seeds = tuple(s)
+            if len(set(seeds)) != len(seeds):
+                raise ScenarioError(f"{source}: seeds: duplicate seeds {list(s)}")
+        else:
+            raise ScenarioError(f"{source}: seeds: expected a count >= 1 or a list of integers >= 0, got {s!r}")
+        kw["seeds"] = seeds
+    elif kind == "function":
+        kw["seeds"] = (0,)
+    for tbl in ("set", "grid", "objective", "summary", "episode"):
+        if tbl in data and not isinstance(data[tbl], dict):
+            raise ScenarioError(f"{source}: {tbl}: expected a table")
+    fixed = dict(_flatten_table(data.get("set", {})))
+    for k in fixed:
+        if k == "seed":
+            raise ScenarioError(f"{source}: set.seed: use the top-level 'seeds' list")
+    kw["fixed_json"] = canonical(fixed)
+    grid = []
+    for k, v in _flatten_table(data.get("grid", {})):
+        if k == "seed":
+            raise ScenarioError(f"{source}: grid.seed: use the top-level 'seeds' list")
+        if k in fixed:
+            raise ScenarioError(f"{source}: grid.{k}: also in [set]")
+        vals = _expand_values(v, f"{source}: grid.{k}")
+        grid.append((k, canonical(vals)))
+    kw["grid"] = tuple(grid)
+    cases = data.get("cases", [])
+    if not isinstance(cases, list) or not all(isinstance(c, dict) for c in cases):
+        raise ScenarioError(f"{source}: cases: expected an array of tables ([[cases]])")
+    flat_cases = []
+    for i, c in enumerate(cases):
+        fc = dict(_flatten_table(c))
+        for k in fc:
+            if k == "seed" or k in fixed or k in dict(grid):
+                raise ScenarioError(f"{source}: cases[{i}].{k}: seed, or also in [set]/[grid]")
+        flat_cases.append(fc)
+    kw["cases_json"] = canonical(flat_cases)
+    obj = data.get("objective", {})
+    extra = sorted(set(obj) - {"terms", "normalize"})
+    if extra:
+        raise ScenarioError(f"{source}: objective.{extra[0]}: unknown key; allowed: terms, normalize")
+    terms = obj.get("terms", {})
+    if not isinstance(terms, dict):
+        raise ScenarioError(f"{source}: objective.terms: expected a table {{metric = weight}}")
+    tt = []
+    for k, w in _flatten_table(terms):
+        if isinstance(w, bool) or not isinstance(w, (int, float)) or w == 0:
+            raise ScenarioError(f"{source}: objective.terms.{k}: expected a non-zero number, got {w!r}")
+        tt.append((k, float(w)))
+    norm = obj.get("normalize", True)
+    if not isinstance(norm, bool):
+        raise ScenarioError(f"{source}: objective.normalize: expected true or false")
+    kw["objective"] = Objective(tuple(tt), norm)
+    summ = data.get("summary", {})
+    if set(summ) - {"metrics"}:
+        raise ScenarioError(f"{source}: summary.{sorted(set(summ) - {'metrics'})[0]}: unknown key; allowed: metrics")
+    if "metrics" in summ:
+        m = summ["metrics"]
+        if not isinstance(m, list) or not all(isinstance(x, str) for x in m):
+            raise ScenarioError(f"{source}: summary.metrics: expected a list of dotted metric names")
+        kw["summary_metrics"] = tuple(m)
+    elif tt:
+        kw["summary_metrics"] = tuple(k for k, _ in tt)
+    ep = data.get("episode", {})
+    for k, v in ep.items():
+        if k not in ("rerun", "video"):
+            raise ScenarioError(f"{source}: episode.{k}: unknown key; allowed: rerun, video")
+        if not isinstance(v, bool):
+            raise ScenarioError(f"{source}: episode.{k}: expected true or false")
+        kw[k] = v
+    if kind == "function" and kw.get("rerun") or kind == "function" and kw.get("video"):
+        raise ScenarioError(f"{source}: episode: only for kind = 'episode'")
+    return SweepSpec(**kw)
