@@ -1,6 +1,7 @@
 # Qolo testbed: the two commands of the README, each bootstrapping what it needs from the lock.
 #   make demo         create .venv if missing, install the locked set, run the demo scenario
-#   make test         same bootstrap, then the import contract and the test suite
+#   make test         same bootstrap, then the test suite (which checks the import contract of
+#                     pyproject.toml [tool.importlinter] with lint-imports)
 #   make lock         re-resolve requirements.lock after a change to pyproject.toml (pins kept;
 #                     UPGRADE=1 moves every package to the newest version the ranges allow)
 #   make test-latest  the suite against the newest resolvable versions, in .venv-latest (canary)
@@ -43,7 +44,6 @@ demo: $(STAMP)
 	$(BIN)/qolo demo
 
 test: $(STAMP)
-	$(BIN)/lint-imports
 	$(BIN)/python -m pytest -n 2 -q $(PYTEST_ARGS)
 
 bench: $(STAMP)
@@ -58,7 +58,6 @@ test-latest:
 	$(LATEST)/bin/python -m pip install --quiet --disable-pip-version-check uv
 	$(LATEST)/bin/uv pip install --quiet --python $(LATEST)/bin/python --upgrade -e ".[dev]"
 	$(LATEST)/bin/uv pip list --python $(LATEST)/bin/python
-	$(LATEST)/bin/lint-imports
 	$(LATEST)/bin/python -m pytest -n 2 -q $(PYTEST_ARGS)
 
 clean:

@@ -9,8 +9,8 @@ is faster).
 
 Inputs (see :mod:`experiments.bench_inputs`): frames recorded from the ``demo_crowd_follow``
 world (2 LIDARs × 360 or 720 beams, 10 people) for the perception stage, the tracker and the full
-step; the planners' own deterministic scenes (:mod:`pipeline.planning.bench_cases`); the
-controllers' closed loop on the ideal unicycle (:mod:`pipeline.control.bench_cases`); a 20-person
+step; the planners' own deterministic scenes (:mod:`experiments.tooling.planning_cases`); the
+controllers' closed loop on the ideal unicycle (:mod:`experiments.tooling.control_cases`); a 20-person
 world for the physics step, the LIDAR scan, the closed-loop real-time factor and rendering.
 
 Thesis-equivalent baselines (the ``baseline`` column):
@@ -348,7 +348,7 @@ def _bench_perception(rec, cfg: BenchConfig, res: Dict[str, Any]) -> None:
 
 
 def _bench_detectors(rec, cfg: BenchConfig, res: Dict[str, Any]) -> None:
-    from pipeline.perception import bench_cases as pbc
+    from experiments.tooling import perception_cases as pbc
     from pipeline.perception.scan_points import scans_to_points
 
     pts = tuple(scans_to_points(fr.scans, fr.robot.pose) for fr in rec.frames)
@@ -363,7 +363,7 @@ def _bench_detectors(rec, cfg: BenchConfig, res: Dict[str, Any]) -> None:
 
 def _bench_planning(cfg: BenchConfig, res: Dict[str, Any]) -> None:
     from pipeline.planning import PlannerConfig
-    from pipeline.planning import bench_cases as plc
+    from experiments.tooling import planning_cases as plc
     from pipeline.planning.planner import DSPlanner
     from pipeline.types import Obstacles, RobotState, Target
 
@@ -430,7 +430,7 @@ def _control_figure(config, cfg: BenchConfig) -> Dict[str, Any]:
 
 
 def _bench_control(cfg: BenchConfig, res: Dict[str, Any]) -> None:
-    from pipeline.control.bench_cases import CASES
+    from experiments.tooling.control_cases import CASES
     from pipeline.control.config import ControlConfig
 
     base = {

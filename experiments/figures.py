@@ -40,7 +40,7 @@ def _plt():
 
 def plot_run(run_dir: Path, out_dir: Path) -> List[Path]:
     """Figures of one run: scene path, inputs and derivatives, compute time per stage."""
-    from pipeline.control.figures import plot_control_run
+    from experiments.tooling.control_figures import plot_control_run
 
     traj_path = run_dir / "trajectory.npz"
     if not traj_path.is_file():
@@ -122,6 +122,6 @@ def write_figures(run_dir: Optional[Path], out_dir: Optional[Path]) -> List[Path
         if is_gain_grid_sweep(run_dir):
             return write_gain_grid_figure(run_dir, Path(out_dir) if out_dir else None)
         return plot_run(run_dir, Path(out_dir) if out_dir else run_dir / "figures")
-    from pipeline.planning.figures import plot_thesis_figures
+    from experiments.tooling.planning_figures import plot_thesis_figures
 
     return plot_thesis_figures(Path(out_dir) if out_dir else Path("figures"))

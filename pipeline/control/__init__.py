@@ -1,8 +1,8 @@
 """Low-level control (thesis ch. 6): from desired velocity to unicycle commands.
 
 Public API: :class:`ControlConfig` (+ sub-configs), :class:`Controller`, :func:`make_controller`,
-:func:`grid_search`.  Plots live in :mod:`pipeline.control.figures` (imports matplotlib lazily);
-benchmark cases in :mod:`pipeline.control.bench_cases`; an ideal unicycle in
+:func:`grid_search`.  Plots live in :mod:`experiments.tooling.control_figures` (imports matplotlib lazily);
+benchmark cases in :mod:`experiments.tooling.control_cases`; an ideal unicycle in
 :mod:`pipeline.control.unicycle` and a closed-loop helper in :mod:`pipeline.control.closed_loop`.
 
 Controllers (``ControlConfig.controller``):

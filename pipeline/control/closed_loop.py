@@ -1,7 +1,7 @@
 """Closed loop of a controller, a DS (any position → ξ̇ callable) and the ideal unicycle.
 
 Used by the figures, the benchmark cases and tests; returns a log of arrays (the format
-:func:`pipeline.control.figures.plot_control_run` reads).
+:func:`experiments.tooling.control_figures.plot_control_run` reads).
 """
 
 from __future__ import annotations

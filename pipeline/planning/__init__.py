@@ -9,7 +9,7 @@ Public API::
     cluster_reference_points(centers, axes, angles)       (pipeline.planning.reference_points)
     reference_compat.velocity(x, f, ellipses, gamma, tail_effect)
 
-Figures (matplotlib, imported lazily): ``pipeline.planning.figures.plot_thesis_figures``.
+Figures (matplotlib, imported lazily): ``experiments.tooling.planning_figures.plot_thesis_figures``.
 """
 
 from pipeline.planning.attractor import LocalAttractor, side_attractor

@@ -1,6 +1,6 @@
 """Synthetic LIDAR scenes for the perception tests (analytic ray–circle intersection with occlusion).
 
-The generator itself lives in ``pipeline.perception.synthetic`` (the bench uses it too); this
+The generator itself lives in ``experiments.tooling.synthetic_scans`` (the bench uses it too); this
 module adds the small scene helpers the tests share.
 """
 
@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pipeline.perception.synthetic import (  # noqa: F401  (re-exported for the tests)
+from experiments.tooling.synthetic_scans import (  # noqa: F401  (re-exported for the tests)
     FRONT_MOUNT,
     REAR_MOUNT,
     SyntheticCrowd,

@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 
 from pipeline.control import ControlConfig, make_controller
-from pipeline.control.bench_cases import CASES, make_callable, run_case
+from experiments.tooling.control_cases import CASES, make_callable, run_case
 from pipeline.control.closed_loop import moving_attractor_ds, run_closed_loop
 from pipeline.control.stabilized_feedback import grid_search, simulate_to_pose
 
 
 def test_plot_control_run_writes_thesis_style_figures(tmp_path):
-    from pipeline.control.figures import plot_control_run, plot_grid_search
+    from experiments.tooling.control_figures import plot_control_run, plot_grid_search
 
     ctl = make_controller(ControlConfig(controller="bounded_mpc"))
     log = run_closed_loop(ctl, moving_attractor_ds(), duration_s=3.0,
@@ -50,7 +50,7 @@ def test_figures_module_does_not_import_matplotlib_eagerly():
     import subprocess
     import sys
 
-    code = ("import sys, pipeline.control, pipeline.control.figures, pipeline.control.bench_cases;"
+    code = ("import sys, pipeline.control, experiments.tooling.control_figures, experiments.tooling.control_cases;"
             "print('matplotlib' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"

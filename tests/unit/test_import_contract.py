@@ -1,37 +1,12 @@
-"""The architecture: pipeline never imports the simulator or the logging/rendering stack."""
+"""The architecture's import contract: the contracts of pyproject.toml ``[tool.importlinter]``
+(the one definition) hold, checked by import-linter (``lint-imports``)."""
 
-import ast
 import shutil
 import subprocess
 import sys
 from pathlib import Path
 
-import pytest
-
 ROOT = Path(__file__).resolve().parents[2]
-FORBIDDEN_IN_PIPELINE = {"mujoco", "rerun", "mediapy", "dm_control", "sim", "experiments"}
-
-
-def _imports(pkg):
-    for path in (ROOT / pkg).rglob("*.py"):
-        tree = ast.parse(path.read_text(), filename=str(path))
-        for node in ast.walk(tree):
-            if isinstance(node, ast.Import):
-                for a in node.names:
-                    yield path, a.name
-            elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-                yield path, node.module
-
-
-def test_pipeline_imports_no_simulator_rerun_or_mediapy():
-    bad = [(p, m) for p, m in _imports("pipeline") if m.split(".")[0] in FORBIDDEN_IN_PIPELINE]
-    assert not bad, bad
-
-
-def test_sim_imports_only_the_contracts_from_pipeline():
-    bad = [(p, m) for p, m in _imports("sim")
-           if (m.split(".")[0] == "pipeline" and m != "pipeline.types") or m.split(".")[0] == "experiments"]
-    assert not bad, bad
 
 
 def test_top_level_packages_are_ours():

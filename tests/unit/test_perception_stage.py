@@ -7,7 +7,7 @@ import pytest
 
 from pipeline.perception import METHODS, DetectionEvaluator, Perception, PerceptionConfig
 from pipeline.perception.enlargement import enlarge_radius
-from pipeline.perception.synthetic import SyntheticCrowd
+from experiments.tooling.synthetic_scans import SyntheticCrowd
 from pipeline.types import Obstacles, RobotState, Scan, Target
 from tests.unit.perception_synth import FOUR_PEOPLE, people, robot_at, scene, synth_scans
 
@@ -192,7 +192,7 @@ def test_walls_can_be_passed_on_as_static_untracked_ellipses():
 
 
 def test_bench_cases_give_timings_and_quality_per_method():
-    from pipeline.perception.bench_cases import detector_callables, make_case, run_bench
+    from experiments.tooling.perception_cases import detector_callables, make_case, run_bench
 
     case = make_case(n_beams=90, n_frames=6)
     calls = detector_callables(case)

@@ -10,15 +10,17 @@ import pytest
 
 def test_importing_planning_does_not_import_matplotlib():
     code = (
-        "import sys, pipeline.planning, pipeline.planning.figures, pipeline.planning.bench_cases;"
+        "import sys, pipeline.planning;"
         "bad = [m for m in ('matplotlib', 'mujoco', 'rerun', 'sim', 'experiments') if m in sys.modules];"
-        "assert not bad, bad"
+        "assert not bad, bad;"
+        "import experiments.tooling.planning_figures, experiments.tooling.planning_cases;"
+        "assert 'matplotlib' not in sys.modules"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
 
 
 def test_plot_thesis_figures_writes_png_files(tmp_path):
-    from pipeline.planning.figures import figure_specs, plot_thesis_figures
+    from experiments.tooling.planning_figures import figure_specs, plot_thesis_figures
 
     assert len(figure_specs()) >= 16
     paths = plot_thesis_figures(tmp_path, only=["fig5_06", "fig5_15"])

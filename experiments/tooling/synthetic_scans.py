@@ -7,7 +7,7 @@ from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
-from pipeline.perception.scan_points import sensor_world_pose
+from pipeline.types import sensor_world_pose
 from pipeline.types import PeopleDetections, RobotState, Scan
 
 __all__ = [

@@ -19,7 +19,7 @@ from pipeline.perception.lof import lof_inlier_mask
 from pipeline.perception.scan_points import scans_to_points
 from pipeline.perception.segmentation import detect_segments
 from pipeline.perception.stage import METHODS, Perception, PerceptionConfig
-from pipeline.perception.synthetic import CrowdFrame, SyntheticCrowd
+from experiments.tooling.synthetic_scans import CrowdFrame, SyntheticCrowd
 
 __all__ = ["BenchCase", "make_case", "detector_callables", "stage_callables", "quality", "time_callable",
            "run_bench"]

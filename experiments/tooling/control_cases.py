@@ -6,7 +6,7 @@ deterministic moving-attractor DS (:func:`~pipeline.control.closed_loop.moving_a
 (solver plus guard).  The thesis-like configuration (IPOPT, no warm start, N = 15) is in the same
 list (``thesis_baseline_*``) so results can be reported as ratios within one process.
 
-    from pipeline.control.bench_cases import CASES, run_case
+    from experiments.tooling.control_cases import CASES, run_case
     result = run_case(CASES["nmpc_velocity_N20"])          # dict: median_ms, p99_ms, failures …
     fn = make_callable("nmpc_velocity_N20"); fn()          # zero-argument callable
 """
