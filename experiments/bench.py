@@ -54,9 +54,7 @@ from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from pipeline.planning.baseline import loop_modulated_velocity
-from pipeline.planning.modulation import ModulationResult, ellipse_gamma, saturate
-from pipeline.planning.planner import DSPlanner
+from pipeline.planning.baseline import ThesisPlanner
 
 __all__ = [
     "BenchConfig",
@@ -232,33 +230,6 @@ def _result(ours: Dict[str, Any], base: Optional[Dict[str, Any]] = None, note: s
 
 
 # ---------------------------------------------------------------------------------- thesis stack
-class ThesisPlanner(DSPlanner):
-    """DSPlanner with the thesis's per-obstacle Python loop (Alg. 2 + 3) for the velocity.
-
-    Attractor handling, the target as obstacle and the §5.9 projection are the planner's own;
-    reference points are the obstacle centres (the thesis did not use the library update in
-    closed loop); the velocity is saturated as in Eq. 8.3.  For ``qolo bench`` only.
-    """
-
-    def _reference_points(self, arr, update):
-        return arr.centers.copy()
-
-    def _modulate(self, pts, f, arr, refs, xa):
-        if pts.shape[0] != 1 or not arr.n:
-            return super()._modulate(pts, f, arr, refs, xa)
-        obs = [
-            dict(center=arr.centers[k], axes=arr.axes[k], angle=float(arr.angles[k]), ref=refs[k],
-                 lin_vel=arr.velocities[k], ang_vel=float(arr.angular_velocities[k]))
-            for k in range(arr.n)
-        ]
-        with np.errstate(all="ignore"):
-            v = loop_modulated_velocity(pts[0], f[0], obs)
-        v = saturate(np.where(np.isfinite(v), v, 0.0).reshape(1, 2), self.config.max_speed_mps)
-        gamma, _, _ = ellipse_gamma(pts, arr.centers, arr.axes, arr.angles)
-        inside = np.array([bool(np.any(gamma[0] < 1.0))])
-        return ModulationResult(v, gamma, np.zeros_like(gamma), inside, np.ones_like(gamma, bool))
-
-
 def thesis_stack_config(ours, perception: str = "kmeans"):
     """The thesis configuration of a ``StackConfig``: K-means (or ``perception``, e.g. "gmm_lof") +
     linear-weight filter, IPOPT cold N = 15 (the loop modulation is put in by :func:`make_stack`)."""

@@ -10,6 +10,8 @@
   loop over pairs, an inexact boundary-sampling intersection test (``exact=False``) or an
   iterative optimisation of max(q1, q2) with scipy (``exact=True``), union-find in Python and the
   mean of the sampled intersection points as the shared reference point.
+* :class:`ThesisPlanner` — the DS planner with the velocity of :func:`loop_modulated_velocity`
+  and the obstacle centres as reference points: the thesis's planner in closed loop.
 """
 
 from __future__ import annotations
@@ -19,7 +21,10 @@ from typing import List, Tuple
 import numpy as np
 from scipy.optimize import minimize
 
-__all__ = ["loop_modulated_velocity", "sampling_reference_points"]
+from pipeline.planning.modulation import ModulationResult, ellipse_gamma, saturate
+from pipeline.planning.planner import DSPlanner
+
+__all__ = ["ThesisPlanner", "loop_modulated_velocity", "sampling_reference_points"]
 
 
 def _rot(theta: float) -> np.ndarray:
@@ -176,3 +181,31 @@ def sampling_reference_points(
         refs[members] = np.mean(cand, axis=0) if cand else centers[members[0]]
     _, labels = np.unique(labels, return_inverse=True)
     return refs, labels
+
+
+class ThesisPlanner(DSPlanner):
+    """DSPlanner with the thesis's per-obstacle Python loop (Alg. 2 + 3) for the velocity.
+
+    Attractor handling, the target as obstacle and the §5.9 projection are the planner's own;
+    reference points are the obstacle centres (the thesis did not use the library update in
+    closed loop); the velocity is saturated as in Eq. 8.3 (max_ds, the DS speed saturation).  The
+    thesis-configuration baseline ``qolo bench`` compares our planner with.
+    """
+
+    def _reference_points(self, arr, update):
+        return arr.centers.copy()
+
+    def _modulate(self, pts, f, arr, refs, xa):
+        if pts.shape[0] != 1 or not arr.n:
+            return super()._modulate(pts, f, arr, refs, xa)
+        obs = [
+            dict(center=arr.centers[k], axes=arr.axes[k], angle=float(arr.angles[k]), ref=refs[k],
+                 lin_vel=arr.velocities[k], ang_vel=float(arr.angular_velocities[k]))
+            for k in range(arr.n)
+        ]
+        with np.errstate(all="ignore"):
+            v = loop_modulated_velocity(pts[0], f[0], obs)
+        v = saturate(np.where(np.isfinite(v), v, 0.0).reshape(1, 2), self.config.max_speed_mps)
+        gamma, _, _ = ellipse_gamma(pts, arr.centers, arr.axes, arr.angles)
+        inside = np.array([bool(np.any(gamma[0] < 1.0))])
+        return ModulationResult(v, gamma, np.zeros_like(gamma), inside, np.ones_like(gamma, bool))

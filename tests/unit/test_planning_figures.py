@@ -5,7 +5,6 @@ from __future__ import annotations
 import subprocess
 import sys
 
-import pytest
 
 
 def test_importing_planning_does_not_import_matplotlib():
