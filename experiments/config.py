@@ -117,7 +117,7 @@ class SimSection:
 def derive_pipeline(pipeline: StackConfig, robot: RobotSpec, physics: PhysicsConfig) -> StackConfig:
     """The pipeline with the robot's limits, the control period and the deadline filled in.
 
-    The controllers' (and the go-to-goal baseline's) limits are ``robot.limits()``, their period
+    The controllers' limits are ``robot.limits()``, their period
     ``sim.physics.control_dt_s``, the solver deadline ``pipeline.deadline_ms`` and what it is judged
     on (``pipeline.deadline_clock``, ``pipeline.model_solve_ms``): one definition each, whatever
     the pipeline's standalone defaults are.
@@ -128,8 +128,7 @@ def derive_pipeline(pipeline: StackConfig, robot: RobotSpec, physics: PhysicsCon
                                   deadline_ms=pipeline.deadline_ms,
                                   deadline_clock=pipeline.deadline_clock,
                                   model_solve_ms=pipeline.model_solve_ms)
-    g2g = dataclasses.replace(pipeline.go_to_goal, limits=lim, dt_s=dt)
-    return dataclasses.replace(pipeline, control=control, go_to_goal=g2g)
+    return dataclasses.replace(pipeline, control=control)
 
 
 @dataclass(frozen=True)
@@ -187,11 +186,11 @@ def _check_scenario(sc: ScenarioConfig, source: str) -> None:
             dataset_path(sc.crowd.dataset)
         except ValueError as exc:
             raise ScenarioError(f"{source}: crowd.dataset: {exc}") from None
-    if sc.pipeline.controller == "go_to_goal":
+    if sc.pipeline.control.controller == "go_to_goal":
         bad = sorted(set(sc.faults.kinds()) & set(_CONTROLLER_FAULTS))
         if bad:
             raise ScenarioError(f"{source}: faults.{bad[0]}: needs an MPC or feedback controller "
-                                "(pipeline.controller = 'go_to_goal' has no fault-injection hooks)")
+                                "(pipeline.control.controller = 'go_to_goal' has no fault-injection hooks)")
 
 
 def parse_scenario(data: Dict[str, Any], source: str) -> ScenarioConfig:

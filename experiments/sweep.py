@@ -18,7 +18,7 @@ Sweep file (TOML; shipped ones in ``experiments/sweeps/``, resolvable by name)::
     pipeline.planning.max_speed_mps = { linspace = [0.3, 0.5, 3] }   # or { arange = [a, b, step] }
 
     [[cases]]                             # optional: explicit cells (zip), crossed with the grid
-    pipeline.controller = "go_to_goal"
+    pipeline.control.controller = "go_to_goal"
     [[cases]]
     pipeline.control.controller = "nmpc_velocity"
 

@@ -21,7 +21,6 @@ from typing import Any, Dict, Optional, Sequence
 import numpy as np
 
 from pipeline.control import ControlConfig, make_controller
-from pipeline.control.go_to_goal import GoToGoalConfig, GoToGoalController
 from pipeline.perception import Perception, PerceptionConfig
 from pipeline.perception.enlargement import enlarge_obstacles
 from pipeline.planning import DSPlanner, PlannerConfig
@@ -68,8 +67,8 @@ class StackConfig:
     """Configuration tree of the whole pipeline (thesis defaults beside each stage's code).
 
     ``perception_source``: "lidar" (the perception stage on the scans) or "ground_truth"
-    (obstacles and target from the simulator, for ablations).  ``controller``: None uses
-    ``control.controller``; "go_to_goal" selects the simple proportional baseline.
+    (obstacles and target from the simulator, for ablations).  The low-level controller is
+    ``control.controller`` (``make_controller``; "go_to_goal" is the simple proportional baseline).
     ``target_source``: "perception" (Alg. 13 on the people detections) or "ground_truth" (the
     thesis §8.1 "simulated target": known exactly; the LIDAR track on it is dropped from the
     obstacles within ``target_exclusion_m`` of its centre).
@@ -87,11 +86,9 @@ class StackConfig:
     target_source: str = "perception"
     target_exclusion_m: float = field(default=0.6, metadata={
         "range": "[0, 10]", "doc": "LIDAR tracks this close to a ground-truth target are dropped (m)"})
-    controller: Optional[str] = None
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
     planning: PlannerConfig = field(default_factory=PlannerConfig)
     control: ControlConfig = field(default_factory=ControlConfig)
-    go_to_goal: GoToGoalConfig = field(default_factory=GoToGoalConfig)
     deadline_ms: float = field(default=DEADLINE_MS, metadata={
         "range": "(0, inf)", "doc": "real-time budget of one step (ms); also the solver deadline"})
     deadline_clock: str = field(default="model", metadata={
@@ -114,8 +111,6 @@ class StackConfig:
             )
         if self.target_source not in TARGET_SOURCES:
             raise ValueError(f"target_source: must be one of {', '.join(TARGET_SOURCES)}")
-        if self.controller not in (None, "go_to_goal"):
-            raise ValueError("controller: must be 'go_to_goal' or omitted (then control.controller)")
         if not self.deadline_ms > 0:
             raise ValueError("deadline_ms: must be > 0")
         if self.deadline_clock not in DEADLINE_CLOCKS:
@@ -183,10 +178,7 @@ class Stack:
         self.goal_xy = None if goal_xy is None else np.asarray(goal_xy, dtype=float)
         self.perception = Perception(config.perception, seed=self.seed)
         self.planner = DSPlanner(config.planning)
-        if config.controller == "go_to_goal":
-            self.controller = GoToGoalController(config.go_to_goal)
-        else:
-            self.controller = make_controller(config.control)
+        self.controller = make_controller(config.control)
         self._last_cmd = Command(0.0, 0.0)
         self._logged: set = set()
         self.fault_counts: Dict[str, int] = {}
@@ -200,7 +192,7 @@ class Stack:
             "perception_method": getattr(c.perception, "method", None),
             "planner_mode": getattr(c.planning, "mode", None),
             "attractor": getattr(c.planning, "attractor", None),
-            "controller": c.controller or c.control.controller,
+            "controller": c.control.controller,
             "horizon": c.control.horizon,
             "solver": c.control.solver,
             "fault_counts": dict(self.fault_counts),

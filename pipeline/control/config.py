@@ -8,6 +8,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Tuple
 
+from pipeline.control.go_to_goal import GoToGoalConfig
 from pipeline.types import CONTROL_PERIOD_S, DEADLINE_CLOCKS, DEADLINE_MS, RobotLimits
 
 __all__ = [
@@ -25,7 +26,8 @@ __all__ = [
     "ControlConfig",
 ]
 
-CONTROLLERS = ("nmpc_velocity", "nmpc_position", "bounded_mpc", "stabilized_feedback", "flatness")
+CONTROLLERS = ("nmpc_velocity", "nmpc_position", "bounded_mpc", "stabilized_feedback", "flatness",
+               "go_to_goal")
 SOLVERS = ("fatrop", "ipopt", "rti")
 RTI_QP_SOLVERS = ("hpipm", "qrqp", "osqp", "proxqp")
 HEADING_METHODS = ("velocity", "target", "sigmoid")
@@ -203,7 +205,8 @@ class ControlConfig:
     """
 
     controller: str = field(default="nmpc_velocity", metadata={
-        "choices": CONTROLLERS, "doc": "the low-level controller (thesis ch. 6)"})
+        "choices": CONTROLLERS,
+        "doc": "the low-level controller (thesis ch. 6; go_to_goal: the proportional baseline)"})
     horizon: int = field(default=20, metadata={"range": "[1, inf)",
                                                "doc": "MPC horizon N (steps of the control period)"})
     # Set by whoever wires the pipeline to a robot (experiments/: the robot spec, the control
@@ -232,6 +235,7 @@ class ControlConfig:
     bounded_mpc: BoundedMpcConfig = BoundedMpcConfig()
     stabilized_feedback: StabilizedFeedbackConfig = StabilizedFeedbackConfig()
     flatness: FlatnessConfig = FlatnessConfig()
+    go_to_goal: GoToGoalConfig = GoToGoalConfig()
     faults: FaultInjection = FaultInjection()
 
     def __post_init__(self) -> None:

@@ -7,6 +7,7 @@ from typing import Protocol, runtime_checkable
 from pipeline.control.bounded_mpc import BoundedMpcController
 from pipeline.control.config import ControlConfig
 from pipeline.control.flatness import FlatnessController
+from pipeline.control.go_to_goal import GoToGoalController
 from pipeline.control.nmpc import NmpcPositionController, NmpcVelocityController
 from pipeline.control.stabilized_feedback import StabilizedFeedbackController
 from pipeline.types import Command, PlannerOutput, RobotState
@@ -36,4 +37,6 @@ def make_controller(config: ControlConfig = ControlConfig()) -> Controller:
         return StabilizedFeedbackController(config)
     if kind == "flatness":
         return FlatnessController(config)
+    if kind == "go_to_goal":
+        return GoToGoalController(config)
     raise ValueError(f"unknown controller {kind!r}")

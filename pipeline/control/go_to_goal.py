@@ -7,29 +7,33 @@ rate-limited at the acceleration limits (so the command is always feasible).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pipeline.types import CONTROL_PERIOD_S, Command, CommandStatus, PlannerOutput, RobotLimits, RobotState, wrap_angle
+from pipeline.types import Command, CommandStatus, PlannerOutput, RobotState, wrap_angle
+
+if TYPE_CHECKING:  # ControlConfig holds this controller's config
+    from pipeline.control.config import ControlConfig
 
 __all__ = ["GoToGoalConfig", "GoToGoalController"]
 
 
 @dataclass(frozen=True)
 class GoToGoalConfig:
-    """Gain of the heading error; the period and the limits are the robot's (set by the wiring)."""
+    """Gain of the heading error; the period and the limits are the control config's
+    (``ControlConfig.dt_s`` / ``limits``: the robot's)."""
 
     k_omega: float = 2.0
-    dt_s: float = field(default=CONTROL_PERIOD_S, metadata={"derived": "sim.physics.control_dt_s"})
-    limits: RobotLimits = field(default_factory=RobotLimits, metadata={"derived": "robot"})
 
 
 class GoToGoalController:
     """Proportional heading controller over the planner's desired velocity."""
 
-    def __init__(self, config: GoToGoalConfig = GoToGoalConfig()) -> None:
+    def __init__(self, config: "ControlConfig") -> None:
         self.config = config
+        self.k_omega = config.go_to_goal.k_omega
         self._prev = (0.0, 0.0)
 
     def reset(self) -> None:
@@ -47,7 +51,7 @@ class GoToGoalController:
             v_ref, w_ref = 0.0, 0.0
         else:
             err = float(wrap_angle(np.arctan2(xd[1], xd[0]) - pose[2]))
-            w_ref = cfg.k_omega * err
+            w_ref = self.k_omega * err
             v_ref = speed * max(np.cos(err), 0.0)
         v_ref, w_ref = lim.clip(v_ref, w_ref)
         dv, dw = lim.accel_max_mps2 * cfg.dt_s, lim.ang_accel_max_radps2 * cfg.dt_s

@@ -47,7 +47,7 @@ def test_run_is_reproduced_from_its_own_config_toml(tmp_path, capsys):
     ["--set", "pipeline.control.controller=nmpc_position"],
     ["--set", "pipeline.control.controller=bounded_mpc"],
     ["--set", "pipeline.control.controller=stabilized_feedback"],
-    ["--set", "pipeline.controller=go_to_goal"],
+    ["--set", "pipeline.control.controller=go_to_goal"],
 ])
 def test_robot_speed_limit_binds_every_command(tmp_path, capsys, controller):
     assert main(["run", "thesis_ch6_static_ellipses", "--out", str(tmp_path), "--quiet",

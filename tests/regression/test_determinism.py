@@ -18,7 +18,7 @@ SCENARIO = {
     "obstacles": [{"shape": "circle", "center": [2.5, -1.0], "radius_m": 0.3}],
     "sim": {"lidar": {"range_noise_std_m": 0.02}, "noise": {"pose_std": [0.03, 0.03, 0.04],
                                                               "input_frac": 0.05}},
-    "pipeline": {"controller": "go_to_goal", "planning": {"attractor": "goal"}},
+    "pipeline": {"control": {"controller": "go_to_goal"}, "planning": {"attractor": "goal"}},
 }
 
 

@@ -42,6 +42,7 @@ center = [2.0, 0.0]
 semi_axes = [0.7, 0.3]
 [pipeline]
 perception_source = "ground_truth"
+[pipeline.control]
 controller = "go_to_goal"
 [pipeline.planning]
 attractor = "goal"
@@ -100,7 +101,7 @@ def _episode_spec(tmp: Path) -> Path:
         scenarios = ["short.toml"]
         seeds = [0, 1]
         [grid]
-        pipeline.go_to_goal.k_omega = [1.0, 2.5]
+        pipeline.control.go_to_goal.k_omega = [1.0, 2.5]
         pipeline.planning.max_speed_mps = [0.3, 0.5]
         [objective]
         terms = { "motion.distance_cost" = 1.0, "motion.derivative_cost" = 1.0 }
@@ -186,7 +187,7 @@ def test_cases_list_and_array_index_keys(tmp_path):
         [grid]
         obstacles.0.center = [[2.0, 0.0], [3.0, 0.5]]
         [[cases]]
-        pipeline.controller = "go_to_goal"
+        pipeline.control.controller = "go_to_goal"
         [[cases]]
         pipeline.control.controller = "stabilized_feedback"
         pipeline.control.stabilized_feedback.k1 = 3.0
@@ -221,7 +222,7 @@ def test_local_2x2x2_table(local_2x2x2):
     assert len(res.executed) == 8 and not res.failed
     rows = read_csv_table(res.out_dir / "results.csv")
     assert len(rows) == 8 and all(r["status"] == "ok" for r in rows)
-    assert {"param.pipeline.go_to_goal.k_omega", "param.pipeline.planning.max_speed_mps",
+    assert {"param.pipeline.control.go_to_goal.k_omega", "param.pipeline.planning.max_speed_mps",
             "motion.distance_cost", "compute.step_ms.p99"} <= set(rows[0])
     groups = read_csv_table(res.out_dir / "groups.csv")
     assert len(groups) == 4 and all(g["n"] == "2" for g in groups)

@@ -38,7 +38,7 @@ def _run_bad(tmp_path, capsys, text):
         ("[pipeline.control]\ndt_s = 0.05", ("pipeline.control.dt_s", "sim.physics.control_dt_s")),
         ("[pipeline.control]\ndeadline_ms = 9", ("pipeline.control.deadline_ms", "pipeline.deadline_ms")),
         ("[pipeline.control.limits]\nv_max_mps = 1", ("pipeline.control.limits", "derived", "robot")),
-        ("[pipeline.go_to_goal]\ndt_s = 0.1", ("pipeline.go_to_goal.dt_s", "sim.physics.control_dt_s")),
+        ("[pipeline.control.go_to_goal]\nk_omega = 'x'", ("pipeline.control.go_to_goal.k_omega", "number")),
         ("[pipeline.planning]\nattractor = 'moon'", ("pipeline.planning", "attractor", "side")),
         ("[pipeline.planning]\nmax_speed_mps = nan", ("pipeline.planning.max_speed_mps", "finite")),
         ("[pipeline.perception.kmeans]\nn_clusters = 'ten'", ("pipeline.perception.kmeans.n_clusters", "integer")),
@@ -153,7 +153,7 @@ def test_faults_not_a_table(tmp_path, capsys):
 
 
 def test_faults_on_a_controller_without_hooks(tmp_path, capsys):
-    err = _run_bad(tmp_path, capsys, GOOD + "\n[pipeline]\ncontroller = 'go_to_goal'\n"
+    err = _run_bad(tmp_path, capsys, GOOD + "\n[pipeline.control]\ncontroller = 'go_to_goal'\n"
                    "[faults.solver]\nkind = 'fail'\n")
     assert "faults.solver" in err and "fault-injection hooks" in err
 

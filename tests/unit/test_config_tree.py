@@ -66,7 +66,6 @@ def test_controllers_take_the_robot_limits_period_and_deadline():
     assert (c.limits.v_max_mps, c.limits.omega_max_radps) == (0.4, 1.0)
     assert c.limits.accel_max_mps2 == sc.robot.accel_max_mps2
     assert c.dt_s == 0.1 and c.deadline_ms == 30.0
-    assert sc.pipeline.go_to_goal.limits == c.limits and sc.pipeline.go_to_goal.dt_s == 0.1
     # replacing the robot re-derives the controllers' limits
     sc2 = dataclasses.replace(sc, robot=dataclasses.replace(sc.robot, v_max_mps=0.7))
     assert sc2.pipeline.control.limits.v_max_mps == 0.7

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from pipeline.control import ControlConfig
 from pipeline.stack import Stack, StackConfig, sensor_blind
 from pipeline.types import RobotState, Scan
 
@@ -26,7 +27,8 @@ def test_sensor_blind_tells_free_space_from_a_failed_sensor(value, scans_present
 def test_open_space_keeps_driving_to_the_goal():
     from pipeline.planning import PlannerConfig
 
-    cfg = StackConfig(controller="go_to_goal", planning=PlannerConfig(attractor="goal"))
+    cfg = StackConfig(control=ControlConfig(controller="go_to_goal"),
+                      planning=PlannerConfig(attractor="goal"))
     stack = Stack(cfg, goal_xy=np.array([20.0, 0.0]))
     pose, v = np.zeros(3), 0.0
     for k in range(40):
@@ -40,7 +42,8 @@ def test_open_space_keeps_driving_to_the_goal():
 def test_all_nan_scans_brake_after_the_blind_timeout():
     from pipeline.planning import PlannerConfig
 
-    cfg = StackConfig(controller="go_to_goal", planning=PlannerConfig(attractor="goal"))
+    cfg = StackConfig(control=ControlConfig(controller="go_to_goal"),
+                      planning=PlannerConfig(attractor="goal"))
     stack = Stack(cfg, goal_xy=np.array([20.0, 0.0]))
     pose, v = np.zeros(3), 0.0
     for k in range(60):
