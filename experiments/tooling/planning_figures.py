@@ -188,7 +188,7 @@ def _fig_robot_shape(plt):
 def _fig_side_attractor(plt):
     from pipeline.planning.attractor import side_attractor
 
-    r_t = 0.3 + 0.4 + 0.2  # Fig. 5.17: r_robot = 0.4, ε_safe = 0.2 (Eq. 5.32)
+    r_t = 0.3 + 0.4 + 0.2  # Fig. 5.17: r_robot = 0.4, ε_safe = 0.2 (Eq. 5.32, enlarged obstacle axes)
     xt, vt = np.array([2.0, 0.0]), np.array([0.3, 0.0])
     xa = side_attractor(xt, vt / np.hypot(*vt), "right", r_t)
     fig, ax = plt.subplots(figsize=(7, 6))

@@ -72,7 +72,7 @@ def stabilized_feedback_law(
         gamma = float(wrap_angle(gamma))
     delta = gamma + eth  # not wrapped: bounding γ alone is the thesis fix (Test 2, Fig. 6.9)
     if abs(gamma) < gamma_eps:
-        return k1 * rho, k3 * delta  # Eq. 6.19
+        return k1 * rho, k3 * delta  # Eq. 6.19, feedback law for γ ≈ 0
     v = k1 * rho * np.cos(gamma)
     w = k2 * gamma + np.sin(gamma) * np.cos(gamma) / gamma * (gamma + k3 * delta)
     return float(v), float(w)

@@ -100,7 +100,7 @@ class LocalAttractor:
             radial = (xa - target_xy) / max(r_max, 1e-9)
             tangent = np.array([-radial[1], radial[0]])
             theta_dot_rep = float(tot @ tangent) / max(r_max, 1e-9)  # l. 18
-        theta_dot = -self.k_attr * self.theta_a + self.k_rep * theta_dot_rep  # Eq. 5.33
+        theta_dot = -self.k_attr * self.theta_a + self.k_rep * theta_dot_rep  # Eq. 5.33, angular spring of the local attractor
         theta_dot = float(np.clip(theta_dot, -self.max_theta_dot, self.max_theta_dot))  # l. 21
         theta = self.theta_a + dt * theta_dot  # l. 23
         if not np.isfinite(theta):

@@ -322,12 +322,12 @@ def modulated_field(
     safe_f = np.where(use_f, fnorm, 1.0)
     nf0 = np.where(use_f, fx / safe_f, alt0)
     nf1 = np.where(use_f, fy / safe_f, alt1)
-    kappa = np.arctan2(nf0 * v1 - nf1 * v0, nf0 * v0 + nf1 * v1)  # Eq. 5.21
-    kbar = np.sum(wn * kappa, axis=1, keepdims=True)  # Eq. 5.22
+    kappa = np.arctan2(nf0 * v1 - nf1 * v0, nf0 * v0 + nf1 * v1)  # Eq. 5.21, angle κ of each modulated velocity from f
+    kbar = np.sum(wn * kappa, axis=1, keepdims=True)  # Eq. 5.22, weighted mean angle
     ck = np.cos(kbar)
     sk = np.sin(kbar)
-    mag = np.sum(wn * mags, axis=1, keepdims=True)  # Eq. 5.18
-    out0 = mag * (ck * nf0 - sk * nf1)  # Eq. 5.23-5.24
+    mag = np.sum(wn * mags, axis=1, keepdims=True)  # Eq. 5.18, weighted mean magnitude
+    out0 = mag * (ck * nf0 - sk * nf1)  # Eq. 5.23-5.24, velocity from the mean angle
     out1 = mag * (sk * nf0 + ck * nf1)
     out = np.concatenate([out0, out1], axis=1)
 
@@ -497,9 +497,9 @@ def _modulate_point(x, f, centers, axes, angles, ref_points, velocities, angular
         else:
             sm = complex(np.dot(wn, vz))
             nf = sm / abs(sm) if abs(sm) > _TINY else 1.0 + 0.0j
-        kappa = np.angle(vz * nf.conjugate())  # Eq. 5.21
-        kbar = float(np.dot(wn, kappa))  # Eq. 5.22
-        out = float(np.dot(wn, mags)) * nf * complex(np.cos(kbar), np.sin(kbar))  # Eq. 5.23-5.24
+        kappa = np.angle(vz * nf.conjugate())  # Eq. 5.21, angle κ of each modulated velocity from f
+        kbar = float(np.dot(wn, kappa))  # Eq. 5.22, weighted mean angle
+        out = float(np.dot(wn, mags)) * nf * complex(np.cos(kbar), np.sin(kbar))  # Eq. 5.23-5.24, velocity from the mean angle
         if inside:
             if config.mode != "continuous":
                 k = int(np.argmin(np.where(inside_k, gamma, np.inf)))

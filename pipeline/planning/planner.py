@@ -208,7 +208,7 @@ class DSPlanner:
             va = np.zeros(2)
         if target_usable and cfg.target_as_obstacle:
             r_t = target.radius_m if np.isfinite(target.radius_m) else 0.3
-            r_t = max(r_t, 0.0) + cfg.robot_radius_m + cfg.safety_margin_m  # Eq. 8.1
+            r_t = max(r_t, 0.0) + cfg.robot_radius_m + cfg.safety_margin_m  # Eq. 8.1, enlarged target radius
             arr = ObstacleArrays(
                 np.vstack([arr.centers, xt]),
                 np.vstack([arr.axes, [r_t, r_t]]),
@@ -273,7 +273,7 @@ class DSPlanner:
         cfg = self.config
         if not cfg.enlarge_obstacles:
             return 0.0
-        return float(enlarged_axes(0.0, cfg.robot_radius_m, cfg.safety_margin_m))  # Eq. 5.32
+        return float(enlarged_axes(0.0, cfg.robot_radius_m, cfg.safety_margin_m))  # Eq. 5.32, enlarged obstacle axes
 
     def _reference_points(self, arr: ObstacleArrays, update: Optional[bool]) -> np.ndarray:
         update = self.config.update_reference_points if update is None else update
