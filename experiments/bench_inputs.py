@@ -18,7 +18,6 @@ import logging
 from dataclasses import dataclass
 from typing import Optional, Tuple
 
-
 from experiments.config import ScenarioConfig, load_scenario, resolve_scenario
 from experiments.episode import Episode
 from pipeline.types import PeopleDetections, RobotState, Scan
