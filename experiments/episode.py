@@ -168,7 +168,7 @@ class Episode:
         hooks: List[Hook] = []
         self.faults = None
         if sc.faults:
-            from experiments.faults import FaultInjector  # robustness runs only
+            from experiments.fault_injector import FaultInjector  # robustness runs only
 
             self.faults = FaultInjector(sc.faults, np.random.default_rng([seed, 2]),
                                         self.policy.stack if self.policy is not None else None,

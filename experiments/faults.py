@@ -1,11 +1,10 @@
 """Fault injection for robustness runs: sensor, detector, pose and compute faults.
 
-A scenario's ``[faults]`` table holds one sub-table (or an array of tables) per fault kind.  The
-:class:`FaultInjector` is the first hook of every ``experiments.episode.Episode`` of a scenario
-with faults: before the policy (``on_observation``) each fault active at that step edits the
-observation through its own :meth:`Fault.apply` (scans, people detections, pose estimate) or arms
-a compute fault in the stack; after the policy (``on_decision``) the injector counts the status of
-the command the faults produced.
+A scenario's ``[faults]`` table holds one sub-table (or an array of tables) per fault kind.  Each
+kind is a frozen dataclass (its parameters, validated on load) with its own ``apply()``: the
+observation with the fault applied (scans, people detections, pose estimate), or a compute fault
+armed in the stack.  ``experiments.fault_injector.FaultInjector``, the first hook of every
+``experiments.episode.Episode`` of a scenario with faults, calls them at the steps they hit.
 
 Every fault has the same timing parameters (:class:`FaultWindow`): it is *active* in
 ``[start_s, start_s + duration_s)``, repeated every ``period_s`` seconds when ``period_s > 0``;
@@ -56,12 +55,15 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any, Dict, List, Optional, Sequence, Tuple
+from typing import TYPE_CHECKING, Any, Dict, List, Sequence, Tuple
 
 import numpy as np
 
 from experiments.schema import CustomTable, ScenarioError, parse_dataclass, to_table
 from pipeline.types import PeopleDetections, RobotState, Scan, sensor_world_pose
+
+if TYPE_CHECKING:  # the injector passes itself and the fault's state to apply()
+    from experiments.fault_injector import FaultInjector, FaultState
 
 __all__ = [
     "FAULT_KINDS",
@@ -78,8 +80,6 @@ __all__ = [
     "DeadlineOverrunFault",
     "StageExceptionFault",
     "FaultsConfig",
-    "FaultInjector",
-    "FaultState",
     "parse_faults",
 ]
 
@@ -412,7 +412,7 @@ FAULT_KINDS: Dict[str, type] = {
     "stage_exception": StageExceptionFault,
 }
 
-_COMPUTE_KINDS = ("solver", "deadline_overrun", "stage_exception")
+COMPUTE_KINDS = ("solver", "deadline_overrun", "stage_exception")
 
 
 @dataclass(frozen=True)
@@ -466,52 +466,6 @@ def parse_faults(table: Any, source: str = "<memory>", where: str = "faults") ->
     return FaultsConfig(tuple(items))
 
 
-# ---------------------------------------------------------------------------------- stage proxy
-class _FaultyStage:
-    """Wraps a stack stage (perception, planner, controller): remembers its last output and raises
-    when armed.  Every other attribute is the wrapped stage's."""
-
-    def __init__(self, inner: Any, name: str) -> None:
-        self._inner = inner
-        self._name = name
-        self.armed = 0
-        self.last: Any = None
-
-    def __getattr__(self, item: str) -> Any:
-        return getattr(self._inner, item)
-
-    def step(self, *args: Any, **kwargs: Any) -> Any:
-        if self.armed > 0:
-            self.armed -= 1
-            raise RuntimeError(f"injected {self._name} exception")
-        out = self._inner.step(*args, **kwargs)
-        self.last = out
-        return out
-
-
-def _wrap_stage(stack: Any, attr: str) -> _FaultyStage:
-    cur = getattr(stack, attr)
-    if isinstance(cur, _FaultyStage):
-        return cur
-    proxy = _FaultyStage(cur, attr)
-    setattr(stack, attr, proxy)
-    return proxy
-
-
-# ---------------------------------------------------------------------------------- injector
-@dataclass
-class FaultState:
-    """Per-episode state of one configured fault: its windows, hits and what it froze or drew."""
-
-    kind: str
-    cfg: FaultWindow
-    window: int = -1
-    windows: int = 0
-    hits: int = 0
-    offset: Optional[np.ndarray] = None
-    frozen: Optional[Tuple[Scan, ...]] = None
-
-
 def _map_ranges(cfg, scans: Tuple[Scan, ...], edit) -> Tuple[Scan, ...]:
     """Scans of the fault's sensors with ``edit(ranges)`` applied in place to a copy of the ranges
     (empty scans and other sensors pass through unchanged)."""
@@ -536,121 +490,3 @@ def _scan_world_pose(scan: Scan, est: RobotState) -> np.ndarray:
     if scan.origin_pose is not None:
         return np.asarray(scan.origin_pose, float)
     return sensor_world_pose(est.pose, scan.mount_pose)
-
-
-class FaultInjector:
-    """The episode hook that applies the configured faults (deterministic given its ``rng``)."""
-
-    def __init__(self, config: FaultsConfig, rng: np.random.Generator, stack: Any = None,
-                 source: str = "<memory>") -> None:
-        self.config = config
-        self.rng = rng
-        self.states = [FaultState(kind, cfg) for kind, cfg in config.faults]
-        self.stack = stack
-        self._perception: Optional[_FaultyStage] = None
-        self.stage_proxies: Dict[str, _FaultyStage] = {}
-        self._pending: List[str] = []  # kinds hit at this step (outcome counted after the policy)
-        self.outcome: Dict[str, Dict[str, int]] = {}
-        self.perception_outcome: Dict[str, Dict[str, int]] = {}
-        self.nonfinite_commands = 0
-        self._truth: Any = None  # the ground truth of the previous step (missed_target)
-        kinds = {k for k, _ in config.faults}
-        needs_stack = kinds & {*_COMPUTE_KINDS, "missed_target"}
-        if self.stack is None:
-            if needs_stack:
-                raise ScenarioError(
-                    f"{source}: faults.{sorted(needs_stack)[0]}: needs the pipeline stack policy")
-            return
-        self._perception = _wrap_stage(self.stack, "perception")
-        ctrl = self.stack.controller
-        if "solver" in kinds or "deadline_overrun" in kinds:
-            if not all(hasattr(ctrl, m) for m in ("inject_failure", "inject_nan", "inject_delay",
-                                                  "inject_exception")):
-                k = "solver" if "solver" in kinds else "deadline_overrun"
-                raise ScenarioError(
-                    f"{source}: faults.{k}: the configured controller "
-                    f"({type(ctrl).__name__}) has no fault-injection hooks"
-                )
-        for _, cfg in config.faults:
-            if isinstance(cfg, StageExceptionFault):
-                attr = {"perception": "perception", "planning": "planner",
-                        "control": "controller"}[cfg.stage]
-                self.stage_proxies[cfg.stage] = _wrap_stage(self.stack, attr)
-        if "perception" in self.stage_proxies:
-            self._perception = self.stage_proxies["perception"]
-
-    def target_estimate(self, t_s: float) -> Optional[np.ndarray]:
-        """The target's position now: the ground truth of the previous step moved on at its
-        velocity (the *real* person), else the perception stage's last estimate."""
-        tgt = self._truth.target() if self._truth is not None else None
-        if tgt is not None:
-            dt = t_s - float(tgt.t_s) if _finite(t_s) and _finite(float(tgt.t_s)) else 0.0
-            p = np.asarray(tgt.position, float) + np.asarray(tgt.velocity, float) * max(dt, 0.0)
-            if np.all(np.isfinite(p)):
-                return p
-        last = self._perception.last if self._perception is not None else None
-        tgt = getattr(last, "target", None)
-        if tgt is None:
-            return None
-        p = np.asarray(tgt.position, float)
-        return p if np.all(np.isfinite(p)) else None
-
-    # ------------------------------------------------------------------ episode hook
-    def on_observation(self, obs: Any) -> Any:
-        """The observation with every fault that hits this step applied, in configuration order."""
-        hit_kinds: List[str] = []
-        for st in self.states:
-            w = st.cfg.window_index(obs.t_s)
-            if w < 0:
-                st.window = -1
-                continue
-            if w != st.window:  # a new window opens
-                st.window = w
-                st.windows += 1
-                st.frozen = None
-                st.offset = None
-            if not (st.cfg.probability >= 1.0 or self.rng.random() < st.cfg.probability):
-                continue
-            st.hits += 1
-            hit_kinds.append(st.kind)
-            obs = st.cfg.apply(st, obs, self)
-        self._pending = hit_kinds
-        return obs
-
-    def on_decision(self, obs: Any, decision: Any) -> None:
-        """Count the status of the command (and of perception) at the steps a fault hit."""
-        self._truth = obs.ground_truth
-        pending, self._pending = self._pending, []
-        if not pending or self.stack is None:
-            return
-        cmd = decision.command
-        status = cmd.status.value
-        if not (math.isfinite(cmd.v_mps) and math.isfinite(cmd.omega_radps)):
-            self.nonfinite_commands += 1
-        last = self._perception.last if self._perception is not None else None
-        pstatus = getattr(last, "status", "n/a") if last is not None else "n/a"
-        for kind in pending:
-            d = self.outcome.setdefault(kind, {})
-            d[status] = d.get(status, 0) + 1
-            p = self.perception_outcome.setdefault(kind, {})
-            p[pstatus] = p.get(pstatus, 0) + 1
-
-    def on_step(self, record: Any) -> None:
-        """Nothing after the step: the outcome was counted in ``on_decision``."""
-
-    # ------------------------------------------------------------------ report
-    def summary(self) -> Dict[str, Any]:
-        """Per kind: windows, injected steps, command/perception status at those steps."""
-        kinds = sorted({st.kind for st in self.states})
-        injected = {k: sum(st.hits for st in self.states if st.kind == k) for k in kinds}
-        windows = {k: sum(st.windows for st in self.states if st.kind == k) for k in kinds}
-        stack_counts = dict(getattr(self.stack, "fault_counts", {}) or {})
-        return {
-            "kinds": kinds,
-            "injected_steps": injected,
-            "windows": windows,
-            "command_status": {k: dict(self.outcome.get(k, {})) for k in kinds},
-            "perception_status": {k: dict(self.perception_outcome.get(k, {})) for k in kinds},
-            "stack_fault_counts": stack_counts,
-            "nonfinite_commands": self.nonfinite_commands,
-        }

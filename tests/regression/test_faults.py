@@ -17,9 +17,9 @@ import numpy as np
 import pytest
 
 from experiments.config import load_scenario, resolve_scenario
+from experiments.fault_injector import FaultInjector
 from experiments.faults import (
     FalsePositivesFault,
-    FaultInjector,
     FaultsConfig,
     FrozenScanFault,
     LidarDropoutFault,
