@@ -251,12 +251,14 @@ class Obstacles:
     """
 
     center: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
-    velocity: Optional[np.ndarray] = None
-    axes_m: Optional[np.ndarray] = None
-    angle_rad: Optional[np.ndarray] = None
-    margin_m: Optional[np.ndarray] = None
-    track_id: Optional[np.ndarray] = None
-    angular_velocity_radps: Optional[np.ndarray] = None
+    # None (the default) is replaced by the field's default array in __post_init__: after
+    # construction every field is an array, which is the type the rest of the code sees.
+    velocity: np.ndarray = None  # type: ignore[assignment]
+    axes_m: np.ndarray = None  # type: ignore[assignment]
+    angle_rad: np.ndarray = None  # type: ignore[assignment]
+    margin_m: np.ndarray = None  # type: ignore[assignment]
+    track_id: np.ndarray = None  # type: ignore[assignment]
+    angular_velocity_radps: np.ndarray = None  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
         center = _frozen_array(self.center, (-1, 2), "Obstacles.center")

@@ -119,4 +119,5 @@ class DiffDrive:
         lin = data.qvel[self._qvel_adr : self._qvel_adr + 3]  # world frame for a free joint
         ang = data.qvel[self._qvel_adr + 3 : self._qvel_adr + 6]  # body frame
         v = float(lin[0] * np.cos(yaw) + lin[1] * np.sin(yaw))
-        return RobotState(t_s=float(data.time), pose=(q[0], q[1], yaw), twist=(v, ang[2]))
+        return RobotState(t_s=float(data.time), pose=np.array([q[0], q[1], yaw]),
+                          twist=np.array([v, ang[2]]))

@@ -70,7 +70,7 @@ class DetectionEvaluator:
         tc, tid = tc[okt], tid[okt]
         gv = None if gt_velocities is None else np.asarray(gt_velocities, float).reshape(-1, 2)[okg]
         tv = tracks.velocity if tracks is not None else np.zeros((0, 2))
-        if tv.shape[0] < tc.shape[0]:  # the target estimate appended above
+        if tv.shape[0] < tc.shape[0] and target_estimate is not None:  # appended above
             tv = np.concatenate([tv, target_estimate.velocity[None]])
         tv = tv[okt]
         gt, gid, vis = gt[okg], gid[okg], vis[okg]
@@ -79,7 +79,7 @@ class DetectionEvaluator:
         in_t = np.hypot(tc[:, 0] - rp[0], tc[:, 1] - rp[1]) <= self.analysis_rad_m
         relevant = vis & (np.hypot(gt[:, 0] - rp[0], gt[:, 1] - rp[1]) <= self.analysis_rad_m)
         rows = cols = np.zeros(0, np.int64)
-        d = None
+        d = np.zeros((0, 0))  # no matches without tracks and ground truth
         if tc.shape[0] and gt.shape[0]:
             d = np.hypot(tc[:, None, 0] - gt[None, :, 0], tc[:, None, 1] - gt[None, :, 1])
             cost = np.where(d <= self.match_radius_m, d, 1e6)

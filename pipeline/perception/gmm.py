@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
-from typing import Optional
+from typing import Any, Optional
 
 import numpy as np
 from sklearn.exceptions import ConvergenceWarning
@@ -139,8 +139,8 @@ class GMMDetector:
 
     def reset(self) -> None:
         self.walls = Detections.empty()  # emits no static segments (Detector protocol)
-        self.model = None
-        self.t_reset = None
+        self.model: Any = None  # the previous frame's GaussianMixture (warm start)
+        self.t_reset: Optional[float] = None
 
     def detect(self, sp, t_s: float, people) -> Detections:
         pts = sp.points if hasattr(sp, "points") else np.asarray(sp, float)

@@ -49,7 +49,7 @@ def fuse_centroids(centroids: np.ndarray, d_fuse_m: float = 0.7) -> Tuple[np.nda
     c = np.asarray(centroids, float).reshape(-1, 2)
     k = c.shape[0]
     link = np.full(k, -1, np.int64)
-    out = []
+    out: list = []
     d = np.hypot(c[:, None, 0] - c[None, :, 0], c[:, None, 1] - c[None, :, 1])
     for i in range(k):
         if link[i] >= 0:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
 
@@ -354,13 +355,14 @@ def detect_segments(sp: ScanPoints, cfg: SegmentationConfig = SegmentationConfig
     plab = seg_to_k[labels]
     use = plab >= 0
     pts, plab = p[use], plab[use]
-    w = cnt[kept]
+    w = cnt[kept].astype(float)  # point counts, as weights
     centers = c0[kept]
     # Merge pieces of the same object (seen by both LIDARs, or split by an occluder) and fit
     # them together.  Pass 1 merges on the initial guesses (the LIDAR duplicates), pass 2 on
     # the fitted centres (occlusion splits, whose guesses are off sideways); we refit only if
     # pass 2 merged something.
-    center = radius = rms = None
+    center: Optional[np.ndarray] = None
+    radius = rms = np.zeros(0)
     for _pass in range(2):
         k = centers.shape[0]
         if k > 1:
@@ -373,8 +375,8 @@ def detect_segments(sp: ScanPoints, cfg: SegmentationConfig = SegmentationConfig
         if ncomp < k:
             ccount = np.bincount(comp, weights=w, minlength=ncomp)
             cinit = np.stack([np.bincount(comp, weights=w * centers[:, 0], minlength=ncomp),
-                              np.bincount(comp, weights=w * centers[:, 1], minlength=ncomp)], axis=1)
-            cinit /= ccount[:, None]
+                              np.bincount(comp, weights=w * centers[:, 1], minlength=ncomp)],
+                             axis=1) / ccount[:, None]
             plab = comp[plab]
             w = ccount
         else:
@@ -382,6 +384,8 @@ def detect_segments(sp: ScanPoints, cfg: SegmentationConfig = SegmentationConfig
         center, radius, rms = fit_circles(pts, plab, ncomp, cinit, cfg)
         centers = center
     ccount = w
+    if center is None:  # no pass ran (range(2) always runs: keeps the type checker informed)
+        return Detections.empty()
     ok = (rms <= cfg.max_rms_m) & np.isfinite(center).all(axis=1) & np.isfinite(radius)
     return Detections.circles(center[ok], radius[ok], n_points=ccount[ok].astype(np.int64))
 

@@ -130,7 +130,7 @@ class TargetChooser:
         self._t_now = 0.0
         self._support: dict = {}
         self._hint_radius = self.config.hint_radius_m
-        self._t_search = None
+        self._t_search: Optional[float] = None
         self._others: dict = {}  # track id -> steps updated together with the seen target
         self._cand: dict = {}  # while lost: track id -> [consistent confirmations, inconsistent steps]
         self._suspects: set = set()  # track ids inconsistent with the lost target (see _reacquire)

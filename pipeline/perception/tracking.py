@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -112,7 +113,7 @@ class MultiTargetTracker:
 
     def reset(self) -> None:
         self._next_id = 0
-        self._t_last = None
+        self._t_last: Optional[float] = None
         n = 0
         self.ids = np.zeros(n, np.int64)
         self.pos = np.zeros((n, 2))

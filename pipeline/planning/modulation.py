@@ -61,7 +61,8 @@ _W_EPS = 1e-9  # weight regulariser of the continuous mode
 
 
 class ModulationResult(NamedTuple):
-    """Field at M points: ``velocity`` (M,2) saturated, ``gamma``/``weights`` (M,N), ``inside`` (M,)."""
+    """Field at M points: ``velocity`` (M,2) saturated, ``gamma``/``weights`` (M,N), ``inside`` (M,)
+    (for one point, :func:`modulated_velocity`: (2,), (N,) and a bool)."""
 
     velocity: np.ndarray
     gamma: np.ndarray
@@ -338,7 +339,7 @@ def modulated_field(
         k = np.argmin(score, axis=1)
         rows = np.arange(m)
         rep = np.stack([r0[rows, k], r1[rows, k]], axis=1) * config.inside_repulsion_speed_mps
-        if u0 is not None:
+        if u0 is not None and u1 is not None:  # set together
             rep = rep + np.stack([u0[rows, k], u1[rows, k]], axis=1)
         out = np.where(inside[:, None], rep, out)
     out = np.where(none_active[:, None] & ~inside[:, None], f, out)
@@ -377,8 +378,9 @@ def modulated_velocity(
         config,
         attractor,
     )
-    return ModulationResult(
-        res.velocity[0], res.gamma[0], res.weights[0], bool(res.inside[0]), res.active[0]
+    return ModulationResult(  # one point: ``inside`` is a bool (documented on the class)
+        res.velocity[0], res.gamma[0], res.weights[0], bool(res.inside[0]),  # type: ignore[arg-type]
+        res.active[0],
     )
 
 

@@ -168,9 +168,8 @@ class DSPlanner:
                 _log.debug("DSPlanner: non-finite robot position; commanding zero velocity")
             return self._zero(n_in, "fallback", np.zeros(2))
 
-        target_usable = (
-            target is not None and target.acquired and _finite_vec(target.position)
-        )
+        tgt = target if target is not None and target.acquired and _finite_vec(target.position) else None
+        target_usable = tgt is not None
         goal_ok = _finite_vec(goal_xy)
         # follow the target unless the goal mode has a goal (then the target is only an obstacle)
         target_ok = target_usable and (cfg.attractor != "goal" or not goal_ok)
@@ -178,19 +177,18 @@ class DSPlanner:
             return self._zero(n_in, "no_target", x)
 
         # obstacles, minus a perception copy of the target (same track id)
-        if obstacles is not None and target_usable and target.track_id >= 0 and n_in:
-            keep_mask = obstacles.track_id != target.track_id
-        else:
-            keep_mask = None
-        arr = obstacle_arrays(
-            obstacles if keep_mask is None else obstacles.select(keep_mask), self._extra_m()
-        )
+        keep_mask = None
+        kept = obstacles
+        if obstacles is not None and tgt is not None and tgt.track_id >= 0 and n_in:
+            keep_mask = obstacles.track_id != tgt.track_id
+            kept = obstacles.select(keep_mask)
+        arr = obstacle_arrays(kept, self._extra_m())
         if keep_mask is not None:
             arr.index = np.flatnonzero(keep_mask)[arr.index]
 
-        if target_usable:
-            xt = np.asarray(target.position, float)
-            vt = np.asarray(target.velocity, float)
+        if tgt is not None:
+            xt = np.asarray(tgt.position, float)
+            vt = np.asarray(tgt.velocity, float)
             vt = vt if _finite_vec(vt) else np.zeros(2)
         if target_ok:
             heading = heading_of(vt, self._heading if self._heading is not None else xt - x)
@@ -206,8 +204,8 @@ class DSPlanner:
         else:
             xa = np.asarray(goal_xy, float).reshape(2).copy()
             va = np.zeros(2)
-        if target_usable and cfg.target_as_obstacle:
-            r_t = target.radius_m if np.isfinite(target.radius_m) else 0.3
+        if tgt is not None and cfg.target_as_obstacle:
+            r_t = tgt.radius_m if np.isfinite(tgt.radius_m) else 0.3
             r_t = max(r_t, 0.0) + cfg.robot_radius_m + cfg.safety_margin_m  # Eq. 8.1, enlarged target radius
             arr = ObstacleArrays(
                 np.vstack([arr.centers, xt]),

@@ -14,6 +14,7 @@ from typing import Optional, Tuple
 import numpy as np
 
 from sim.crowd.orca import OrcaConfig, OrcaMotion
+from sim.pedestrians import MotionModel
 from sim.crowd.replay import ReplayMotion, dataset_path
 from sim.crowd.social_force import SocialForceConfig, SocialForceMotion
 from sim.crowd.spawn import (
@@ -49,7 +50,7 @@ def build_crowd(
     *,
     social_force: Optional[SocialForceConfig] = None,
     orca: Optional[OrcaConfig] = None,
-) -> Tuple[object, np.ndarray]:
+) -> Tuple[MotionModel, np.ndarray]:
     """The crowd's motion model (pedestrian rows ``first_index …``) and its radii (P,).
 
     ``spec`` picks the model and the layout (spawned with ``rng``, which the model keeps for
@@ -65,11 +66,11 @@ def build_crowd(
         p = starts.shape[0]
         cfg = replace(base, preferred_speed_mps=spec.preferred_speed_mps, on_goal=spec.on_goal)
         radii = np.full(p, spec.radius_m)
-        model = cls(first_index + np.arange(p), starts, goals, cfg, radii,
+        crowd = cls(list(range(first_index, first_index + p)), starts, goals, cfg, radii,
                     goal_region=spec.goal_region(), rng=rng)
-        return model, radii
+        return crowd, radii
     if spec.model == "replay":
-        model = ReplayMotion(
+        replay = ReplayMotion(
             None,
             dataset_path(spec.dataset, data_dir),
             dt_row_s=spec.dt_row_s,
@@ -79,6 +80,6 @@ def build_crowd(
             replace_pedestrian=spec.replace_pedestrian,
             max_pedestrians=spec.max_pedestrians,
         )
-        model.indices = first_index + np.arange(model.n_slots, dtype=np.int64)
-        return model, np.full(model.n_slots, spec.radius_m)
+        replay.indices = first_index + np.arange(replay.n_slots, dtype=np.int64)
+        return replay, np.full(replay.n_slots, spec.radius_m)
     raise ValueError(f"crowd.model: {spec.model!r}; expected one of {CROWD_MODELS}")

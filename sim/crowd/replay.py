@@ -127,7 +127,7 @@ class ReplayMotion:
                 raise ValueError(
                     f"replace_pedestrian: id {replace_pedestrian} not in {self.dataset_path.name}"
                 )
-            self._replaced = (t[sel] - self.time_offset_s, xy[sel] + self.origin_shift)
+            self._replaced: Optional[Tuple[np.ndarray, np.ndarray]] = (t[sel] - self.time_offset_s, xy[sel] + self.origin_shift)
             keep = ~sel
             t, ids, xy = t[keep], ids[keep], xy[keep]
         else:

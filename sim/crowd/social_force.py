@@ -45,7 +45,7 @@ from __future__ import annotations
 import logging
 import math
 from dataclasses import dataclass
-from typing import Tuple
+from typing import Optional, Tuple
 
 import numpy as np
 
@@ -172,7 +172,7 @@ def _norm2(d: np.ndarray) -> np.ndarray:
     return np.sqrt(dx * dx + dy * dy)
 
 
-def _unit(d: np.ndarray, dist: np.ndarray = None) -> Tuple[np.ndarray, np.ndarray]:
+def _unit(d: np.ndarray, dist: Optional[np.ndarray] = None) -> Tuple[np.ndarray, np.ndarray]:
     """Unit vectors of ``d`` (..., 2) and their norms (``dist``: the norms, if already known)."""
     if dist is None:
         dist = _norm2(d)

@@ -114,7 +114,8 @@ class CrowdSpec:
             hl = 0.5 * self.corridor_length_m
             hw = 0.5 * self.corridor_width_m - self.radius_m
             return (cx - hl, cy - hw, cx + hl, cy + hw)
-        return tuple(self.region)
+        x0, y0, x1, y1 = self.region
+        return (x0, y0, x1, y1)
 
 
 def crowd_count(spec: CrowdSpec) -> int:
