@@ -179,10 +179,10 @@ def test_perception_overlay_draws_scan_points_obstacles_and_target():
     kinds = [int(scn.geoms[i].type) for i in range(scn.ngeom)]
     spheres = kinds.count(int(mujoco.mjtGeom.mjGEOM_SPHERE))
     discs = kinds.count(int(mujoco.mjtGeom.mjGEOM_CYLINDER))
-    n_points = len(info.scan_points)
+    n_points = len(info["scan_points"])
     assert n_points > 0 and spheres >= min(n_points, 360) // 2  # subsampled scan returns
-    assert discs == len(info.obstacles)
-    assert info.target is not None and info.target.visible  # the target's marker is a sphere too
+    assert discs == len(info["obstacles"])
+    assert info["target"] is not None and info["target"].visible  # the target's marker is a sphere too
     _draw_perception(scn, None)  # no pipeline output: the overlay is cleared
     assert scn.ngeom == 0
     env.close()
