@@ -322,7 +322,7 @@ def _versions() -> Dict[str, str]:
 
 
 def write_baseline(path: Path, suite: Suite, values: Mapping[str, Any]) -> None:
-    from experiments.runner import atomic_write_text
+    from experiments.io import atomic_write_text
 
     doc = {
         "suite": suite.name,
@@ -382,7 +382,7 @@ def run_regress(suite: Suite, out_dir: Path, baseline: Optional[Path] = None, up
                 workers: Optional[int] = None, extra: Sequence[Tuple[str, Any]] = (),
                 progress: bool = False) -> RegressResult:
     """Run the suite; with ``update`` rewrite the baseline, else compare and write the report."""
-    from experiments.runner import atomic_write_text
+    from experiments.io import atomic_write_text
 
     base_path = Path(baseline or suite.baseline)
     base = None if update else read_baseline(base_path)  # a missing baseline fails before running
