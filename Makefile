@@ -1,7 +1,9 @@
 # Qolo testbed: the two commands of the README, each bootstrapping what it needs from the lock.
 #   make demo         create .venv if missing, install the locked set, run the demo scenario
-#   make test         same bootstrap, then the test suite (which checks the import contract of
+#   make test         same bootstrap, then the checks (ruff lint and format, mypy on pipeline/ and
+#                     sim/) and the test suite (which checks the import contract of
 #                     pyproject.toml [tool.importlinter] with lint-imports)
+#   make check        the lint, format and type checks alone; make fmt formats pipeline/ and sim/
 #   make lock         re-resolve requirements.lock after a change to pyproject.toml (pins kept;
 #                     UPGRADE=1 moves every package to the newest version the ranges allow)
 #   make test-latest  the suite against the newest resolvable versions, in .venv-latest (canary)
@@ -22,7 +24,7 @@ UV_PIN = $(shell sed -n 's/^uv==\([^ ]*\).*/\1/p' $(LOCK))
 COMPILE = pip compile pyproject.toml --extra dev --universal --python-version 3.11 \
           --generate-hashes --no-emit-package qolo-testbed --custom-compile-command "make lock"
 
-.PHONY: demo test bench install lock test-latest clean
+.PHONY: demo test check fmt bench install lock test-latest clean
 
 $(BIN)/python:
 	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "Python >= 3.11 is required (set PYTHON=...)")'
@@ -43,7 +45,19 @@ install: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/qolo demo
 
-test: $(STAMP)
+# Lint, format and type checks of pipeline/ and sim/ (configured in pyproject.toml).
+CHECKED = pipeline sim
+
+check: $(STAMP)
+	$(BIN)/ruff check $(CHECKED)
+	$(BIN)/ruff format --check $(CHECKED)
+	$(BIN)/mypy
+
+fmt: $(STAMP)
+	$(BIN)/ruff check --fix $(CHECKED)
+	$(BIN)/ruff format $(CHECKED)
+
+test: check
 	$(BIN)/python -m pytest -n 2 -q $(PYTEST_ARGS)
 
 bench: $(STAMP)
@@ -61,4 +75,4 @@ test-latest:
 	$(LATEST)/bin/python -m pytest -n 2 -q $(PYTEST_ARGS)
 
 clean:
-	rm -rf $(VENV) $(LATEST) runs .pytest_cache .hypothesis build *.egg-info
+	rm -rf $(VENV) $(LATEST) runs .pytest_cache .hypothesis .mypy_cache .ruff_cache build *.egg-info

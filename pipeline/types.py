@@ -232,7 +232,7 @@ class PeopleDetections:
         _set(self, "confidence", conf)
 
     @classmethod
-    def empty(cls, t_s: float = 0.0) -> "PeopleDetections":
+    def empty(cls, t_s: float = 0.0) -> PeopleDetections:
         return cls(t_s=t_s)
 
     def __len__(self) -> int:
@@ -284,11 +284,11 @@ class Obstacles:
         fill("angular_velocity_radps", self.angular_velocity_radps, (), 0.0)
 
     @classmethod
-    def empty(cls) -> "Obstacles":
+    def empty(cls) -> Obstacles:
         return cls()
 
     @classmethod
-    def circles(cls, center, radius_m, velocity=None, track_id=None, margin_m=None) -> "Obstacles":
+    def circles(cls, center, radius_m, velocity=None, track_id=None, margin_m=None) -> Obstacles:
         """Circles of radius ``radius_m`` (scalar or per obstacle)."""
         center = np.asarray(center, dtype=float).reshape(-1, 2)
         r = np.broadcast_to(np.asarray(radius_m, dtype=float), (center.shape[0],))
@@ -312,7 +312,7 @@ class Obstacles:
         """Bounding-circle radius of each obstacle (max semi-axis + margin)."""
         return np.max(self.axes_m, axis=1) + self.margin_m
 
-    def select(self, mask) -> "Obstacles":
+    def select(self, mask) -> Obstacles:
         """The subset of obstacles where ``mask`` (bool array or index array) selects."""
         fields = dict(
             center=self.center[mask],
@@ -328,7 +328,7 @@ class Obstacles:
         return Obstacles(**fields)
 
     @classmethod
-    def _owned(cls, **arrays) -> "Obstacles":
+    def _owned(cls, **arrays) -> Obstacles:
         """Construct from arrays the caller has just created and hands over (no copy).
 
         Validated like the constructor (shape, dtype, row count) and made read-only in place;
@@ -359,7 +359,7 @@ class Obstacles:
         return obj
 
     @staticmethod
-    def concatenate(items) -> "Obstacles":
+    def concatenate(items) -> Obstacles:
         items = [o for o in items if len(o) > 0]
         if not items:
             return Obstacles()
@@ -512,7 +512,7 @@ class Command:
         dt_s: float = CONTROL_PERIOD_S,
         limits: RobotLimits = RobotLimits(),
         message: str = "",
-    ) -> "Command":
+    ) -> Command:
         """A bounded brake: decelerate from the previous command at the acceleration limits."""
         v0, w0 = limits.clip(previous_v_mps, previous_omega_radps)
         dv = limits.accel_max_mps2 * dt_s

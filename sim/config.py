@@ -13,7 +13,6 @@ from pipeline.types import CONTROL_PERIOD_S, RobotLimits
 from sim.crowd.spawn import CrowdSpec
 from sim.pedestrians import PedestrianSpec
 
-
 __all__ = [
     "PhysicsConfig",
     "LidarConfig",

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 from typing import Tuple
 
 from pipeline.control.go_to_goal import GoToGoalConfig
-from pipeline.types import CONTROL_PERIOD_S, DEADLINE_CLOCKS, DEADLINE_MS, RobotLimits
+from pipeline.types import CONTROL_PERIOD_S, DEADLINE_MS, RobotLimits
 
 __all__ = [
     "CONTROLLERS",

@@ -31,7 +31,7 @@ class GoToGoalConfig:
 class GoToGoalController:
     """Proportional heading controller over the planner's desired velocity."""
 
-    def __init__(self, config: "ControlConfig") -> None:
+    def __init__(self, config: ControlConfig) -> None:
         self.config = config
         self.k_omega = config.go_to_goal.k_omega
         self._prev = (0.0, 0.0)

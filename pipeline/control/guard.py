@@ -31,7 +31,12 @@ import numpy as np
 
 from pipeline.control.config import ControlConfig
 from pipeline.types import (
-    Command, CommandStatus, PlannerOutput, RobotLimits, RobotState, clip_scalar,
+    Command,
+    CommandStatus,
+    PlannerOutput,
+    RobotLimits,
+    RobotState,
+    clip_scalar,
 )
 
 __all__ = ["RawSolution", "GuardedController", "rate_limit"]

@@ -58,11 +58,11 @@ class Detections:
         return int(self.center.shape[0])
 
     @classmethod
-    def empty(cls) -> "Detections":
+    def empty(cls) -> Detections:
         return cls()
 
     @classmethod
-    def circles(cls, center, radius_m, n_points=None) -> "Detections":
+    def circles(cls, center, radius_m, n_points=None) -> Detections:
         center = np.asarray(center, dtype=float).reshape(-1, 2)
         r = np.broadcast_to(np.asarray(radius_m, dtype=float), (center.shape[0],))
         npt = np.zeros(center.shape[0], np.int64) if n_points is None else n_points

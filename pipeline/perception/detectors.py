@@ -39,7 +39,7 @@ class Detector(Protocol):
     def detect(self, sp: ScanPoints, t_s: float, people: Optional[PeopleDetections]) -> Detections: ...
 
 
-def _no_shrink(config: "PerceptionConfig") -> float:
+def _no_shrink(config: PerceptionConfig) -> float:
     return 0.0
 
 
@@ -51,8 +51,8 @@ class DetectorSpec:
     sklearn/BLAS code worth pinning to one thread (``threaded``)."""
 
     config: type
-    factory: Callable[["PerceptionConfig", int], Detector]
-    shrink_m: Callable[["PerceptionConfig"], float] = _no_shrink
+    factory: Callable[[PerceptionConfig, int], Detector]
+    shrink_m: Callable[[PerceptionConfig], float] = _no_shrink
     threaded: bool = True
 
 
@@ -105,7 +105,7 @@ class _GMMApproachDetector:
         return detect_gmm_approach(sp.points, people.positions, self.approach, self.cfg, self.seed)
 
 
-def _enlargement_shrink(config: "PerceptionConfig") -> float:
+def _enlargement_shrink(config: PerceptionConfig) -> float:
     return config.robot_radius_m + config.safety_margin_m  # Eq. 7.30: r_robot + ε_safe
 
 
@@ -128,6 +128,6 @@ DETECTORS: Dict[str, DetectorSpec] = {
 }
 
 
-def make_detector(config: "PerceptionConfig", seed: int = 0) -> Detector:
+def make_detector(config: PerceptionConfig, seed: int = 0) -> Detector:
     """The stateful detector of ``config.method`` (validated against :data:`DETECTORS`)."""
     return DETECTORS[config.method].factory(config, seed)

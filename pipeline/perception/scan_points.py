@@ -54,7 +54,7 @@ class ScanPoints:
         return self.origins[self.sensor]
 
     @classmethod
-    def from_points(cls, points, origin=(0.0, 0.0)) -> "ScanPoints":
+    def from_points(cls, points, origin=(0.0, 0.0)) -> ScanPoints:
         """Wrap bare points ``[M,2]`` (one virtual sensor at ``origin``, no beam adjacency)."""
         pts = np.asarray(points, dtype=float).reshape(-1, 2)
         pts = pts[np.isfinite(pts).all(axis=1)]

@@ -14,7 +14,6 @@ from typing import Optional, Tuple
 import numpy as np
 
 from sim.crowd.orca import OrcaConfig, OrcaMotion
-from sim.pedestrians import MotionModel
 from sim.crowd.replay import ReplayMotion, dataset_path
 from sim.crowd.social_force import SocialForceConfig, SocialForceMotion
 from sim.crowd.spawn import (
@@ -25,6 +24,7 @@ from sim.crowd.spawn import (
     crowd_count,
     spawn_crowd,
 )
+from sim.pedestrians import MotionModel
 
 __all__ = [
     "CrowdSpec",

@@ -39,8 +39,8 @@ from typing import List, Tuple
 
 import numpy as np
 
-from sim.crowd.goal_seeking import GoalSeekingCrowd
 from sim.crowd.geometry import closest_point_on_segment
+from sim.crowd.goal_seeking import GoalSeekingCrowd
 from sim.pedestrians import CrowdContext
 
 __all__ = ["OrcaConfig", "OrcaMotion", "orca_velocities"]

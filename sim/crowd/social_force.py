@@ -267,7 +267,6 @@ class SocialForceMotion(GoalSeekingCrowd):
 
     def _acceleration(self, pos, vel, env, h) -> np.ndarray:
         cfg = self.config
-        n = pos.shape[0]
         fric_cap = 0.5 / h
         e, gdist, heading = self._heading(pos, vel)
         # "stop": slow down over the last metre so as not to oscillate around the goal.
