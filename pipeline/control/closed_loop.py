@@ -83,7 +83,7 @@ def run_closed_loop(
                       state_noise_sigma=state_noise_sigma)
     controller.reset()
     n = int(round(duration_s / dt_s))
-    log = {k: [] for k in ("t_s", "pose", "measured_pose", "xi_dot", "v", "omega", "solve_ms",
+    log: Dict[str, list] = {k: [] for k in ("t_s", "pose", "measured_pose", "xi_dot", "v", "omega", "solve_ms",
                            "status", "v_ref", "omega_ref", "attractor")}
     for i in range(n):
         t = i * dt_s

@@ -163,7 +163,7 @@ class GuardedController:
             elif judged_ms > self.config.deadline_ms:
                 reason = (f"overrun: {judged_ms:.2f} ms ({self.config.deadline_clock}) > "
                           f"deadline {self.config.deadline_ms:.2f} ms")
-        if not reason:
+        if not reason and raw is not None:  # (raw is None only with a reason)
             v, w = rate_limit(raw.v_mps, raw.omega_radps, prev, self.dt_s, self.limits)
             self._plan_states = raw.horizon_states
             self._plan_inputs = raw.horizon_inputs

@@ -48,7 +48,7 @@ from __future__ import annotations
 
 import logging
 import time
-from typing import Dict, Optional, Tuple
+from typing import Any, Dict, Optional, Tuple
 
 import casadi as ca
 import numpy as np
@@ -151,7 +151,7 @@ class NmpcProblem:
         p = ca.vertcat(s0, theta_ref, ref, weights)
         self._n_ref = int(ref.numel())
 
-        J = 0
+        J: Any = 0  # the cost, a CasADi SX expression
         R = []  # the same cost as weighted residuals, J = ‖R‖² (Gauss–Newton form for the RTI)
         sw = ca.sqrt(weights)
         sa = float(np.sqrt(accel_weight))
@@ -198,7 +198,7 @@ class NmpcProblem:
                 ubg += [np.inf] * NU if free else list(hj)
         w.append(S[N])
         self._w = ca.vertcat(*w)
-        nlp = {"x": self._w, "p": p, "f": J, "g": ca.vertcat(*g)}
+        nlp: Dict[str, Any] = {"x": self._w, "p": p, "f": J, "g": ca.vertcat(*g)}
         self.nlp = nlp
         self.n_w = int(self._w.numel())
         self.n_g = int(nlp["g"].numel())

@@ -233,7 +233,7 @@ def grid_search(
             if isinstance(c, (int, np.integer)):
                 todo.append((int(c), table[int(c)]))
             else:
-                todo.append((-1, tuple(float(x) for x in c)))
+                todo.append((-1, (float(c[0]), float(c[1]), float(c[2]))))  # (k1, k2, k3)
     rows = []
     for index, gains in todo:
         log = run_ds_scenario(gains, scenario, ds)
