@@ -127,7 +127,7 @@ class FaultInjector:
             if np.all(np.isfinite(p)):
                 return p
         last = self._perception.last if self._perception is not None else None
-        tgt = getattr(last, "target", None)
+        tgt = last.target if last is not None else None  # a PerceptionOutput
         if tgt is None:
             return None
         p = np.asarray(tgt.position, float)
@@ -166,7 +166,7 @@ class FaultInjector:
         if not (math.isfinite(cmd.v_mps) and math.isfinite(cmd.omega_radps)):
             self.nonfinite_commands += 1
         last = self._perception.last if self._perception is not None else None
-        pstatus = getattr(last, "status", "n/a") if last is not None else "n/a"
+        pstatus = last.status if last is not None else "n/a"
         for kind in pending:
             d = self.outcome.setdefault(kind, {})
             d[status] = d.get(status, 0) + 1
@@ -182,7 +182,7 @@ class FaultInjector:
         kinds = sorted({st.kind for st in self.states})
         injected = {k: sum(st.hits for st in self.states if st.kind == k) for k in kinds}
         windows = {k: sum(st.windows for st in self.states if st.kind == k) for k in kinds}
-        stack_counts = dict(getattr(self.stack, "fault_counts", {}) or {})
+        stack_counts = dict(self.stack.fault_counts) if self.stack is not None else {}
         return {
             "kinds": kinds,
             "injected_steps": injected,
