@@ -29,7 +29,7 @@ The fault injector of the scenario's ``[faults]`` (``experiments.faults``) is th
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Any, Dict, List, Optional, Protocol, Sequence, Tuple
 
 import numpy as np
@@ -294,7 +294,3 @@ def path_efficiency_summary(peds_per_step: list, n_peds: int) -> Dict[str, Any]:
         "tracks": int(eff.size),
     }
 
-
-def observation_with(obs: Observation, **changes: Any) -> Observation:
-    """``obs`` with some of its fields replaced (hooks return edited observations)."""
-    return replace(obs, **changes)
