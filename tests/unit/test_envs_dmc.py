@@ -13,6 +13,7 @@ from dm_env import test_utils
 from experiments.envs import dmc
 from experiments.envs.rewards import RewardConfig, RewardTracker
 from experiments.config import MetricsConfig
+from experiments.metrics import StepMeter
 from sim import constants as C
 from sim.robot import yaw_from_quat
 
@@ -218,13 +219,13 @@ def test_band_reward_is_dm_control_tolerance():
     band = metrics.band_m
 
     def band_term(margin, error):
-        tracker = RewardTracker(RewardConfig(band_margin_m=margin), metrics, 0.05, None, 0.3,
-                                (3.0, 6.0))
-        tracker.reset(np.zeros(3))
+        tracker = RewardTracker(RewardConfig(band_margin_m=margin), 0.05, 0.3, (3.0, 6.0), band)
+        tracker.reset(None)
         # a static target at the origin: its following point is (0, follow_offset_m) (left side)
         pose = np.array([0.0, metrics.follow_offset_m + error, 0.0])
-        out = tracker.step(pose, (0.0, 0.0), np.zeros((1, 2)), np.zeros((1, 2)), np.array([0.3]),
-                           np.array([True]), 0, np.zeros(0, int), np.zeros(0, int))
+        m = StepMeter(metrics).measure(pose, np.zeros((1, 2)), np.array([0.3]), np.array([True]),
+                                       0, np.zeros(2), np.zeros(0, int), np.zeros(0, int))
+        out = tracker.step(m, (0.0, 0.0))
         assert out.follow_error_m == pytest.approx(error)
         return out.terms["band"]
 
