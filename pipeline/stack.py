@@ -59,6 +59,8 @@ def sensor_blind(scans, perception_status: str) -> bool:
     if not scans:
         return True
     return all(s.n_beams == 0 or bool(np.all(np.isnan(s.ranges_m))) for s in scans)
+
+
 TARGET_SOURCES = ("perception", "ground_truth")
 
 
@@ -84,31 +86,52 @@ class StackConfig:
 
     perception_source: str = "lidar"
     target_source: str = "perception"
-    target_exclusion_m: float = field(default=0.6, metadata={
-        "range": "[0, 10]", "doc": "LIDAR tracks this close to a ground-truth target are dropped (m)"})
+    target_exclusion_m: float = field(
+        default=0.6,
+        metadata={
+            "range": "[0, 10]",
+            "doc": "LIDAR tracks this close to a ground-truth target are dropped (m)",
+        },
+    )
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
     planning: PlannerConfig = field(default_factory=PlannerConfig)
     control: ControlConfig = field(default_factory=ControlConfig)
-    deadline_ms: float = field(default=DEADLINE_MS, metadata={
-        "range": "(0, inf)", "doc": "real-time budget of one step (ms); also the solver deadline"})
-    deadline_clock: str = field(default="model", metadata={
-        "choices": DEADLINE_CLOCKS,
-        "doc": "what the deadline is judged on: 'model' (deterministic modelled compute time) or "
-               "'wall' (measured wall-clock: real-time emulation, results depend on machine load)"})
-    model_solve_ms: float = field(default=0.0, metadata={
-        "range": "[0, inf)", "doc": "modelled controller compute time per step with deadline_clock = 'model' (ms)"})
-    field_grid: int = field(default=9, metadata={"range": "[0, 64]",
-                                                 "doc": "n×n DS-field arrows in the recording"})
-    field_half_width_m: float = field(default=3.0, metadata={"range": "(0, 50]",
-                                                             "doc": "half width of that grid (m)"})
-    blind_timeout_s: float = field(default=0.5, metadata={
-        "range": "[0, 60]", "doc": "brake after this long without usable LIDAR data (s)"})
+    deadline_ms: float = field(
+        default=DEADLINE_MS,
+        metadata={
+            "range": "(0, inf)",
+            "doc": "real-time budget of one step (ms); also the solver deadline",
+        },
+    )
+    deadline_clock: str = field(
+        default="model",
+        metadata={
+            "choices": DEADLINE_CLOCKS,
+            "doc": "what the deadline is judged on: 'model' (deterministic modelled compute time) or "
+            "'wall' (measured wall-clock: real-time emulation, results depend on machine load)",
+        },
+    )
+    model_solve_ms: float = field(
+        default=0.0,
+        metadata={
+            "range": "[0, inf)",
+            "doc": "modelled controller compute time per step with deadline_clock = 'model' (ms)",
+        },
+    )
+    field_grid: int = field(
+        default=9, metadata={"range": "[0, 64]", "doc": "n×n DS-field arrows in the recording"}
+    )
+    field_half_width_m: float = field(
+        default=3.0, metadata={"range": "(0, 50]", "doc": "half width of that grid (m)"}
+    )
+    blind_timeout_s: float = field(
+        default=0.5,
+        metadata={"range": "[0, 60]", "doc": "brake after this long without usable LIDAR data (s)"},
+    )
 
     def __post_init__(self) -> None:
         if self.perception_source not in PERCEPTION_SOURCES:
-            raise ValueError(
-                f"perception_source: must be one of {', '.join(PERCEPTION_SOURCES)}"
-            )
+            raise ValueError(f"perception_source: must be one of {', '.join(PERCEPTION_SOURCES)}")
         if self.target_source not in TARGET_SOURCES:
             raise ValueError(f"target_source: must be one of {', '.join(TARGET_SOURCES)}")
         if not self.deadline_ms > 0:
@@ -171,8 +194,12 @@ class StepInfo:
 class Stack:
     """Perception → planning → control with a safety net around every stage."""
 
-    def __init__(self, config: StackConfig = StackConfig(), seed: int = 0,
-                 goal_xy: Optional[np.ndarray] = None) -> None:
+    def __init__(
+        self,
+        config: StackConfig = StackConfig(),
+        seed: int = 0,
+        goal_xy: Optional[np.ndarray] = None,
+    ) -> None:
         self.config = config
         self.seed = int(seed)
         self.goal_xy = None if goal_xy is None else np.asarray(goal_xy, dtype=float)
@@ -217,17 +244,24 @@ class Stack:
         self.fault_counts[kind] = self.fault_counts.get(kind, 0) + 1
         if kind not in self._logged:  # once per episode, not per step
             self._logged.add(kind)
-            log.warning("pipeline %s failed (%s: %s); using a safe fallback", kind,
-                        type(exc).__name__, exc)
+            log.warning(
+                "pipeline %s failed (%s: %s); using a safe fallback", kind, type(exc).__name__, exc
+            )
         return f"{kind}: {type(exc).__name__}: {exc}"
 
     def _brake(self, message: str) -> Command:
         lim = self.config.control.limits
-        return Command.brake(self._last_cmd.v_mps, self._last_cmd.omega_radps,
-                             dt_s=self.config.control.dt_s, limits=lim, message=message)
+        return Command.brake(
+            self._last_cmd.v_mps,
+            self._last_cmd.omega_radps,
+            dt_s=self.config.control.dt_s,
+            limits=lim,
+            message=message,
+        )
 
-    def _blind_guard(self, cmd: Command, perception_status: str, t_s: float,
-                     blind: bool) -> Command:
+    def _blind_guard(
+        self, cmd: Command, perception_status: str, t_s: float, blind: bool
+    ) -> Command:
         """Driving blind (:func:`sensor_blind`): brake after ``blind_timeout_s``, resume after.
 
         The blind time is measured on the step clock (a non-finite or backward clock counts one
@@ -246,8 +280,10 @@ class Stack:
             self._blind_on, self._blind_t = True, t
             if self._blind_s >= cfg.blind_timeout_s - 1e-9:
                 self.fault_counts["blind"] = self.fault_counts.get("blind", 0) + 1
-                msg = (f"driving blind: perception {perception_status} for {self._blind_s:.2f} s "
-                       f"(>= blind_timeout_s {cfg.blind_timeout_s:.2f} s); braking")
+                msg = (
+                    f"driving blind: perception {perception_status} for {self._blind_s:.2f} s "
+                    f"(>= blind_timeout_s {cfg.blind_timeout_s:.2f} s); braking"
+                )
                 if "blind" not in self._logged:  # once per episode, not per step
                     self._logged.add("blind")
                     log.warning("pipeline %s", msg)
@@ -293,8 +329,9 @@ class Stack:
                     [ground_truth.pedestrian_obstacles(), ground_truth.static_obstacles()]
                 )
                 pc = cfg.perception
-                obstacles = enlarge_obstacles(obstacles, pc.enlargement, pc.robot_radius_m,
-                                              pc.safety_margin_m)
+                obstacles = enlarge_obstacles(
+                    obstacles, pc.enlargement, pc.robot_radius_m, pc.safety_margin_m
+                )
                 target = ground_truth.target()
             else:
                 out = self.perception.step(scans, robot_state, people_detections, t_s)
@@ -321,9 +358,13 @@ class Stack:
                 raise FloatingPointError("non-finite desired velocity")
         except Exception as exc:
             errors.append(self._fault("planning", exc))
-            plan = PlannerOutput(xi_dot=np.zeros(2), attractor=robot_state.pose[:2]
-                                 if np.all(np.isfinite(robot_state.pose)) else np.zeros(2),
-                                 status="fallback")
+            plan = PlannerOutput(
+                xi_dot=np.zeros(2),
+                attractor=robot_state.pose[:2]
+                if np.all(np.isfinite(robot_state.pose))
+                else np.zeros(2),
+                status="fallback",
+            )
         t2 = time.perf_counter()
         # -- control
         try:
@@ -342,14 +383,24 @@ class Stack:
         v, w = lim.clip(cmd.v_mps, cmd.omega_radps)
         if (v, w) != (cmd.v_mps, cmd.omega_radps):
             cmd = dataclasses.replace(cmd, v_mps=v, omega_radps=w)
-        cmd = self._blind_guard(cmd, perception_status, t_s,
-                                cfg.perception_source == "lidar"
-                                and sensor_blind(scans, perception_status))
+        cmd = self._blind_guard(
+            cmd,
+            perception_status,
+            t_s,
+            cfg.perception_source == "lidar" and sensor_blind(scans, perception_status),
+        )
         if errors and cmd.status is CommandStatus.OK:  # a stage failed: say so in the command
-            cmd = dataclasses.replace(cmd, status=CommandStatus.FALLBACK,
-                                      message="; ".join([*errors, cmd.message]).strip("; "))
+            cmd = dataclasses.replace(
+                cmd,
+                status=CommandStatus.FALLBACK,
+                message="; ".join([*errors, cmd.message]).strip("; "),
+            )
         self._last_cmd = cmd
-        status = cmd.status.value if not errors else ("brake" if cmd.status is CommandStatus.BRAKE else "fallback")
+        status = (
+            cmd.status.value
+            if not errors
+            else ("brake" if cmd.status is CommandStatus.BRAKE else "fallback")
+        )
         fp = fv = None
         if with_field and cfg.field_grid > 0:
             try:

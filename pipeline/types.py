@@ -342,8 +342,14 @@ class Obstacles:
                 if name == "center":
                     return cls(**arrays)
                 continue
-            if (type(a) is not np.ndarray or a.dtype != dtype or a.ndim != 1 + len(tail)
-                    or a.shape[1:] != tail or a.base is not None or not a.flags.owndata):
+            if (
+                type(a) is not np.ndarray
+                or a.dtype != dtype
+                or a.ndim != 1 + len(tail)
+                or a.shape[1:] != tail
+                or a.base is not None
+                or not a.flags.owndata
+            ):
                 return cls(**arrays)
             if n is None:
                 n = a.shape[0]

@@ -51,13 +51,18 @@ class PhysicsConfig:
         _check(self.drive_dt_s >= self.timestep_s, "sim.physics.drive_dt_s", ">= timestep_s")
         _check(self.crowd_dt_s >= self.drive_dt_s, "sim.physics.crowd_dt_s", ">= drive_dt_s")
         _check(self.control_dt_s >= self.crowd_dt_s, "sim.physics.control_dt_s", ">= crowd_dt_s")
-        for big, small, key in ((self.drive_dt_s, self.timestep_s, "drive_dt_s"),
-                                (self.crowd_dt_s, self.drive_dt_s, "crowd_dt_s"),
-                                (self.control_dt_s, self.crowd_dt_s, "control_dt_s")):
+        for big, small, key in (
+            (self.drive_dt_s, self.timestep_s, "drive_dt_s"),
+            (self.crowd_dt_s, self.drive_dt_s, "crowd_dt_s"),
+            (self.control_dt_s, self.crowd_dt_s, "control_dt_s"),
+        ):
             ratio = big / small
-            _check(abs(ratio - round(ratio)) < 1e-6, f"sim.physics.{key}",
-                   "an integer multiple of the next finer period "
-                   "(timestep_s | drive_dt_s | crowd_dt_s | control_dt_s)")
+            _check(
+                abs(ratio - round(ratio)) < 1e-6,
+                f"sim.physics.{key}",
+                "an integer multiple of the next finer period "
+                "(timestep_s | drive_dt_s | crowd_dt_s | control_dt_s)",
+            )
 
     @property
     def physics_steps_per_drive_step(self) -> int:
@@ -99,12 +104,18 @@ class LidarConfig:
         _check(1 <= self.beams <= 8192, "sim.lidar.beams", "an integer in [1, 8192]")
         _check(0 < self.fov_rad <= 6.283185307179587, "sim.lidar.fov_rad", "in (0, 2π]")
         _check(0 < self.max_range_m <= 100, "sim.lidar.max_range_m", "in (0, 100] m")
-        _check(self.backend in ("multiray", "rangefinder"), "sim.lidar.backend",
-               "'multiray' or 'rangefinder'")
+        _check(
+            self.backend in ("multiray", "rangefinder"),
+            "sim.lidar.backend",
+            "'multiray' or 'rangefinder'",
+        )
         _check(self.range_noise_std_m >= 0, "sim.lidar.range_noise_std_m", ">= 0")
         _check(0 <= self.dropout_prob <= 1, "sim.lidar.dropout_prob", "in [0, 1]")
-        _check(set(self.enabled) <= {"front", "rear"}, "sim.lidar.enabled",
-               "a list drawn from 'front', 'rear'")
+        _check(
+            set(self.enabled) <= {"front", "rear"},
+            "sim.lidar.enabled",
+            "a list drawn from 'front', 'rear'",
+        )
 
     def angles(self):
         """Beam angles in the sensor frame (rad), centred on the sensor's x axis."""
@@ -151,22 +162,34 @@ class RobotSpec:
     """
 
     start: Tuple[float, float, float] = field(
-        default=(0.0, 0.0, 0.0), metadata={"doc": "start pose x, y (m), θ (rad)"})
-    mass_kg: float = field(default=53.0, metadata={"range": "[20, 300]",
-                                                   "doc": "53 empty, 120 with a user (kg)"})
+        default=(0.0, 0.0, 0.0), metadata={"doc": "start pose x, y (m), θ (rad)"}
+    )
+    mass_kg: float = field(
+        default=53.0, metadata={"range": "[20, 300]", "doc": "53 empty, 120 with a user (kg)"}
+    )
     v_max_mps: float = _lim(TABLE_6_1.v_max_mps, "(0, 10]", "forward speed limit (m/s)")
     v_min_mps: float = _lim(TABLE_6_1.v_min_mps, "[-10, 0]", "backward speed limit (m/s, <= 0)")
     omega_max_radps: float = _lim(TABLE_6_1.omega_max_radps, "(0, 20]", "turn rate limit (rad/s)")
-    accel_max_mps2: float = _lim(TABLE_6_1.accel_max_mps2, "(0, 50]",
-                                 "linear acceleration limit (m/s²)")
-    ang_accel_max_radps2: float = _lim(TABLE_6_1.ang_accel_max_radps2, "(0, 100]",
-                                       "angular acceleration limit (rad/s²)")
-    jerk_max_mps3: float = _lim(TABLE_6_1.jerk_max_mps3, "(0, 1000]",
-                                "linear jerk limit (m/s³; MPC jerk_limits only)")
-    ang_jerk_max_radps3: float = _lim(TABLE_6_1.ang_jerk_max_radps3, "(0, 1000]",
-                                      "angular jerk limit (rad/s³; MPC jerk_limits only)")
-    rate_limit: bool = field(default=True, metadata={
-        "doc": "acceleration limits on (false: speed limits only, drive and controllers)"})
+    accel_max_mps2: float = _lim(
+        TABLE_6_1.accel_max_mps2, "(0, 50]", "linear acceleration limit (m/s²)"
+    )
+    ang_accel_max_radps2: float = _lim(
+        TABLE_6_1.ang_accel_max_radps2, "(0, 100]", "angular acceleration limit (rad/s²)"
+    )
+    jerk_max_mps3: float = _lim(
+        TABLE_6_1.jerk_max_mps3, "(0, 1000]", "linear jerk limit (m/s³; MPC jerk_limits only)"
+    )
+    ang_jerk_max_radps3: float = _lim(
+        TABLE_6_1.ang_jerk_max_radps3,
+        "(0, 1000]",
+        "angular jerk limit (rad/s³; MPC jerk_limits only)",
+    )
+    rate_limit: bool = field(
+        default=True,
+        metadata={
+            "doc": "acceleration limits on (false: speed limits only, drive and controllers)"
+        },
+    )
 
     def __post_init__(self) -> None:
         _check(20 <= self.mass_kg <= 300, "robot.mass_kg", "in [20, 300] kg")
@@ -217,7 +240,9 @@ class ObstacleSpec:
     name: str = ""
 
     def __post_init__(self) -> None:
-        _check(self.shape in OBSTACLE_SHAPES, "obstacles.shape", f"one of {', '.join(OBSTACLE_SHAPES)}")
+        _check(
+            self.shape in OBSTACLE_SHAPES, "obstacles.shape", f"one of {', '.join(OBSTACLE_SHAPES)}"
+        )
         _check(self.radius_m > 0, "obstacles.radius_m", "> 0")
         _check(min(self.semi_axes) > 0, "obstacles.semi_axes", "two values > 0")
         _check(min(self.half_extents) > 0, "obstacles.half_extents", "two values > 0")
@@ -278,22 +303,34 @@ class RenderConfig:
         _check(self.width % 2 == 0, "render.width", "an even number of pixels")
         _check(self.height % 2 == 0, "render.height", "an even number of pixels")
         _check(1 <= self.fps <= 120, "render.fps", "in [1, 120]")
-        _check(self.camera in RENDER_CAMERAS, "render.camera",
-               "one of " + ", ".join(f"'{c}'" for c in RENDER_CAMERAS))
-        _check(self.layout in RENDER_LAYOUTS, "render.layout",
-               "one of " + ", ".join(f"'{c}'" for c in RENDER_LAYOUTS))
+        _check(
+            self.camera in RENDER_CAMERAS,
+            "render.camera",
+            "one of " + ", ".join(f"'{c}'" for c in RENDER_CAMERAS),
+        )
+        _check(
+            self.layout in RENDER_LAYOUTS,
+            "render.layout",
+            "one of " + ", ".join(f"'{c}'" for c in RENDER_LAYOUTS),
+        )
         if self.layout == "composite":
             _check(self.width >= 64, "render.width", ">= 64 for the composite layout")
         _check(1.0 <= self.map_span_m <= 200.0, "render.map_span_m", "in [1, 200] m")
         _check(0.0 <= self.trail_s <= 3600.0, "render.trail_s", "in [0, 3600] s")
         _check(0.5 <= self.chase_distance_m <= 50.0, "render.chase_distance_m", "in [0.5, 50] m")
-        _check(0.0 <= self.chase_pitch_deg <= 90.0, "render.chase_pitch_deg",
-               "in [0, 90] degrees below the horizon")
+        _check(
+            0.0 <= self.chase_pitch_deg <= 90.0,
+            "render.chase_pitch_deg",
+            "in [0, 90] degrees below the horizon",
+        )
         _check(0.0 <= self.chase_smoothing_s <= 10.0, "render.chase_smoothing_s", "in [0, 10] s")
         _check(0.0 <= self.occluder_alpha <= 1.0, "render.occluder_alpha", "in [0, 1]")
         _check(0 <= self.quality_crf <= 51, "render.quality_crf", "in [0, 51] (H.264 CRF)")
-        _check(self.encoder_preset in X264_PRESETS, "render.encoder_preset",
-               "one of " + ", ".join(X264_PRESETS))
+        _check(
+            self.encoder_preset in X264_PRESETS,
+            "render.encoder_preset",
+            "one of " + ", ".join(X264_PRESETS),
+        )
         _check(self.antialias_samples in (0, 2, 4, 8), "render.antialias_samples", "0, 2, 4 or 8")
 
 

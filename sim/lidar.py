@@ -95,8 +95,18 @@ class Lidar:
         rot = data.site_xmat[site_id].reshape(3, 3)
         vec = (self._local_dirs @ rot.T).ravel()
         mujoco.mj_multiRay(
-            self.model, data, pnt, vec, self._geomgroup, 1, -1,
-            self._geomid, self._dist, None, len(self.angles), self.config.max_range_m,
+            self.model,
+            data,
+            pnt,
+            vec,
+            self._geomgroup,
+            1,
+            -1,
+            self._geomid,
+            self._dist,
+            None,
+            len(self.angles),
+            self.config.max_range_m,
         )
         return self._dist.copy()
 

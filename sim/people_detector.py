@@ -92,8 +92,9 @@ class SimulatedPeopleDetector:
         tick = int(math.floor(float(t_s) * self.config.rate_hz + 1e-9))
         if self._last is not None and self._last_tick is not None and tick <= self._last_tick:
             last = self._last
-            return PeopleDetections(t_s=last.t_s, positions=last.positions,
-                                    confidence=last.confidence, fresh=False)
+            return PeopleDetections(
+                t_s=last.t_s, positions=last.positions, confidence=last.confidence, fresh=False
+            )
         self._last_tick = tick
         self._last = self._detect(float(t_s), robot_pose, positions, visible_mask)
         self.n_cycles += 1
@@ -134,8 +135,12 @@ class SimulatedPeopleDetector:
         fp_xy = pose[:2] + np.sqrt(r2)[:, None] * np.column_stack([np.cos(ang), np.sin(ang)])
 
         xy = np.vstack([true_xy, fp_xy])
-        conf = np.concatenate([np.full(truth.shape[0], cfg.true_confidence),
-                               np.full(n_fp, cfg.false_positive_confidence)])
+        conf = np.concatenate(
+            [
+                np.full(truth.shape[0], cfg.true_confidence),
+                np.full(n_fp, cfg.false_positive_confidence),
+            ]
+        )
         ids = np.concatenate([truth, np.full(n_fp, -1, dtype=np.int64)])
         order = rng.permutation(xy.shape[0])
         self.last_truth = ids[order]

@@ -69,8 +69,9 @@ class Visibility:
 class Renderer:
     """Renders RGB frames of a model/data pair with optional scan/track/horizon overlays."""
 
-    def __init__(self, model: mujoco.MjModel, config: RenderConfig,
-                 size: Optional[Tuple[int, int]] = None) -> None:
+    def __init__(
+        self, model: mujoco.MjModel, config: RenderConfig, size: Optional[Tuple[int, int]] = None
+    ) -> None:
         """``size`` (width, height) of the image; default the config's frame size."""
         check_egl()
         self.config = config
@@ -103,11 +104,19 @@ class Renderer:
         self._opt.geomgroup[:] = [1, 1, 1, 0, 0, 0]  # scene, robot visual, floor; no collision
         self._base = model.body(C.BASE_BODY).id
         self._root_dof = int(model.jnt_dofadr[model.joint(C.ROOT_JOINT).id])
-        self._robot_geoms = np.array([i for i in range(model.ngeom)
-                                      if model.geom_bodyid[i] == self._base and model.geom_group[i] == 1],
-                                     np.int64)
-        self._ped_geom = {model.geom(i).id: model.geom(i).bodyid[0] for i in range(model.ngeom)
-                          if model.geom(i).name.startswith("pedestrian_")}
+        self._robot_geoms = np.array(
+            [
+                i
+                for i in range(model.ngeom)
+                if model.geom_bodyid[i] == self._base and model.geom_group[i] == 1
+            ],
+            np.int64,
+        )
+        self._ped_geom = {
+            model.geom(i).id: model.geom(i).bodyid[0]
+            for i in range(model.ngeom)
+            if model.geom(i).name.startswith("pedestrian_")
+        }
         self._cam = mujoco.MjvCamera()
         self._cam.type = mujoco.mjtCamera.mjCAMERA_FREE
         self._yaw: Optional[float] = None
@@ -121,7 +130,7 @@ class Renderer:
         pos = data.xpos[self._base]
         R = data.xmat[self._base].reshape(3, 3)
         heading = float(np.arctan2(R[1, 0], R[0, 0]))
-        vel = data.qvel[self._root_dof:self._root_dof + 2]  # free joint: world-frame velocity
+        vel = data.qvel[self._root_dof : self._root_dof + 2]  # free joint: world-frame velocity
         # Behind the direction of travel (Qolo also drives backwards), else behind the heading.
         yaw = float(np.arctan2(vel[1], vel[0])) if np.hypot(*vel) > 0.15 else heading
         t = float(data.time)
@@ -178,8 +187,11 @@ class Renderer:
         z = np.where(z > 1e-6, z, np.nan)
         xn = (d @ right) * gc.frustum_near / z
         yn = (d @ up) * gc.frustum_near / z
-        half = gc.frustum_width if gc.frustum_width > 0 else \
-            0.5 * (gc.frustum_top - gc.frustum_bottom) * self.width / self.height
+        half = (
+            gc.frustum_width
+            if gc.frustum_width > 0
+            else 0.5 * (gc.frustum_top - gc.frustum_bottom) * self.width / self.height
+        )
         col = (xn - (gc.frustum_center - half)) / (2 * half) * self.width
         row = (gc.frustum_top - yn) / (gc.frustum_top - gc.frustum_bottom) * self.height
         return np.stack([col, row], axis=1)
@@ -197,11 +209,17 @@ class Renderer:
                         g.rgba[3] = alpha
         seen, _ = self._sight_lines(data, transparent)
         px = self._project(data.geom_xpos[self._robot_geoms])
-        inside = np.isfinite(px).all(1) & (px[:, 0] >= 0) & (px[:, 0] < self.width) \
-            & (px[:, 1] >= 0) & (px[:, 1] < self.height)
+        inside = (
+            np.isfinite(px).all(1)
+            & (px[:, 0] >= 0)
+            & (px[:, 0] < self.width)
+            & (px[:, 1] >= 0)
+            & (px[:, 1] < self.height)
+        )
         n = max(len(px), 1)
-        return Visibility(float(inside.sum() / n), float((seen & inside).sum() / n), px,
-                          len(transparent))
+        return Visibility(
+            float(inside.sum() / n), float((seen & inside).sum() / n), px, len(transparent)
+        )
 
     # ------------------------------------------------------------------ frames
     def render(
@@ -234,7 +252,9 @@ class Renderer:
         scn.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = int(self.config.shadows)
         self.last_visibility = self._apply_transparency(data)
         if self._grid:
-            _add_grid(scn, data.xpos[self._base][:2], int(np.ceil(1.2 * self.config.chase_distance_m)))
+            _add_grid(
+                scn, data.xpos[self._base][:2], int(np.ceil(1.2 * self.config.chase_distance_m))
+            )
         if self.config.overlays:
             if points is not None and len(points):
                 _add_markers(scn, points[:: max(1, len(points) // 400)], 0.03, [1, 0.1, 0.1, 1], z)
@@ -261,8 +281,12 @@ def _add_markers(scn, pts: np.ndarray, size: float, rgba: Sequence[float], z: fl
         if not np.all(np.isfinite(p)):
             continue
         mujoco.mjv_initGeom(
-            scn.geoms[scn.ngeom], mujoco.mjtGeom.mjGEOM_BOX, np.array([size, size, size]),
-            np.array([p[0], p[1], z]), np.eye(3).ravel(), np.asarray(rgba, np.float32),
+            scn.geoms[scn.ngeom],
+            mujoco.mjtGeom.mjGEOM_BOX,
+            np.array([size, size, size]),
+            np.array([p[0], p[1], z]),
+            np.eye(3).ravel(),
+            np.asarray(rgba, np.float32),
         )
         scn.ngeom += 1
 
@@ -272,14 +296,28 @@ def _add_grid(scn, centre: np.ndarray, half: int) -> None:
     x0, y0 = np.floor(centre).astype(int)
     lo, hi = -half, half
     for k in range(lo, hi + 1):
-        for a, b in (((x0 + k, y0 + lo), (x0 + k, y0 + hi)), ((x0 + lo, y0 + k), (x0 + hi, y0 + k))):
+        for a, b in (
+            ((x0 + k, y0 + lo), (x0 + k, y0 + hi)),
+            ((x0 + lo, y0 + k), (x0 + hi, y0 + k)),
+        ):
             if scn.ngeom >= scn.maxgeom:
                 return
             g = scn.geoms[scn.ngeom]
-            mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3),
-                                np.eye(3).ravel(), _GRID_RGBA)
-            mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_LINE, 1.5,
-                                 np.array([a[0], a[1], 0.002]), np.array([b[0], b[1], 0.002]))
+            mujoco.mjv_initGeom(
+                g,
+                mujoco.mjtGeom.mjGEOM_LINE,
+                np.zeros(3),
+                np.zeros(3),
+                np.eye(3).ravel(),
+                _GRID_RGBA,
+            )
+            mujoco.mjv_connector(
+                g,
+                mujoco.mjtGeom.mjGEOM_LINE,
+                1.5,
+                np.array([a[0], a[1], 0.002]),
+                np.array([b[0], b[1], 0.002]),
+            )
             scn.ngeom += 1
 
 
@@ -291,7 +329,9 @@ def _add_tube(scn, pts: np.ndarray, rgba: Sequence[float], z: float, radius: flo
     _add_connectors(scn, pts, rgba, z, mujoco.mjtGeom.mjGEOM_CAPSULE, radius)
 
 
-def _add_connectors(scn, pts: np.ndarray, rgba: Sequence[float], z: float, kind, width: float) -> None:
+def _add_connectors(
+    scn, pts: np.ndarray, rgba: Sequence[float], z: float, kind, width: float
+) -> None:
     col = np.asarray(rgba, np.float32)
     for a, b in zip(pts[:-1], pts[1:]):
         if scn.ngeom >= scn.maxgeom:

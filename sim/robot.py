@@ -16,7 +16,13 @@ from pipeline.types import RobotState
 from sim import constants as C
 from sim.config import NoiseConfig, RobotSpec
 
-__all__ = ["DiffDrive", "wheel_speeds", "unicycle_from_wheels", "yaw_from_quat", "footprint_segment"]
+__all__ = [
+    "DiffDrive",
+    "wheel_speeds",
+    "unicycle_from_wheels",
+    "yaw_from_quat",
+    "footprint_segment",
+]
 
 
 def wheel_speeds(v_mps: float, omega_radps: float) -> tuple:
@@ -119,5 +125,6 @@ class DiffDrive:
         lin = data.qvel[self._qvel_adr : self._qvel_adr + 3]  # world frame for a free joint
         ang = data.qvel[self._qvel_adr + 3 : self._qvel_adr + 6]  # body frame
         v = float(lin[0] * np.cos(yaw) + lin[1] * np.sin(yaw))
-        return RobotState(t_s=float(data.time), pose=np.array([q[0], q[1], yaw]),
-                          twist=np.array([v, ang[2]]))
+        return RobotState(
+            t_s=float(data.time), pose=np.array([q[0], q[1], yaw]), twist=np.array([v, ang[2]])
+        )

@@ -109,8 +109,9 @@ def _add_obstacle(spec: mujoco.MjSpec, i: int, ob: ObstacleSpec) -> None:
         g.alt.euler = [0.0, 0.0, yaw]
 
 
-def _add_pedestrian(spec: mujoco.MjSpec, i: int, radius: float, height: float, target: bool,
-                    collides: bool = True) -> None:
+def _add_pedestrian(
+    spec: mujoco.MjSpec, i: int, radius: float, height: float, target: bool, collides: bool = True
+) -> None:
     body = spec.worldbody.add_body()
     body.name = f"pedestrian_{i:03d}"
     body.mocap = True
@@ -139,23 +140,28 @@ def _scene_extent(spec: WorldSpec, starts: np.ndarray) -> Tuple[np.ndarray, floa
     if len(starts):
         pts.append(starts[np.all(np.isfinite(starts), axis=1)])
     for ob in spec.obstacles:
-        pts.append(np.array([ob.center, ob.start, ob.end], float) if ob.shape == "wall"
-                   else np.array([ob.center], float))
+        pts.append(
+            np.array([ob.center, ob.start, ob.end], float)
+            if ob.shape == "wall"
+            else np.array([ob.center], float)
+        )
     p = np.vstack(pts)
     lo, hi = p.min(axis=0) - 2.0, p.max(axis=0) + 2.0
     return 0.5 * (lo + hi), float(max(hi - lo))
 
 
 def build_model(
-    spec: WorldSpec, radii: np.ndarray, heights: np.ndarray, target_index: int,
-    starts: np.ndarray, collides: Optional[np.ndarray] = None,
+    spec: WorldSpec,
+    radii: np.ndarray,
+    heights: np.ndarray,
+    target_index: int,
+    starts: np.ndarray,
+    collides: Optional[np.ndarray] = None,
 ) -> mujoco.MjModel:
     """Compile the scene for ``spec`` with ``len(radii)`` pedestrians; refuse compile warnings."""
     ms = mujoco.MjSpec.from_file(str(C.SCENE_XML))
     ms.option.timestep = spec.physics.timestep_s
-    ms.option.integrator = getattr(
-        mujoco.mjtIntegrator, f"mjINT_{spec.physics.integrator.upper()}"
-    )
+    ms.option.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{spec.physics.integrator.upper()}")
     base = ms.body(C.BASE_BODY)
     base.mass = float(base.mass) + (spec.robot.mass_kg - 53.0)
     q = spec.robot.start
@@ -164,8 +170,14 @@ def build_model(
     for i, ob in enumerate(spec.obstacles):
         _add_obstacle(ms, i, ob)
     for i, r in enumerate(radii):
-        _add_pedestrian(ms, i, float(r), float(heights[i]), i == target_index,
-                        True if collides is None else bool(collides[i]))
+        _add_pedestrian(
+            ms,
+            i,
+            float(r),
+            float(heights[i]),
+            i == target_index,
+            True if collides is None else bool(collides[i]),
+        )
     if spec.lidar.backend == "rangefinder":
         add_rangefinder_ring(ms, spec.lidar)
     centre, extent = _scene_extent(spec, starts)
@@ -187,8 +199,14 @@ class World:
             from sim.crowd import corridor_walls
 
             walls = tuple(
-                ObstacleSpec(shape="wall", start=tuple(w[0]), end=tuple(w[1]), thickness_m=0.1,
-                             height_m=1.5, name=f"corridor_wall_{i}")
+                ObstacleSpec(
+                    shape="wall",
+                    start=tuple(w[0]),
+                    end=tuple(w[1]),
+                    thickness_m=0.1,
+                    height_m=1.5,
+                    name=f"corridor_wall_{i}",
+                )
                 for i, w in enumerate(corridor_walls(spec.crowd))
             )
             spec = dataclasses.replace(spec, obstacles=tuple(spec.obstacles) + walls)
@@ -205,7 +223,9 @@ class World:
         if spec.crowd is not None:
             from sim.crowd import build_crowd  # reactive crowds / replay (numpy only)
 
-            data_dir = Path(spec.data_dir) if spec.data_dir else None  # None: the shipped ETH/UCY files
+            data_dir = (
+                Path(spec.data_dir) if spec.data_dir else None
+            )  # None: the shipped ETH/UCY files
             crowd_model, crowd_radii = build_crowd(spec.crowd, len(radii), rng, data_dir)
             self.models.append(crowd_model)
             radii.extend(float(r) for r in crowd_radii)
@@ -222,8 +242,14 @@ class World:
         for m in self.models:
             self._pos[m.indices] = m.initial_positions()
         collides = [p.collides for p in scripted] + [True] * (self.n_peds - len(scripted))
-        self.model = build_model(spec, self.radii, self._heights, self.target_index, self._pos,
-                                 np.asarray(collides, dtype=bool))
+        self.model = build_model(
+            spec,
+            self.radii,
+            self._heights,
+            self.target_index,
+            self._pos,
+            np.asarray(collides, dtype=bool),
+        )
         self.data = mujoco.MjData(self.model)
         self.drive = DiffDrive(self.model, spec.robot, spec.noise)
         self.lidar = Lidar(self.model, spec.lidar)

@@ -83,12 +83,24 @@ class BoundedMpcQP:
         self.solver = osqp.OSQP()
         q0, l0, u0 = self._vectors(np.zeros(2), np.zeros(2))
         self.solver.setup(
-            self.P, q0, self.A, l0, u0, verbose=False, eps_abs=c.eps_abs, eps_rel=c.eps_rel,
-            max_iter=c.max_iter, warm_starting=True, polishing=False,
+            self.P,
+            q0,
+            self.A,
+            l0,
+            u0,
+            verbose=False,
+            eps_abs=c.eps_abs,
+            eps_rel=c.eps_rel,
+            max_iter=c.max_iter,
+            warm_starting=True,
+            polishing=False,
             # A wall-clock limit only in real-time emulation (it makes the result load-dependent);
             # osqp 1.x rejects 0, so "no limit" is 1000 s.
-            time_limit=(min(float(config.deadline_ms) / 1000.0, 1.0e3)
-                        if config.deadline_clock == "wall" else 1.0e3),
+            time_limit=(
+                min(float(config.deadline_ms) / 1000.0, 1.0e3)
+                if config.deadline_clock == "wall"
+                else 1.0e3
+            ),
         )
 
     def _vectors(self, x0: np.ndarray, x_ref: np.ndarray):
@@ -110,13 +122,16 @@ class BoundedMpcQP:
             self.solver.warm_start(x=guess)
         res = self.solver.solve(raise_error=False)
         status = str(res.info.status)
-        ok = res.info.status_val in (
-            osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE
-        ) and res.x is not None and np.all(np.isfinite(res.x))
+        ok = (
+            res.info.status_val
+            in (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
+            and res.x is not None
+            and np.all(np.isfinite(res.x))
+        )
         z = np.asarray(res.x, dtype=float) if res.x is not None else np.full(2 * self.N, np.nan)
         # ADMM meets the constraints to ~eps only: project onto the exact feasible set (clip the
         # accelerations, integrate with the speed box; a box clip never increases |ΔX|).
-        U = np.clip(np.stack([z[: self.N], z[self.N:]], axis=1), -self.acc, self.acc)
+        U = np.clip(np.stack([z[: self.N], z[self.N :]], axis=1), -self.acc, self.acc)
         X = np.empty((self.N + 1, 2))
         X[0] = x0
         for k in range(self.N):

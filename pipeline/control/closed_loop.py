@@ -19,7 +19,10 @@ DsFn = Callable[[np.ndarray, float], PlannerOutput]
 
 
 def moving_attractor_ds(
-    centre=(0.0, 0.0), radius_m: float = 3.0, omega_radps: float = 0.12, gain: float = 1.0,
+    centre=(0.0, 0.0),
+    radius_m: float = 3.0,
+    omega_radps: float = 0.12,
+    gain: float = 1.0,
     max_speed_mps: float = 0.8,
 ) -> DsFn:
     """A deterministic moving-reference DS: linear DS (Eq. 5.25) towards an attractor on a circle
@@ -40,7 +43,10 @@ def moving_attractor_ds(
 
 
 def straight_target_ds(
-    attractor0=(-0.45, 0.5), velocity=(0.3, 0.0), gain: float = 1.0, max_speed_mps: float = 0.5,
+    attractor0=(-0.45, 0.5),
+    velocity=(0.3, 0.0),
+    gain: float = 1.0,
+    max_speed_mps: float = 0.5,
 ) -> DsFn:
     """A target walking a straight line at constant velocity (§6.5.1: 0.3 m/s along +x): linear
     DS (Eq. 5.25) towards the attractor plus its feed-forward velocity (Eq. 5.29), saturated.
@@ -78,13 +84,32 @@ def run_closed_loop(
     pose (true), measured_pose, xi_dot, v, omega, solve_ms, status (str), and v_ref / omega_ref
     when the controller exposes ``last_reference`` (the bounded MPC's feedback-linearised input).
     """
-    sim = UnicycleSim(pose=start, dt_s=dt_s, integrator=integrator, rng=rng,
-                      input_noise_fraction=input_noise_fraction,
-                      state_noise_sigma=state_noise_sigma)
+    sim = UnicycleSim(
+        pose=start,
+        dt_s=dt_s,
+        integrator=integrator,
+        rng=rng,
+        input_noise_fraction=input_noise_fraction,
+        state_noise_sigma=state_noise_sigma,
+    )
     controller.reset()
     n = int(round(duration_s / dt_s))
-    log: Dict[str, list] = {k: [] for k in ("t_s", "pose", "measured_pose", "xi_dot", "v", "omega", "solve_ms",
-                           "status", "v_ref", "omega_ref", "attractor")}
+    log: Dict[str, list] = {
+        k: []
+        for k in (
+            "t_s",
+            "pose",
+            "measured_pose",
+            "xi_dot",
+            "v",
+            "omega",
+            "solve_ms",
+            "status",
+            "v_ref",
+            "omega_ref",
+            "attractor",
+        )
+    }
     for i in range(n):
         t = i * dt_s
         meas = sim.measured_pose()

@@ -26,8 +26,14 @@ __all__ = [
     "ControlConfig",
 ]
 
-CONTROLLERS = ("nmpc_velocity", "nmpc_position", "bounded_mpc", "stabilized_feedback", "flatness",
-               "go_to_goal")
+CONTROLLERS = (
+    "nmpc_velocity",
+    "nmpc_position",
+    "bounded_mpc",
+    "stabilized_feedback",
+    "flatness",
+    "go_to_goal",
+)
 SOLVERS = ("fatrop", "ipopt", "rti")
 RTI_QP_SOLVERS = ("hpipm", "qrqp", "osqp", "proxqp")
 HEADING_METHODS = ("velocity", "target", "sigmoid")
@@ -204,32 +210,45 @@ class ControlConfig:
     off by default).  ``max_iter`` bounds the solver's work so that an overrun is bounded.
     """
 
-    controller: str = field(default="nmpc_velocity", metadata={
-        "choices": CONTROLLERS,
-        "doc": "the low-level controller (thesis ch. 6; go_to_goal: the proportional baseline)"})
-    horizon: int = field(default=20, metadata={"range": "[1, inf)",
-                                               "doc": "MPC horizon N (steps of the control period)"})
+    controller: str = field(
+        default="nmpc_velocity",
+        metadata={
+            "choices": CONTROLLERS,
+            "doc": "the low-level controller (thesis ch. 6; go_to_goal: the proportional baseline)",
+        },
+    )
+    horizon: int = field(
+        default=20,
+        metadata={"range": "[1, inf)", "doc": "MPC horizon N (steps of the control period)"},
+    )
     # Set by whoever wires the pipeline to a robot (experiments/: the robot spec, the control
     # period sim.physics.control_dt_s and the step deadline pipeline.deadline_ms); the defaults
     # serve standalone use.
     dt_s: float = field(default=CONTROL_PERIOD_S, metadata={"derived": "sim.physics.control_dt_s"})
-    integrator: str = field(default="rk4", metadata={"choices": ("euler", "rk4"),
-                                                      "doc": "discretisation of the unicycle"})
-    solver: str = field(default="fatrop", metadata={"choices": SOLVERS,
-                                                    "doc": "solver of the nMPC"})
+    integrator: str = field(
+        default="rk4",
+        metadata={"choices": ("euler", "rk4"), "doc": "discretisation of the unicycle"},
+    )
+    solver: str = field(
+        default="fatrop", metadata={"choices": SOLVERS, "doc": "solver of the nMPC"}
+    )
     warm_start: bool = True
     deadline_ms: float = field(default=DEADLINE_MS, metadata={"derived": "pipeline.deadline_ms"})
     deadline_clock: str = field(default="model", metadata={"derived": "pipeline.deadline_clock"})
     model_solve_ms: float = field(default=0.0, metadata={"derived": "pipeline.model_solve_ms"})
     limits: RobotLimits = field(default=RobotLimits(), metadata={"derived": "robot"})
     jit: bool = False
-    max_iter: int = field(default=100, metadata={"range": "[1, inf)",
-                                                 "doc": "solver iteration cap (bounds overruns)"})
+    max_iter: int = field(
+        default=100, metadata={"range": "[1, inf)", "doc": "solver iteration cap (bounds overruns)"}
+    )
     tol: float = field(default=1e-6, metadata={"range": "(0, inf)", "doc": "solver tolerance"})
-    rti_qpsol: str = field(default="hpipm", metadata={"choices": RTI_QP_SOLVERS,
-                                                      "doc": "QP solver of the real-time iteration"})
-    rti_iterations: int = field(default=1, metadata={"range": "[1, inf)",
-                                                     "doc": "SQP steps per control step (rti)"})
+    rti_qpsol: str = field(
+        default="hpipm",
+        metadata={"choices": RTI_QP_SOLVERS, "doc": "QP solver of the real-time iteration"},
+    )
+    rti_iterations: int = field(
+        default=1, metadata={"range": "[1, inf)", "doc": "SQP steps per control step (rti)"}
+    )
     nmpc_velocity: NmpcVelocityConfig = NmpcVelocityConfig()
     nmpc_position: NmpcPositionConfig = NmpcPositionConfig()
     bounded_mpc: BoundedMpcConfig = BoundedMpcConfig()
@@ -266,4 +285,3 @@ class ControlConfig:
             raise ValueError("bounded_mpc.epsilon_m must be > 0")
         if self.flatness.n_step < 1:
             raise ValueError("flatness.n_step must be >= 1")
-

@@ -30,13 +30,19 @@ def cubic_path(pose_i, pose_f, k: float, s) -> Dict[str, np.ndarray]:
     xf, yf, thf = (float(c) for c in pose_f)
     s = np.asarray(s, dtype=float)
     out = {}
-    for name, qi, qf, ci, cf in (("x", xi, xf, np.cos(thi), np.cos(thf)),
-                                 ("y", yi, yf, np.sin(thi), np.sin(thf))):
+    for name, qi, qf, ci, cf in (
+        ("x", xi, xf, np.cos(thi), np.cos(thf)),
+        ("y", yi, yf, np.sin(thi), np.sin(thf)),
+    ):
         a = k * cf - 3.0 * qf
         b = k * ci + 3.0 * qi
-        out[name] = s ** 3 * qf - (s - 1) ** 3 * qi + a * s ** 2 * (s - 1) + b * s * (s - 1) ** 2
-        out[name + "_d"] = (3 * s ** 2 * qf - 3 * (s - 1) ** 2 * qi + a * (3 * s ** 2 - 2 * s)
-                            + b * (3 * s ** 2 - 4 * s + 1))
+        out[name] = s**3 * qf - (s - 1) ** 3 * qi + a * s**2 * (s - 1) + b * s * (s - 1) ** 2
+        out[name + "_d"] = (
+            3 * s**2 * qf
+            - 3 * (s - 1) ** 2 * qi
+            + a * (3 * s**2 - 2 * s)
+            + b * (3 * s**2 - 4 * s + 1)
+        )
         out[name + "_dd"] = 6 * s * qf - 6 * (s - 1) * qi + a * (6 * s - 2) + b * (6 * s - 4)
     out["theta"] = np.arctan2(out["y_d"], out["x_d"])  # Eq. 6.4, k = 0 (forward)
     return out
@@ -45,7 +51,7 @@ def cubic_path(pose_i, pose_f, k: float, s) -> Dict[str, np.ndarray]:
 def flat_inputs(path: Dict[str, np.ndarray], duration_s: float):
     """(v, ω) arrays of Eq. 6.5, 6.6 and 6.13 along a path from :func:`cubic_path`."""
     xd, yd, xdd, ydd = path["x_d"], path["y_d"], path["x_dd"], path["y_dd"]
-    sq = xd ** 2 + yd ** 2
+    sq = xd**2 + yd**2
     v_geo = np.sqrt(sq)
     with np.errstate(divide="ignore", invalid="ignore"):
         w_geo = np.where(sq > 1e-12, (ydd * xd - xdd * yd) / sq, 0.0)
@@ -79,5 +85,10 @@ class FlatnessController(GuardedController):
     def _solve(self, state, plan, t_s, prev) -> RawSolution:
         c = self.config.flatness
         states, inputs = plan_flat(state.pose, plan.xi_dot, self.dt_s, c.n_step, c.k)
-        return RawSolution(ok=True, v_mps=float(inputs[0, 0]), omega_radps=float(inputs[0, 1]),
-                           horizon_states=states, horizon_inputs=inputs)
+        return RawSolution(
+            ok=True,
+            v_mps=float(inputs[0, 0]),
+            omega_radps=float(inputs[0, 1]),
+            horizon_states=states,
+            horizon_inputs=inputs,
+        )

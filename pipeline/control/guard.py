@@ -143,13 +143,18 @@ class GuardedController:
             reason = f"exception: {exc}"
             if not self._warned:  # once per episode (reset), then debug
                 self._warned = True
-                _LOG.warning("%s: solve raised %r (further ones logged at debug level)", self.name, exc)
+                _LOG.warning(
+                    "%s: solve raised %r (further ones logged at debug level)", self.name, exc
+                )
             else:
                 _LOG.debug("%s: solve raised %r", self.name, exc)
             raw = None
         elapsed_ms = (time.perf_counter() - t0) * 1000.0
-        judged_ms = elapsed_ms if wall else self.config.model_solve_ms + (
-            delay_ms if fault == "delay" else 0.0)
+        judged_ms = (
+            elapsed_ms
+            if wall
+            else self.config.model_solve_ms + (delay_ms if fault == "delay" else 0.0)
+        )
         self._step_index += 1
 
         if raw is not None and not reason:
@@ -161,8 +166,10 @@ class GuardedController:
             elif not finite:
                 reason = f"non-finite solution {raw.message}".strip()
             elif judged_ms > self.config.deadline_ms:
-                reason = (f"overrun: {judged_ms:.2f} ms ({self.config.deadline_clock}) > "
-                          f"deadline {self.config.deadline_ms:.2f} ms")
+                reason = (
+                    f"overrun: {judged_ms:.2f} ms ({self.config.deadline_clock}) > "
+                    f"deadline {self.config.deadline_ms:.2f} ms"
+                )
         if not reason and raw is not None:  # (raw is None only with a reason)
             v, w = rate_limit(raw.v_mps, raw.omega_radps, prev, self.dt_s, self.limits)
             self._plan_states = raw.horizon_states
@@ -232,7 +239,10 @@ class GuardedController:
         self._plan_states = None
         _LOG.info("%s: brake: %s", self.name, reason)
         return Command.brake(
-            prev[0], prev[1], dt_s=self.dt_s, limits=self.limits,
+            prev[0],
+            prev[1],
+            dt_s=self.dt_s,
+            limits=self.limits,
             message=f"{reason}; no previous plan left, bounded brake",
         )
 

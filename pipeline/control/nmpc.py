@@ -56,7 +56,11 @@ import numpy as np
 from pipeline.control.config import GAIN_SETS, ControlConfig
 from pipeline.control.guard import GuardedController, RawSolution
 from pipeline.control.references import (
-    heading_reference, implied_direction, reference_positions, travel_direction, unwrap_near,
+    heading_reference,
+    implied_direction,
+    reference_positions,
+    travel_direction,
+    unwrap_near,
 )
 from pipeline.types import PlannerOutput, RobotLimits, RobotState
 
@@ -164,14 +168,20 @@ class NmpcProblem:
                 J += weights[0] * (S[k][0] - ref[2 * k]) ** 2
                 J += weights[1] * (S[k][1] - ref[2 * k + 1]) ** 2
                 J += weights[2] * (th - theta_ref) ** 2
-                R += [sw[0] * (S[k][0] - ref[2 * k]), sw[1] * (S[k][1] - ref[2 * k + 1]),
-                      sw[2] * (th - theta_ref)]
+                R += [
+                    sw[0] * (S[k][0] - ref[2 * k]),
+                    sw[1] * (S[k][1] - ref[2 * k + 1]),
+                    sw[2] * (th - theta_ref),
+                ]
             if k < N:
                 u = S[k][3:5] + dt * A[k]
                 if kind == "velocity":
                     J += weights[1] * (u[0] * ca.cos(th) - ref[0]) ** 2
                     J += weights[2] * (u[0] * ca.sin(th) - ref[1]) ** 2
-                    R += [sw[1] * (u[0] * ca.cos(th) - ref[0]), sw[2] * (u[0] * ca.sin(th) - ref[1])]
+                    R += [
+                        sw[1] * (u[0] * ca.cos(th) - ref[0]),
+                        sw[2] * (u[0] * ca.sin(th) - ref[1]),
+                    ]
                 J += weights[3] * u[0] ** 2 + weights[4] * u[1] ** 2
                 J += accel_weight * ca.sumsqr(A[k])
                 R += [sw[3] * u[0], sw[4] * u[1], sa * A[k][0], sa * A[k][1]]
@@ -266,16 +276,25 @@ class NmpcProblem:
         ref = ca.MX.sym("ref", self._n_ref)
         wts = ca.MX.sym("weights", 5)
         guess = ca.MX.sym("guess", self.n_w)
-        sol = self.solver(x0=guess, p=ca.vertcat(s0, th, ref, wts), lbx=self.lbx, ubx=self.ubx,
-                          lbg=self.lbg, ubg=self.ubg)
+        sol = self.solver(
+            x0=guess,
+            p=ca.vertcat(s0, th, ref, wts),
+            lbx=self.lbx,
+            ubx=self.ubx,
+            lbg=self.lbg,
+            ubg=self.ubg,
+        )
         stride = nx + NU
         w = sol["x"]
-        states = ca.horzcat(*[w[k * stride: k * stride + nx] for k in range(N + 1)])
-        accels = ca.horzcat(*[w[k * stride + nx: (k + 1) * stride] for k in range(N)])
+        states = ca.horzcat(*[w[k * stride : k * stride + nx] for k in range(N + 1)])
+        accels = ca.horzcat(*[w[k * stride + nx : (k + 1) * stride] for k in range(N)])
         inputs = states[3:5, :N] + self.dt * accels
         return ca.Function(
-            f"nmpc_{self.kind}_N{N}", [s0, th, ref, wts, guess], [inputs, states, accels],
-            ["state0", "theta_ref", "ref", "weights", "guess"], ["inputs", "states", "accels"],
+            f"nmpc_{self.kind}_N{N}",
+            [s0, th, ref, wts, guess],
+            [inputs, states, accels],
+            ["state0", "theta_ref", "ref", "weights", "guess"],
+            ["inputs", "states", "accels"],
         )
 
     # ------------------------------------------------------------------ layout helpers
@@ -287,7 +306,7 @@ class NmpcProblem:
         body = w[: N * stride].reshape(N, stride)
         body[:, :nx] = states[:N]
         body[:, nx:] = accels[:N]
-        w[N * stride:] = states[N]
+        w[N * stride :] = states[N]
         return w
 
     def unpack(self, w: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
@@ -297,7 +316,7 @@ class NmpcProblem:
         body = w[: N * stride].reshape(N, stride)
         states = np.empty((N + 1, nx))
         states[:N] = body[:, :nx]
-        states[N] = w[N * stride: N * stride + nx]
+        states[N] = w[N * stride : N * stride + nx]
         return states, body[:, nx:].copy()
 
     def initial_guess(self, state0: np.ndarray) -> np.ndarray:
@@ -307,8 +326,13 @@ class NmpcProblem:
         v, w = state0[3], state0[4]
         for k in range(self.N):
             x, y, th = states[k, :3]
-            states[k + 1, :5] = (x + self.dt * v * np.cos(th), y + self.dt * v * np.sin(th),
-                                 th + self.dt * w, v, w)
+            states[k + 1, :5] = (
+                x + self.dt * v * np.cos(th),
+                y + self.dt * v * np.sin(th),
+                th + self.dt * w,
+                v,
+                w,
+            )
         return self.pack(states, np.zeros((self.N, NU)))
 
     def shift(self, w_prev: np.ndarray, state0: np.ndarray) -> np.ndarray:
@@ -409,11 +433,21 @@ class _NmpcController(GuardedController):
     def __init__(self, config: ControlConfig, problem: Optional[NmpcProblem] = None) -> None:
         sub = config.nmpc_velocity if self.kind == "velocity" else config.nmpc_position
         self.problem = problem or NmpcProblem(
-            self.kind, config.horizon, config.dt_s, config.integrator, config.solver,
-            config.limits, config.max_iter, config.tol, config.jit, sub.accel_weight,
+            self.kind,
+            config.horizon,
+            config.dt_s,
+            config.integrator,
+            config.solver,
+            config.limits,
+            config.max_iter,
+            config.tol,
+            config.jit,
+            sub.accel_weight,
             sub.jerk_limits,
             config.deadline_ms / 1000.0 if config.deadline_clock == "wall" else None,
-            sub.jerk_scope, config.rti_qpsol, config.rti_iterations,
+            sub.jerk_scope,
+            config.rti_qpsol,
+            config.rti_iterations,
         )
         self._w_prev: Optional[np.ndarray] = None
         self._prev_prev: Optional[np.ndarray] = None
@@ -434,8 +468,9 @@ class _NmpcController(GuardedController):
     def _references(self, state: RobotState, plan: PlannerOutput) -> Tuple[float, np.ndarray]:
         raise NotImplementedError
 
-    def _direction(self, theta_ref: float, state0: np.ndarray,
-                   plan: PlannerOutput) -> Tuple[int, bool]:
+    def _direction(
+        self, theta_ref: float, state0: np.ndarray, plan: PlannerOutput
+    ) -> Tuple[int, bool]:
         """Sign restriction of v for this solve (0: free) and whether the robot is turning round."""
         return 0, False
 
@@ -444,8 +479,9 @@ class _NmpcController(GuardedController):
         state0 = np.concatenate([state.pose, prev])
         if self.problem.jerk:  # previous acceleration from the last two issued commands
             lim = self.config.limits
-            a_prev = (np.zeros(2) if self._prev_prev is None
-                      else (prev - self._prev_prev) / self.dt_s)
+            a_prev = (
+                np.zeros(2) if self._prev_prev is None else (prev - self._prev_prev) / self.dt_s
+            )
             a_max = np.array([lim.accel_max_mps2, lim.ang_accel_max_radps2])
             state0 = np.concatenate([state0, np.clip(a_prev, -a_max, a_max)])
         self._prev_prev = prev
@@ -478,26 +514,43 @@ class NmpcVelocityController(_NmpcController):
 
     def _weights(self) -> np.ndarray:
         g = GAIN_SETS[self.config.nmpc_velocity.gain_set]
-        return np.array([g.q_theta ** 2, g.q_vx ** 2, g.q_vy ** 2, g.r_v ** 2, g.r_omega ** 2])
+        return np.array([g.q_theta**2, g.q_vx**2, g.q_vy**2, g.r_v**2, g.r_omega**2])
 
     def _references(self, state, plan):
         c = self.config.nmpc_velocity
         theta_ref = heading_reference(
-            c.heading, state.pose, plan.xi_dot, plan.attractor_velocity, plan.attractor,
-            c.sigmoid_s, c.sigmoid_n, c.reverse_flip, c.min_speed_for_heading_mps,
+            c.heading,
+            state.pose,
+            plan.xi_dot,
+            plan.attractor_velocity,
+            plan.attractor,
+            c.sigmoid_s,
+            c.sigmoid_n,
+            c.reverse_flip,
+            c.min_speed_for_heading_mps,
         )
         return theta_ref, np.asarray(plan.xi_dot, dtype=float)
 
-    def _direction(self, theta_ref: float, state0: np.ndarray, plan: PlannerOutput) -> Tuple[int, bool]:
+    def _direction(
+        self, theta_ref: float, state0: np.ndarray, plan: PlannerOutput
+    ) -> Tuple[int, bool]:
         c = self.config.nmpc_velocity
         if not c.travel_direction:
             return 0, False
-        implied = implied_direction(plan.xi_dot, theta_ref, c.direction_margin_rad,
-                                    c.min_speed_for_heading_mps)
+        implied = implied_direction(
+            plan.xi_dot, theta_ref, c.direction_margin_rad, c.min_speed_for_heading_mps
+        )
         direction, self._direction_held = travel_direction(
-            implied, theta_ref, float(state0[2]), float(state0[3]),
-            float(np.hypot(*(state0[:2] - plan.attractor))), self._direction_held,
-            c.direction_trigger_rad, c.direction_at_rest_mps, c.direction_attractor_m)
+            implied,
+            theta_ref,
+            float(state0[2]),
+            float(state0[3]),
+            float(np.hypot(*(state0[:2] - plan.attractor))),
+            self._direction_held,
+            c.direction_trigger_rad,
+            c.direction_at_rest_mps,
+            c.direction_attractor_m,
+        )
         return direction, self._direction_held != 0
 
 
@@ -509,12 +562,27 @@ class NmpcPositionController(_NmpcController):
 
     def _weights(self) -> np.ndarray:
         c = self.config.nmpc_position
-        return np.array([c.q_x ** 2, c.q_y ** 2, c.q_theta ** 2, c.r_v ** 2, c.r_omega ** 2])
+        return np.array([c.q_x**2, c.q_y**2, c.q_theta**2, c.r_v**2, c.r_omega**2])
 
     def _references(self, state, plan):
         c = self.config.nmpc_position
-        theta_ref = heading_reference("velocity", state.pose, plan.xi_dot, None, None, 0, 0,
-                                      False, self.config.nmpc_velocity.min_speed_for_heading_mps)
-        p_ref = reference_positions(state.pose, plan.xi_dot, self.config.dt_s,
-                                    self.config.horizon + 1, c.reference, c.lookahead_steps)
+        theta_ref = heading_reference(
+            "velocity",
+            state.pose,
+            plan.xi_dot,
+            None,
+            None,
+            0,
+            0,
+            False,
+            self.config.nmpc_velocity.min_speed_for_heading_mps,
+        )
+        p_ref = reference_positions(
+            state.pose,
+            plan.xi_dot,
+            self.config.dt_s,
+            self.config.horizon + 1,
+            c.reference,
+            c.lookahead_steps,
+        )
         return theta_ref, p_ref

@@ -63,8 +63,17 @@ def sigmoid_heading(
     return float(wrap_angle(theta_target + w_mod * diff))
 
 
-def heading_reference(method: str, pose, xi_dot, target_velocity, attractor, s, n, reverse_flip,
-                      min_speed: float = 1e-3) -> float:
+def heading_reference(
+    method: str,
+    pose,
+    xi_dot,
+    target_velocity,
+    attractor,
+    s,
+    n,
+    reverse_flip,
+    min_speed: float = 1e-3,
+) -> float:
     """Dispatch over the three methods of §6.5 ("velocity" | "target" | "sigmoid")."""
     theta = float(pose[2])
     theta_mod = heading_from_velocity(xi_dot, theta, min_speed)
@@ -83,8 +92,9 @@ def unwrap_near(angle_rad: float, reference_rad: float) -> float:
     return float(reference_rad + wrap_angle(angle_rad - reference_rad))
 
 
-def implied_direction(xi_dot, theta_ref: float, margin_rad: float = 0.2,
-                      min_speed: float = 1e-3) -> int:
+def implied_direction(
+    xi_dot, theta_ref: float, margin_rad: float = 0.2, min_speed: float = 1e-3
+) -> int:
     """The direction of travel a heading reference implies for a DS velocity: +1 forward when ξ̇
     points within π/2 − ``margin_rad`` of ``theta_ref``, −1 beyond π/2 + ``margin_rad`` (the rule
     of the sigmoid heading's flip, Eq. 6.51–6.53), 0 in between or when ‖ξ̇‖ < ``min_speed``."""
@@ -96,10 +106,17 @@ def implied_direction(xi_dot, theta_ref: float, margin_rad: float = 0.2,
     return 1 if c > band else (-1 if c < -band else 0)
 
 
-def travel_direction(implied: int, theta_ref: float, heading_rad: float, v_prev: float,
-                     attractor_distance_m: float, held: int = 0,
-                     trigger_rad: float = 0.75 * np.pi, at_rest_mps: float = 0.05,
-                     attractor_m: float = 0.5) -> Tuple[int, int]:
+def travel_direction(
+    implied: int,
+    theta_ref: float,
+    heading_rad: float,
+    v_prev: float,
+    attractor_distance_m: float,
+    held: int = 0,
+    trigger_rad: float = 0.75 * np.pi,
+    at_rest_mps: float = 0.05,
+    attractor_m: float = 0.5,
+) -> Tuple[int, int]:
     """(direction imposed on this solve, direction held for the next): +1, −1 or 0 (free).
 
     The velocity cost of Eq. 6.48 is the same for (v, θ) and (−v, θ + π), and with the thesis
@@ -126,8 +143,9 @@ def travel_direction(implied: int, theta_ref: float, heading_rad: float, v_prev:
     return 0, 0
 
 
-def reference_positions(position, xi_dot, dt_s: float, n_stages: int, mode: str = "ramp",
-                        lookahead_steps: int = 1) -> np.ndarray:
+def reference_positions(
+    position, xi_dot, dt_s: float, n_stages: int, mode: str = "ramp", lookahead_steps: int = 1
+) -> np.ndarray:
     """Reference positions for stages 0..n_stages-1 (Eq. 6.31).
 
     "next_pose": every stage gets p + dt·ξ̇ (thesis);

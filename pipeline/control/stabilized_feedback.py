@@ -86,10 +86,12 @@ class StabilizedFeedbackController(GuardedController):
     def _solve(self, state, plan, t_s, prev) -> RawSolution:
         c = self.config.stabilized_feedback
         goal = _goal_from_ds(state.pose, plan.xi_dot, c.lookahead_s)
-        v, w = stabilized_feedback_law(state.pose, goal, (c.k1, c.k2, c.k3), c.bound_gamma,
-                                       c.gamma_eps)
-        return RawSolution(ok=True, v_mps=v, omega_radps=w,
-                           horizon_states=np.stack([state.pose, goal]))
+        v, w = stabilized_feedback_law(
+            state.pose, goal, (c.k1, c.k2, c.k3), c.bound_gamma, c.gamma_eps
+        )
+        return RawSolution(
+            ok=True, v_mps=v, omega_radps=w, horizon_states=np.stack([state.pose, goal])
+        )
 
 
 def _goal_from_ds(pose, xi_dot, lookahead_s: float) -> np.ndarray:
@@ -167,8 +169,9 @@ def linear_ds(goal, max_speed_mps: float = 0.5, gain: float = 1.0) -> Callable:
 
 def distance_cost(positions: np.ndarray, goal) -> float:
     """Σ_t ‖p_t − p_goal‖ (thesis §6.2.1, "Distance Cost")."""
-    return float(np.sum(np.linalg.norm(np.asarray(positions)[:, :2] - np.asarray(goal)[None, :2],
-                                       axis=1)))
+    return float(
+        np.sum(np.linalg.norm(np.asarray(positions)[:, :2] - np.asarray(goal)[None, :2], axis=1))
+    )
 
 
 def derivative_cost(v: np.ndarray, omega: np.ndarray, dt_s: float) -> float:
@@ -185,9 +188,13 @@ def run_ds_scenario(
     """Closed loop ideal unicycle + DS + stabilized feedback (saturated, not rate-limited)."""
     ds = ds if ds is not None else linear_ds(scenario.goal, scenario.max_speed_mps)
     rng = np.random.default_rng(scenario.seed)
-    sim = UnicycleSim(pose=scenario.start, dt_s=scenario.dt_s, rng=rng,
-                      input_noise_fraction=scenario.input_noise_fraction,
-                      state_noise_sigma=scenario.state_noise_sigma)
+    sim = UnicycleSim(
+        pose=scenario.start,
+        dt_s=scenario.dt_s,
+        rng=rng,
+        input_noise_fraction=scenario.input_noise_fraction,
+        state_noise_sigma=scenario.state_noise_sigma,
+    )
     n = int(round(scenario.duration_s / scenario.dt_s))
     poses, u = np.empty((n, 3)), np.empty((n, 2))
     for i in range(n):
@@ -237,14 +244,17 @@ def grid_search(
     rows = []
     for index, gains in todo:
         log = run_ds_scenario(gains, scenario, ds)
-        rows.append({
-            "index": index,
-            "k1": gains[0],
-            "k2": gains[1],
-            "k3": gains[2],
-            "distance_cost": distance_cost(log["pose"], scenario.goal),
-            "derivative_cost": derivative_cost(log["v"], log["omega"], scenario.dt_s),
-            "final_distance_m": float(np.hypot(*(log["pose"][-1, :2] - np.asarray(scenario.goal)))),
-        })
+        rows.append(
+            {
+                "index": index,
+                "k1": gains[0],
+                "k2": gains[1],
+                "k3": gains[2],
+                "distance_cost": distance_cost(log["pose"], scenario.goal),
+                "derivative_cost": derivative_cost(log["v"], log["omega"], scenario.dt_s),
+                "final_distance_m": float(
+                    np.hypot(*(log["pose"][-1, :2] - np.asarray(scenario.goal)))
+                ),
+            }
+        )
     return rows
-

@@ -66,8 +66,9 @@ class Detections:
         center = np.asarray(center, dtype=float).reshape(-1, 2)
         r = np.broadcast_to(np.asarray(radius_m, dtype=float), (center.shape[0],))
         npt = np.zeros(center.shape[0], np.int64) if n_points is None else n_points
-        return cls(center=center, axes_m=np.stack([r, r], axis=1), angle_rad=np.zeros(len(r)),
-                   n_points=npt)
+        return cls(
+            center=center, axes_m=np.stack([r, r], axis=1), angle_rad=np.zeros(len(r)), n_points=npt
+        )
 
 
 def cov_to_ellipse(cov: np.ndarray, scale: float = SQRT3, literal_thesis: bool = False):

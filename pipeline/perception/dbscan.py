@@ -31,8 +31,12 @@ def dbscan_labels(points: np.ndarray, cfg: DBSCANConfig = DBSCANConfig()) -> np.
     return DBSCAN(eps=cfg.eps_m, min_samples=cfg.min_samples).fit_predict(pts).astype(np.int64)
 
 
-def detect_dbscan(points: np.ndarray, viewpoints=None, cfg: DBSCANConfig = DBSCANConfig(),
-                  seg: SegmentationConfig = SegmentationConfig()) -> Detections:
+def detect_dbscan(
+    points: np.ndarray,
+    viewpoints=None,
+    cfg: DBSCANConfig = DBSCANConfig(),
+    seg: SegmentationConfig = SegmentationConfig(),
+) -> Detections:
     """``points[M,2]`` → circle detections; ``viewpoints[M,2]`` (sensor origin of each point,
     default the origin) place the initial centre behind the visible arc."""
     pts = np.asarray(points, float).reshape(-1, 2)
@@ -46,8 +50,14 @@ def detect_dbscan(points: np.ndarray, viewpoints=None, cfg: DBSCANConfig = DBSCA
     pts, vp, lab = pts[use], vp[use], lab[use]
     n = int(lab.max()) + 1
     cnt = np.bincount(lab, minlength=n).astype(float)
-    mean = np.stack([np.bincount(lab, weights=pts[:, k], minlength=n) for k in range(2)], 1) / cnt[:, None]
-    vpm = np.stack([np.bincount(lab, weights=vp[:, k], minlength=n) for k in range(2)], 1) / cnt[:, None]
+    mean = (
+        np.stack([np.bincount(lab, weights=pts[:, k], minlength=n) for k in range(2)], 1)
+        / cnt[:, None]
+    )
+    vpm = (
+        np.stack([np.bincount(lab, weights=vp[:, k], minlength=n) for k in range(2)], 1)
+        / cnt[:, None]
+    )
     dev = pts - mean[lab]
     spread = np.sqrt(np.bincount(lab, weights=np.sum(dev * dev, 1), minlength=n) / cnt)
     u = mean - vpm

@@ -36,7 +36,9 @@ class Detector(Protocol):
 
     def reset(self) -> None: ...
 
-    def detect(self, sp: ScanPoints, t_s: float, people: Optional[PeopleDetections]) -> Detections: ...
+    def detect(
+        self, sp: ScanPoints, t_s: float, people: Optional[PeopleDetections]
+    ) -> Detections: ...
 
 
 def _no_shrink(config: PerceptionConfig) -> float:
@@ -114,17 +116,21 @@ def _enlargement_shrink(config: PerceptionConfig) -> float:
 #: + Alg. 9 fusion of components; "gmm_lof": LOF outlier removal then GMM (the thesis' Python
 #: path); "gmm_approach1" / "gmm_approach2": §7.2.1 / §7.2.2.
 DETECTORS: Dict[str, DetectorSpec] = {
-    "segments": DetectorSpec(SegmentationConfig, lambda c, seed: _SegmentsDetector(c.segmentation),
-                             threaded=False),
+    "segments": DetectorSpec(
+        SegmentationConfig, lambda c, seed: _SegmentsDetector(c.segmentation), threaded=False
+    ),
     "dbscan": DetectorSpec(DBSCANConfig, lambda c, seed: _DBSCANDetector(c.dbscan, c.segmentation)),
     "kmeans": DetectorSpec(KMeansConfig, lambda c, seed: KMeansDetector(c.kmeans, seed)),
     "gmm": DetectorSpec(GMMConfig, lambda c, seed: GMMDetector(c.gmm, seed, lof=None)),
     "gmm_lof": DetectorSpec(GMMConfig, lambda c, seed: GMMDetector(c.gmm, seed, lof=c.lof)),
     "gmm_approach1": DetectorSpec(
-        GMMApproachConfig, lambda c, seed: _GMMApproachDetector(c.gmm_approach, 1, seed),
-        shrink_m=_enlargement_shrink),
+        GMMApproachConfig,
+        lambda c, seed: _GMMApproachDetector(c.gmm_approach, 1, seed),
+        shrink_m=_enlargement_shrink,
+    ),
     "gmm_approach2": DetectorSpec(
-        GMMApproachConfig, lambda c, seed: _GMMApproachDetector(c.gmm_approach, 2, seed)),
+        GMMApproachConfig, lambda c, seed: _GMMApproachDetector(c.gmm_approach, 2, seed)
+    ),
 }
 
 

@@ -11,8 +11,13 @@ __all__ = ["ENLARGEMENTS", "enlarge_radius", "enlarge_obstacles"]
 ENLARGEMENTS = ("linear", "sqrt", "none")
 
 
-def enlarge_radius(r_m, mode: str = "linear", robot_radius_m: float = 0.3,
-                   safety_margin_m: float = 0.2, factor: float = 1.1) -> np.ndarray:
+def enlarge_radius(
+    r_m,
+    mode: str = "linear",
+    robot_radius_m: float = 0.3,
+    safety_margin_m: float = 0.2,
+    factor: float = 1.1,
+) -> np.ndarray:
     """Enlarged radius (or semi-axis) ``r_m`` (array).
 
     - "linear" (Eq 8.4): r·1.1 + r_robot + ε_safe (1.1 absorbs LIDAR noise);
@@ -32,12 +37,18 @@ def enlarge_radius(r_m, mode: str = "linear", robot_radius_m: float = 0.3,
     raise ValueError(f"enlargement must be one of {ENLARGEMENTS}, got {mode!r}")
 
 
-def enlarge_obstacles(obs: Obstacles, mode: str = "linear", robot_radius_m: float = 0.3,
-                      safety_margin_m: float = 0.2) -> Obstacles:
+def enlarge_obstacles(
+    obs: Obstacles, mode: str = "linear", robot_radius_m: float = 0.3, safety_margin_m: float = 0.2
+) -> Obstacles:
     """``obs`` with both semi-axes enlarged (the enlargement is folded into ``axes_m``)."""
     if len(obs) == 0:
         return obs
-    return Obstacles(center=obs.center, velocity=obs.velocity,
-                     axes_m=enlarge_radius(obs.axes_m, mode, robot_radius_m, safety_margin_m),
-                     angle_rad=obs.angle_rad, margin_m=obs.margin_m, track_id=obs.track_id,
-                     angular_velocity_radps=obs.angular_velocity_radps)
+    return Obstacles(
+        center=obs.center,
+        velocity=obs.velocity,
+        axes_m=enlarge_radius(obs.axes_m, mode, robot_radius_m, safety_margin_m),
+        angle_rad=obs.angle_rad,
+        margin_m=obs.margin_m,
+        track_id=obs.track_id,
+        angular_velocity_radps=obs.angular_velocity_radps,
+    )

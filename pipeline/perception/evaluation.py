@@ -50,20 +50,36 @@ class DetectionEvaluator:
         self.target_err_n = 0
         self._last_track_of: Dict[int, int] = {}
 
-    def update(self, robot_pose, tracks: Obstacles, gt_positions, gt_ids, gt_visible=None,
-               target_estimate: Optional[Target] = None, gt_target_id: Optional[int] = None,
-               gt_velocities=None) -> None:
+    def update(
+        self,
+        robot_pose,
+        tracks: Obstacles,
+        gt_positions,
+        gt_ids,
+        gt_visible=None,
+        target_estimate: Optional[Target] = None,
+        gt_target_id: Optional[int] = None,
+        gt_velocities=None,
+    ) -> None:
         """Add one frame.  ``gt_velocities[P,2]`` (optional) adds the velocity error of matches."""
         self.frames += 1
         rp = np.asarray(robot_pose, float).reshape(-1)[:2]
         gt = np.asarray(gt_positions, float).reshape(-1, 2)
         gid = np.asarray(gt_ids, np.int64).reshape(-1)
         okg = np.isfinite(gt).all(axis=1)
-        vis = np.ones(gt.shape[0], bool) if gt_visible is None else np.asarray(gt_visible, bool).reshape(-1)
+        vis = (
+            np.ones(gt.shape[0], bool)
+            if gt_visible is None
+            else np.asarray(gt_visible, bool).reshape(-1)
+        )
         tc = tracks.center if tracks is not None else np.zeros((0, 2))
         tid = tracks.track_id if tracks is not None else np.zeros(0, np.int64)
-        if (target_estimate is not None and target_estimate.acquired and target_estimate.visible
-                and target_estimate.track_id not in set(tid.tolist())):
+        if (
+            target_estimate is not None
+            and target_estimate.acquired
+            and target_estimate.visible
+            and target_estimate.track_id not in set(tid.tolist())
+        ):
             tc = np.concatenate([tc, target_estimate.position[None]])
             tid = np.concatenate([tid, [target_estimate.track_id]])
         okt = np.isfinite(tc).all(axis=1)

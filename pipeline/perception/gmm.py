@@ -100,12 +100,20 @@ def _to_detections(means, covs, weights, n_points, cfg_min_weight, d_fuse_m, fus
     fm, fc, _ = fuse_components(means, covs, d_fuse_m, fuse_mode)
     axes, ang = cov_to_ellipse(fc, SQRT3, literal)
     # Support of each fused component: points of the components fused into it.
-    return Detections(center=fm, axes_m=axes, angle_rad=ang,
-                      n_points=np.full(fm.shape[0], max(int(n_points.sum()) // max(len(fm), 1), 1)))
+    return Detections(
+        center=fm,
+        axes_m=axes,
+        angle_rad=ang,
+        n_points=np.full(fm.shape[0], max(int(n_points.sum()) // max(len(fm), 1), 1)),
+    )
 
 
-def detect_gmm(points: np.ndarray, cfg: GMMConfig = GMMConfig(), seed: int = 0,
-               model: Optional[GaussianMixture] = None):
+def detect_gmm(
+    points: np.ndarray,
+    cfg: GMMConfig = GMMConfig(),
+    seed: int = 0,
+    model: Optional[GaussianMixture] = None,
+):
     """One GMM fit (§7.2.3) + Alg 9 fusion on ``points[M,2]``; returns ``(Detections, model)``.
 
     Pass the previous ``model`` to warm-start (``cfg.warm_start``).  With fewer points than
@@ -117,23 +125,38 @@ def detect_gmm(points: np.ndarray, cfg: GMMConfig = GMMConfig(), seed: int = 0,
         return Detections.empty(), None
     k = min(cfg.n_components, max(m // 2, 1))
     if model is None or model.n_components != k or not cfg.warm_start:
-        model = GaussianMixture(n_components=k, covariance_type=cfg.covariance_type,
-                                warm_start=cfg.warm_start, max_iter=cfg.max_iter,
-                                reg_covar=cfg.reg_covar, random_state=seed)
+        model = GaussianMixture(
+            n_components=k,
+            covariance_type=cfg.covariance_type,
+            warm_start=cfg.warm_start,
+            max_iter=cfg.max_iter,
+            reg_covar=cfg.reg_covar,
+            random_state=seed,
+        )
     model = _fit(model, pts)
     if not (np.isfinite(model.means_).all() and np.isfinite(model.weights_).all()):
         return Detections.empty(), None
     covs = full_covariances(model)
     counts = model.weights_ * m
-    det = _to_detections(model.means_, covs, model.weights_, counts, cfg.min_weight, cfg.d_fuse_m,
-                         cfg.fuse_cov, cfg.literal_thesis_axes)
+    det = _to_detections(
+        model.means_,
+        covs,
+        model.weights_,
+        counts,
+        cfg.min_weight,
+        cfg.d_fuse_m,
+        cfg.fuse_cov,
+        cfg.literal_thesis_axes,
+    )
     return det, model
 
 
 class GMMDetector:
     """GMM detector with warm start reset every ``reset_period_s`` (Test 4), optional LOF."""
 
-    def __init__(self, cfg: GMMConfig = GMMConfig(), seed: int = 0, lof: Optional[LOFConfig] = None):
+    def __init__(
+        self, cfg: GMMConfig = GMMConfig(), seed: int = 0, lof: Optional[LOFConfig] = None
+    ):
         self.cfg, self.seed, self.lof = cfg, int(seed), lof
         self.reset()
 
@@ -146,7 +169,12 @@ class GMMDetector:
         pts = sp.points if hasattr(sp, "points") else np.asarray(sp, float)
         if self.lof is not None:
             pts = pts[lof_inlier_mask(pts, self.lof)]
-        if self.t_reset is None or not np.isfinite(t_s) or t_s - self.t_reset >= self.cfg.reset_period_s or t_s < self.t_reset:
+        if (
+            self.t_reset is None
+            or not np.isfinite(t_s)
+            or t_s - self.t_reset >= self.cfg.reset_period_s
+            or t_s < self.t_reset
+        ):
             self.model = None
             self.t_reset = t_s if np.isfinite(t_s) else None
         det, self.model = detect_gmm(pts, self.cfg, self.seed, self.model)
@@ -172,8 +200,13 @@ def mirror_points(points: np.ndarray, centroid) -> np.ndarray:
     return 2.0 * c - np.asarray(points, float).reshape(-1, 2)
 
 
-def detect_gmm_approach(points: np.ndarray, centroids: np.ndarray, approach: int = 2,
-                        cfg: GMMApproachConfig = GMMApproachConfig(), seed: int = 0) -> Detections:
+def detect_gmm_approach(
+    points: np.ndarray,
+    centroids: np.ndarray,
+    approach: int = 2,
+    cfg: GMMApproachConfig = GMMApproachConfig(),
+    seed: int = 0,
+) -> Detections:
     """GMM approach 1 or 2 on ``points[M,2]`` with known obstacle ``centroids[P,2]``."""
     pts = np.asarray(points, float).reshape(-1, 2)
     cen = np.asarray(centroids, float).reshape(-1, 2)
@@ -190,16 +223,32 @@ def detect_gmm_approach(points: np.ndarray, centroids: np.ndarray, approach: int
             continue
         if approach == 1:
             k = 2 if cp.shape[0] >= 4 else 1
-            gm = _fit(GaussianMixture(n_components=k, covariance_type="full", max_iter=cfg.max_iter,
-                                      reg_covar=1e-4, random_state=seed), cp)
+            gm = _fit(
+                GaussianMixture(
+                    n_components=k,
+                    covariance_type="full",
+                    max_iter=cfg.max_iter,
+                    reg_covar=1e-4,
+                    random_state=seed,
+                ),
+                cp,
+            )
             w = gm.weights_
             mu = (w[:, None] * gm.means_).sum(0)
             dm = gm.means_ - mu
             cov = (w[:, None, None] * (gm.covariances_ + dm[:, :, None] * dm[:, None, :])).sum(0)
         else:
             both = np.concatenate([cp, mirror_points(cp, cen[j])])
-            gm = _fit(GaussianMixture(n_components=1, covariance_type=cfg.covariance_type,
-                                      max_iter=cfg.max_iter, reg_covar=1e-4, random_state=seed), both)
+            gm = _fit(
+                GaussianMixture(
+                    n_components=1,
+                    covariance_type=cfg.covariance_type,
+                    max_iter=cfg.max_iter,
+                    reg_covar=1e-4,
+                    random_state=seed,
+                ),
+                both,
+            )
             mu = gm.means_[0]
             cov = full_covariances(gm)[0]
         out_c.append(mu)

@@ -61,8 +61,12 @@ def fuse_centroids(centroids: np.ndarray, d_fuse_m: float = 0.7) -> Tuple[np.nda
     return (np.array(out).reshape(-1, 2), link)
 
 
-def change_labels(new_vect: np.ndarray, old_vect: Optional[np.ndarray], n: int,
-                  labels: Optional[np.ndarray] = None):
+def change_labels(
+    new_vect: np.ndarray,
+    old_vect: Optional[np.ndarray],
+    n: int,
+    labels: Optional[np.ndarray] = None,
+):
     """Alg 12: reorder ``new_vect`` so that ``new[i]`` is the centroid nearest to ``old[i]``.
 
     Both are padded with ``[inf, inf]`` rows to length ``n`` (line 9–10).  We solve the
@@ -97,8 +101,13 @@ def change_labels(new_vect: np.ndarray, old_vect: Optional[np.ndarray], n: int,
     return out, perm, new_labels
 
 
-def cluster_shapes(points: np.ndarray, labels: np.ndarray, centers: np.ndarray, shape: str = "spherical",
-                   literal_thesis: bool = False):
+def cluster_shapes(
+    points: np.ndarray,
+    labels: np.ndarray,
+    centers: np.ndarray,
+    shape: str = "spherical",
+    literal_thesis: bool = False,
+):
     """Shapes of clusters (Eq 7.34–7.37), vectorised: returns ``axes[F,2]``, ``angle[F]``, ``count[F]``.
 
     'full': ellipse from ``np.cov`` of the cluster (axes √3·σ on the principal axes, see
@@ -128,8 +137,7 @@ def cluster_shapes(points: np.ndarray, labels: np.ndarray, centers: np.ndarray, 
     return axes, ang, cnt
 
 
-def detect_kmeans(points: np.ndarray, cfg: KMeansConfig = KMeansConfig(), seed: int = 0,
-                  init=None):
+def detect_kmeans(points: np.ndarray, cfg: KMeansConfig = KMeansConfig(), seed: int = 0, init=None):
     """K-means (§7.3 steps 1–5, 7) on ``points[M,2]``: returns ``(Detections, fused_centroids,
     point_labels)``; ``init`` optionally warm-starts the centroids."""
     pts = np.asarray(points, float).reshape(-1, 2)
@@ -140,8 +148,13 @@ def detect_kmeans(points: np.ndarray, cfg: KMeansConfig = KMeansConfig(), seed: 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # duplicate points → fewer distinct clusters
         if init is not None and len(init) == k:
-            km = KMeans(n_clusters=k, init=np.asarray(init, float), n_init=1, max_iter=cfg.max_iter,
-                        random_state=seed)
+            km = KMeans(
+                n_clusters=k,
+                init=np.asarray(init, float),
+                n_init=1,
+                max_iter=cfg.max_iter,
+                random_state=seed,
+            )
         else:
             km = KMeans(n_clusters=k, max_iter=cfg.max_iter, n_init=cfg.n_init, random_state=seed)
         lab = km.fit_predict(pts)
@@ -153,10 +166,15 @@ def detect_kmeans(points: np.ndarray, cfg: KMeansConfig = KMeansConfig(), seed: 
     cnt = np.bincount(plab, minlength=f).astype(float)
     present = cnt > 0
     cen = fused.copy()
-    cen[present] = np.stack([np.bincount(plab, weights=pts[:, j], minlength=f) for j in range(2)], 1)[present] / cnt[present, None]
+    cen[present] = (
+        np.stack([np.bincount(plab, weights=pts[:, j], minlength=f) for j in range(2)], 1)[present]
+        / cnt[present, None]
+    )
     axes, ang, cnt = cluster_shapes(pts, plab, cen, cfg.shape, cfg.literal_thesis_axes)
     ok = cnt >= cfg.min_points
-    det = Detections(center=cen[ok], axes_m=axes[ok], angle_rad=ang[ok], n_points=cnt[ok].astype(np.int64))
+    det = Detections(
+        center=cen[ok], axes_m=axes[ok], angle_rad=ang[ok], n_points=cnt[ok].astype(np.int64)
+    )
     return det, cen[ok], plab
 
 

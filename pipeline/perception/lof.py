@@ -29,8 +29,13 @@ def lof_inlier_mask(points: np.ndarray, cfg: LOFConfig = LOFConfig()) -> np.ndar
     m = pts.shape[0]
     if m < 3:
         return np.ones(m, bool)
-    lof = LocalOutlierFactor(n_neighbors=min(cfg.n_neighbors, m - 1), contamination=cfg.contamination,
-                             algorithm=cfg.algorithm, leaf_size=cfg.leaf_size, n_jobs=cfg.n_jobs)
+    lof = LocalOutlierFactor(
+        n_neighbors=min(cfg.n_neighbors, m - 1),
+        contamination=cfg.contamination,
+        algorithm=cfg.algorithm,
+        leaf_size=cfg.leaf_size,
+        n_jobs=cfg.n_jobs,
+    )
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return lof.fit_predict(pts) == 1

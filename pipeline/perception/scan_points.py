@@ -60,10 +60,12 @@ class ScanPoints:
         pts = pts[np.isfinite(pts).all(axis=1)]
         m = pts.shape[0]
         return cls(
-            points=_ro(pts), sensor=_ro(np.zeros(m, np.int64)),
+            points=_ro(pts),
+            sensor=_ro(np.zeros(m, np.int64)),
             beam=_ro(np.arange(m, dtype=np.int64) * 2),  # every point its own segment
             ranges_m=_ro(np.linalg.norm(pts - np.asarray(origin, float), axis=1)),
-            n_beams=_ro(np.array([max(2 * m, 1)], np.int64)), full_circle=_ro(np.array([False])),
+            n_beams=_ro(np.array([max(2 * m, 1)], np.int64)),
+            full_circle=_ro(np.array([False])),
             origins=_ro(np.asarray(origin, float).reshape(1, 2)),
             beam_step_rad=_ro(np.array([np.deg2rad(1.0)])),
             status="ok" if m else "empty_scan",
@@ -117,7 +119,10 @@ def scans_to_points(
         else:
             steps.append(np.deg2rad(1.0))
             full.append(False)
-        max_r = min(float(max_view_rad_m), float(scan.max_range_m) if np.isfinite(scan.max_range_m) else np.inf)
+        max_r = min(
+            float(max_view_rad_m),
+            float(scan.max_range_m) if np.isfinite(scan.max_range_m) else np.inf,
+        )
         ok = (rng > max(min_range_m, shrink_m)) & (rng <= max_r)  # NaN compares False
         if not all_finite:
             ok &= finite_ang
@@ -126,8 +131,10 @@ def scans_to_points(
         ok_l.append(ok)
     poses_a = np.asarray(poses, float).reshape(-1, 3)
     common = dict(
-        n_beams=_ro(np.asarray(n_beams, np.int64)), full_circle=_ro(np.asarray(full, bool)),
-        origins=_ro(poses_a[:, :2].copy()), beam_step_rad=_ro(np.asarray(steps, float)),
+        n_beams=_ro(np.asarray(n_beams, np.int64)),
+        full_circle=_ro(np.asarray(full, bool)),
+        origins=_ro(poses_a[:, :2].copy()),
+        beam_step_rad=_ro(np.asarray(steps, float)),
     )
     nb = np.asarray(n_beams, np.int64)
     ok = np.concatenate(ok_l) if len(ok_l) > 1 else ok_l[0]
@@ -149,7 +156,10 @@ def scans_to_points(
     sel = np.nonzero(inside)[0]
     sensor = sensor[sel]
     return ScanPoints(
-        points=_ro(np.stack([px[sel], py[sel]], axis=1)), sensor=_ro(sensor),
-        beam=_ro(idx[sel] - offs[sensor]), ranges_m=_ro(rng_all[sel]),
-        status="ok", **common,
+        points=_ro(np.stack([px[sel], py[sel]], axis=1)),
+        sensor=_ro(sensor),
+        beam=_ro(idx[sel] - offs[sensor]),
+        ranges_m=_ro(rng_all[sel]),
+        status="ok",
+        **common,
     )

@@ -82,8 +82,13 @@ def segment_labels(sp: ScanPoints, cfg: SegmentationConfig = SegmentationConfig(
         r = sp.ranges_m
         peak = np.zeros(m, bool)
         same = (sen[4:] == sen[:-4]) & ((beam[4:] - beam[:-4]) <= 4 * cfg.max_beam_gap)
-        peak[2:-2] = (same & (r[2:-2] - r[:-4] > cfg.cusp_m) & (r[2:-2] - r[4:] > cfg.cusp_m)
-                      & (r[2:-2] >= r[1:-3]) & (r[2:-2] >= r[3:-1]))
+        peak[2:-2] = (
+            same
+            & (r[2:-2] - r[:-4] > cfg.cusp_m)
+            & (r[2:-2] - r[4:] > cfg.cusp_m)
+            & (r[2:-2] >= r[1:-3])
+            & (r[2:-2] >= r[3:-1])
+        )
         brk |= peak[:-1]
     labels = np.empty(m, np.int64)
     labels[0] = 0
@@ -99,7 +104,10 @@ def segment_labels(sp: ScanPoints, cfg: SegmentationConfig = SegmentationConfig(
             continue
         gap = beam[s0] + sp.n_beams[si] - beam[s1]
         dd = np.hypot(*(p[s0] - p[s1]))
-        th = cfg.jump_abs_m + cfg.jump_rel * min(sp.ranges_m[s0], sp.ranges_m[s1]) * sp.beam_step_rad[si]
+        th = (
+            cfg.jump_abs_m
+            + cfg.jump_rel * min(sp.ranges_m[s0], sp.ranges_m[s1]) * sp.beam_step_rad[si]
+        )
         if gap <= cfg.max_beam_gap and dd <= th:
             labels[labels == labels[s1]] = labels[s0]
             merged = True
@@ -145,7 +153,12 @@ def _static_ellipses(wall, p, labels, n, cxx, cxy, cyy, mx, my, org, cnt, cfg) -
     pu = q[:, 0] * ux[pl] + q[:, 1] * uy[pl]
     pv = q[:, 0] * vx[pl] + q[:, 1] * vy[pl]
     k = idx.size
-    umin, umax, vmin, vmax = np.full(k, np.inf), np.full(k, -np.inf), np.full(k, np.inf), np.full(k, -np.inf)
+    umin, umax, vmin, vmax = (
+        np.full(k, np.inf),
+        np.full(k, -np.inf),
+        np.full(k, np.inf),
+        np.full(k, -np.inf),
+    )
     if pl.shape[0] and (pl[1:] >= pl[:-1]).all():
         # Points grouped by segment (the usual case): one reduceat per extreme (min/max exact).
         first = np.flatnonzero(np.diff(pl)) + 1
@@ -169,8 +182,12 @@ def _static_ellipses(wall, p, labels, n, cxx, cxy, cyy, mx, my, org, cnt, cfg) -
     cv = vmin + b
     cxw = mx[idx] + cu * ux + cv * vx
     cyw = my[idx] + cu * uy + cv * vy
-    return Detections(center=np.stack([cxw, cyw], axis=1), axes_m=np.stack([a, b], axis=1),
-                      angle_rad=ang, n_points=cnt[idx].astype(np.int64))
+    return Detections(
+        center=np.stack([cxw, cyw], axis=1),
+        axes_m=np.stack([a, b], axis=1),
+        angle_rad=ang,
+        n_points=cnt[idx].astype(np.int64),
+    )
 
 
 def _contiguous(labels: np.ndarray):
@@ -250,8 +267,10 @@ def fit_circles(
     dx = px - cx[lab]
     dy = py - cy[lab]
     dist = np.sqrt(dx * dx + dy * dy)
-    rho = np.minimum(np.maximum((np.bincount(lab, weights=dist, minlength=n) + prior) / mden,
-                                cfg.min_radius_m), cfg.max_radius_m)
+    rho = np.minimum(
+        np.maximum((np.bincount(lab, weights=dist, minlength=n) + prior) / mden, cfg.min_radius_m),
+        cfg.max_radius_m,
+    )
     e = dist - rho[lab]
     rms = np.sqrt(np.bincount(lab, weights=e * e, minlength=n) / np.maximum(cnt, 1.0))
     center = np.empty((n, 2))
@@ -283,8 +302,9 @@ def _components(adj: np.ndarray):
     return int(roots.sum()), remap[lab].astype(np.int64)
 
 
-def detect_segments(sp: ScanPoints, cfg: SegmentationConfig = SegmentationConfig(),
-                    walls_out: list | None = None) -> Detections:
+def detect_segments(
+    sp: ScanPoints, cfg: SegmentationConfig = SegmentationConfig(), walls_out: list | None = None
+) -> Detections:
     """Detect round obstacles (people) in ``sp``: segment, reject walls, merge, fit circles.
 
     If ``walls_out`` is a list, the rejected long/straight segments (walls, furniture) are
@@ -334,12 +354,16 @@ def detect_segments(sp: ScanPoints, cfg: SegmentationConfig = SegmentationConfig
         nb_, nf_ = _nearer_neighbours(sp, cfg)
         if order is not None:
             nb_, nf_ = nb_[order], nf_[order]
-        occl = ((np.bincount(labels, weights=nb_, minlength=n) > 0)
-                & (np.bincount(labels, weights=nf_, minlength=n) > 0))
+        occl = (np.bincount(labels, weights=nb_, minlength=n) > 0) & (
+            np.bincount(labels, weights=nf_, minlength=n) > 0
+        )
         keep &= ~(occl & (np.sqrt(l2) < cfg.line_std_m))
     if walls_out is not None:
-        walls_out.append(_static_ellipses((cnt >= cfg.min_points) & ~keep, p, labels, n, cxx, cxy,
-                                          cyy, mx, my, org, cnt, cfg))
+        walls_out.append(
+            _static_ellipses(
+                (cnt >= cfg.min_points) & ~keep, p, labels, n, cxx, cxy, cyy, mx, my, org, cnt, cfg
+            )
+        )
     if not keep.any():
         return Detections.empty()
     # Initial centre: the arc's mean pushed away from the sensor by the prior radius.
@@ -366,7 +390,9 @@ def detect_segments(sp: ScanPoints, cfg: SegmentationConfig = SegmentationConfig
     for _pass in range(2):
         k = centers.shape[0]
         if k > 1:
-            dd = np.hypot(centers[:, None, 0] - centers[None, :, 0], centers[:, None, 1] - centers[None, :, 1])
+            dd = np.hypot(
+                centers[:, None, 0] - centers[None, :, 0], centers[:, None, 1] - centers[None, :, 1]
+            )
             ncomp, comp = _components(dd < cfg.merge_m)
         else:
             ncomp, comp = k, np.zeros(k, np.int64)
@@ -374,9 +400,16 @@ def detect_segments(sp: ScanPoints, cfg: SegmentationConfig = SegmentationConfig
             break
         if ncomp < k:
             ccount = np.bincount(comp, weights=w, minlength=ncomp)
-            cinit = np.stack([np.bincount(comp, weights=w * centers[:, 0], minlength=ncomp),
-                              np.bincount(comp, weights=w * centers[:, 1], minlength=ncomp)],
-                             axis=1) / ccount[:, None]
+            cinit = (
+                np.stack(
+                    [
+                        np.bincount(comp, weights=w * centers[:, 0], minlength=ncomp),
+                        np.bincount(comp, weights=w * centers[:, 1], minlength=ncomp),
+                    ],
+                    axis=1,
+                )
+                / ccount[:, None]
+            )
             plab = comp[plab]
             w = ccount
         else:
@@ -390,8 +423,9 @@ def detect_segments(sp: ScanPoints, cfg: SegmentationConfig = SegmentationConfig
     return Detections.circles(center[ok], radius[ok], n_points=ccount[ok].astype(np.int64))
 
 
-def detect_segments_array(points: np.ndarray, origin=(0.0, 0.0),
-                          cfg: SegmentationConfig = SegmentationConfig()) -> Detections:
+def detect_segments_array(
+    points: np.ndarray, origin=(0.0, 0.0), cfg: SegmentationConfig = SegmentationConfig()
+) -> Detections:
     """``points[M,2]`` (angle-sorted around ``origin``) → detections; convenience for benches."""
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
     org = np.asarray(origin, float)
@@ -400,8 +434,14 @@ def detect_segments_array(points: np.ndarray, origin=(0.0, 0.0),
     pts = pts[order]
     m = pts.shape[0]
     step = 2 * np.pi / max(m, 1)
-    sp = ScanPoints(points=pts, sensor=np.zeros(m, np.int64), beam=np.arange(m, dtype=np.int64),
-                    ranges_m=np.hypot(pts[:, 0] - org[0], pts[:, 1] - org[1]),
-                    n_beams=np.array([m]), full_circle=np.array([True]),
-                    origins=org.reshape(1, 2), beam_step_rad=np.array([step]))
+    sp = ScanPoints(
+        points=pts,
+        sensor=np.zeros(m, np.int64),
+        beam=np.arange(m, dtype=np.int64),
+        ranges_m=np.hypot(pts[:, 0] - org[0], pts[:, 1] - org[1]),
+        n_beams=np.array([m]),
+        full_circle=np.array([True]),
+        origins=org.reshape(1, 2),
+        beam_step_rad=np.array([step]),
+    )
     return detect_segments(sp, cfg)

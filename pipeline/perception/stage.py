@@ -24,7 +24,13 @@ from pipeline.perception.tracking import MultiTargetTracker, TrackerConfig, Trac
 from pipeline.perception.velocity import VELOCITY_FILTERS
 from pipeline.types import Obstacles, PeopleDetections, RobotState, Scan, Target
 
-__all__ = ["METHODS", "PerceptionConfig", "PerceptionOutput", "Perception", "make_detector"]  # make_detector: re-exported
+__all__ = [
+    "METHODS",
+    "PerceptionConfig",
+    "PerceptionOutput",
+    "Perception",
+    "make_detector",
+]  # make_detector: re-exported
 
 _LOG = logging.getLogger(__name__)
 
@@ -67,7 +73,9 @@ class PerceptionConfig:
         if self.method not in METHODS:
             raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
         if self.velocity_filter not in VELOCITY_FILTERS:
-            raise ValueError(f"velocity_filter must be one of {VELOCITY_FILTERS}, got {self.velocity_filter!r}")
+            raise ValueError(
+                f"velocity_filter must be one of {VELOCITY_FILTERS}, got {self.velocity_filter!r}"
+            )
         if self.enlargement not in ENLARGEMENTS:
             raise ValueError(f"enlargement must be one of {ENLARGEMENTS}, got {self.enlargement!r}")
 
@@ -108,8 +116,12 @@ class Perception:
     def __init__(self, config: PerceptionConfig = PerceptionConfig(), seed: int = 0):
         self.config = config
         self.seed = int(seed)
-        self._tracker_cfg = dataclasses.replace(config.tracker, velocity_filter=config.velocity_filter)
-        self._target_cfg = dataclasses.replace(config.target, initial_target_hint=config.initial_target_hint)
+        self._tracker_cfg = dataclasses.replace(
+            config.tracker, velocity_filter=config.velocity_filter
+        )
+        self._target_cfg = dataclasses.replace(
+            config.target, initial_target_hint=config.initial_target_hint
+        )
         self._spec = DETECTORS[config.method]
         self.detector = make_detector(config, self.seed)
         self._threads = SingleThread(config.limit_threads and self._spec.threaded)
@@ -118,13 +130,22 @@ class Perception:
 
     def reset(self, initial_target_hint=None) -> None:
         """Forget all state; ``initial_target_hint`` (world xy) replaces the configured one."""
-        hint = initial_target_hint if initial_target_hint is not None else self.config.initial_target_hint
+        hint = (
+            initial_target_hint
+            if initial_target_hint is not None
+            else self.config.initial_target_hint
+        )
         self.detector = make_detector(self.config, self.seed)
         self.tracker.reset()
         self.chooser.reset(hint)
 
-    def step(self, scans: Sequence[Scan], robot: RobotState, people: Optional[PeopleDetections],
-             t_s: float) -> PerceptionOutput:
+    def step(
+        self,
+        scans: Sequence[Scan],
+        robot: RobotState,
+        people: Optional[PeopleDetections],
+        t_s: float,
+    ) -> PerceptionOutput:
         cfg = self.config
         t = float(t_s) if t_s is not None and np.isfinite(t_s) else float("nan")
         pose = robot.pose if robot is not None else np.full(3, np.nan)
@@ -149,12 +170,28 @@ class Perception:
         raw = tracks.to_obstacles(show & ~is_target if cfg.exclude_target else show)
         walls = self.detector.walls if len(sp) else None
         if walls is not None and len(walls):  # static, untracked (emit_walls)
-            raw = Obstacles.concatenate([raw, Obstacles(center=walls.center, axes_m=walls.axes_m,
-                                                        angle_rad=walls.angle_rad)])
+            raw = Obstacles.concatenate(
+                [
+                    raw,
+                    Obstacles(center=walls.center, axes_m=walls.axes_m, angle_rad=walls.angle_rad),
+                ]
+            )
         enlarged = enlarge_obstacles(raw, cfg.enlargement, cfg.robot_radius_m, cfg.safety_margin_m)
         if status == "ok":
-            status = {"ok": "ok", "coasting": "target_occluded", "target_lost": "target_lost",
-                      "searching": "no_target"}[tstatus]
-        return PerceptionOutput(obstacles=enlarged, target=target, raw_obstacles=raw,
-                                points_world=sp.points, n_detections=len(det),
-                                status=status, detections=det, track_set=tracks, track_mask=show)
+            status = {
+                "ok": "ok",
+                "coasting": "target_occluded",
+                "target_lost": "target_lost",
+                "searching": "no_target",
+            }[tstatus]
+        return PerceptionOutput(
+            obstacles=enlarged,
+            target=target,
+            raw_obstacles=raw,
+            points_world=sp.points,
+            n_detections=len(det),
+            status=status,
+            detections=det,
+            track_set=tracks,
+            track_mask=show,
+        )

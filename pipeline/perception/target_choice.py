@@ -16,8 +16,9 @@ __all__ = ["TargetChoiceConfig", "TargetChooser", "thesis_target_choice"]
 _LOG = logging.getLogger(__name__)
 
 
-def thesis_target_choice(track_centers: np.ndarray, track_ids: np.ndarray,
-                         people: np.ndarray) -> int:
+def thesis_target_choice(
+    track_centers: np.ndarray, track_ids: np.ndarray, people: np.ndarray
+) -> int:
     """Alg 13 lines 7–9: the label of the track at minimum distance from any people detection.
 
     Returns -1 when there is no track or no detection.
@@ -94,12 +95,23 @@ class TargetChoiceConfig:
     max_inconsistent_steps: int = 10
 
     def __post_init__(self) -> None:
-        for name in ("reacquire_confirm_detections", "reacquire_confirm_steps", "coexist_min_steps",
-                     "max_inconsistent_steps", "confirm_detections"):
+        for name in (
+            "reacquire_confirm_detections",
+            "reacquire_confirm_steps",
+            "coexist_min_steps",
+            "max_inconsistent_steps",
+            "confirm_detections",
+        ):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name}: must be >= 1")
-        for name in ("reacquire_velocity_gate_mps", "max_velocity_gate_mps", "heading_min_speed_mps",
-                     "max_heading_change_rad", "velocity_gate_growth_mps2", "coexist_separation_m"):
+        for name in (
+            "reacquire_velocity_gate_mps",
+            "max_velocity_gate_mps",
+            "heading_min_speed_mps",
+            "max_heading_change_rad",
+            "velocity_gate_growth_mps2",
+            "coexist_separation_m",
+        ):
             v = float(getattr(self, name))
             if not (np.isfinite(v) and v >= 0):
                 raise ValueError(f"{name}: must be finite and >= 0")
@@ -154,9 +166,13 @@ class TargetChooser:
         if self._hint is not None:
             if self._t_search is None and np.isfinite(t_s):
                 self._t_search = t_s
-            waited = t_s - self._t_search if self._t_search is not None and np.isfinite(t_s) else 0.0
-            radius = min(self._hint_radius + cfg.search_speed_mps * max(waited, 0.0),
-                         max(self._hint_radius, cfg.max_reacquire_radius_m))
+            waited = (
+                t_s - self._t_search if self._t_search is not None and np.isfinite(t_s) else 0.0
+            )
+            radius = min(
+                self._hint_radius + cfg.search_speed_mps * max(waited, 0.0),
+                max(self._hint_radius, cfg.max_reacquire_radius_m),
+            )
             d = np.hypot(pos[:, 0] - self._hint[0], pos[:, 1] - self._hint[1])
             i = int(np.argmin(d))
             return int(tracks.track_id[conf[i]]) if d[i] <= radius else -1
@@ -174,12 +190,16 @@ class TargetChooser:
             if dist <= cfg.people_match_radius_m:
                 s, best = self._support.get(int(tid), (0, np.inf))
                 self._support[int(tid)] = (s + 1, min(best, float(dist)))
-        ready = [(s, -b, tid) for tid, (s, b) in self._support.items() if s >= cfg.confirm_detections]
+        ready = [
+            (s, -b, tid) for tid, (s, b) in self._support.items() if s >= cfg.confirm_detections
+        ]
         if not ready:
             return -1
         return int(max(ready)[2])
 
-    def step(self, tracks: TrackSet, people: Optional[PeopleDetections], t_s: float) -> Tuple[Target, str]:
+    def step(
+        self, tracks: TrackSet, people: Optional[PeopleDetections], t_s: float
+    ) -> Tuple[Target, str]:
         """Update the choice; returns the ``Target`` and a status ("ok", "coasting",
         "target_lost", "searching")."""
         if t_s is not None and np.isfinite(t_s):
@@ -214,7 +234,10 @@ class TargetChooser:
                 return self._target(t, self._pos, False, conf), "coasting"
         if self._mode == "lost":
             dt_lost = max(t - self._t_seen, 0.0)
-            dt_pred = min(max(t - self._t_pos, 0.0), max(cfg.predict_horizon_s - (self._t_pos - self._t_seen), 0.0))
+            dt_pred = min(
+                max(t - self._t_pos, 0.0),
+                max(cfg.predict_horizon_s - (self._t_pos - self._t_seen), 0.0),
+            )
             pred = self._pos + self._vel * dt_pred
             if dt_lost > cfg.lost_timeout_s:
                 self._mode = "searching"
@@ -222,8 +245,9 @@ class TargetChooser:
                 self._hint_radius = cfg.max_reacquire_radius_m
                 self._t_search = None
                 self._track_id = -1
-                self._suspects = {k for k, (_, bad) in self._cand.items()
-                                  if bad > cfg.max_inconsistent_steps}
+                self._suspects = {
+                    k for k, (_, bad) in self._cand.items() if bad > cfg.max_inconsistent_steps
+                }
                 self._cand = {}
             else:
                 tid = self._reacquire(tracks, people, pred, dt_lost)
@@ -252,7 +276,10 @@ class TargetChooser:
         p = tracks.position[i]
         both = tracks.confirmed & (tracks.misses == 0) & (tracks.track_id != self._track_id)
         for j in np.nonzero(both)[0]:
-            if np.all(np.isfinite(tracks.position[j])) and np.hypot(*(tracks.position[j] - p)) >= sep:
+            if (
+                np.all(np.isfinite(tracks.position[j]))
+                and np.hypot(*(tracks.position[j] - p)) >= sep
+            ):
                 k = int(tracks.track_id[j])
                 self._others[k] = self._others.get(k, 0) + 1
 
@@ -262,8 +289,9 @@ class TargetChooser:
         tid = int(tid)
         return self._others.get(tid, 0) >= self.config.coexist_min_steps or tid in self._suspects
 
-    def _reacquire(self, tracks: TrackSet, people: Optional[PeopleDetections], pred: np.ndarray,
-                   dt_lost: float) -> int:
+    def _reacquire(
+        self, tracks: TrackSet, people: Optional[PeopleDetections], pred: np.ndarray, dt_lost: float
+    ) -> int:
         """While lost: the id of a *different* track confirmed as the returning target, or -1.
 
         Gating on the constant-velocity prediction (position and velocity, both with an
@@ -277,9 +305,13 @@ class TargetChooser:
         cand = np.nonzero(tracks.confirmed & (tracks.misses == 0))[0]
         if cand.size == 0:
             return -1
-        r_pos = min(cfg.reacquire_radius_m + cfg.search_speed_mps * dt_lost, cfg.max_reacquire_radius_m)
-        r_vel = min(cfg.reacquire_velocity_gate_mps + cfg.velocity_gate_growth_mps2 * dt_lost,
-                    max(cfg.max_velocity_gate_mps, cfg.reacquire_velocity_gate_mps))
+        r_pos = min(
+            cfg.reacquire_radius_m + cfg.search_speed_mps * dt_lost, cfg.max_reacquire_radius_m
+        )
+        r_vel = min(
+            cfg.reacquire_velocity_gate_mps + cfg.velocity_gate_growth_mps2 * dt_lost,
+            max(cfg.max_velocity_gate_mps, cfg.reacquire_velocity_gate_mps),
+        )
         v0 = np.where(np.isfinite(self._vel), self._vel, 0.0)
         s0 = float(np.hypot(*v0))
         pos, vel = tracks.position[cand], tracks.velocity[cand]
@@ -287,15 +319,20 @@ class TargetChooser:
         d_vel = np.hypot(vel[:, 0] - v0[0], vel[:, 1] - v0[1])
         s = np.hypot(vel[:, 0], vel[:, 1])
         cos = (vel @ v0) / np.maximum(s * s0, 1e-12)
-        turned = (s >= cfg.heading_min_speed_mps) & (s0 >= cfg.heading_min_speed_mps) & \
-            (cos < np.cos(cfg.max_heading_change_rad))
+        turned = (
+            (s >= cfg.heading_min_speed_mps)
+            & (s0 >= cfg.heading_min_speed_mps)
+            & (cos < np.cos(cfg.max_heading_change_rad))
+        )
         consistent = (d_pos <= r_pos) & (d_vel <= r_vel) & ~turned
         consistent &= np.isfinite(d_pos) & np.isfinite(d_vel)
         fresh_people = None
         if people is not None and people.fresh and len(people):
             pp = people.positions[np.isfinite(people.positions).all(axis=1)]
             fresh_people = pp if pp.shape[0] else None
-        need = cfg.reacquire_confirm_detections if self._have_people else cfg.reacquire_confirm_steps
+        need = (
+            cfg.reacquire_confirm_detections if self._have_people else cfg.reacquire_confirm_steps
+        )
         best, best_cost = -1, np.inf
         for k, j in enumerate(cand):
             tid = int(ids[j])
@@ -310,9 +347,11 @@ class TargetChooser:
                 continue  # seen elsewhere / moving differently during the loss: someone else
             if not self._have_people:
                 rec[0] += 1
-            elif fresh_people is not None and np.min(np.hypot(fresh_people[:, 0] - pos[k, 0],
-                                                              fresh_people[:, 1] - pos[k, 1])) \
-                    <= cfg.people_match_radius_m:
+            elif (
+                fresh_people is not None
+                and np.min(np.hypot(fresh_people[:, 0] - pos[k, 0], fresh_people[:, 1] - pos[k, 1]))
+                <= cfg.people_match_radius_m
+            ):
                 rec[0] += 1
             if rec[0] >= need:
                 cost = d_pos[k] / max(r_pos, 1e-9) + d_vel[k] / max(r_vel, 1e-9)
@@ -323,6 +362,12 @@ class TargetChooser:
     def _target(self, t_s: float, pos, visible: bool, conf: float, moving: bool = True) -> Target:
         pos = np.where(np.isfinite(pos), pos, 0.0)
         vel = np.where(np.isfinite(self._vel), self._vel, 0.0) if moving else np.zeros(2)
-        return Target(position=pos, velocity=vel, track_id=self._track_id, confidence=conf,
-                      visible=visible, radius_m=self._radius if np.isfinite(self._radius) else
-                      self.config.default_radius_m, t_s=t_s)
+        return Target(
+            position=pos,
+            velocity=vel,
+            track_id=self._track_id,
+            confidence=conf,
+            visible=visible,
+            radius_m=self._radius if np.isfinite(self._radius) else self.config.default_radius_m,
+            t_s=t_s,
+        )

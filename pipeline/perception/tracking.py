@@ -80,9 +80,13 @@ class TrackSet:
 
     def to_obstacles(self, mask=None) -> Obstacles:
         sel = np.ones(len(self), bool) if mask is None else mask
-        fields = dict(center=self.position[sel], velocity=self.velocity[sel],
-                      axes_m=self.axes_m[sel], angle_rad=self.angle_rad[sel],
-                      track_id=self.track_id[sel])
+        fields = dict(
+            center=self.position[sel],
+            velocity=self.velocity[sel],
+            axes_m=self.axes_m[sel],
+            angle_rad=self.angle_rad[sel],
+            track_id=self.track_id[sel],
+        )
         if isinstance(sel, np.ndarray) and sel.dtype.kind in "bi":
             return Obstacles._owned(**fields)  # advanced indexing gave fresh arrays: no copy
         return Obstacles(**fields)
@@ -107,7 +111,9 @@ class MultiTargetTracker:
 
     def __init__(self, config: TrackerConfig = TrackerConfig()):
         if config.velocity_filter not in VELOCITY_FILTERS:
-            raise ValueError(f"velocity_filter must be one of {VELOCITY_FILTERS}, got {config.velocity_filter!r}")
+            raise ValueError(
+                f"velocity_filter must be one of {VELOCITY_FILTERS}, got {config.velocity_filter!r}"
+            )
         self.config = config
         self.reset()
 
@@ -130,8 +136,21 @@ class MultiTargetTracker:
         self.updated = np.zeros(n, bool)
 
     def _keep(self, m) -> None:
-        for name in ("ids", "pos", "vel", "cov", "axes", "angle", "hits", "misses", "since_hit",
-                     "last_z", "hist", "hist_n", "updated"):
+        for name in (
+            "ids",
+            "pos",
+            "vel",
+            "cov",
+            "axes",
+            "angle",
+            "hits",
+            "misses",
+            "since_hit",
+            "last_z",
+            "hist",
+            "hist_n",
+            "updated",
+        ):
             setattr(self, name, getattr(self, name)[m])
 
     def _dt(self, t_s: float) -> float:
@@ -146,7 +165,9 @@ class MultiTargetTracker:
             self._t_last = t_s
         return float(dt)
 
-    def step(self, det: Detections, t_s: float, view_center=None, view_radius_m: float = np.inf) -> TrackSet:
+    def step(
+        self, det: Detections, t_s: float, view_center=None, view_radius_m: float = np.inf
+    ) -> TrackSet:
         """Predict, associate ``det``, update, kill and give birth; returns the new snapshot.
 
         With ``view_center`` (robot xy) and ``view_radius_m`` (analysis radius), a confirmed
@@ -190,7 +211,9 @@ class MultiTargetTracker:
         if rows.size:
             z = zc[cols]
             if kal:
-                p, v, c = kalman_update(self.pos[rows], self.vel[rows], self.cov[rows], z, cfg.kalman)
+                p, v, c = kalman_update(
+                    self.pos[rows], self.vel[rows], self.cov[rows], z, cfg.kalman
+                )
                 self.pos[rows], self.vel[rows], self.cov[rows] = p, v, c
             else:
                 fdv = finite_difference(z, self.last_z[rows], self.since_hit[rows])
@@ -203,7 +226,9 @@ class MultiTargetTracker:
                     h = np.roll(h, -1, axis=1)
                     h[:, -1] = fdv
                     self.hist[rows] = h
-                    self.hist_n[rows] = np.where(fresh, 0, np.minimum(self.hist_n[rows] + 1, h.shape[1]))
+                    self.hist_n[rows] = np.where(
+                        fresh, 0, np.minimum(self.hist_n[rows] + 1, h.shape[1])
+                    )
                     v = linear_weight_velocity(h, self.hist_n[rows])
                 self.pos[rows] = z
                 self.vel[rows] = v
@@ -219,8 +244,8 @@ class MultiTargetTracker:
         # Cap speeds (a wrong association must not throw an obstacle across the room).
         if n:
             sp2 = self.vel[:, 0] ** 2 + self.vel[:, 1] ** 2
-            if sp2.max() > cfg.max_speed_mps ** 2:
-                over = sp2 > cfg.max_speed_mps ** 2
+            if sp2.max() > cfg.max_speed_mps**2:
+                over = sp2 > cfg.max_speed_mps**2
                 self.vel[over] *= (cfg.max_speed_mps / np.sqrt(sp2[over]))[:, None]
         # Death.
         conf = self.hits >= cfg.confirm_hits
@@ -229,7 +254,9 @@ class MultiTargetTracker:
             vc = np.asarray(view_center, float)
             rv = view_radius_m - cfg.view_margin_m
             if np.isfinite(vc).all() and rv > 0:
-                outside = conf & ((self.pos[:, 0] - vc[0]) ** 2 + (self.pos[:, 1] - vc[1]) ** 2 > rv * rv)
+                outside = conf & (
+                    (self.pos[:, 0] - vc[0]) ** 2 + (self.pos[:, 1] - vc[1]) ** 2 > rv * rv
+                )
                 max_m = np.where(outside, max(cfg.out_of_view_max_misses, cfg.max_misses), max_m)
         alive = (self.misses <= max_m) & np.isfinite(self.pos.sum(axis=1) + self.vel.sum(axis=1))
         if not alive.all():
@@ -256,7 +283,14 @@ class MultiTargetTracker:
 
     def snapshot(self) -> TrackSet:
         cfg = self.config
-        return TrackSet(track_id=self.ids.copy(), position=self.pos.copy(), velocity=self.vel.copy(),
-                        axes_m=self.axes.copy(), angle_rad=self.angle.copy(), hits=self.hits.copy(),
-                        misses=self.misses.copy(), confirmed=self.hits >= cfg.confirm_hits,
-                        updated=self.updated.copy())
+        return TrackSet(
+            track_id=self.ids.copy(),
+            position=self.pos.copy(),
+            velocity=self.vel.copy(),
+            axes_m=self.axes.copy(),
+            angle_rad=self.angle.copy(),
+            hits=self.hits.copy(),
+            misses=self.misses.copy(),
+            confirmed=self.hits >= cfg.confirm_hits,
+            updated=self.updated.copy(),
+        )

@@ -71,27 +71,27 @@ class KalmanConfig:
 def kalman_init_cov(n: int, cfg: KalmanConfig = KalmanConfig()) -> np.ndarray:
     """Initial covariance ``[n,2,2]`` of (position, velocity) along one axis."""
     p = np.zeros((n, 2, 2))
-    p[:, 0, 0] = cfg.meas_sigma_m ** 2
-    p[:, 1, 1] = cfg.init_vel_sigma_mps ** 2
+    p[:, 0, 0] = cfg.meas_sigma_m**2
+    p[:, 1, 1] = cfg.init_vel_sigma_mps**2
     return p
 
 
 def kalman_predict(pos, vel, cov, dt_s, cfg: KalmanConfig = KalmanConfig()):
     """Predict ``pos[N,2]``, ``vel[N,2]`` and the per-axis covariance ``cov[N,2,2]`` by ``dt_s``."""
     dt = float(dt_s)
-    q = cfg.accel_sigma_mps2 ** 2
+    q = cfg.accel_sigma_mps2**2
     # P ← F P Fᵀ + Q with F = [[1, dt], [0, 1]], Q = q·[[dt⁴/4, dt³/2], [dt³/2, dt²]], elementwise.
     p00, p01, p11 = cov[:, 0, 0], cov[:, 0, 1], cov[:, 1, 1]
     new = np.empty_like(cov)
-    new[:, 0, 0] = p00 + 2.0 * dt * p01 + dt * dt * p11 + q * dt ** 4 / 4.0
-    new[:, 0, 1] = new[:, 1, 0] = p01 + dt * p11 + q * dt ** 3 / 2.0
+    new[:, 0, 0] = p00 + 2.0 * dt * p01 + dt * dt * p11 + q * dt**4 / 4.0
+    new[:, 0, 1] = new[:, 1, 0] = p01 + dt * p11 + q * dt**3 / 2.0
     new[:, 1, 1] = p11 + q * dt * dt
     return pos + vel * dt, vel.copy(), new
 
 
 def kalman_update(pos, vel, cov, z, cfg: KalmanConfig = KalmanConfig()):
     """Update tracks with measured positions ``z[N,2]`` (H = [1, 0], R = σ²), vectorised."""
-    r = cfg.meas_sigma_m ** 2
+    r = cfg.meas_sigma_m**2
     s = cov[:, 0, 0] + r
     k0 = cov[:, 0, 0] / s
     k1 = cov[:, 1, 0] / s

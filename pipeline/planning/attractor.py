@@ -100,7 +100,9 @@ class LocalAttractor:
             radial = (xa - target_xy) / max(r_max, 1e-9)
             tangent = np.array([-radial[1], radial[0]])
             theta_dot_rep = float(tot @ tangent) / max(r_max, 1e-9)  # l. 18
-        theta_dot = -self.k_attr * self.theta_a + self.k_rep * theta_dot_rep  # Eq. 5.33, angular spring of the local attractor
+        theta_dot = (
+            -self.k_attr * self.theta_a + self.k_rep * theta_dot_rep
+        )  # Eq. 5.33, angular spring of the local attractor
         theta_dot = float(np.clip(theta_dot, -self.max_theta_dot, self.max_theta_dot))  # l. 21
         theta = self.theta_a + dt * theta_dot  # l. 23
         if not np.isfinite(theta):
@@ -116,8 +118,9 @@ def _diagonal_gamma(points, centers, axes, angles, refs) -> np.ndarray:
     from pipeline.planning.modulation import _ray_geometry
 
     d = (points - centers)[None]
-    return _ray_geometry(d, np.cos(angles), np.sin(angles), axes, centers, refs, 1, 1.0,
-                         gamma_only=True)[0][0]
+    return _ray_geometry(
+        d, np.cos(angles), np.sin(angles), axes, centers, refs, 1, 1.0, gamma_only=True
+    )[0][0]
 
 
 def project_equilibrium_outside(
@@ -164,7 +167,9 @@ def project_equilibrium_outside(
         # Γ of ξ*_k w.r.t. obstacle k only (the diagonal of the (N, N) evaluation)
         gamma = np.full(n, np.inf)
         cand = np.flatnonzero(dc2 <= bound2)
-        gamma[cand] = _diagonal_gamma(eq[cand], centers[cand], grown[cand], angles[cand], refs[cand])
+        gamma[cand] = _diagonal_gamma(
+            eq[cand], centers[cand], grown[cand], angles[cand], refs[cand]
+        )
         k = int(np.argmin(gamma))
         if not gamma[k] < 1.0:
             break
@@ -182,8 +187,13 @@ def project_equilibrium_outside(
                 ray = np.array([1.0, 0.0])
             ray = 1e-6 * ray / np.hypot(*ray)
             g_k = float(
-                _diagonal_gamma((origin + ray)[None], centers[k : k + 1], grown[k : k + 1],
-                                angles[k : k + 1], refs[k : k + 1])[0]
+                _diagonal_gamma(
+                    (origin + ray)[None],
+                    centers[k : k + 1],
+                    grown[k : k + 1],
+                    angles[k : k + 1],
+                    refs[k : k + 1],
+                )[0]
             )
         # Γ = (|x − p|/R)^2  →  the boundary along the ray is at p + ray / sqrt(Γ)
         new_eq = origin + ray / np.sqrt(max(g_k, 1e-30)) * (1.0 + 1e-6)

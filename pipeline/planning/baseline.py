@@ -88,9 +88,17 @@ def loop_modulated_velocity(xi, f, obstacles: List[dict]) -> np.ndarray:
     gammas, mods, mags, dirs = [], [], [], []
     for ob in obstacles:
         d = xi - ob["center"]
-        obs_vel = np.asarray(ob.get("lin_vel", (0.0, 0.0)), float) + ob.get("ang_vel", 0.0) * np.array([-d[1], d[0]])
-        M, g = _alg2(xi, ob["axes"][0], ob["axes"][1], np.asarray(ob["center"], float), ob["angle"],
-                     np.asarray(ob.get("ref", ob["center"]), float))
+        obs_vel = np.asarray(ob.get("lin_vel", (0.0, 0.0)), float) + ob.get(
+            "ang_vel", 0.0
+        ) * np.array([-d[1], d[0]])
+        M, g = _alg2(
+            xi,
+            ob["axes"][0],
+            ob["axes"][1],
+            np.asarray(ob["center"], float),
+            ob["angle"],
+            np.asarray(ob.get("ref", ob["center"]), float),
+        )
         v = M @ (nf - obs_vel) + obs_vel
         mg = np.linalg.norm(v)
         gammas.append(g)
@@ -150,18 +158,24 @@ def sampling_reference_points(
         for j in range(i + 1, n):
             pts = []
             if exact:
+
                 def obj(p, i=i, j=j):
                     d1, d2 = p - centers[i], p - centers[j]
                     return max(d1 @ mats[i] @ d1, d2 @ mats[j] @ d2)
 
-                res = minimize(obj, 0.5 * (centers[i] + centers[j]), method="Nelder-Mead",
-                               options={"xatol": 1e-10, "fatol": 1e-12, "maxiter": 2000})
+                res = minimize(
+                    obj,
+                    0.5 * (centers[i] + centers[j]),
+                    method="Nelder-Mead",
+                    options={"xatol": 1e-10, "fatol": 1e-12, "maxiter": 2000},
+                )
                 if res.fun <= 1.0:
                     pts.append(res.x)
             else:
                 for k in range(n_samples):
                     p = centers[i] + _rot(angles[i]) @ np.array(
-                        [axes[i][0] * np.cos(th[k]), axes[i][1] * np.sin(th[k])])
+                        [axes[i][0] * np.cos(th[k]), axes[i][1] * np.sin(th[k])]
+                    )
                     if _inside(p, centers[j], mats[j]):
                         pts.append(p)
                 if _inside(centers[i], centers[j], mats[j]):
@@ -199,8 +213,14 @@ class ThesisPlanner(DSPlanner):
         if pts.shape[0] != 1 or not arr.n:
             return super()._modulate(pts, f, arr, refs, xa)
         obs = [
-            dict(center=arr.centers[k], axes=arr.axes[k], angle=float(arr.angles[k]), ref=refs[k],
-                 lin_vel=arr.velocities[k], ang_vel=float(arr.angular_velocities[k]))
+            dict(
+                center=arr.centers[k],
+                axes=arr.axes[k],
+                angle=float(arr.angles[k]),
+                ref=refs[k],
+                lin_vel=arr.velocities[k],
+                ang_vel=float(arr.angular_velocities[k]),
+            )
             for k in range(arr.n)
         ]
         with np.errstate(all="ignore"):

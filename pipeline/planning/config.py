@@ -70,23 +70,31 @@ class PlannerConfig:
     mode: str = "default"
     attractor: str = "side"
     side: str = "left"
-    side_offset_m: float = field(default=0.8, metadata={
-        "range": "[0, 10]", "doc": "r_max of Alg. 4 = 0.3 + 0.3 + 0.2 (Eq. 8.1)"})
-    max_speed_mps: float = field(default=0.5, metadata={
-        "range": "(0, 10]", "doc": "DS speed saturation (Eq. 8.3, max_ds; m/s)"})
-    influence_radius_m: float = field(default=3.0, metadata={
-        "range": "(0, 50]", "doc": "§5.2 (value ours)"})
-    gain: float = field(default=1.0, metadata={
-        "range": "(0, 100]", "doc": "A of Eq. 5.25 (A = 1 throughout ch. 5)"})
+    side_offset_m: float = field(
+        default=0.8,
+        metadata={"range": "[0, 10]", "doc": "r_max of Alg. 4 = 0.3 + 0.3 + 0.2 (Eq. 8.1)"},
+    )
+    max_speed_mps: float = field(
+        default=0.5,
+        metadata={"range": "(0, 10]", "doc": "DS speed saturation (Eq. 8.3, max_ds; m/s)"},
+    )
+    influence_radius_m: float = field(
+        default=3.0, metadata={"range": "(0, 50]", "doc": "§5.2 (value ours)"}
+    )
+    gain: float = field(
+        default=1.0, metadata={"range": "(0, 100]", "doc": "A of Eq. 5.25 (A = 1 throughout ch. 5)"}
+    )
     # Γ (Eq. 5.11 / 5.30)
-    gamma_power_h: int = field(default=1, metadata={"range": "[1, 10]", "doc": ''})
-    gamma_c: float = field(default=1.0, metadata={"range": "(0, 100]", "doc": ''})
+    gamma_power_h: int = field(default=1, metadata={"range": "[1, 10]", "doc": ""})
+    gamma_c: float = field(default=1.0, metadata={"range": "(0, 100]", "doc": ""})
     tail_effect: bool = False
     # obstacles
-    robot_radius_m: float = field(default=0.3, metadata={
-        "range": "[0, 5]", "doc": "r_robot, ch. 8 (Fig. 5.17 used 0.4)"})
-    safety_margin_m: float = field(default=0.2, metadata={
-        "range": "[0, 5]", "doc": "ε_safe, §5.10.1 / ch. 8"})
+    robot_radius_m: float = field(
+        default=0.3, metadata={"range": "[0, 5]", "doc": "r_robot, ch. 8 (Fig. 5.17 used 0.4)"}
+    )
+    safety_margin_m: float = field(
+        default=0.2, metadata={"range": "[0, 5]", "doc": "ε_safe, §5.10.1 / ch. 8"}
+    )
     enlarge_obstacles: bool = False  # add r_robot + ε_safe (Eq. 5.32); perception usually did it
     target_as_obstacle: bool = True  # §5.10.2: the target is obstacle K+1, radius Eq. 8.1
     update_reference_points: bool = True  # shared reference point per cluster (§5.8)
@@ -98,16 +106,28 @@ class PlannerConfig:
     attractor_inside_policy: str = "project"  # §5.9: "project" the DS equilibrium out, or "keep"
     attractor_clearance_m: float = 0.05  # projected equilibrium this far outside (ours)
     # Alg. 5 (moving local attractor)
-    k_attr: float = field(default=3.0, metadata={
-        "range": "[0, 100]", "doc": "Eq. 5.33, ch. 6 / ch. 8"})
-    k_rep: float = field(default=5.0, metadata={
-        "range": "[0, 100]", "doc": "Eq. 5.33: 5 (ch. 6 Test 2) or 6 (ch. 8)"})
-    max_theta_dot_radps: float = field(default=1.5, metadata={
-        "range": "(0, 50]", "doc": "Alg. 5 line 21 (value ours: thesis gives none)"})
-    max_swing_rad: float = field(default=3.0, metadata={
-        "range": "[0, 6.3]", "doc": "how far behind the rest position the attractor may swing (ours)"})
-    max_dt_s: float = field(default=0.2, metadata={
-        "range": "(0, 10]", "doc": "Alg. 5 integration step is clipped to this (ours)"})
+    k_attr: float = field(
+        default=3.0, metadata={"range": "[0, 100]", "doc": "Eq. 5.33, ch. 6 / ch. 8"}
+    )
+    k_rep: float = field(
+        default=5.0,
+        metadata={"range": "[0, 100]", "doc": "Eq. 5.33: 5 (ch. 6 Test 2) or 6 (ch. 8)"},
+    )
+    max_theta_dot_radps: float = field(
+        default=1.5,
+        metadata={"range": "(0, 50]", "doc": "Alg. 5 line 21 (value ours: thesis gives none)"},
+    )
+    max_swing_rad: float = field(
+        default=3.0,
+        metadata={
+            "range": "[0, 6.3]",
+            "doc": "how far behind the rest position the attractor may swing (ours)",
+        },
+    )
+    max_dt_s: float = field(
+        default=0.2,
+        metadata={"range": "(0, 10]", "doc": "Alg. 5 integration step is clipped to this (ours)"},
+    )
 
     def __post_init__(self) -> None:
         if self.mode not in ("default", "continuous", "reference_compat"):

@@ -323,7 +323,9 @@ def modulated_field(
     safe_f = np.where(use_f, fnorm, 1.0)
     nf0 = np.where(use_f, fx / safe_f, alt0)
     nf1 = np.where(use_f, fy / safe_f, alt1)
-    kappa = np.arctan2(nf0 * v1 - nf1 * v0, nf0 * v0 + nf1 * v1)  # Eq. 5.21, angle κ of each modulated velocity from f
+    kappa = np.arctan2(
+        nf0 * v1 - nf1 * v0, nf0 * v0 + nf1 * v1
+    )  # Eq. 5.21, angle κ of each modulated velocity from f
     kbar = np.sum(wn * kappa, axis=1, keepdims=True)  # Eq. 5.22, weighted mean angle
     ck = np.cos(kbar)
     sk = np.sin(kbar)
@@ -363,7 +365,15 @@ def modulated_velocity(
     """:func:`modulated_field` for one point: ``velocity`` (2,), ``gamma``/``weights`` (N,)."""
     if np.asarray(centers).size:
         return _modulate_point(
-            x, f, centers, axes, angles, ref_points, velocities, angular_velocities, config,
+            x,
+            f,
+            centers,
+            axes,
+            angles,
+            ref_points,
+            velocities,
+            angular_velocities,
+            config,
             attractor,
         )
     res = modulated_field(
@@ -379,12 +389,17 @@ def modulated_velocity(
         attractor,
     )
     return ModulationResult(  # one point: ``inside`` is a bool (documented on the class)
-        res.velocity[0], res.gamma[0], res.weights[0], bool(res.inside[0]),  # type: ignore[arg-type]
+        res.velocity[0],
+        res.gamma[0],
+        res.weights[0],
+        bool(res.inside[0]),  # type: ignore[arg-type]
         res.active[0],
     )
 
 
-def _modulate_point(x, f, centers, axes, angles, ref_points, velocities, angular_velocities, config, attractor):
+def _modulate_point(
+    x, f, centers, axes, angles, ref_points, velocities, angular_velocities, config, attractor
+):
     """Fast path of :func:`modulated_field` for one point (same numbers, fewer numpy calls).
 
     Complex numbers stand for planar vectors (rotation = multiplication by e^{iθ}); arrays are
@@ -419,7 +434,11 @@ def _modulate_point(x, f, centers, axes, angles, ref_points, velocities, angular
     qb = 2.0 * (pr * dr * ia + pi * di * ib)
     qc = pr * pr * ia + pi * pi * ib - 1.0
     disc = np.sqrt(np.maximum(qb * qb - 4.0 * qa * qc, 0.0))
-    t_star = np.where(qb >= 0.0, -2.0 * qc / np.maximum(qb + disc, _TINY), (disc - qb) / np.maximum(2.0 * qa, _TINY))
+    t_star = np.where(
+        qb >= 0.0,
+        -2.0 * qc / np.maximum(qb + disc, _TINY),
+        (disc - qb) / np.maximum(2.0 * qa, _TINY),
+    )
     at_ref = qa <= _TINY
     inv_t = np.where(at_ref, 0.0, 1.0 / np.maximum(t_star, _TINY))
     h = config.gamma_power_h
@@ -448,8 +467,16 @@ def _modulate_point(x, f, centers, axes, angles, ref_points, velocities, angular
         uz = None
         gz = fz
     else:
-        vel = np.zeros((n_obs, 2)) if velocities is None else np.asarray(velocities, float).reshape(-1, 2)
-        om = np.zeros(n_obs) if angular_velocities is None else np.asarray(angular_velocities, float).reshape(-1)
+        vel = (
+            np.zeros((n_obs, 2))
+            if velocities is None
+            else np.asarray(velocities, float).reshape(-1, 2)
+        )
+        om = (
+            np.zeros(n_obs)
+            if angular_velocities is None
+            else np.asarray(angular_velocities, float).reshape(-1)
+        )
         uz = (vel[:, 0] + 1j * vel[:, 1]) + 1j * om * d
         if config.obstacle_velocity_decay:
             uz = uz * np.exp(-(np.maximum(gamma, 1.0) - 1.0))
@@ -501,7 +528,9 @@ def _modulate_point(x, f, centers, axes, angles, ref_points, velocities, angular
             nf = sm / abs(sm) if abs(sm) > _TINY else 1.0 + 0.0j
         kappa = np.angle(vz * nf.conjugate())  # Eq. 5.21, angle κ of each modulated velocity from f
         kbar = float(np.dot(wn, kappa))  # Eq. 5.22, weighted mean angle
-        out = float(np.dot(wn, mags)) * nf * complex(np.cos(kbar), np.sin(kbar))  # Eq. 5.23-5.24, velocity from the mean angle
+        out = (
+            float(np.dot(wn, mags)) * nf * complex(np.cos(kbar), np.sin(kbar))
+        )  # Eq. 5.23-5.24, velocity from the mean angle
         if inside:
             if config.mode != "continuous":
                 k = int(np.argmin(np.where(inside_k, gamma, np.inf)))

@@ -168,7 +168,11 @@ class DSPlanner:
                 _log.debug("DSPlanner: non-finite robot position; commanding zero velocity")
             return self._zero(n_in, "fallback", np.zeros(2))
 
-        tgt = target if target is not None and target.acquired and _finite_vec(target.position) else None
+        tgt = (
+            target
+            if target is not None and target.acquired and _finite_vec(target.position)
+            else None
+        )
         target_usable = tgt is not None
         goal_ok = _finite_vec(goal_xy)
         # follow the target unless the goal mode has a goal (then the target is only an obstacle)
@@ -206,7 +210,9 @@ class DSPlanner:
             va = np.zeros(2)
         if tgt is not None and cfg.target_as_obstacle:
             r_t = tgt.radius_m if np.isfinite(tgt.radius_m) else 0.3
-            r_t = max(r_t, 0.0) + cfg.robot_radius_m + cfg.safety_margin_m  # Eq. 8.1, enlarged target radius
+            r_t = (
+                max(r_t, 0.0) + cfg.robot_radius_m + cfg.safety_margin_m
+            )  # Eq. 8.1, enlarged target radius
             arr = ObstacleArrays(
                 np.vstack([arr.centers, xt]),
                 np.vstack([arr.axes, [r_t, r_t]]),
@@ -220,8 +226,16 @@ class DSPlanner:
         moved = False
         if cfg.attractor_inside_policy == "project" and arr.n:
             xa, moved = project_equilibrium_outside(
-                xa, va, cfg.gain, arr.centers, arr.axes, arr.angles, refs, x,
-                cfg.attractor_clearance_m, velocities=arr.velocities,
+                xa,
+                va,
+                cfg.gain,
+                arr.centers,
+                arr.axes,
+                arr.angles,
+                refs,
+                x,
+                cfg.attractor_clearance_m,
+                velocities=arr.velocities,
             )
         with np.errstate(over="ignore", invalid="ignore"):
             f = linear_ds(x, xa, va, cfg.gain).reshape(1, 2)
@@ -271,7 +285,9 @@ class DSPlanner:
         cfg = self.config
         if not cfg.enlarge_obstacles:
             return 0.0
-        return float(enlarged_axes(0.0, cfg.robot_radius_m, cfg.safety_margin_m))  # Eq. 5.32, enlarged obstacle axes
+        return float(
+            enlarged_axes(0.0, cfg.robot_radius_m, cfg.safety_margin_m)
+        )  # Eq. 5.32, enlarged obstacle axes
 
     def _reference_points(self, arr: ObstacleArrays, update: Optional[bool]) -> np.ndarray:
         update = self.config.update_reference_points if update is None else update
@@ -285,12 +301,28 @@ class DSPlanner:
             from pipeline.planning.reference_compat import compat_field
 
             v = compat_field(
-                pts, f, arr.centers, arr.axes, arr.angles, arr.velocities,
-                arr.angular_velocities, gamma="euclidean", tail_effect=True, ref_points=refs,
+                pts,
+                f,
+                arr.centers,
+                arr.axes,
+                arr.angles,
+                arr.velocities,
+                arr.angular_velocities,
+                gamma="euclidean",
+                tail_effect=True,
+                ref_points=refs,
             )
             res = modulated_field(
-                pts, f, arr.centers, arr.axes, arr.angles, refs, arr.velocities,
-                arr.angular_velocities, self._mod_cfg, xa,
+                pts,
+                f,
+                arr.centers,
+                arr.axes,
+                arr.angles,
+                refs,
+                arr.velocities,
+                arr.angular_velocities,
+                self._mod_cfg,
+                xa,
             )
             v = saturate(np.where(np.isfinite(v), v, 0.0), self.config.max_speed_mps)
             # the library leaves a point inside an obstacle with λr = 0 (no way out); in closed
@@ -299,16 +331,35 @@ class DSPlanner:
             return res._replace(velocity=v)
         if pts.shape[0] == 1 and arr.n:
             one = modulated_velocity(
-                pts[0], f[0], arr.centers, arr.axes, arr.angles, refs, arr.velocities,
-                arr.angular_velocities, self._mod_cfg, xa,
+                pts[0],
+                f[0],
+                arr.centers,
+                arr.axes,
+                arr.angles,
+                refs,
+                arr.velocities,
+                arr.angular_velocities,
+                self._mod_cfg,
+                xa,
             )
             return ModulationResult(
-                one.velocity[None], one.gamma[None], one.weights[None],
-                np.array([one.inside]), one.active[None],
+                one.velocity[None],
+                one.gamma[None],
+                one.weights[None],
+                np.array([one.inside]),
+                one.active[None],
             )
         return modulated_field(
-            pts, f, arr.centers, arr.axes, arr.angles, refs, arr.velocities,
-            arr.angular_velocities, self._mod_cfg, xa,
+            pts,
+            f,
+            arr.centers,
+            arr.axes,
+            arr.angles,
+            refs,
+            arr.velocities,
+            arr.angular_velocities,
+            self._mod_cfg,
+            xa,
         )
 
     def _zero(self, n_in: int, status: str, xa) -> PlannerOutput:

@@ -49,7 +49,15 @@ def compat_field(
     """Library output at M points (M, 2) against N ellipses (semi-axes), vectorised."""
     with np.errstate(divide="ignore", invalid="ignore"):
         return _compat_field(
-            points, f, centers, axes, angles, velocities, angular_velocities, gamma, tail_effect,
+            points,
+            f,
+            centers,
+            axes,
+            angles,
+            velocities,
+            angular_velocities,
+            gamma,
+            tail_effect,
             ref_points,
         )
 

@@ -60,14 +60,24 @@ def build_crowd(
     part of the model: the world passes ``spec.robot_visible`` in every ``CrowdContext``.
     """
     if spec.model in ("social_force", "orca"):
-        cls, base = ((SocialForceMotion, social_force or SocialForceConfig()) if spec.model == "social_force"
-                     else (OrcaMotion, orca or OrcaConfig()))
+        cls, base = (
+            (SocialForceMotion, social_force or SocialForceConfig())
+            if spec.model == "social_force"
+            else (OrcaMotion, orca or OrcaConfig())
+        )
         starts, goals = spawn_crowd(spec, rng)
         p = starts.shape[0]
         cfg = replace(base, preferred_speed_mps=spec.preferred_speed_mps, on_goal=spec.on_goal)
         radii = np.full(p, spec.radius_m)
-        crowd = cls(list(range(first_index, first_index + p)), starts, goals, cfg, radii,
-                    goal_region=spec.goal_region(), rng=rng)
+        crowd = cls(
+            list(range(first_index, first_index + p)),
+            starts,
+            goals,
+            cfg,
+            radii,
+            goal_region=spec.goal_region(),
+            rng=rng,
+        )
         return crowd, radii
     if spec.model == "replay":
         replay = ReplayMotion(

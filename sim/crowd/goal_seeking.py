@@ -36,7 +36,8 @@ class GoalSeekingCrowd:
         self._goal0 = np.asarray(goals, dtype=float).reshape(n, 2).copy()
         self.radii = np.full(n, 0.3) if radii is None else np.asarray(radii, float).reshape(n)
         self._v0 = (
-            np.full(n, config.preferred_speed_mps) if preferred_speeds_mps is None
+            np.full(n, config.preferred_speed_mps)
+            if preferred_speeds_mps is None
             else np.asarray(preferred_speeds_mps, float).reshape(n)
         )
         if goal_region is None:

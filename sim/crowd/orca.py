@@ -70,8 +70,13 @@ class OrcaConfig:
     def __post_init__(self) -> None:
         if self.on_goal not in ("stop", "new_goal", "swap"):
             raise ValueError(f"OrcaConfig.on_goal: {self.on_goal!r}; expected stop, new_goal, swap")
-        for name in ("time_horizon_s", "time_horizon_obst_s", "update_period_s",
-                     "preferred_speed_mps", "max_speed_factor"):
+        for name in (
+            "time_horizon_s",
+            "time_horizon_obst_s",
+            "update_period_s",
+            "preferred_speed_mps",
+            "max_speed_factor",
+        ):
             if not getattr(self, name) > 0:
                 raise ValueError(f"OrcaConfig.{name} must be > 0")
         if self.max_neighbors < 0 or self.robot_discs < 1:
@@ -238,10 +243,28 @@ def orca_velocities(
     s_valid &= d_s < cfg.time_horizon_obst_s * max_speed[:, None] + radii[:, None]
 
     margin = cfg.safety_margin_m
-    ap, ad = _orca_lines(pos, vel, radii + margin, a_pos, np.nan_to_num(a_vel), a_rad, a_resp,
-                         1.0 / cfg.time_horizon_s, inv_dt)
-    sp, sd = _orca_lines(pos, vel, radii + margin, s_pos, np.zeros_like(s_pos), s_rad,
-                         np.ones(s_rad.shape), 1.0 / cfg.time_horizon_obst_s, inv_dt)
+    ap, ad = _orca_lines(
+        pos,
+        vel,
+        radii + margin,
+        a_pos,
+        np.nan_to_num(a_vel),
+        a_rad,
+        a_resp,
+        1.0 / cfg.time_horizon_s,
+        inv_dt,
+    )
+    sp, sd = _orca_lines(
+        pos,
+        vel,
+        radii + margin,
+        s_pos,
+        np.zeros_like(s_pos),
+        s_rad,
+        np.ones(s_rad.shape),
+        1.0 / cfg.time_horizon_obst_s,
+        inv_dt,
+    )
     # Nearest max_neighbors dynamic neighbours, nearest first (RVO2's k-d tree query).
     order = np.argsort(np.where(a_valid, d_a, np.inf), axis=1)[:, : cfg.max_neighbors]
     s_order = np.argsort(np.where(s_valid, d_s, np.inf), axis=1)
@@ -297,8 +320,12 @@ class OrcaMotion(GoalSeekingCrowd):
                 cand_resp.append(np.ones((n, m)))
         a_pos = np.concatenate(cand_pos, axis=1).copy()
         a_pos[np.arange(n), np.arange(n)] = np.nan  # not one's own neighbour
-        agents = (a_pos, np.concatenate(cand_vel, axis=1), np.concatenate(cand_rad, axis=1),
-                  np.concatenate(cand_resp, axis=1))
+        agents = (
+            a_pos,
+            np.concatenate(cand_vel, axis=1),
+            np.concatenate(cand_rad, axis=1),
+            np.concatenate(cand_resp, axis=1),
+        )
         s_pos = [np.zeros((n, 0, 2))]
         s_rad = [np.zeros((n, 0))]
         circles = np.asarray(ctx.circles, dtype=float).reshape(-1, 3)
@@ -333,11 +360,19 @@ class OrcaMotion(GoalSeekingCrowd):
                 pref = pref + mag[:, None] * np.column_stack([np.cos(ang), np.sin(ang)])
             agents, statics = self._neighbours(ctx)
             vmax = cfg.max_speed_factor * self._v0
-            self._vel = orca_velocities(self._pos, self._vel, self.radii, pref, vmax,
-                                        agents, statics, cfg, max(period, ctx.dt_s))
+            self._vel = orca_velocities(
+                self._pos,
+                self._vel,
+                self.radii,
+                pref,
+                vmax,
+                agents,
+                statics,
+                cfg,
+                max(period, ctx.dt_s),
+            )
             self._since_update = 0.0
         self._pos = self._pos + self._vel * ctx.dt_s
         self._since_update += ctx.dt_s
         self._handle_goals()
         return self._pos.copy(), self._vel.copy()
-

@@ -127,7 +127,10 @@ class ReplayMotion:
                 raise ValueError(
                     f"replace_pedestrian: id {replace_pedestrian} not in {self.dataset_path.name}"
                 )
-            self._replaced: Optional[Tuple[np.ndarray, np.ndarray]] = (t[sel] - self.time_offset_s, xy[sel] + self.origin_shift)
+            self._replaced: Optional[Tuple[np.ndarray, np.ndarray]] = (
+                t[sel] - self.time_offset_s,
+                xy[sel] + self.origin_shift,
+            )
             keep = ~sel
             t, ids, xy = t[keep], ids[keep], xy[keep]
         else:
@@ -156,7 +159,8 @@ class ReplayMotion:
         self._assign_slots(tracks, t, ids, xy + self.origin_shift, max_pedestrians)
         n = self._times.shape[0]
         self.indices = (
-            np.arange(n, dtype=np.int64) if indices is None
+            np.arange(n, dtype=np.int64)
+            if indices is None
             else np.asarray(indices, dtype=np.int64).reshape(-1)
         )
         if self.indices.shape[0] != n:
@@ -185,8 +189,12 @@ class ReplayMotion:
             slots[slot].append(tr)
             heapq.heappush(free, (end, slot))
         if self.n_dropped:
-            _LOG.info("replay %s: %d tracks dropped (max_pedestrians=%s)",
-                      self.dataset_path.name, self.n_dropped, max_pedestrians)
+            _LOG.info(
+                "replay %s: %d tracks dropped (max_pedestrians=%s)",
+                self.dataset_path.name,
+                self.n_dropped,
+                max_pedestrians,
+            )
         s = len(slots)
         m = max((sum(len(tr[3]) for tr in sl) for sl in slots), default=0)
         self._times = np.full((s, m), np.inf)

@@ -99,8 +99,14 @@ class SocialForceConfig:
             raise ValueError(
                 f"SocialForceConfig.on_goal: {self.on_goal!r}; expected one of {ON_GOAL_CHOICES}"
             )
-        for name in ("relaxation_time_s", "max_substep_s", "ped_range_m", "wall_range_m",
-                     "robot_range_m", "max_speed_factor"):
+        for name in (
+            "relaxation_time_s",
+            "max_substep_s",
+            "ped_range_m",
+            "wall_range_m",
+            "robot_range_m",
+            "max_speed_factor",
+        ):
             if not getattr(self, name) > 0:
                 raise ValueError(f"SocialForceConfig.{name} must be > 0, got {getattr(self, name)}")
 
@@ -290,8 +296,16 @@ class SocialForceMotion(GoalSeekingCrowd):
         np.fill_diagonal(mask, False)
         rows, cols = np.nonzero(mask)
         nrm, _ = _unit(d[rows, cols], dist[rows, cols])
-        groups = [(rows, s[rows, cols], nrm, all_vel[cols] - vel[rows], cfg.ped_strength_mps2,
-                   cfg.ped_range_m)]
+        groups = [
+            (
+                rows,
+                s[rows, cols],
+                nrm,
+                all_vel[cols] - vel[rows],
+                cfg.ped_strength_mps2,
+                cfg.ped_range_m,
+            )
+        ]
 
         # Robot capsule.
         if env["robot"] is not None:
@@ -300,23 +314,33 @@ class SocialForceMotion(GoalSeekingCrowd):
             nrm, dist = _unit(pos - c)
             s = dist - self.radii - rr
             rows = np.flatnonzero(s < cfg.interaction_cutoff_m)
-            groups.append((rows, s[rows], nrm[rows], rv[None, :] - vel[rows],
-                           cfg.robot_strength_mps2, cfg.robot_range_m))
+            groups.append(
+                (
+                    rows,
+                    s[rows],
+                    nrm[rows],
+                    rv[None, :] - vel[rows],
+                    cfg.robot_strength_mps2,
+                    cfg.robot_range_m,
+                )
+            )
 
         # Walls (segments) and static circles.
         walls = env["walls"]
         circles = env["circles"]
         if walls.shape[0] or circles.shape[0]:
             c = _closest_on_segment(pos[:, None, :], walls[None, :, 0], walls[None, :, 1])
-            dw = np.concatenate([pos[:, None, :] - c, pos[:, None, :] - circles[None, :, :2]],
-                                axis=1)
+            dw = np.concatenate(
+                [pos[:, None, :] - c, pos[:, None, :] - circles[None, :, :2]], axis=1
+            )
             ro = np.concatenate([np.zeros(walls.shape[0]), circles[:, 2]])
             dist = _norm2(dw)
             s = dist - self.radii[:, None] - ro[None, :]
             rows, cols = np.nonzero(s < cfg.interaction_cutoff_m)
             nrm, _ = _unit(dw[rows, cols], dist[rows, cols])
-            groups.append((rows, s[rows, cols], nrm, -vel[rows], cfg.wall_strength_mps2,
-                           cfg.wall_range_m))
+            groups.append(
+                (rows, s[rows, cols], nrm, -vel[rows], cfg.wall_strength_mps2, cfg.wall_range_m)
+            )
         return _repulsion(groups, heading, e, cfg, fric_cap, acc)
 
     def _project(self, x: np.ndarray, env: dict) -> np.ndarray:

@@ -134,10 +134,12 @@ def corridor_walls(spec: CrowdSpec) -> np.ndarray:
         return np.zeros((0, 2, 2))
     cx, cy = spec.center
     hl, hw = 0.5 * spec.corridor_length_m, 0.5 * spec.corridor_width_m
-    return np.array([
-        [[cx - hl, cy - hw], [cx + hl, cy - hw]],
-        [[cx - hl, cy + hw], [cx + hl, cy + hw]],
-    ])
+    return np.array(
+        [
+            [[cx - hl, cy - hw], [cx + hl, cy - hw]],
+            [[cx - hl, cy + hw], [cx + hl, cy + hw]],
+        ]
+    )
 
 
 def _far_enough(cands: np.ndarray, placed: np.ndarray, sep: float) -> np.ndarray:
@@ -147,8 +149,9 @@ def _far_enough(cands: np.ndarray, placed: np.ndarray, sep: float) -> np.ndarray
     return np.all(d >= sep, axis=1)
 
 
-def _sample_pairs(sampler, count: int, spec: CrowdSpec, rng: np.random.Generator,
-                  separate_goals: bool = True):
+def _sample_pairs(
+    sampler, count: int, spec: CrowdSpec, rng: np.random.Generator, separate_goals: bool = True
+):
     """Random sequential addition of (start, goal) pairs from ``sampler(rng, m) -> (s, g)``."""
     sep = spec.separation_m
     starts = np.zeros((0, 2))
