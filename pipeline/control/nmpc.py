@@ -411,8 +411,11 @@ class NmpcProblem:
             bounds = dict(self._bounds(), lbx=lbx, ubx=ubx)
         else:
             bounds = self._bounds()
-        sol = self.solver(x0=x0, p=p, **bounds)
-        stats = self.solver.stats()
+        solver = self.solver
+        if solver is None:  # unreachable: without an NLP solver the RTI solved above
+            raise RuntimeError("nMPC: no NLP solver")
+        sol = solver(x0=x0, p=p, **bounds)
+        stats = solver.stats()
         w = np.asarray(sol["x"]).ravel()
         states, accels = self.unpack(w)
         inputs = states[:-1, 3:5] + self.dt * accels

@@ -161,6 +161,8 @@ class RtiSolver:
         ok, status, done = True, "rti", 0
         for _ in range(self.cold_iterations if cold else self.iterations):
             if w is None:
+                if shifted is None:  # unreachable: w starts None only from a shifted solution
+                    raise RuntimeError("RTI: no iterate")
                 qp_in = self.linearise_shifted(
                     w_prev=shifted,
                     p=p,
@@ -184,10 +186,10 @@ class RtiSolver:
             done += 1
             if cold and float(ca.mmax(ca.fabs(dw))) < self.cold_tol:
                 break
-        if w is None:
-            w = shifted
-        w_dm = w
-        w = w.full().ravel()
+        w_dm = w if w is not None else shifted
+        if w_dm is None:  # unreachable: without a shifted solution the iterate starts at a guess
+            raise RuntimeError("RTI: no iterate")
+        w = w_dm.full().ravel()
         self._last = (w, w_dm) if ok else None
         states, accels = pr.unpack(w)
         inputs = states[:-1, 3:5] + pr.dt * accels
