@@ -86,6 +86,8 @@ class MetricsConfig:
     Following: the error is the distance between the robot and the desired following point
     (the target's position offset by ``follow_offset_m`` to its side); ``band_m`` is the
     half-width of the following band; ``discomfort_m`` the surface distance of discomfort.
+    At-fault contacts, proxemic zones and the counterfactual crowd: ``experiments.social_metrics``
+    and ``experiments.counterfactual``.
     """
 
     follow_offset_m: float = field(default=1.0, metadata={
@@ -96,12 +98,26 @@ class MetricsConfig:
         "range": "(0, inf)", "doc": "half-width of the following band (m)"})
     discomfort_m: float = field(default=0.2, metadata={
         "range": "[0, 5]", "doc": "surface distance counted as discomfort (m)"})
+    at_fault_speed_mps: float = field(default=0.1, metadata={
+        "range": "[0, 10]",
+        "doc": "robot speed toward a person at contact onset above which the robot is at fault (m/s)"})
+    intimate_zone_m: float = field(default=0.45, metadata={
+        "range": "(0, 10]", "doc": "intimate zone: surface distance robot to person (m, Hall)"})
+    personal_zone_m: float = field(default=1.2, metadata={
+        "range": "(0, 10]", "doc": "personal zone: surface distance robot to person (m, Hall)"})
+    counterfactual: bool = field(default=False, metadata={
+        "doc": "re-simulate the crowd without the robot and report the robot's impact on it"})
+    path_changed_m: float = field(default=0.1, metadata={
+        "range": "(0, 10]",
+        "doc": "a pedestrian's path changed: deviation from its counterfactual path above this (m)"})
 
     def __post_init__(self) -> None:
         if self.follow_side not in ("left", "right", "behind"):
             raise ValueError("metrics.follow_side: must be 'left', 'right' or 'behind'")
         if self.band_m <= 0:
             raise ValueError("metrics.band_m: must be > 0 m")
+        if not self.intimate_zone_m < self.personal_zone_m:
+            raise ValueError("metrics.intimate_zone_m: must be < metrics.personal_zone_m")
 
 
 @dataclass(frozen=True)

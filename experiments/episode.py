@@ -162,7 +162,7 @@ class Episode:
         self.metrics = MetricsRecorder(
             config=sc.metrics, dt_s=self.dt_s, goal=self.goal,
             goal_tolerance_m=sc.goal.tolerance_m if sc.goal else 0.3,
-            deadline_ms=sc.pipeline.deadline_ms,
+            deadline_ms=sc.pipeline.deadline_ms, target_index=self.world.target_index,
         )
         self.evaluator = self.policy.make_evaluator() if self.policy is not None else None
         hooks: List[Hook] = []
@@ -218,7 +218,8 @@ class Episode:
         contacts = self.world.contacts()
         tv = peds.velocities[peds.target_index] if peds.target_index >= 0 else None
         m = self.meter.measure(truth.pose, peds.positions, peds.radii, peds.active,
-                               peds.target_index, tv, contacts.pedestrians, contacts.obstacles)
+                               peds.target_index, tv, contacts.pedestrians, contacts.obstacles,
+                               robot_twist=truth.twist)
         return contacts, m
 
     def record(self, obs: Observation, decision: Decision) -> StepRecord:
@@ -277,6 +278,10 @@ class Episode:
         out["pipeline"] = self.policy.describe() if self.policy is not None else {}
         if self.faults is not None:
             out["faults"] = self.faults.summary()
+        if sc.metrics.counterfactual:
+            from experiments.counterfactual import counterfactual_summary
+
+            out["counterfactual"] = counterfactual_summary(sc, self.seed, np.asarray(self.peds_log))
         return out
 
 

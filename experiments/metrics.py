@@ -8,7 +8,9 @@ Definitions (frames and formulas; the README's metrics table repeats them):
   ``dist(point, segment) − 0.40 − r``; to static obstacles, MuJoCo's ``mj_geomDistance`` between
   the footprint and the obstacle geom.  Negative = interpenetration.
 - ``collisions``: number of contact *events*: a robot contact with a pedestrian or obstacle that was
-  not in contact at the previous control step (MuJoCo contacts of the footprint geom).
+  not in contact at the previous control step (MuJoCo contacts of the footprint geom), split into
+  ``collisions_at_fault`` / ``collisions_not_at_fault`` by the robot's approach speed at onset
+  (``experiments.social_metrics``, which also defines the ``social`` section).
 - ``motion.max_accel`` / ``max_jerk``: from the executed command (v, ω) at 20 Hz, finite differences
   (Eq. 6.20); ``derivative_cost`` = Σ|a_v| + Σ|a_ω| (Eq. 6.21); ``distance_cost`` = Σ_k ‖p_k − p*‖ with
   p* the goal or the desired following point (thesis §6.2 grid search).
@@ -27,6 +29,7 @@ from typing import Any, Dict, List, Optional
 import numpy as np
 
 from experiments.config import MetricsConfig
+from experiments.social_metrics import at_fault, path_irregularity, zone_summary
 from pipeline.types import DEADLINE_MS
 from sim.constants import FOOTPRINT_RADIUS_M
 from sim.robot import footprint_segment
@@ -78,7 +81,8 @@ class StepMeasures:
     ``discomfort``: ``clearance_pedestrians_m < discomfort_m`` (the target excluded: following keeps
     the robot close to it on purpose); ``follow_error_m``: ‖p_robot − p_follow‖ (NaN without an
     active target); ``new_contacts_pedestrians`` / ``new_contacts_obstacles``: contact events (not in
-    contact at the previous step); ``goal_distance_m``: robot centre to the goal (None without one);
+    contact at the previous step), ``new_contacts_pedestrians_at_fault`` those of them the robot
+    drove into (``experiments.social_metrics.at_fault``); ``goal_distance_m``: robot centre to the goal (None without one);
     ``density_2_5m`` / ``density_5m``: people per m² whose centre is within 2.5 / 5 m (None when
     nobody is present).
     """
@@ -93,6 +97,7 @@ class StepMeasures:
     goal_distance_m: Optional[float]
     density_2_5m: Optional[float]
     density_5m: Optional[float]
+    new_contacts_pedestrians_at_fault: int = 0
 
     @property
     def new_contacts(self) -> int:
@@ -113,7 +118,10 @@ class StepMeter:
 
     def measure(self, pose_true: np.ndarray, ped_positions: np.ndarray, ped_radii: np.ndarray,
                 ped_active: np.ndarray, target_index: int, target_velocity: Optional[np.ndarray],
-                contacts_peds: np.ndarray, contacts_obs: np.ndarray) -> StepMeasures:
+                contacts_peds: np.ndarray, contacts_obs: np.ndarray,
+                robot_twist: Optional[np.ndarray] = None) -> StepMeasures:
+        """``robot_twist`` (v, ω) true: judges who is at fault in new pedestrian contacts (None:
+        the robot is taken as still, never at fault)."""
         pose = np.asarray(pose_true, dtype=float)
         act = np.asarray(ped_active, bool)
         # Surface distance of every present pedestrian, once; target / others / per-pedestrian
@@ -137,6 +145,11 @@ class StepMeter:
         now = frozenset([("p", int(i)) for i in contacts_peds] + [("o", int(j)) for j in contacts_obs])
         new = now - self._prev_contacts
         self._prev_contacts = now
+        new_peds = np.array(sorted(i for k, i in new if k == "p"), dtype=np.int64)
+        fault = 0
+        if new_peds.size and robot_twist is not None:
+            fault = int(at_fault(pose, np.asarray(robot_twist, float), ped_positions[new_peds],
+                                 self.config.at_fault_speed_mps).sum())
         err = float("nan")
         if target_index >= 0 and target_velocity is not None and act[target_index]:
             tv = np.asarray(target_velocity, float)
@@ -149,7 +162,8 @@ class StepMeter:
         return StepMeasures(
             surface_m=surf, clearance_pedestrians_m=clear, clearance_target_m=target_clear,
             discomfort=bool(clear < self.config.discomfort_m), follow_error_m=err,
-            new_contacts_pedestrians=sum(1 for k, _ in new if k == "p"),
+            new_contacts_pedestrians=int(new_peds.size),
+            new_contacts_pedestrians_at_fault=fault,
             new_contacts_obstacles=sum(1 for k, _ in new if k == "o"),
             goal_distance_m=goal_d, density_2_5m=d25, density_5m=d5,
         )
@@ -171,6 +185,8 @@ class MetricsRecorder:
     ped_clear: List[float] = field(default_factory=list)
     target_clear: List[float] = field(default_factory=list)
     ped_min_clear: Optional[np.ndarray] = None  # per pedestrian, over the episode
+    surface: List[np.ndarray] = field(default_factory=list)  # per step, per pedestrian (m)
+    target_index: int = -1
     obs_clear: List[float] = field(default_factory=list)
     contact_force: List[float] = field(default_factory=list)
     follow_err: List[float] = field(default_factory=list)
@@ -181,6 +197,7 @@ class MetricsRecorder:
     collisions: int = 0
     ped_collisions: int = 0
     obstacle_collisions: int = 0
+    collisions_at_fault: int = 0
     goal_time: Optional[float] = None
     discomfort_steps: int = 0
     density_25: List[float] = field(default_factory=list)
@@ -210,6 +227,7 @@ class MetricsRecorder:
             self.ped_min_clear = m.surface_m.copy()
         else:
             np.minimum(self.ped_min_clear, m.surface_m, out=self.ped_min_clear)
+        self.surface.append(m.surface_m)
         if m.clearance_target_m is not None:
             self.target_clear.append(m.clearance_target_m)
         self.ped_clear.append(m.clearance_pedestrians_m)
@@ -222,6 +240,7 @@ class MetricsRecorder:
         self.collisions += m.new_contacts
         self.ped_collisions += m.new_contacts_pedestrians
         self.obstacle_collisions += m.new_contacts_obstacles
+        self.collisions_at_fault += m.new_contacts_pedestrians_at_fault + m.new_contacts_obstacles
         for k in self.timings:
             if k in timings_ms:
                 self.timings[k].append(float(timings_ms[k]))
@@ -249,6 +268,14 @@ class MetricsRecorder:
         for c in sorted(set(cls.tolist())):
             v = float(self.ped_min_clear[cls == c].min())
             out[c] = v if np.isfinite(v) else None
+        return out
+
+    def social_summary(self, pose: np.ndarray) -> Dict[str, Any]:
+        """Proxemic zones and path irregularity (``experiments.social_metrics``)."""
+        surf = np.asarray(self.surface, float).reshape(len(self.surface), -1)
+        out = zone_summary(surf, self.dt_s, self.target_index, self.config.intimate_zone_m,
+                           self.config.personal_zone_m)
+        out["path_irregularity_rad"] = path_irregularity(pose, self.goal, self.goal_tolerance_m)
         return out
 
     def summary(self, scenario: str, seed: int, realtime_factor: float, wall_s: float) -> Dict[str, Any]:
@@ -292,6 +319,8 @@ class MetricsRecorder:
             "collisions": int(self.collisions),
             "collisions_pedestrians": int(self.ped_collisions),
             "collisions_obstacles": int(self.obstacle_collisions),
+            "collisions_at_fault": int(self.collisions_at_fault),
+            "collisions_not_at_fault": int(self.collisions - self.collisions_at_fault),
             "max_contact_force_n": float(max(self.contact_force, default=0.0)),
             "min_clearance_m": finite(min(min_ped, min_obs)),
             "min_clearance_pedestrians_m": finite(min_ped),
@@ -323,6 +352,7 @@ class MetricsRecorder:
             "solver_failures": int(self.solver_failures),
             "command_status": {s: self.status.count(s) for s in sorted(set(self.status))},
             "detection": dict(self.detection),
+            "social": self.social_summary(pose),
         }
         out.update(self.extra)
         return out

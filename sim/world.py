@@ -24,7 +24,7 @@ from sim.lidar import Lidar, add_rangefinder_ring
 from sim.pedestrians import CrowdContext, MotionModel, PedestrianSpec, build_scripted_models
 from sim.robot import DiffDrive, footprint_segment
 
-__all__ = ["World", "Contacts", "PedestrianTruth", "build_model", "ModelBuildError"]
+__all__ = ["World", "Contacts", "PedestrianGoals", "PedestrianTruth", "build_model", "ModelBuildError"]
 
 log = logging.getLogger(__name__)
 
@@ -46,6 +46,15 @@ class PedestrianTruth:
     radii: np.ndarray  # (P,)
     active: np.ndarray  # (P,) bool
     target_index: int  # -1 when the scenario has no target
+
+
+@dataclass(frozen=True)
+class PedestrianGoals:
+    """First goal of every pedestrian (rows = pedestrian index; NaN: no goal)."""
+
+    positions: np.ndarray  # (P, 2)
+    tolerance_m: np.ndarray  # (P,) arrival distance
+    preferred_speed_mps: np.ndarray  # (P,)
 
 
 @dataclass(frozen=True)
@@ -326,8 +335,23 @@ class World:
         if not np.all(np.isfinite(self.data.qpos)):
             raise FloatingPointError("MuJoCo state became non-finite")
 
+    def advance_crowd(self, duration_s: Optional[float] = None) -> None:
+        """Step the pedestrians alone for one control period (or ``duration_s``), as if the robot
+        were not there: every model is told the robot is invisible, nobody is blocked at its
+        footprint, the physics is not stepped (the clock is).  The counterfactual crowd."""
+        ph = self.spec.physics
+        n_crowd = (
+            ph.crowd_steps_per_control_step
+            if duration_s is None
+            else max(1, int(round(duration_s / ph.crowd_dt_s)))
+        )
+        dt = ph.drive_steps_per_crowd_step * ph.physics_steps_per_drive_step * ph.timestep_s
+        for _ in range(n_crowd):
+            self._step_crowd(dt, robot_present=False)
+            self.data.time += dt
+
     # ------------------------------------------------------------------ pedestrians
-    def _step_crowd(self, dt_s: float) -> None:
+    def _step_crowd(self, dt_s: float, robot_present: bool = True) -> None:
         if not self.models:
             return
         st = self.drive.state(self.data)
@@ -342,7 +366,8 @@ class World:
             robot_velocity=vel_world,
             robot_segment=footprint_segment(st.pose),
             robot_radius_m=C.FOOTPRINT_RADIUS_M,
-            robot_visible=self.spec.crowd is None or bool(self.spec.crowd.robot_visible),
+            robot_visible=robot_present
+            and (self.spec.crowd is None or bool(self.spec.crowd.robot_visible)),
             walls=self._walls,
             circles=self._circles,
         )
@@ -351,7 +376,8 @@ class World:
             p, v = mdl.step(ctx)
             self._pos[mdl.indices] = p
             self._vel[mdl.indices] = np.where(np.isfinite(v), v, 0.0)
-        self._block_at_robot(before, ctx.robot_segment)
+        if robot_present:
+            self._block_at_robot(before, ctx.robot_segment)
         self._write_mocap()
 
     def _block_at_robot(self, before: np.ndarray, segment: np.ndarray) -> None:
@@ -420,6 +446,21 @@ class World:
             active=active,
             target_index=self.target_index,
         )
+
+    def pedestrian_goals(self) -> PedestrianGoals:
+        """The first goal of every goal-seeking crowd pedestrian (NaN for scripted and replayed
+        people, who have none), with its arrival tolerance and preferred speed."""
+        from sim.crowd.goal_seeking import GoalSeekingCrowd
+
+        goals = np.full((self.n_peds, 2), np.nan)
+        tol = np.full(self.n_peds, np.nan)
+        speed = np.full(self.n_peds, np.nan)
+        for mdl in self.models:
+            if isinstance(mdl, GoalSeekingCrowd):
+                goals[mdl.indices] = mdl.initial_goals
+                tol[mdl.indices] = mdl.config.goal_tolerance_m
+                speed[mdl.indices] = mdl.preferred_speeds_mps
+        return PedestrianGoals(goals, tol, speed)
 
     # ------------------------------------------------------------------ sensing
     def robot_truth(self) -> RobotState:

@@ -26,10 +26,14 @@ from sim.crowd.spawn import (
 )
 from sim.pedestrians import MotionModel
 
+#: Crowd models that react to the robot (when ``robot_visible``); a replay does not.
+REACTIVE_MODELS = ("social_force", "orca")
+
 __all__ = [
     "CrowdSpec",
     "CROWD_MODELS",
     "CROWD_LAYOUTS",
+    "REACTIVE_MODELS",
     "OrcaConfig",
     "OrcaMotion",
     "ReplayMotion",

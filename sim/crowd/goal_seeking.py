@@ -1,5 +1,13 @@
 """Shared state of goal-seeking crowd models (social force, ORCA): starts, goals, preferred speeds,
-and what a pedestrian does on reaching its goal (``on_goal``: stop, swap, new_goal)."""
+and what a pedestrian does on reaching its goal (``on_goal``: stop, swap, new_goal).
+
+Randomness during the episode never reads the generator it is given directly: ``reset(rng)``
+spawns independent child streams from it (``numpy.random.Generator.spawn``, which leaves the
+parent's stream untouched), one per pedestrian for ``new_goal`` draws.  So the crowd's draws do not
+depend on how much randomness the robot's sensors consumed, nor on the order in which pedestrians
+arrive: the same seed gives the same crowd with and without the robot until the robot changes a
+pedestrian's own motion (the counterfactual metrics rely on it).
+"""
 
 from __future__ import annotations
 
@@ -53,12 +61,23 @@ class GoalSeekingCrowd:
 
     def reset(self, rng: np.random.Generator) -> None:
         self._rng = rng
+        self._goal_rngs = rng.spawn(self.indices.shape[0])  # one new_goal stream per pedestrian
         self._pos = self._start0.copy()
         self._vel = np.zeros_like(self._pos)
         self._start = self._start0.copy()
         self._goal = self._goal0.copy()
         self._arrived = np.zeros(self._pos.shape[0], dtype=bool)
         self.goals_reached = np.zeros(self._pos.shape[0], dtype=np.int64)
+
+    @property
+    def preferred_speeds_mps(self) -> np.ndarray:
+        """Desired walking speed of every pedestrian (N,)."""
+        return self._v0.copy()
+
+    @property
+    def initial_goals(self) -> np.ndarray:
+        """The goals at t = 0 (N, 2): the first goal every pedestrian walks to."""
+        return self._goal0.copy()
 
     @property
     def goals(self) -> np.ndarray:
@@ -85,8 +104,6 @@ class GoalSeekingCrowd:
             self._start[reached] = g
         else:  # new_goal
             xmin, ymin, xmax, ymax = self.goal_region
-            m = int(reached.sum())
             self._start[reached] = self._goal[reached]
-            self._goal[reached] = np.column_stack(
-                [self._rng.uniform(xmin, xmax, m), self._rng.uniform(ymin, ymax, m)]
-            )
+            for i in np.flatnonzero(reached):  # each from its own stream: order-independent
+                self._goal[i] = self._goal_rngs[i].uniform((xmin, ymin), (xmax, ymax))

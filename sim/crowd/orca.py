@@ -288,6 +288,8 @@ class OrcaMotion(GoalSeekingCrowd):
     def reset(self, rng: np.random.Generator) -> None:
         super().reset(rng)
         self._since_update = np.inf
+        # A stream of its own (fixed count per update), independent of the caller's other draws.
+        self._perturb_rng = rng.spawn(1)[0]
 
     def _neighbours(self, ctx: CrowdContext):
         n = self._pos.shape[0]
@@ -355,8 +357,8 @@ class OrcaMotion(GoalSeekingCrowd):
             speed = np.where(self._arrived, 0.0, speed)
             pref = to_goal / np.maximum(dist, 1e-12)[:, None] * speed[:, None]
             if cfg.pref_velocity_perturbation_mps > 0.0:
-                ang = self._rng.uniform(0.0, 2.0 * np.pi, n)
-                mag = self._rng.uniform(0.0, cfg.pref_velocity_perturbation_mps, n)
+                ang = self._perturb_rng.uniform(0.0, 2.0 * np.pi, n)
+                mag = self._perturb_rng.uniform(0.0, cfg.pref_velocity_perturbation_mps, n)
                 pref = pref + mag[:, None] * np.column_stack([np.cos(ang), np.sin(ang)])
             agents, statics = self._neighbours(ctx)
             vmax = cfg.max_speed_factor * self._v0
