@@ -24,7 +24,14 @@ from sim.lidar import Lidar, add_rangefinder_ring
 from sim.pedestrians import CrowdContext, MotionModel, PedestrianSpec, build_scripted_models
 from sim.robot import DiffDrive, footprint_segment
 
-__all__ = ["World", "Contacts", "PedestrianGoals", "PedestrianTruth", "build_model", "ModelBuildError"]
+__all__ = [
+    "World",
+    "Contacts",
+    "PedestrianGoals",
+    "PedestrianTruth",
+    "build_model",
+    "ModelBuildError",
+]
 
 log = logging.getLogger(__name__)
 
@@ -345,10 +352,11 @@ class World:
             if duration_s is None
             else max(1, int(round(duration_s / ph.crowd_dt_s)))
         )
-        dt = ph.drive_steps_per_crowd_step * ph.physics_steps_per_drive_step * ph.timestep_s
+        n_physics = ph.drive_steps_per_crowd_step * ph.physics_steps_per_drive_step
         for _ in range(n_crowd):
-            self._step_crowd(dt, robot_present=False)
-            self.data.time += dt
+            self._step_crowd(n_physics * ph.timestep_s, robot_present=False)
+            for _ in range(n_physics):  # the clock as mj_step advances it, addition by addition
+                self.data.time += self.model.opt.timestep
 
     # ------------------------------------------------------------------ pedestrians
     def _step_crowd(self, dt_s: float, robot_present: bool = True) -> None:
