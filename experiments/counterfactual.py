@@ -39,8 +39,9 @@ from sim.world import PedestrianGoals, World
 __all__ = ["counterfactual_positions", "counterfactual_summary", "compare_crowds"]
 
 
-def counterfactual_positions(scenario: ScenarioConfig, seed: int,
-                             steps: int) -> Tuple[np.ndarray, World]:
+def counterfactual_positions(
+    scenario: ScenarioConfig, seed: int, steps: int
+) -> Tuple[np.ndarray, World]:
     """(steps, P, 2) pedestrian positions of ``scenario``'s seed ``seed`` without the robot, at the
     control instants k·dt (NaN = absent), and the world that produced them."""
     world = World(scenario.world_spec(), np.random.default_rng(seed))
@@ -65,8 +66,14 @@ def _arrival_estimate(pos: np.ndarray, goals: PedestrianGoals, dt_s: float) -> n
     return np.where(arrived, first, rest)
 
 
-def compare_crowds(with_robot: np.ndarray, without: np.ndarray, goals: PedestrianGoals,
-                   dt_s: float, target_index: int, changed_m: float) -> Dict[str, Any]:
+def compare_crowds(
+    with_robot: np.ndarray,
+    without: np.ndarray,
+    goals: PedestrianGoals,
+    dt_s: float,
+    target_index: int,
+    changed_m: float,
+) -> Dict[str, Any]:
     """Delay, deviation and share of changed paths of (T, P, 2) runs (see the module docstring)."""
     a = np.asarray(with_robot, float)
     b = np.asarray(without, float)
@@ -78,12 +85,15 @@ def compare_crowds(with_robot: np.ndarray, without: np.ndarray, goals: Pedestria
     dev = np.linalg.norm(a - b, axis=2)  # (T, P), NaN where absent in either
     both = np.isfinite(dev)
     seen = keep & both.any(axis=0)
-    mean_dev = np.where(seen, np.nansum(np.where(both, dev, 0.0), axis=0)
-                        / np.maximum(both.sum(axis=0), 1), np.nan)
+    mean_dev = np.where(
+        seen, np.nansum(np.where(both, dev, 0.0), axis=0) / np.maximum(both.sum(axis=0), 1), np.nan
+    )
     max_dev = np.where(seen, np.max(np.where(both, dev, 0.0), axis=0), np.nan)
     delay: Optional[float] = None
     if t:
-        with_goal = seen & np.isfinite(goals.positions).all(axis=1) & (goals.preferred_speed_mps > 0)
+        with_goal = (
+            seen & np.isfinite(goals.positions).all(axis=1) & (goals.preferred_speed_mps > 0)
+        )
         d = _arrival_estimate(a, goals, dt_s) - _arrival_estimate(b, goals, dt_s)
         d = d[with_goal & np.isfinite(d)]
         delay = float(d.mean()) if d.size else None
@@ -96,16 +106,24 @@ def compare_crowds(with_robot: np.ndarray, without: np.ndarray, goals: Pedestria
     }
 
 
-def counterfactual_summary(scenario: ScenarioConfig, seed: int, with_robot: np.ndarray) -> Dict[str, Any]:
+def counterfactual_summary(
+    scenario: ScenarioConfig, seed: int, with_robot: np.ndarray
+) -> Dict[str, Any]:
     """metrics.json's ``counterfactual`` section for an episode whose pedestrians were at
     ``with_robot`` (T, P, 2) at its control instants."""
     steps = len(with_robot)
     without, world = counterfactual_positions(scenario, seed, steps)
     with_robot = np.asarray(with_robot, float).reshape(steps, world.n_peds, 2)
     crowd = scenario.crowd
-    out = compare_crowds(with_robot, without, world.pedestrian_goals(),
-                         float(scenario.sim.physics.control_dt_s), world.target_index,
-                         scenario.metrics.path_changed_m)
-    out["reactive"] = bool(crowd is not None and crowd.model in REACTIVE_MODELS
-                           and crowd.robot_visible)
+    out = compare_crowds(
+        with_robot,
+        without,
+        world.pedestrian_goals(),
+        float(scenario.sim.physics.control_dt_s),
+        world.target_index,
+        scenario.metrics.path_changed_m,
+    )
+    out["reactive"] = bool(
+        crowd is not None and crowd.model in REACTIVE_MODELS and crowd.robot_visible
+    )
     return out

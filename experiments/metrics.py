@@ -82,7 +82,8 @@ class StepMeasures:
     the robot close to it on purpose); ``follow_error_m``: ‖p_robot − p_follow‖ (NaN without an
     active target); ``new_contacts_pedestrians`` / ``new_contacts_obstacles``: contact events (not in
     contact at the previous step), ``new_contacts_pedestrians_at_fault`` those of them the robot
-    drove into (``experiments.social_metrics.at_fault``); ``goal_distance_m``: robot centre to the goal (None without one);
+    drove into (``experiments.social_metrics.at_fault``); ``goal_distance_m``: robot centre to
+    the goal (None without one);
     ``density_2_5m`` / ``density_5m``: people per m² whose centre is within 2.5 / 5 m (None when
     nobody is present).
     """

@@ -8,10 +8,11 @@ Definitions (the README's metrics table repeats them):
   person — the point q of the capsule's axis segment closest to the person's centre p, moving at
   ``v (cos θ, sin θ) + ω × (q − c)`` with c the robot's reference point — projected on the unit
   vector from q to p.  Above ``metrics.at_fault_speed_mps`` (0.1 m/s) the robot drove into the
-  person: at fault; otherwise (the robot stopped, reversing, or moving tangentially) the person
-  walked into the robot: not at fault.  Only the robot's own motion counts; the person's velocity
-  does not excuse the robot.  Contacts with static obstacles are always at fault (an obstacle
-  never moves into the robot).  The two counts sum to ``collisions``.
+  person: at fault; otherwise (the robot stopped, moving away, or passing tangentially) the
+  person walked into the robot: not at fault; reversing into someone is at fault.  Only the
+  robot's own motion counts; the person's velocity does not excuse the robot.  Contacts with
+  static obstacles are always at fault (an obstacle never moves into the robot).  The two counts
+  sum to ``collisions``.
 - **Proxemic zones** (``social.*``): Hall's intimate (< 0.45 m) and personal (< 1.2 m) distances,
   the radii navmet's ``personal_disturbance`` uses (Okal & Arras; SocNavBench itself has no zone
   metric, its social costs are an asymmetric-Gaussian personal-space cost and the closest
@@ -25,10 +26,11 @@ Definitions (the README's metrics table repeats them):
 - **Path irregularity** (``social.path_irregularity_rad``): SocNavBench's definition
   (``metrics/cost_functions.py`` ``path_irregularity``): the mean over the path's points of the
   absolute angle between the robot's heading and the straight line from the point to the goal
-  (rad; 0 = always heading straight at the goal).  SocNavBench's code takes the angle between the
-  line to the goal and the *position vector* of the point, not the heading, which its own docstring
-  does not describe; we use the heading.  Points within the goal tolerance are left out (the line
-  to the goal is undefined there).  Goal scenarios only (null for following).
+  (rad; 0 = always heading straight at the goal; driving backwards toward it counts π).
+  SocNavBench's code takes the angle between the line to the goal and the *position vector* of
+  the point, not the heading, which its own docstring does not describe; we use the heading.
+  Points within the goal tolerance are left out (the line to the goal is undefined there).  Goal
+  scenarios only (null for following).
 - **Time to goal** is ``goal.time_to_goal_s`` (null when not reached), not repeated here.
 """
 
@@ -57,14 +59,18 @@ def approach_speed(pose: np.ndarray, twist: np.ndarray, points: np.ndarray) -> n
     t = np.clip(((pts - a) @ ab) / float(ab @ ab), 0.0, 1.0)
     q = a + t[:, None] * ab
     r = q - pose[:2]
-    vel = v * np.array([np.cos(pose[2]), np.sin(pose[2])]) + omega * np.column_stack([-r[:, 1], r[:, 0]])
+    vel = v * np.array([np.cos(pose[2]), np.sin(pose[2])]) + omega * np.column_stack(
+        [-r[:, 1], r[:, 0]]
+    )
     d = pts - q
     n = np.hypot(d[:, 0], d[:, 1])
     u = d / np.maximum(n, 1e-9)[:, None]
     return np.einsum("ij,ij->i", vel, u)
 
 
-def at_fault(pose: np.ndarray, twist: np.ndarray, points: np.ndarray, threshold_mps: float) -> np.ndarray:
+def at_fault(
+    pose: np.ndarray, twist: np.ndarray, points: np.ndarray, threshold_mps: float
+) -> np.ndarray:
     """Per point (P,): the robot drove into it (approach speed above ``threshold_mps``)."""
     return approach_speed(pose, twist, points) > threshold_mps
 
@@ -80,8 +86,9 @@ def _zone(inside: np.ndarray, dt_s: float) -> Dict[str, Any]:
     }
 
 
-def zone_summary(surface_m: np.ndarray, dt_s: float, target_index: int, intimate_m: float,
-                 personal_m: float) -> Dict[str, Any]:
+def zone_summary(
+    surface_m: np.ndarray, dt_s: float, target_index: int, intimate_m: float, personal_m: float
+) -> Dict[str, Any]:
     """Time in and entries into the intimate and personal zones from the (T, P) surface distances
     footprint → pedestrian (inf when absent); the target's column is left out."""
     s = np.asarray(surface_m, float)
@@ -98,7 +105,9 @@ def zone_summary(surface_m: np.ndarray, dt_s: float, target_index: int, intimate
     }
 
 
-def path_irregularity(pose: np.ndarray, goal: Optional[np.ndarray], tolerance_m: float) -> Optional[float]:
+def path_irregularity(
+    pose: np.ndarray, goal: Optional[np.ndarray], tolerance_m: float
+) -> Optional[float]:
     """Mean |angle| (rad) between the heading and the line to the goal over the path's points
     farther than ``tolerance_m`` from the goal (None without a goal or such points)."""
     if goal is None:

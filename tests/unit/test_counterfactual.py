@@ -18,22 +18,30 @@ from tests.unit.test_social_metrics import ConstantCommand
 
 
 def _crowd_episode(robot_start, goal, crowd: dict, duration_s=12.0, v_mps=0.0) -> dict:
-    sc = parse_scenario({
-        "name": "impact",
-        "duration_s": duration_s,
-        "robot": {"start": list(robot_start)},
-        "goal": {"position": list(goal)},
-        "crowd": crowd,
-        "metrics": {"counterfactual": True},
-    }, "<test>")
+    sc = parse_scenario(
+        {
+            "name": "impact",
+            "duration_s": duration_s,
+            "robot": {"start": list(robot_start)},
+            "goal": {"position": list(goal)},
+            "crowd": crowd,
+            "metrics": {"counterfactual": True},
+        },
+        "<test>",
+    )
     ep = Episode(sc, 4, policy=ConstantCommand(v_mps))
     ep.reset()
     ep.run()
     return json.loads(json.dumps(ep.summary(), allow_nan=False))
 
 
-CROSSING = {"model": "social_force", "layout": "circle_crossing", "count": 4,
-            "circle_radius_m": 3.0, "preferred_speed_mps": 1.0}
+CROSSING = {
+    "model": "social_force",
+    "layout": "circle_crossing",
+    "count": 4,
+    "circle_radius_m": 3.0,
+    "preferred_speed_mps": 1.0,
+}
 
 
 def test_without_interaction_the_counterfactual_delay_and_share_are_zero():
@@ -55,9 +63,12 @@ def test_a_robot_standing_in_the_crossing_delays_the_pedestrian():
 
 
 def test_a_replayed_crowd_is_marked_as_not_reacting_to_the_robot():
-    m = _crowd_episode((40.0, 40.0, 0.0), (45.0, 40.0),
-                       {"model": "replay", "dataset": "zara1", "max_pedestrians": 5},
-                       duration_s=2.0)
+    m = _crowd_episode(
+        (40.0, 40.0, 0.0),
+        (45.0, 40.0),
+        {"model": "replay", "dataset": "zara1", "max_pedestrians": 5},
+        duration_s=2.0,
+    )
     cf = m["counterfactual"]
     assert cf["reactive"] is False
     assert cf["pedestrian_path_deviation_m"] == 0.0
@@ -78,8 +89,14 @@ def test_the_delay_of_a_pedestrian_who_never_arrives_is_its_lag_at_the_preferred
 
 
 def test_new_goals_do_not_depend_on_other_draws_from_the_world_generator():
-    spec = CrowdSpec(model="social_force", layout="circle_crossing", count=6, circle_radius_m=2.0,
-                     on_goal="new_goal", preferred_speed_mps=1.2)
+    spec = CrowdSpec(
+        model="social_force",
+        layout="circle_crossing",
+        count=6,
+        circle_radius_m=2.0,
+        on_goal="new_goal",
+        preferred_speed_mps=1.2,
+    )
 
     def run(extra_draws: int) -> np.ndarray:
         rng = np.random.default_rng(11)
@@ -90,8 +107,18 @@ def test_new_goals_do_not_depend_on_other_draws_from_the_world_generator():
         out = []
         for k in range(300):
             rng.normal(size=extra_draws)  # the robot's sensors draw from the same generator
-            ctx = CrowdContext(k * 0.05, 0.05, pos, vel, radii, np.array([1e3, 1e3, 0.0]),
-                               np.zeros(2), seg, 0.4, False)
+            ctx = CrowdContext(
+                k * 0.05,
+                0.05,
+                pos,
+                vel,
+                radii,
+                np.array([1e3, 1e3, 0.0]),
+                np.zeros(2),
+                seg,
+                0.4,
+                False,
+            )
             pos, vel = model.step(ctx)
             out.append(pos)
         assert model.goals_reached.sum() > 0  # new goals were drawn

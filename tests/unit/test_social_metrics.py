@@ -1,4 +1,4 @@
-"""Who is at fault in a contact, the proxemic zones and the path irregularity, on constructed cases."""
+"""Who is at fault in a contact, proxemic zones and path irregularity, on constructed cases."""
 
 from __future__ import annotations
 
@@ -35,13 +35,16 @@ class ConstantCommand:
 
 
 def _episode_summary(pedestrian: dict, v_mps: float, duration_s: float = 4.0) -> dict:
-    sc = parse_scenario({
-        "name": "contact",
-        "duration_s": duration_s,
-        "robot": {"start": [0.0, 0.0, 0.0]},
-        "goal": {"position": [8.0, 0.0]},
-        "pedestrians": [pedestrian],
-    }, "<test>")
+    sc = parse_scenario(
+        {
+            "name": "contact",
+            "duration_s": duration_s,
+            "robot": {"start": [0.0, 0.0, 0.0]},
+            "goal": {"position": [8.0, 0.0]},
+            "pedestrians": [pedestrian],
+        },
+        "<test>",
+    )
     ep = Episode(sc, 0, policy=ConstantCommand(v_mps))
     ep.reset()
     ep.run()
@@ -56,8 +59,12 @@ def test_a_robot_driving_into_a_standing_person_is_at_fault():
 
 
 def test_a_person_walking_into_a_stopped_robot_is_not_at_fault():
-    ped = {"start": [2.0, 0.0], "radius_m": 0.25, "motion": "constant_velocity",
-           "velocity": [-0.5, 0.0]}
+    ped = {
+        "start": [2.0, 0.0],
+        "radius_m": 0.25,
+        "motion": "constant_velocity",
+        "velocity": [-0.5, 0.0],
+    }
     m = _episode_summary(ped, v_mps=0.0)
     assert m["collisions_pedestrians"] >= 1
     assert m["collisions_not_at_fault"] == m["collisions"]
@@ -77,13 +84,15 @@ def test_a_turning_robot_sweeping_its_rear_into_a_person_approaches_it():
 def test_zone_time_counts_steps_with_anyone_inside_and_intrusions_count_entries():
     inf = np.inf
     # Two people and the target (column 2, left out); dt = 0.5 s.
-    surface = np.array([
-        [2.0, 0.3, 0.1],   # person 1 inside the intimate zone from the first step: one entry
-        [1.0, 0.3, 0.1],   # person 0 enters the personal zone
-        [0.4, 0.3, 0.1],   # person 0 enters the intimate zone
-        [2.0, 1.0, 0.1],   # both leave the intimate zone, person 0 the personal one
-        [1.0, inf, 0.1],   # person 0 re-enters the personal zone; person 1 absent
-    ])
+    surface = np.array(
+        [
+            [2.0, 0.3, 0.1],  # person 1 inside the intimate zone from the first step: one entry
+            [1.0, 0.3, 0.1],  # person 0 enters the personal zone
+            [0.4, 0.3, 0.1],  # person 0 enters the intimate zone
+            [2.0, 1.0, 0.1],  # both leave the intimate zone, person 0 the personal one
+            [1.0, inf, 0.1],  # person 0 re-enters the personal zone; person 1 absent
+        ]
+    )
     z = zone_summary(surface, 0.5, target_index=2, intimate_m=0.45, personal_m=1.2)
     assert z["time_intimate_s"] == pytest.approx(1.5)
     assert z["time_personal_s"] == pytest.approx(2.5)
@@ -109,6 +118,11 @@ def test_the_social_metrics_are_strict_json():
     m = _episode_summary({"start": [3.0, 3.0]}, v_mps=0.3, duration_s=1.0)
     text = json.dumps(m, allow_nan=False)
     social = json.loads(text)["social"]
-    assert set(social) == {"time_intimate_s", "time_personal_s", "intrusions_intimate",
-                           "intrusions_personal", "path_irregularity_rad"}
+    assert set(social) == {
+        "time_intimate_s",
+        "time_personal_s",
+        "intrusions_intimate",
+        "intrusions_personal",
+        "path_irregularity_rad",
+    }
     assert social["path_irregularity_rad"] == pytest.approx(0.0, abs=1e-9)
