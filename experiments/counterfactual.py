@@ -33,6 +33,7 @@ from typing import Any, Dict, Optional, Tuple
 import numpy as np
 
 from experiments.config import ScenarioConfig
+from experiments.wiring import build_world
 from sim.crowd import REACTIVE_MODELS
 from sim.world import PedestrianGoals, World
 
@@ -44,7 +45,7 @@ def counterfactual_positions(
 ) -> Tuple[np.ndarray, World]:
     """(steps, P, 2) pedestrian positions of ``scenario``'s seed ``seed`` without the robot, at the
     control instants k·dt (NaN = absent), and the world that produced them."""
-    world = World(scenario.world_spec(), np.random.default_rng(seed))
+    world = build_world(scenario, seed)
     out = np.full((steps, world.n_peds, 2), np.nan)
     for k in range(steps):
         out[k] = world.pedestrians().positions

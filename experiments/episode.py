@@ -36,7 +36,7 @@ import numpy as np
 
 from experiments.config import ScenarioConfig
 from experiments.metrics import MetricsRecorder, StepMeasures, StepMeter
-from experiments.wiring import GroundTruthView, build_detector, build_policy
+from experiments.wiring import GroundTruthView, build_detector, build_policy, build_world
 from pipeline.types import Command, PeopleDetections, RobotState, Scan
 from sim.world import Contacts, PedestrianTruth, World
 
@@ -154,7 +154,7 @@ class Episode:
         if seed is not None:
             self.seed = int(seed)
         sc, seed = self.scenario, self.seed
-        self.world = World(sc.world_spec(), np.random.default_rng(seed))
+        self.world = build_world(sc, seed)
         self.detector = build_detector(sc, np.random.default_rng([seed, 1]))
         if reset_policy and self.policy is not None:
             self.policy.reset()

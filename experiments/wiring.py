@@ -1,5 +1,5 @@
-"""Wires the simulator's outputs into the pipeline: the policy (stack), the people detector and the
-ground-truth view handed to the stack for ablations and to the evaluator for scoring.
+"""Wires the simulator and the pipeline: the seeded world, the policy (stack), the people detector
+and the ground-truth view handed to the stack for ablations and to the evaluator for scoring.
 
 The pipeline never reads ground truth by itself: ``GroundTruthView`` is built here, in
 experiments/, and passed explicitly.
@@ -16,9 +16,9 @@ from experiments.config import ScenarioConfig
 from pipeline.types import Obstacles, RobotState, Target
 from sim.config import ObstacleSpec
 from sim.people_detector import SimulatedPeopleDetector
-from sim.world import PedestrianTruth
+from sim.world import PedestrianTruth, World
 
-__all__ = ["GroundTruthView", "build_detector", "build_policy", "reference_heading"]
+__all__ = ["GroundTruthView", "build_detector", "build_policy", "build_world", "reference_heading"]
 
 
 @dataclass(frozen=True)
@@ -67,6 +67,11 @@ class GroundTruthView:
             return None
         return Target(position=p.positions[i], velocity=p.velocities[i], track_id=int(i),
                       confidence=1.0, visible=True, radius_m=float(p.radii[i]), t_s=p.t_s)
+
+
+def build_world(scenario: ScenarioConfig, seed: int) -> World:
+    """The scenario's world for ``seed`` (the episode's, and its counterfactual crowd's)."""
+    return World(scenario.world_spec(), np.random.default_rng(seed))
 
 
 def build_detector(scenario: ScenarioConfig, rng: np.random.Generator) -> Any:
