@@ -45,6 +45,7 @@ from pathlib import Path
 from typing import Any, Dict
 
 from experiments.bench_baseline import make_stack, thesis_stack_config
+from experiments.bench_loop import bench_closed_loop_floor, bench_env_throughput
 from experiments.bench_report import (
     RESULT_KEYS,
     check_finite,
@@ -100,8 +101,17 @@ REQUIRED_RESULTS = (
     "step.full",
     "sim.physics_step.20peds",
     "sim.lidar_scan.2x360",
+    "sim.floor.20peds",
+    "closed_loop.period.20peds",
+    "closed_loop.period.20peds.simple",
+    "crowd.social_force.20peds",
+    "crowd.orca.20peds",
+    "sim.people_detector.20peds",
+    "evaluation.perception_scorer.20peds",
 )
-REQUIRED_RATES = ("closed_loop.realtime_factor.20peds", "render.fps.640x480")
+REQUIRED_RATES = ("closed_loop.realtime_factor.20peds", "render.fps.640x480",
+                  "closed_loop.floor_ratio.20peds", "closed_loop.floor_ratio.20peds.simple",
+                  "env.steps_per_s.ground_truth", "env.steps_per_s.full")
 
 
 # -------------------------------------------------------------------------------------- the run
@@ -129,6 +139,8 @@ def run_bench(cfg: BenchConfig = BenchConfig()) -> Dict[str, Any]:
         bench_planning(cfg, results)
         bench_control(cfg, results)
         bench_sim(cfg, results, rates, skipped)
+        bench_closed_loop_floor(cfg, results, rates)
+        bench_env_throughput(cfg, rates, skipped)
         bench_composite(cfg, rates, skipped)
         key = f"closed_loop.realtime_factor.{cfg.crowd_people}peds"
         rates[key], rates[key + ".cpu"] = closed_loop_rtf(cfg)

@@ -16,7 +16,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 from dataclasses import dataclass
-from typing import Optional, Tuple
+from typing import Any, Optional, Sequence, Tuple
 
 from experiments.config import ScenarioConfig, load_scenario, resolve_scenario
 from experiments.episode import Episode
@@ -54,8 +54,10 @@ class Recording:
 
 
 def bench_scenario(beams: int = 360, n_people: int = 10, name: str = DEFAULT_SCENARIO,
-                   duration_s: Optional[float] = None) -> ScenarioConfig:
-    """The scenario ``name`` with ``beams`` beams per LIDAR and ``n_people`` people in total."""
+                   duration_s: Optional[float] = None,
+                   overrides: Sequence[Tuple[str, Any]] = ()) -> ScenarioConfig:
+    """The scenario ``name`` with ``beams`` beams per LIDAR and ``n_people`` people in total
+    (and further dotted-key ``overrides``, as ``--set``)."""
     path = resolve_scenario(name)
     sc = load_scenario(path)
     n_target = 1 if sc.target is not None else 0
@@ -65,6 +67,7 @@ def bench_scenario(beams: int = 360, n_people: int = 10, name: str = DEFAULT_SCE
     over = [("crowd.count", max(0, int(n_people) - n_scripted)), ("sim.lidar.beams", int(beams))]
     if duration_s is not None:
         over.append(("duration_s", float(duration_s)))
+    over.extend(overrides)
     sc = load_scenario(path, over)  # the --set mechanism: validated like the file
     if sc.crowd.density_ppsm is not None:  # a count replaces the file's density
         sc = dataclasses.replace(sc, crowd=dataclasses.replace(sc.crowd, density_ppsm=None))

@@ -14,42 +14,42 @@ log = logging.getLogger(__name__)
 RESULT_KEYS = ("median_ms", "p99_ms", "max_ms", "n", "baseline_median_ms", "ratio")
 
 
+#: performance goals: name → (where the value is, "<=" or ">=", target); a value is a result's
+#: field ("results", figure, field) or a rate ("rates", key); ``_CPU`` the thread-CPU counterpart
 GOALS = {
-    "step.full.median_ms": 2.0,
-    "step.full.p99_ms": 5.0,
-    "step.full.ratio": 10.0,
-    "closed_loop.realtime_factor.20peds": 20.0,
-    "render.realtime_factor.composite": 3.0,
+    "step.full.median_ms": (("results", "step.full", "median_ms"), "<=", 2.0),
+    "step.full.p99_ms": (("results", "step.full", "p99_ms"), "<=", 5.0),
+    "step.full.ratio": (("results", "step.full", "ratio"), ">=", 10.0),
+    "control.nmpc_velocity.N20.ratio": (("results", "control.nmpc_velocity.N20", "ratio"), ">=", 8.0),
+    "control.nmpc_position.N20.ratio": (("results", "control.nmpc_position.N20", "ratio"), ">=", 8.0),
+    "closed_loop.realtime_factor.20peds": (("rates", "closed_loop.realtime_factor.20peds"), ">=", 20.0),
+    "closed_loop.floor_ratio.20peds": (("rates", "closed_loop.floor_ratio.20peds"), "<=", 4.0),
+    "closed_loop.floor_ratio.20peds.simple": (("rates", "closed_loop.floor_ratio.20peds.simple"), "<=", 2.0),
+    "crowd.social_force.20peds.vs_physics": (("results", "crowd.social_force.20peds", "vs_physics"), "<=", 1.0),
+    "crowd.orca.20peds.vs_physics": (("results", "crowd.orca.20peds", "vs_physics"), "<=", 1.0),
+    "sim.people_detector.20peds.vs_physics": (("results", "sim.people_detector.20peds", "vs_physics"), "<=", 1.0),
+    "evaluation.perception_scorer.20peds.vs_physics": (
+        ("results", "evaluation.perception_scorer.20peds", "vs_physics"), "<=", 1.0),
+    "render.realtime_factor.composite": (("rates", "render.realtime_factor.composite"), ">=", 3.0),
 }
+_CPU = {"median_ms": "cpu_median_ms", "p99_ms": "cpu_p99_ms", "vs_physics": "vs_physics_cpu"}
+
+
+def _lookup(results: Dict[str, Any], rates: Dict[str, Any], where: tuple, cpu: bool) -> Optional[float]:
+    if where[0] == "rates":
+        return rates.get(where[1] + ".cpu" if cpu else where[1])
+    field = _CPU.get(where[2]) if cpu else where[2]
+    return None if field is None else results.get(where[1], {}).get(field)
 
 
 def goal_report(results: Dict[str, Any], rates: Dict[str, Any]) -> Dict[str, Any]:
     """Each performance goal (``GOALS``) with the measured value and whether it is met."""
-    step = results.get("step.full", {})
-    vals = {
-        "step.full.median_ms": step.get("median_ms"),
-        "step.full.p99_ms": step.get("p99_ms"),
-        "step.full.ratio": step.get("ratio"),
-        "closed_loop.realtime_factor.20peds": rates.get("closed_loop.realtime_factor.20peds"),
-        "render.realtime_factor.composite": rates.get("render.realtime_factor.composite"),
-    }
-    cpu_vals = {
-        "step.full.median_ms": step.get("cpu_median_ms"),
-        "step.full.p99_ms": step.get("cpu_p99_ms"),
-        "step.full.ratio": None,
-        "closed_loop.realtime_factor.20peds": rates.get("closed_loop.realtime_factor.20peds.cpu"),
-        "render.realtime_factor.composite": rates.get("render.realtime_factor.composite.cpu"),
-    }
     out = {}
-    for k, goal in GOALS.items():
-        v = vals.get(k)
-        if k.endswith("_ms"):
-            met = v is not None and v <= goal
-            rule = f"<= {goal:g}"
-        else:
-            met = v is not None and v >= goal
-            rule = f">= {goal:g}"
-        out[k] = {"value": v, "goal": rule, "met": bool(met), "cpu_value": cpu_vals.get(k)}
+    for k, (where, op, goal) in GOALS.items():
+        v = _lookup(results, rates, where, False)
+        met = v is not None and (v <= goal if op == "<=" else v >= goal)
+        out[k] = {"value": v, "goal": f"{op} {goal:g}", "met": bool(met),
+                  "cpu_value": _lookup(results, rates, where, True)}
     return out
 
 
@@ -79,6 +79,9 @@ README_RESULTS = (
     "control.nmpc_position.N20.rti", "control.nmpc_position.N20.fatrop", "step.full.fatrop",
     "control.bounded_mpc.N20",
     "sim.physics_step.20peds", "sim.control_period.20peds", "sim.lidar_scan.2x360", "sim.lidar_scan.2x720",
+    "sim.floor.20peds", "closed_loop.period.20peds", "closed_loop.period.20peds.simple",
+    "crowd.social_force.20peds", "crowd.orca.20peds", "sim.people_detector.20peds",
+    "evaluation.perception_scorer.20peds",
 )
 
 

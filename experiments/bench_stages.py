@@ -385,7 +385,7 @@ def profile_full_step(n_steps: int = 300, beams: int = 360, seed: int = 0, top: 
             stack.step(fr.scans, fr.robot, fr.people, fr.t_s)
         prof.disable()
     s = io.StringIO()
-    pstats.Stats(prof, stream=s).sort_timing_stats(sort).print_timing_stats(top)
+    pstats.Stats(prof, stream=s).sort_stats(sort).print_stats(top)
     return s.getvalue()
 
 
@@ -403,5 +403,5 @@ def profile_closed_loop(seconds: float = 10.0, seed: int = 0, top: int = 25, sor
         closed_loop_rtf(cfg)
         prof.disable()
     s = io.StringIO()
-    pstats.Stats(prof, stream=s).sort_timing_stats(sort).print_timing_stats(top)
+    pstats.Stats(prof, stream=s).sort_stats(sort).print_stats(top)
     return s.getvalue()

@@ -68,6 +68,37 @@ def test_baselines_present_where_the_thesis_has_one(quick_doc):
         assert res[name]["baseline_median_ms"] is None
 
 
+def test_closed_loop_floor_figures_side_by_side(quick_doc):
+    """The closed loop's cost per period and its parts are reported beside the simulator floor
+    measured in the same loop (the ratios are the medians' quotients, not thresholds)."""
+    doc, md = quick_doc
+    res, rates = doc["results"], doc["rates"]
+    floor = res["sim.floor.20peds"]["median_ms"]
+    for tag in ("", ".simple"):
+        period = res[f"closed_loop.period.20peds{tag}"]
+        assert _pos(period["median_ms"]) and _pos(period["floor_median_ms"])
+        if not tag:  # the full stack's loop is the one the floor row comes from
+            assert period["floor_median_ms"] == pytest.approx(floor)
+        ratio = rates[f"closed_loop.floor_ratio.20peds{tag}"]
+        assert ratio == pytest.approx(period["median_ms"] / period["floor_median_ms"])
+        assert _pos(rates[f"closed_loop.floor_ratio.20peds{tag}.cpu"])
+    for name in ("crowd.social_force.20peds", "crowd.orca.20peds", "sim.people_detector.20peds",
+                 "evaluation.perception_scorer.20peds"):
+        r = res[name]
+        assert _pos(r["physics_median_ms"]) and _pos(r["vs_physics"]), name
+        assert r["vs_physics"] == pytest.approx(r["median_ms"] / r["physics_median_ms"])
+    assert res["sim.floor.20peds"]["physics_median_ms"] < floor
+    for tag in ("ground_truth", "full"):
+        assert _pos(rates[f"env.steps_per_s.{tag}"]) and _pos(rates[f"env.steps_per_s.{tag}.cpu"])
+    for goal in ("closed_loop.floor_ratio.20peds", "closed_loop.floor_ratio.20peds.simple",
+                 "crowd.social_force.20peds.vs_physics", "control.nmpc_velocity.N20.ratio"):
+        g = doc["goals"][goal]
+        op, target = g["goal"].split()
+        assert _pos(g["value"])
+        assert g["met"] == (g["value"] <= float(target) if op == "<=" else g["value"] >= float(target))
+    assert "| `closed_loop.floor_ratio.20peds` |" in md
+
+
 def test_environment_block(quick_doc):
     doc, md = quick_doc
     env = doc["environment"]
