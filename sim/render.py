@@ -231,7 +231,7 @@ class Renderer:
         z: float = 0.05,
     ) -> np.ndarray:
         """A frame (H, W, 3) uint8.  Overlays: scan ``points`` (M, 2) red dots, tracked obstacle
-        ``circles`` (K, 3: x, y, r) as rings, a planned ``path`` (N, 2) as a green tube.
+        ``circles`` (K, 3: x, y, r) as rings, a planned ``path`` (N, 2) as a thick green line.
         ``last_visibility`` tells how much of the robot the frame shows."""
         self.prepare(data, points, circles, path, z)
         return self.draw()
@@ -264,7 +264,14 @@ class Renderer:
                 for c in np.asarray(circles).reshape(-1, 3):
                     _add_polyline(scn, c[:2] + c[2] * unit, [0.2, 0.4, 1, 1], z)
             if path is not None and len(path) > 1:
-                _add_tube(scn, np.asarray(path)[:, :2], [0.1, 0.85, 0.1, 1], z + 0.02, 0.035)
+                _add_connectors(
+                    scn,
+                    np.asarray(path)[:, :2],
+                    [0.1, 0.85, 0.1, 1],
+                    z + 0.02,
+                    mujoco.mjtGeom.mjGEOM_LINE,
+                    5.0,
+                )
 
     def draw(self) -> np.ndarray:
         """Rasterise the prepared scene (GL: in the thread that created this renderer)."""
@@ -275,18 +282,24 @@ class Renderer:
 
 
 def _add_markers(scn, pts: np.ndarray, size: float, rgba: Sequence[float], z: float) -> None:
+    """Dots of about 2·``size`` as short 4-px lines: llvmpipe draws a line for a fraction of a
+    shaded box's cost (every geom is one draw call with its own lighting)."""
+    col = np.asarray(rgba, np.float32)
     for p in pts:
         if scn.ngeom >= scn.maxgeom:
             return
         if not np.all(np.isfinite(p)):
             continue
+        g = scn.geoms[scn.ngeom]
         mujoco.mjv_initGeom(
-            scn.geoms[scn.ngeom],
-            mujoco.mjtGeom.mjGEOM_BOX,
-            np.array([size, size, size]),
-            np.array([p[0], p[1], z]),
-            np.eye(3).ravel(),
-            np.asarray(rgba, np.float32),
+            g, mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3), np.eye(3).ravel(), col
+        )
+        mujoco.mjv_connector(
+            g,
+            mujoco.mjtGeom.mjGEOM_LINE,
+            4.0,
+            np.array([p[0] - size, p[1], z]),
+            np.array([p[0] + size, p[1], z]),
         )
         scn.ngeom += 1
 
@@ -323,10 +336,6 @@ def _add_grid(scn, centre: np.ndarray, half: int) -> None:
 
 def _add_polyline(scn, pts: np.ndarray, rgba: Sequence[float], z: float) -> None:
     _add_connectors(scn, pts, rgba, z, mujoco.mjtGeom.mjGEOM_LINE, 3.0)
-
-
-def _add_tube(scn, pts: np.ndarray, rgba: Sequence[float], z: float, radius: float) -> None:
-    _add_connectors(scn, pts, rgba, z, mujoco.mjtGeom.mjGEOM_CAPSULE, radius)
 
 
 def _add_connectors(
