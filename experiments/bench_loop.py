@@ -9,7 +9,8 @@ Per control period of a 20-person world (``BenchConfig.crowd_people``):
 * ``sim.floor.20peds``: the bare simulator floor of the same period: the 25 physics sub-steps
   (``mj_step``) and one 2-LIDAR scan, timed in the same loop on a scratch copy of the episode's
   ``MjData`` (same state, so the same contacts and the same ray hits), right after each step;
-* ``closed_loop.floor_ratio.20peds`` (and ``.simple``): median period ÷ median floor, both from
+* ``closed_loop.floor_ratio.20peds`` (and ``.simple``; ``.rti``: the full stack with the nMPC's
+  real-time iteration instead of the converged solve): median period ÷ median floor, both from
   that loop (the ``.cpu`` variants on thread-CPU time, which other processes do not inflate);
 * the parts that must cost no more than the physics sub-steps: each crowd model's steps per
   period (``crowd.social_force`` / ``crowd.orca``), the people detector (``sim.people_detector``:
@@ -139,7 +140,9 @@ def _stats(clock: _Clock, name: str, periods: int, group: int = 1) -> Dict[str, 
 def bench_closed_loop_floor(cfg: BenchConfig, res: Dict[str, Any], rates: Dict[str, Any]) -> None:
     """The closed loop's cost per period ÷ the simulator floor, and the parts ÷ the physics."""
     n = cfg.crowd_people
-    for tag, over in (("", ()), (".simple", (("pipeline.control.controller", "go_to_goal"),))):
+    variants = (("", ()), (".simple", (("pipeline.control.controller", "go_to_goal"),)),
+                (".rti", (("pipeline.control.solver", "rti"),)))
+    for tag, over in variants:
         clock, periods, sc = _run_loop(cfg, over)
         period, phys = _stats(clock, "period", periods), _stats(clock, "physics", periods)
         floor_w = np.add(clock.wall["physics"], clock.wall["scan"])

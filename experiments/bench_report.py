@@ -80,7 +80,7 @@ README_RESULTS = (
     "control.bounded_mpc.N20",
     "sim.physics_step.20peds", "sim.control_period.20peds", "sim.lidar_scan.2x360", "sim.lidar_scan.2x720",
     "sim.floor.20peds", "closed_loop.period.20peds", "closed_loop.period.20peds.simple",
-    "crowd.social_force.20peds", "crowd.orca.20peds", "sim.people_detector.20peds",
+    "closed_loop.period.20peds.rti", "crowd.social_force.20peds", "crowd.orca.20peds", "sim.people_detector.20peds",
     "evaluation.perception_scorer.20peds",
 )
 
