@@ -117,6 +117,10 @@ class Renderer:
             for i in range(model.ngeom)
             if model.geom(i).name.startswith("pedestrian_")
         }
+        fovy = float(model.vis.global_.fovy)
+        self._sky_visible = not (
+            config.camera == "high_chase" and config.chase_pitch_deg > 0.5 * fovy + 1.0
+        )
         self._cam = mujoco.MjvCamera()
         self._cam.type = mujoco.mjtCamera.mjCAMERA_FREE
         self._yaw: Optional[float] = None
@@ -250,6 +254,10 @@ class Renderer:
         r.update_scene(data, camera=self._camera(data), scene_option=self._opt)
         scn = r.scene
         scn.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = int(self.config.shadows)
+        # The skybox is drawn over the whole image before the floor covers it (≈10 % of a frame
+        # on llvmpipe); a chase camera looking down by more than half its field of view never
+        # sees the sky, so the frame is the same without it.
+        scn.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = int(self._sky_visible)
         self.last_visibility = self._apply_transparency(data)
         if self._grid:
             _add_grid(
