@@ -146,9 +146,10 @@ class VideoComposer:
             parts.append(self.renderer.draw())
         if self.map is not None:
             parts.append(self.map.draw(state))
-        frame = parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)
+        # A frame of our own (the renderer reuses its buffer), which the HUD then draws on.
+        frame = np.array(parts[0], copy=True) if len(parts) == 1 else np.concatenate(parts, axis=1)
         if self.config.hud:
-            frame = self._hud(frame, state)
+            self._hud(frame, state)
         self.frames_rendered += 1
         self.last_frame = frame
         return frame
@@ -159,12 +160,12 @@ class VideoComposer:
         self._prepare(data, state)
         return self._pool.submit(self._compose_prepared, state).result()
 
-    def _hud(self, frame: np.ndarray, state: FrameState) -> np.ndarray:
+    def _hud(self, frame: np.ndarray, state: FrameState) -> None:
+        """Draw the HUD on ``frame`` (in place)."""
         pw = self._size3d[0] if self._size3d else frame.shape[1]
         h = frame.shape[0]
         x0, y0 = int(HUD_BOX[0] * pw), int(HUD_BOX[1] * h)
         x1, y1 = int(HUD_BOX[2] * pw), int(HUD_BOX[3] * h)
-        frame = np.array(frame, copy=True)
         box = frame[y0:y1, x0:x1].astype(np.uint16)
         # Darkened, the scene shows through; the text is drawn on the box alone (cheaper).
         img = Image.fromarray((box * 2 // 7 + 8).astype(np.uint8))
@@ -190,7 +191,6 @@ class VideoComposer:
             d.text((10, y), text, font=f, fill=col)
             y += f.size + pad
         frame[y0:y1, x0:x1] = np.asarray(img)
-        return frame
 
     def summary(self) -> Dict[str, Any]:
         """Frames written and rendered; the share of rendered 3-D frames that show the robot."""
