@@ -72,8 +72,13 @@ def sensor_world_pose(robot_pose, mount_pose) -> np.ndarray:
 
     Non-finite inputs give a non-finite pose (the caller falls back to the robot pose), silently.
     """
-    x, y, th = (float(v) for v in robot_pose)
-    mx, my, myaw = (float(v) for v in mount_pose)
+    x, y, th = map(float, robot_pose)
+    mx, my, myaw = map(float, mount_pose)
+    if abs(th) < 1e300 and abs(x) + abs(y) + abs(mx) + abs(my) < 1e300:
+        # finite and not astronomically large (NaN and inf fail these Python-float tests):
+        # nothing below can warn, so numpy's errstate (a context manager per call) is not needed
+        c, s = np.cos(th), np.sin(th)
+        return np.array([x + c * mx - s * my, y + s * mx + c * my, th + myaw])
     with np.errstate(invalid="ignore", over="ignore"):
         c, s = np.cos(th), np.sin(th)
         return np.array([x + c * mx - s * my, y + s * mx + c * my, th + myaw])

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from pipeline.types import RobotState
+from pipeline.types import RobotState, clip_scalar
 from sim import constants as C
 from sim.config import NoiseConfig, RobotSpec
 
@@ -110,8 +110,10 @@ class DiffDrive:
         if self.spec.rate_limit:
             dv = self.spec.accel_max_mps2 * dt_s
             dw = self.spec.ang_accel_max_radps2 * dt_s
-            s.v_applied += float(np.clip(s.v_cmd - s.v_applied, -dv, dv))
-            s.w_applied += float(np.clip(s.w_cmd - s.w_applied, -dw, dw))
+            # clip_scalar: np.clip's result for one float, without the array round trip (this
+            # runs at every drive step)
+            s.v_applied += float(clip_scalar(s.v_cmd - s.v_applied, -dv, dv))
+            s.w_applied += float(clip_scalar(s.w_cmd - s.w_applied, -dw, dw))
         else:
             s.v_applied, s.w_applied = s.v_cmd, s.w_cmd
         wl, wr = wheel_speeds(s.v_applied + self._noise_v, s.w_applied + self._noise_w)

@@ -332,7 +332,7 @@ class World:
                 # Bodies move smoothly between crowd-model steps (linear interpolation), all
                 # intermediate frames at once: frame j at fraction (j + 1) / n_drive.
                 both = (np.isfinite(before).all(axis=1) & np.isfinite(after).all(axis=1))[:, None]
-                f = np.array([(j + 1) / n_drive for j in range(n_drive)])[:, None, None]
+                f = self._interp_fractions(n_drive)
                 frames = np.where(both, before + f * (after - before), after)
             for j in range(n_drive):
                 if interp:
@@ -357,6 +357,15 @@ class World:
             self._step_crowd(n_physics * ph.timestep_s, robot_present=False)
             for _ in range(n_physics):  # the clock as mj_step advances it, addition by addition
                 self.data.time += self.model.opt.timestep
+
+    def _interp_fractions(self, n_drive: int) -> np.ndarray:
+        """(n_drive, 1, 1) fractions (j + 1) / n_drive of the crowd step, made once."""
+        cached = self.__dict__.get("_fractions")
+        if cached is None or cached.shape[0] != n_drive:
+            cached = self._fractions = np.array([(j + 1) / n_drive for j in range(n_drive)])[
+                :, None, None
+            ]
+        return cached
 
     # ------------------------------------------------------------------ pedestrians
     def _step_crowd(self, dt_s: float, robot_present: bool = True) -> None:
