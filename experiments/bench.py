@@ -30,6 +30,10 @@ Thesis-equivalent baselines (the ``baseline`` column):
   the loop modulation (centres as reference points: the thesis found the library's update
   "unusable in real time", so it is not charged to the baseline), IPOPT cold N = 15.
 
+The closed loop against the simulator's own floor (``closed_loop.floor_ratio.20peds``, the crowd
+models, the people detector and the perception scorer beside the physics sub-steps) and the
+learning environment's throughput (``env.steps_per_s.*``): :mod:`experiments.bench_loop`.
+
 Machine noise: the figures are wall-clock on whatever the machine is doing; the environment
 block records the load average before and after the run.
 """
