@@ -16,7 +16,9 @@ Per control period of a 20-person world (``BenchConfig.crowd_people``):
   period (``crowd.social_force`` / ``crowd.orca``), the people detector (``sim.people_detector``:
   its 10 Hz cycle averaged per 20 Hz period) and the in-loop perception scorer
   (``evaluation.perception_scorer``), each with ``physics_median_ms`` (the 25 sub-steps in the
-  same loop) and ``vs_physics`` = its median ÷ that.
+  same loop) and ``vs_physics`` = its median ÷ that.  A part with a slower cycle of its own (the
+  detector's 10 Hz, ORCA's velocity update every ``update_period_s``) is averaged over that
+  cycle first: its median would otherwise be the cheap in-between period's.
 
 ``env.steps_per_s.ground_truth`` / ``.full``: the gymnasium environment's throughput, steps per
 wall second with a constant action, without the pipeline (ground-truth target and obstacles) and
@@ -95,10 +97,13 @@ def _loop_scenario(cfg: BenchConfig, overrides: Sequence[Tuple[str, Any]]):
                           overrides=overrides)
 
 
-def _run_loop(cfg: BenchConfig, overrides: Sequence[Tuple[str, Any]] = ()) -> Tuple[_Clock, int, Any]:
+def _run_loop(cfg: BenchConfig, overrides: Sequence[Tuple[str, Any]] = ()
+              ) -> Tuple[_Clock, int, Dict[str, int]]:
     """``closed_loop_s`` of the bench scenario with ``overrides``: every step timed, followed by
     the floor on a scratch copy of the same state; the detector, the scorer and the crowd
-    models timed through proxies.  Returns the clock, the number of timed periods, the scenario."""
+    models timed through proxies.  Returns the clock, the number of timed periods and, per
+    part, the periods of its own cycle (the 10 Hz detector: 2; ORCA's velocity update every
+    ``update_period_s``), over which its cost per period is averaged."""
     import mujoco
 
     from experiments.episode import Episode
@@ -112,6 +117,12 @@ def _run_loop(cfg: BenchConfig, overrides: Sequence[Tuple[str, Any]] = ()) -> Tu
     ep.detector = _Timed(ep.detector, "step", clock, "detector")
     if ep.evaluator is not None:
         ep.evaluator = _Timed(ep.evaluator, "__call__", clock, "scorer")
+    dt_s = sc.sim.physics.control_dt_s
+    groups = {"detector": max(1, int(round(1.0 / (dt_s * sc.sim.people_detector.rate_hz)))),
+              "scorer": 1}
+    for m in world.models:
+        update_s = getattr(getattr(m, "config", None), "update_period_s", None)
+        groups[f"crowd.{type(m).__name__}"] = max(1, int(round((update_s or 0.0) / dt_s)))
     world.models = [_Timed(m, "step", clock, f"crowd.{type(m).__name__}") for m in world.models]
     model, scratch = world.model, mujoco.MjData(world.model)
     ph = sc.sim.physics
@@ -128,7 +139,7 @@ def _run_loop(cfg: BenchConfig, overrides: Sequence[Tuple[str, Any]] = ()) -> Tu
         clock.call("physics", mujoco.mj_step, model, scratch, nstep=n_sub)
         clock.call("scan", world.lidar.scans, scratch, rng, est)
         k += 1
-    return clock, k - warm, sc
+    return clock, k - warm, groups
 
 
 def _stats(clock: _Clock, name: str, periods: int, group: int = 1) -> Dict[str, Any]:
@@ -143,7 +154,7 @@ def bench_closed_loop_floor(cfg: BenchConfig, res: Dict[str, Any], rates: Dict[s
     variants = (("", ()), (".simple", (("pipeline.control.controller", "go_to_goal"),)),
                 (".rti", (("pipeline.control.solver", "rti"),)))
     for tag, over in variants:
-        clock, periods, sc = _run_loop(cfg, over)
+        clock, periods, groups = _run_loop(cfg, over)
         period, phys = _stats(clock, "period", periods), _stats(clock, "physics", periods)
         floor_w = np.add(clock.wall["physics"], clock.wall["scan"])
         floor_c = np.add(clock.cpu["physics"], clock.cpu["scan"])
@@ -157,16 +168,14 @@ def bench_closed_loop_floor(cfg: BenchConfig, res: Dict[str, Any], rates: Dict[s
         rates[key + ".cpu"] = float(period["cpu_median_ms"] / max(floor["cpu_median_ms"], 1e-12))
         if tag:
             continue
-        rate_hz, dt_s = sc.sim.people_detector.rate_hz, sc.sim.physics.control_dt_s
-        detector_group = max(1, int(round(1.0 / (dt_s * rate_hz))))  # periods per detector cycle
-        for part, name, group in (("detector", "sim.people_detector", detector_group),
-                                  ("scorer", "evaluation.perception_scorer", 1),
-                                  ("crowd.SocialForceMotion", "crowd.social_force", 1)):
-            _part_row(res, clock, part, f"{name}.{n}peds", periods, phys, group)
+        for part, name in (("detector", "sim.people_detector"), ("scorer", "evaluation.perception_scorer"),
+                           ("crowd.SocialForceMotion", "crowd.social_force")):
+            _part_row(res, clock, part, f"{name}.{n}peds", periods, phys, groups.get(part, 1))
     # ORCA: the same loop with the simple controller (the crowd's cost does not depend on it)
-    clock, periods, _ = _run_loop(cfg, (("pipeline.control.controller", "go_to_goal"), ("crowd.model", "orca")))
+    clock, periods, groups = _run_loop(cfg, (("pipeline.control.controller", "go_to_goal"),
+                                             ("crowd.model", "orca")))
     _part_row(res, clock, "crowd.OrcaMotion", f"crowd.orca.{n}peds", periods,
-              _stats(clock, "physics", periods))
+              _stats(clock, "physics", periods), groups.get("crowd.OrcaMotion", 1))
 
 
 def _part_row(res: Dict[str, Any], clock: _Clock, part: str, name: str, periods: int,
