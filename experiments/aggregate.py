@@ -30,7 +30,7 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
-from experiments.io import atomic_path, atomic_write_text
+from experiments.io import atomic_path, atomic_write_json, atomic_write_text
 
 __all__ = ["Aggregate", "aggregate_sweep", "flatten_metrics", "summary_lines", "write_table",
            "read_csv_table", "group_stats"]
@@ -230,7 +230,7 @@ def aggregate_sweep(spec: Any, cells: Sequence[Any], out_dir: Path) -> Aggregate
                                   "definition": "argmin over groups of sum(w * mean / median(|mean|))"
                                   if spec.objective.normalize else "argmin over groups of sum(w * mean)"},
                     "best": best, "pareto_size": len(pareto)}
-        atomic_write_text(out_dir / "best.json", json.dumps(best_doc, indent=2, default=str, allow_nan=True))
+        atomic_write_json(out_dir / "best.json", best_doc, sort_keys=False, default=str)
         files.append(out_dir / "best.json")
         if pareto:
             files += write_table(pareto, out_dir / "pareto.csv", ["scenario", "n", "objective"])[:1]

@@ -40,7 +40,6 @@ block records the load average before and after the run.
 
 from __future__ import annotations
 
-import json
 import logging
 import os
 import sys
@@ -70,6 +69,7 @@ from experiments.bench_stages import (
     profile_full_step,
 )
 from experiments.bench_timing import BenchConfig, blas_threads, environment, measure
+from experiments.io import dumps_json
 from pipeline.planning.baseline import ThesisPlanner
 
 __all__ = [
@@ -169,7 +169,7 @@ def run_bench_cli(args) -> int:
     """``qolo bench [--quick] [--json OUT] [--markdown OUT]``: run, print the table, write files."""
     cfg = BenchConfig.quick_config() if getattr(args, "quick", False) else BenchConfig.full()
     doc = run_bench(cfg)
-    text = json.dumps(doc, indent=2, sort_keys=False, allow_nan=True)
+    text = dumps_json(doc, sort_keys=False)
     if getattr(args, "json", None):
         p = Path(args.json)
         p.parent.mkdir(parents=True, exist_ok=True)

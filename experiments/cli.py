@@ -53,6 +53,8 @@ def _load(args: argparse.Namespace):
 
     path = resolve_scenario(args.scenario)
     overrides = [parse_assignment(a, f"{path}: --set") for a in (args.set or ())]
+    if getattr(args, "seed", None) is not None:  # --seed is the key `seed`, validated like it
+        overrides.append(("seed", args.seed))
     return load_scenario(path, overrides)
 
 
@@ -60,7 +62,7 @@ def cmd_run(args: argparse.Namespace, demo: bool = False) -> int:
     from experiments.runner import run_episode
 
     scenario = _load(args)
-    seed = scenario.seed if args.seed is None else args.seed
+    seed = scenario.seed
     out = Path(args.out) / scenario.name / str(seed) if args.out else None
     res = run_episode(scenario, seed=seed, out_dir=out, video=args.video, rerun=args.rerun,
                       progress=not args.quiet)

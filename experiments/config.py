@@ -33,6 +33,7 @@ from experiments.schema import (
     to_table,
 )
 from pipeline.stack import StackConfig
+from pipeline.types import WORLD_RANGE
 from sim.config import (
     LidarConfig,
     NoiseConfig,
@@ -42,7 +43,8 @@ from sim.config import (
     RobotSpec,
     WorldSpec,
 )
-from sim.crowd.replay import dataset_path
+from sim.constants import SAFE_NAME, SAFE_NAME_RULE
+from sim.crowd.replay import dataset_path, load_trajectories
 from sim.crowd.spawn import CrowdSpec
 from sim.pedestrians import PedestrianSpec
 from sim.people_detector import PeopleDetectorConfig
@@ -74,7 +76,8 @@ def scenario_dir() -> Path:
 class GoalSpec:
     """A fixed goal: reached when the robot centre is within ``tolerance_m`` of ``position``."""
 
-    position: Tuple[float, float] = field(default=(0.0, 0.0), metadata={"doc": "goal x, y (m)"})
+    position: Tuple[float, float] = field(default=(0.0, 0.0), metadata={
+        "range": WORLD_RANGE, "doc": "goal x, y (m)"})
     tolerance_m: float = field(default=0.3, metadata={
         "range": "(0, 100]", "doc": "reached within this distance of the robot centre (m)"})
 
@@ -95,7 +98,7 @@ class MetricsConfig:
     follow_side: str = field(default="left", metadata={
         "choices": ("left", "right", "behind"), "doc": "side of the target to follow on"})
     band_m: float = field(default=0.75, metadata={
-        "range": "(0, inf)", "doc": "half-width of the following band (m)"})
+        "range": "(0, 100]", "doc": "half-width of the following band (m)"})
     discomfort_m: float = field(default=0.2, metadata={
         "range": "[0, 5]", "doc": "surface distance counted as discomfort (m)"})
     at_fault_speed_mps: float = field(default=0.1, metadata={
@@ -151,7 +154,9 @@ def derive_pipeline(pipeline: StackConfig, robot: RobotSpec, physics: PhysicsCon
 class ScenarioConfig:
     """One scenario, fully resolved (the pipeline's derived values filled in on construction)."""
 
-    name: str = field(metadata={"doc": "scenario name (default: the file stem); names runs/<name>/"})
+    name: str = field(metadata={
+        "pattern": SAFE_NAME, "pattern_doc": SAFE_NAME_RULE,
+        "doc": "scenario name (default: the file stem); names runs/<name>/"})
     description: str = field(default="", metadata={"doc": "one line shown by `qolo scenarios`"})
     duration_s: float = field(default=30.0, metadata={"range": "(0, 86400]",
                                                       "doc": "simulated time (s)"})
@@ -199,9 +204,21 @@ def _check_scenario(sc: ScenarioConfig, source: str) -> None:
         raise ScenarioError(f"{source}: goal: a scenario needs a [goal] or a [target] table")
     if sc.crowd is not None and sc.crowd.model == "replay":  # a missing data file is bad input
         try:
-            dataset_path(sc.crowd.dataset)
-        except ValueError as exc:
+            rows = load_trajectories(dataset_path(sc.crowd.dataset))
+        except (ValueError, OSError) as exc:  # not shipped, unreadable or malformed
             raise ScenarioError(f"{source}: crowd.dataset: {exc}") from None
+        rp = sc.crowd.replace_pedestrian
+        if rp is not None and not (rows[:, 1].astype(int) == rp).any():
+            raise ScenarioError(f"{source}: crowd.replace_pedestrian: expected a person id of "
+                                f"{sc.crowd.dataset} (ids {int(rows[:, 1].min())}-"
+                                f"{int(rows[:, 1].max())}), got {rp}")
+    if sc.obstacles:
+        from sim.world import check_obstacle_names  # MuJoCo: only when there are obstacles
+
+        try:
+            check_obstacle_names(sc.world_spec().obstacles)
+        except ValueError as exc:
+            raise ScenarioError(f"{source}: {exc}") from None
     if sc.pipeline.control.controller == "go_to_goal":
         bad = sorted(set(sc.faults.kinds()) & set(_CONTROLLER_FAULTS))
         if bad:
@@ -214,9 +231,7 @@ def parse_scenario(data: Dict[str, Any], source: str) -> ScenarioConfig:
     if not isinstance(data, dict):
         raise ScenarioError(f"{source}: expected a TOML document")
     data = dict(data)
-    name = data.setdefault("name", Path(source).stem)
-    if not isinstance(name, str) or not name:
-        raise ScenarioError(f"{source}: name: expected a non-empty string, got {name!r}")
+    data.setdefault("name", Path(source).stem)
     sc = parse_dataclass(ScenarioConfig, data, "", source, {"source": source})
     _check_scenario(sc, source)
     return sc

@@ -35,9 +35,11 @@ from typing import Any, Dict, List, Optional, Protocol, Sequence, Tuple
 import numpy as np
 
 from experiments.config import ScenarioConfig
+from experiments.schema import ScenarioError
 from experiments.metrics import MetricsRecorder, StepMeasures, StepMeter
 from experiments.wiring import GroundTruthView, build_detector, build_policy, build_world
 from pipeline.types import Command, PeopleDetections, RobotState, Scan
+from sim.crowd.spawn import SpawnError
 from sim.world import Contacts, PedestrianTruth, World
 
 __all__ = ["Observation", "Decision", "StepRecord", "Policy", "Hook", "Evaluator", "Episode",
@@ -154,7 +156,10 @@ class Episode:
         if seed is not None:
             self.seed = int(seed)
         sc, seed = self.scenario, self.seed
-        self.world = build_world(sc, seed)
+        try:
+            self.world = build_world(sc, seed)
+        except SpawnError as exc:  # the file asks for a crowd that does not fit: bad input
+            raise ScenarioError(f"{sc.source}: {exc.key}: {exc} (seed {seed})") from None
         self.detector = build_detector(sc, np.random.default_rng([seed, 1]))
         if reset_policy and self.policy is not None:
             self.policy.reset()

@@ -54,7 +54,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Dict, List, Sequence, Tuple
 
 import numpy as np
@@ -100,10 +100,10 @@ class FaultWindow:
     """When a fault is active: ``[start_s, start_s + duration_s)``, every ``period_s`` (0 = once);
     while active each control step is hit with ``probability``."""
 
-    start_s: float = 0.0
-    duration_s: float = 1.0e9
-    period_s: float = 0.0
-    probability: float = 1.0
+    start_s: float = field(default=0.0, metadata={"range": "[0, 1e6]"})
+    duration_s: float = field(default=1.0e9, metadata={"range": "(0, 1e9]"})
+    period_s: float = field(default=0.0, metadata={"range": "[0, 1e6]"})
+    probability: float = field(default=1.0, metadata={"range": "[0, 1]"})
 
     def __post_init__(self) -> None:
         _need(_finite(self.start_s) and self.start_s >= 0, "start_s", "a number >= 0 s")

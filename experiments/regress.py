@@ -322,7 +322,7 @@ def _versions() -> Dict[str, str]:
 
 
 def write_baseline(path: Path, suite: Suite, values: Mapping[str, Any]) -> None:
-    from experiments.io import atomic_write_text
+    from experiments.io import atomic_write_json
 
     doc = {
         "suite": suite.name,
@@ -332,7 +332,7 @@ def write_baseline(path: Path, suite: Suite, values: Mapping[str, Any]) -> None:
         "cases": {c: {m: {str(s): v for s, v in sorted(per.items())} for m, per in metrics.items()}
                   for c, metrics in values.items()},
     }
-    atomic_write_text(Path(path), json.dumps(doc, indent=1, sort_keys=True) + "\n")
+    atomic_write_json(Path(path), doc, indent=1)
 
 
 def read_baseline(path: Path) -> Dict[str, Dict[str, Dict[int, Optional[float]]]]:
@@ -382,7 +382,7 @@ def run_regress(suite: Suite, out_dir: Path, baseline: Optional[Path] = None, up
                 workers: Optional[int] = None, extra: Sequence[Tuple[str, Any]] = (),
                 progress: bool = False) -> RegressResult:
     """Run the suite; with ``update`` rewrite the baseline, else compare and write the report."""
-    from experiments.io import atomic_write_text
+    from experiments.io import atomic_write_json, atomic_write_text
 
     base_path = Path(baseline or suite.baseline)
     base = None if update else read_baseline(base_path)  # a missing baseline fails before running
@@ -401,9 +401,10 @@ def run_regress(suite: Suite, out_dir: Path, baseline: Optional[Path] = None, up
                                 values[case.case_id][g.metric]))
     rows = [r for r in rows if r.verdict != "n/a"]
     atomic_write_text(out_dir / "report.md", report_markdown(rows))
-    atomic_write_text(out_dir / "report.json", json.dumps(
-        {"suite": suite.name, "baseline": str(base_path), "alpha": ALPHA, "wall_time_s": wall,
-         "versions": _versions(), "rows": [dataclasses.asdict(r) for r in rows]}, indent=1) + "\n")
+    atomic_write_json(out_dir / "report.json",
+                      {"suite": suite.name, "baseline": str(base_path), "alpha": ALPHA,
+                       "wall_time_s": wall, "versions": _versions(),
+                       "rows": [dataclasses.asdict(r) for r in rows]}, indent=1, sort_keys=False)
     return RegressResult(suite, tuple(rows), False, out_dir, wall)
 
 

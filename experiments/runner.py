@@ -12,7 +12,6 @@ recording and the video are episode hooks.  Files are written to a temporary nam
 from __future__ import annotations
 
 import dataclasses
-import json
 import logging
 import os
 from dataclasses import dataclass
@@ -23,7 +22,7 @@ import numpy as np
 
 from experiments.config import ScenarioConfig, to_toml
 from experiments.episode import Episode, Hook, StepRecord
-from experiments.io import atomic_savez, atomic_write_text
+from experiments.io import atomic_savez, atomic_write_json, atomic_write_text
 from experiments.video import frame_state
 
 __all__ = ["run_episode", "EpisodeResult", "TrajectoryHook"]
@@ -154,7 +153,7 @@ def run_episode(
     atomic_write_text(out_dir / "config.toml", to_toml(
         resolved, f"{scenario.name}, seed {seed}: the complete resolved configuration of this run\n"
                   f"(from {scenario.source}); `qolo run {out_dir / 'config.toml'}` reproduces it"))
-    atomic_write_text(out_dir / "metrics.json", json.dumps(summary, indent=2, sort_keys=True))
+    atomic_write_json(out_dir / "metrics.json", summary)
     return EpisodeResult(out_dir, summary, video_path, rrd_path if rerun else None, video_error)
 
 

@@ -4,9 +4,11 @@
 key against the dataclass fields and converting every value by the field's type annotation.  A
 field's ``metadata`` may add:
 
-- ``"range"``: an interval such as ``"(0, 100]"`` or ``"[1, inf)"`` for a number (or for every
-  number of a list of numbers);
+- ``"range"``: an interval such as ``"(0, 100]"`` or ``"[1, 1e4]"`` for a number (or for every
+  number of a list of numbers); a number without one must lie in :data:`DEFAULT_RANGE`;
 - ``"choices"``: the allowed strings;
+- ``"pattern"``: a regular expression a string must match as a whole, with ``"pattern_doc"``
+  saying in words what it allows (e.g. ``sim.constants.SAFE_NAME``: a file-name component);
 - ``"derived"``: the dotted key the value comes from (not settable in a file, not written back);
 - ``"internal"``: not part of the file at all (e.g. the file name a tree was read from).
 
@@ -32,7 +34,7 @@ from typing import Any, Dict, List, Mapping, Optional, Tuple, Union
 
 __all__ = ["ScenarioError", "CustomTable", "parse_dataclass", "type_name", "shipped_files",
            "resolve_named_file", "read_toml", "to_table", "dumps_toml", "apply_override",
-           "parse_assignment", "reference_rows", "check_range"]
+           "parse_assignment", "reference_rows", "check_range", "DEFAULT_RANGE"]
 
 
 class ScenarioError(ValueError):
@@ -175,8 +177,23 @@ def _numbers(value: Any):
             yield from _numbers(v)
 
 
+#: The range of a number whose field states none: finite and at most a million in size, so that
+#: no value can overflow what is computed from it (1e300 squared is inf).
+DEFAULT_RANGE = "[-1e6, 1e6]"
+
+
+def _is_numeric(tp: Any) -> bool:
+    """True when the annotation holds numbers (a number, an integer, or lists/options of them)."""
+    if tp in (float, int):
+        return True
+    origin = typing.get_origin(tp)
+    if origin in (Union, types.UnionType, tuple, Tuple):
+        return any(_is_numeric(a) for a in typing.get_args(tp) if a is not Ellipsis)
+    return False
+
+
 def _check_metadata(f: dataclasses.Field, value: Any, key: str, source: str) -> None:
-    spec = f.metadata.get("range")
+    spec = f.metadata.get("range", DEFAULT_RANGE)
     if spec is not None:
         for x in _numbers(value):
             if not check_range(x, spec):
@@ -186,6 +203,31 @@ def _check_metadata(f: dataclasses.Field, value: Any, key: str, source: str) -> 
     if choices is not None and value is not None and value not in choices:
         raise ScenarioError(f"{source}: {key}: expected one of {', '.join(map(str, choices))}, "
                             f"got {value!r}")
+    pattern = f.metadata.get("pattern")
+    if pattern is not None and isinstance(value, str) and not re.fullmatch(pattern, value):
+        rule = f.metadata.get("pattern_doc", f"a string matching {pattern}")
+        raise ScenarioError(f"{source}: {key}: expected {rule}, got {value!r}")
+
+
+_LEADING_KEY = re.compile(r"^([A-Za-z_][\w.]*(?:\[\d+\])?)(?:\s*:\s*|\s+(?=must\b))(.*)$", re.DOTALL)
+
+
+def _keyed_message(cls: type, prefix: str, msg: str) -> str:
+    """``"<dotted key>: <what is wrong>"`` for a constructor's ``ValueError``.
+
+    Constructors (``__post_init__``) name the field they reject first, either bare (``radius_m``)
+    or with a dotted prefix of their own (``sim.lidar.beams``, ``obstacles.radius_m``): the
+    message is re-based on the key where the table sits in this file (``pedestrians[2].radius_m``).
+    """
+    m = _LEADING_KEY.match(msg)
+    if m:
+        head, rest = m.group(1), m.group(2)
+        base = head.split("[")[0]
+        names = {f.name for f in dataclasses.fields(cls)}
+        last = base.rsplit(".", 1)[-1]
+        if last in names:
+            return f"{prefix}{last}{head[len(base):]}: {rest}"
+    return f"{prefix.rstrip('.') or cls.__name__}: {msg}"
 
 
 def _settable(cls: type) -> List[dataclasses.Field]:
@@ -216,6 +258,11 @@ def parse_dataclass(cls: type, table: Mapping[str, Any], where: str, source: str
             f"{source}: {prefix}{k}: unknown key; allowed keys here: {', '.join(names)}"
         )
     kwargs = dict(fixed or {})
+    for f in _settable(cls):
+        if (f.name not in table and f.name not in kwargs and f.default is dataclasses.MISSING
+                and f.default_factory is dataclasses.MISSING):  # type: ignore[misc]
+            raise ScenarioError(f"{source}: {prefix}{f.name}: required key missing "
+                                f"(expected {type_name(hints[f.name])})")
     for k, v in table.items():
         key = f"{prefix}{k}"
         kwargs[k] = _convert(v, hints[k], key, source)
@@ -225,8 +272,8 @@ def parse_dataclass(cls: type, table: Mapping[str, Any], where: str, source: str
     except ScenarioError:
         raise
     except (ValueError, TypeError) as exc:
-        msg = str(exc)
-        raise ScenarioError(f"{source}: {prefix.rstrip('.') or cls.__name__}: {msg}") from exc
+        msg = " ".join(str(exc).split())  # one line
+        raise ScenarioError(f"{source}: {_keyed_message(cls, prefix, msg)}") from exc
 
 
 # --------------------------------------------------------------------------- writing back
@@ -421,8 +468,9 @@ def reference_rows(cls: type, prefix: str = "") -> List[Dict[str, str]]:
             rows.extend(reference_rows(sub, f"{key}[]." if is_array else f"{key}."))
             continue
         default = _doc_default(f)
-        rng = f.metadata.get("range") or (
-            ", ".join(map(str, f.metadata["choices"])) if "choices" in f.metadata else "")
+        rng = f.metadata.get("range") or (DEFAULT_RANGE if _is_numeric(tp) else "") or (
+            ", ".join(map(str, f.metadata["choices"])) if "choices" in f.metadata else "") or (
+            f.metadata.get("pattern_doc", "") if "pattern" in f.metadata else "")
         if isinstance(tp, type) and issubclass(tp, CustomTable):
             shown = "{}"
         else:

@@ -154,9 +154,9 @@ def run_soak(steps: int = 10000, seed: int = 0, out_dir: Optional[Path] = None,
         and growth_2nd_half < max(50.0, 0.25 * (samples[0][1] if samples else 100.0))
     )
     out_dir.mkdir(parents=True, exist_ok=True)
-    from experiments.io import atomic_write_text
+    from experiments.io import atomic_write_json
 
-    atomic_write_text(out_dir / "soak.json", json.dumps(report, indent=2, sort_keys=True))
+    atomic_write_json(out_dir / "soak.json", report)
     return report
 
 

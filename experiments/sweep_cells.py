@@ -24,7 +24,7 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence
 
 import numpy as np
 
-from experiments.io import atomic_write_text
+from experiments.io import atomic_write_json
 from experiments.schema import (
     ScenarioError,
     apply_override,
@@ -194,7 +194,7 @@ def execute_cell(cell_desc: Dict[str, Any], cells_dir: Optional[str], backend: s
 
 
 def write_json(path: Path, obj: Any) -> None:
-    atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=True, default=_json_default))
+    atomic_write_json(path, obj, default=_json_default)
 
 
 def _json_default(o: Any) -> Any:

@@ -99,7 +99,7 @@ class StackConfig:
     deadline_ms: float = field(
         default=DEADLINE_MS,
         metadata={
-            "range": "(0, inf)",
+            "range": "(0, 1e6]",
             "doc": "real-time budget of one step (ms); also the solver deadline",
         },
     )
@@ -114,7 +114,7 @@ class StackConfig:
     model_solve_ms: float = field(
         default=0.0,
         metadata={
-            "range": "[0, inf)",
+            "range": "[0, 1e6]",
             "doc": "modelled controller compute time per step with deadline_clock = 'model' (ms)",
         },
     )

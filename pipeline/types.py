@@ -11,6 +11,7 @@ so that a stage can never mutate another stage's data by accident.
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass, field
 from typing import Mapping, Optional, Tuple
 
@@ -20,6 +21,8 @@ __all__ = [
     "CONTROL_PERIOD_S",
     "DEADLINE_CLOCKS",
     "DEADLINE_MS",
+    "WORLD_BOUND_M",
+    "WORLD_RANGE",
     "RobotLimits",
     "Scan",
     "RobotState",
@@ -108,6 +111,12 @@ DEADLINE_MS = 50.0
 #: is the same on an idle and on a loaded machine.  "wall": the measured wall-clock time
 #: (real-time emulation; results then depend on the machine and its load).
 DEADLINE_CLOCKS = ("model", "wall")
+#: Every coordinate of a scenario (starts, goals, waypoints, obstacle geometry, crowd regions,
+#: target hints) lies within ±``WORLD_BOUND_M`` of the origin, so that every distance computed
+#: from them (MuJoCo's collision functions, the DS field, the metrics) stays finite and exact.
+WORLD_BOUND_M = 1.0e4
+#: :data:`WORLD_BOUND_M` as a configuration range (the ``"range"`` metadata of a coordinate field).
+WORLD_RANGE = f"[-{WORLD_BOUND_M:g}, {WORLD_BOUND_M:g}]"
 
 
 @dataclass(frozen=True)
@@ -126,14 +135,30 @@ class RobotLimits:
     jerk_max_mps3: float = 0.1
     ang_jerk_max_radps3: float = 0.05
 
+    def __post_init__(self) -> None:
+        speeds = (self.v_max_mps, -self.v_min_mps, self.omega_max_radps)
+        if not all(0.0 <= x < float("inf") for x in speeds):  # NaN fails too
+            raise ValueError(
+                "RobotLimits: speed limits must be finite with v_max_mps >= 0 >= v_min_mps and "
+                f"omega_max_radps >= 0, got {speeds}"
+            )
+        rates = (
+            self.accel_max_mps2,
+            self.ang_accel_max_radps2,
+            self.jerk_max_mps3,
+            self.ang_jerk_max_radps3,
+        )
+        if not all(x > 0.0 for x in rates):  # inf allowed: no rate limit
+            raise ValueError(f"RobotLimits: rate limits must be > 0 (inf: none), got {rates}")
+
     def clip(self, v_mps: float, omega_radps: float) -> Tuple[float, float]:
         """Clip a command to the speed limits; NaN/inf become 0 (a safe value)."""
         v = float(v_mps) if np.isfinite(v_mps) else 0.0
         w = float(omega_radps) if np.isfinite(omega_radps) else 0.0
-        return (
-            float(clip_scalar(v, self.v_min_mps, self.v_max_mps)),
-            float(clip_scalar(w, -self.omega_max_radps, self.omega_max_radps)),
-        )
+        v = float(clip_scalar(v, self.v_min_mps, self.v_max_mps))
+        w = float(clip_scalar(w, -self.omega_max_radps, self.omega_max_radps))
+        # Limits that are themselves non-finite (built around __post_init__) must not leak NaN.
+        return (v if math.isfinite(v) else 0.0, w if math.isfinite(w) else 0.0)
 
 
 @dataclass(frozen=True)
@@ -524,12 +549,18 @@ class Command:
         limits: RobotLimits = RobotLimits(),
         message: str = "",
     ) -> Command:
-        """A bounded brake: decelerate from the previous command at the acceleration limits."""
+        """A bounded brake: decelerate from the previous command at the acceleration limits.
+
+        Always finite, whatever the limits: a step (``dt_s``·acceleration) that is not a positive
+        number (NaN, or no limits at all) brakes to a stop at once, the safe last resort.
+        """
         v0, w0 = limits.clip(previous_v_mps, previous_omega_radps)
         dv = limits.accel_max_mps2 * dt_s
         dw = limits.ang_accel_max_radps2 * dt_s
-        v = float(np.sign(v0) * max(abs(v0) - dv, 0.0))
-        w = float(np.sign(w0) * max(abs(w0) - dw, 0.0))
+        dv = dv if dv > 0.0 else float("inf")  # NaN → stop
+        dw = dw if dw > 0.0 else float("inf")
+        v = math.copysign(max(abs(v0) - dv, 0.0), v0)
+        w = math.copysign(max(abs(w0) - dw, 0.0), w0)
         return cls(v_mps=v, omega_radps=w, status=CommandStatus.BRAKE, message=message)
 
 

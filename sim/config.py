@@ -9,7 +9,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Optional, Tuple
 
-from pipeline.types import CONTROL_PERIOD_S, RobotLimits
+from pipeline.types import CONTROL_PERIOD_S, WORLD_BOUND_M, WORLD_RANGE, RobotLimits
+from sim.constants import NAME_OR_EMPTY, SAFE_NAME_RULE
 from sim.crowd.spawn import CrowdSpec
 from sim.pedestrians import PedestrianSpec
 
@@ -35,11 +36,11 @@ def _check(cond: bool, key: str, allowed: str) -> None:
 class PhysicsConfig:
     """Physics stepping. ``implicitfast`` at 2 ms: Euler/RK4 blow up with stiff wheel servos."""
 
-    timestep_s: float = 0.002
-    integrator: str = "implicitfast"
-    drive_dt_s: float = 0.01  # the wheel-command rate limiter runs at 100 Hz
-    crowd_dt_s: float = 0.05  # crowd models step at 20 Hz; bodies are interpolated at 100 Hz
-    control_dt_s: float = CONTROL_PERIOD_S  # 20 Hz (thesis Table 6.2)
+    timestep_s: float = field(default=0.002, metadata={"range": "(0, 0.02]"})
+    integrator: str = field(default="implicitfast", metadata={"choices": ("implicitfast", "implicit", "Euler", "RK4")})
+    drive_dt_s: float = field(default=0.01, metadata={"range": "(0, 1]"})  # the wheel-command rate limiter runs at 100 Hz
+    crowd_dt_s: float = field(default=0.05, metadata={"range": "(0, 1]"})  # crowd models step at 20 Hz; bodies are interpolated at 100 Hz
+    control_dt_s: float = field(default=CONTROL_PERIOD_S, metadata={"range": "(0, 1]"})  # 20 Hz (thesis Table 6.2)
 
     def __post_init__(self) -> None:
         _check(0 < self.timestep_s <= 0.02, "sim.physics.timestep_s", "in (0, 0.02] s")
@@ -91,14 +92,14 @@ class LidarConfig:
     ``range_noise_std_m`` is Gaussian range noise, ``dropout_prob`` the chance a beam returns nothing.
     """
 
-    beams: int = 360
-    fov_rad: float = 6.283185307179586
-    max_range_m: float = 6.0
-    backend: str = "multiray"
-    range_noise_std_m: float = 0.01
-    dropout_prob: float = 0.0
+    beams: int = field(default=360, metadata={"range": "[1, 8192]"})
+    fov_rad: float = field(default=6.283185307179586, metadata={"range": "(0, 6.283185307179587]"})
+    max_range_m: float = field(default=6.0, metadata={"range": "(0, 100]"})
+    backend: str = field(default="multiray", metadata={"choices": ("multiray", "rangefinder")})
+    range_noise_std_m: float = field(default=0.01, metadata={"range": "[0, 10]"})
+    dropout_prob: float = field(default=0.0, metadata={"range": "[0, 1]"})
     enabled: Tuple[str, ...] = ("front", "rear")
-    sensor_interval_s: float = 0.05
+    sensor_interval_s: float = field(default=0.05, metadata={"range": "(0, 10]"})
 
     def __post_init__(self) -> None:
         _check(1 <= self.beams <= 8192, "sim.lidar.beams", "an integer in [1, 8192]")
@@ -131,9 +132,9 @@ class NoiseConfig:
     """Noise of thesis ch. 6: input noise uniform ±``input_frac`` of the limits on every command,
     pose-estimate noise N(0, σ) on (x, y, θ).  Off by default; scenarios opt in."""
 
-    input_frac: float = 0.0
-    pose_std: Tuple[float, float, float] = (0.0, 0.0, 0.0)
-    twist_std: Tuple[float, float] = (0.0, 0.0)
+    input_frac: float = field(default=0.0, metadata={"range": "[0, 1]"})
+    pose_std: Tuple[float, float, float] = field(default=(0.0, 0.0, 0.0), metadata={"range": "[0, 10]"})
+    twist_std: Tuple[float, float] = field(default=(0.0, 0.0), metadata={"range": "[0, 10]"})
 
     def __post_init__(self) -> None:
         _check(0 <= self.input_frac <= 1, "sim.noise.input_frac", "in [0, 1]")
@@ -162,7 +163,8 @@ class RobotSpec:
     """
 
     start: Tuple[float, float, float] = field(
-        default=(0.0, 0.0, 0.0), metadata={"doc": "start pose x, y (m), θ (rad)"}
+        default=(0.0, 0.0, 0.0),
+        metadata={"range": WORLD_RANGE, "doc": "start pose x, y (m), θ (rad)"},
     )
     mass_kg: float = field(
         default=53.0, metadata={"range": "[20, 300]", "doc": "53 empty, 120 with a user (kg)"}
@@ -192,6 +194,11 @@ class RobotSpec:
     )
 
     def __post_init__(self) -> None:
+        _check(
+            all(abs(x) <= WORLD_BOUND_M for x in self.start),
+            "robot.start",
+            f"finite, within ±{WORLD_BOUND_M:g} (m, m, rad)",
+        )
         _check(20 <= self.mass_kg <= 300, "robot.mass_kg", "in [20, 300] kg")
         _check(self.v_max_mps > 0, "robot.v_max_mps", "> 0")
         _check(self.v_min_mps <= 0, "robot.v_min_mps", "<= 0")
@@ -227,17 +234,17 @@ class ObstacleSpec:
     ``height_m`` is the vertical extent from the floor (LIDARs are at 0.36–0.47 m).
     """
 
-    shape: str = "circle"
-    center: Tuple[float, float] = (0.0, 0.0)
-    radius_m: float = 0.3
-    semi_axes: Tuple[float, float] = (0.3, 0.3)
-    half_extents: Tuple[float, float] = (0.5, 0.5)
-    angle_rad: float = 0.0
-    start: Tuple[float, float] = (0.0, 0.0)
-    end: Tuple[float, float] = (1.0, 0.0)
-    thickness_m: float = 0.1
-    height_m: float = 1.0
-    name: str = ""
+    shape: str = field(default="circle", metadata={"choices": OBSTACLE_SHAPES})
+    center: Tuple[float, float] = field(default=(0.0, 0.0), metadata={"range": WORLD_RANGE})
+    radius_m: float = field(default=0.3, metadata={"range": "(0, 1000]"})
+    semi_axes: Tuple[float, float] = field(default=(0.3, 0.3), metadata={"range": "(0, 1000]"})
+    half_extents: Tuple[float, float] = field(default=(0.5, 0.5), metadata={"range": "(0, 1000]"})
+    angle_rad: float = field(default=0.0, metadata={"range": "[-1000, 1000]"})
+    start: Tuple[float, float] = field(default=(0.0, 0.0), metadata={"range": WORLD_RANGE})
+    end: Tuple[float, float] = field(default=(1.0, 0.0), metadata={"range": WORLD_RANGE})
+    thickness_m: float = field(default=0.1, metadata={"range": "(0, 100]"})
+    height_m: float = field(default=1.0, metadata={"range": "(0, 100]"})
+    name: str = field(default="", metadata={"pattern": NAME_OR_EMPTY, "pattern_doc": "empty or " + SAFE_NAME_RULE})
 
     def __post_init__(self) -> None:
         _check(
@@ -248,6 +255,22 @@ class ObstacleSpec:
         _check(min(self.half_extents) > 0, "obstacles.half_extents", "two values > 0")
         _check(self.thickness_m > 0, "obstacles.thickness_m", "> 0")
         _check(self.height_m > 0, "obstacles.height_m", "> 0")
+        # MuJoCo's collision functions crash on non-finite or astronomically large geometry
+        # (mj_geomDistance segfaults): refuse it whoever builds the spec (files, gym, dm_env).
+        label = f"obstacle {self.name!r} ({self.shape})" if self.name else f"{self.shape} obstacle"
+        sizes = (self.radius_m, *self.semi_axes, *self.half_extents, self.thickness_m, self.height_m)
+        if not all(0 < x <= WORLD_BOUND_M for x in sizes):
+            raise ValueError(
+                f"{label}: sizes must be finite, > 0 and <= {WORLD_BOUND_M:g} m, got {sizes}"
+            )
+        coords = (*self.center, *self.start, *self.end)
+        if not all(abs(x) <= WORLD_BOUND_M for x in coords):
+            raise ValueError(
+                f"{label}: center/start/end must be finite and within ±{WORLD_BOUND_M:g} m, "
+                f"got {coords}"
+            )
+        if not abs(self.angle_rad) <= 1000.0:
+            raise ValueError(f"{label}: angle_rad must be finite (|angle| <= 1000), got {self.angle_rad}")
         if self.shape == "wall":
             _check(self.start != self.end, "obstacles.end", "different from start")
 
@@ -277,23 +300,23 @@ class RenderConfig:
     slow on llvmpipe (≈3× the cost of a frame).
     """
 
-    width: int = 1280
-    height: int = 720
-    fps: int = 10
-    camera: str = "high_chase"
+    width: int = field(default=1280, metadata={"range": "[16, 4096]"})
+    height: int = field(default=720, metadata={"range": "[16, 4096]"})
+    fps: int = field(default=10, metadata={"range": "[1, 120]"})
+    camera: str = field(default="high_chase", metadata={"choices": RENDER_CAMERAS})
     shadows: bool = False
     overlays: bool = True
-    layout: str = "composite"
+    layout: str = field(default="composite", metadata={"choices": RENDER_LAYOUTS})
     hud: bool = True
-    map_span_m: float = 11.0
-    trail_s: float = 30.0
-    chase_distance_m: float = 9.0
-    chase_pitch_deg: float = 62.0
-    chase_smoothing_s: float = 1.5
-    occluder_alpha: float = 0.25
-    quality_crf: int = 25
-    encoder_preset: str = "ultrafast"
-    antialias_samples: int = 0
+    map_span_m: float = field(default=11.0, metadata={"range": "[1, 200]"})
+    trail_s: float = field(default=30.0, metadata={"range": "[0, 3600]"})
+    chase_distance_m: float = field(default=9.0, metadata={"range": "[0.5, 50]"})
+    chase_pitch_deg: float = field(default=62.0, metadata={"range": "[0, 90]"})
+    chase_smoothing_s: float = field(default=1.5, metadata={"range": "[0, 10]"})
+    occluder_alpha: float = field(default=0.25, metadata={"range": "[0, 1]"})
+    quality_crf: int = field(default=25, metadata={"range": "[0, 51]"})
+    encoder_preset: str = field(default="ultrafast", metadata={"choices": X264_PRESETS})
+    antialias_samples: int = field(default=0, metadata={"range": "[0, 8]"})
     floor_texture: bool = False
 
     def __post_init__(self) -> None:

@@ -2,6 +2,19 @@
 
 from pathlib import Path
 
+#: A name that is one safe file-name component (scenario names, which name their run folder;
+#: replay dataset names, which name a data file; obstacle and pedestrian names, which name MuJoCo
+#: elements): ASCII letters, digits, ``.``, ``_``, ``-``, 1-64 characters, starting with a letter
+#: or a digit, so never ``..``, a path, or a hidden file.
+SAFE_NAME = r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}"
+#: :data:`SAFE_NAME` in words (the configuration reference and the error messages).
+SAFE_NAME_RULE = (
+    "1-64 characters from A-Z a-z 0-9 . _ -, starting with a letter or a digit "
+    "(a file-name component, never a path)"
+)
+#: An optional name: empty (a generated one is used) or a :data:`SAFE_NAME`.
+NAME_OR_EMPTY = f"(?:{SAFE_NAME})?"
+
 ASSETS_DIR = Path(__file__).resolve().parent.parent / "assets"
 ROBOT_XML = ASSETS_DIR / "qolo.xml"
 SCENE_XML = ASSETS_DIR / "scene.xml"

@@ -16,6 +16,9 @@ from typing import Protocol, Sequence, Tuple
 
 import numpy as np
 
+from pipeline.types import WORLD_BOUND_M, WORLD_RANGE
+from sim.constants import NAME_OR_EMPTY, SAFE_NAME_RULE
+
 __all__ = [
     "CrowdContext",
     "MotionModel",
@@ -89,22 +92,38 @@ class PedestrianSpec:
     "simulated target" is a known virtual obstacle, not a body the robot can bump into.
     """
 
-    start: Tuple[float, float]
-    motion: str = "static"
-    radius_m: float = 0.25
-    height_m: float = 1.7
-    velocity: Tuple[float, float] = (0.0, 0.0)
-    waypoints: Tuple[Tuple[float, float], ...] = ()
-    speed_mps: float = 1.0
+    start: Tuple[float, float] = field(metadata={"range": WORLD_RANGE})
+    motion: str = field(default="static", metadata={"choices": SCRIPTED_MOTIONS})
+    radius_m: float = field(default=0.25, metadata={"range": "[0.01, 5]"})
+    height_m: float = field(default=1.7, metadata={"range": "(0, 10]"})
+    velocity: Tuple[float, float] = field(default=(0.0, 0.0), metadata={"range": "[-10, 10]"})
+    waypoints: Tuple[Tuple[float, float], ...] = field(default=(), metadata={"range": WORLD_RANGE})
+    speed_mps: float = field(default=1.0, metadata={"range": "(0, 10]"})
     loop: bool = False
-    base_velocity: Tuple[float, float] = (0.3, 0.3)
-    amplitude: Tuple[float, float] = (0.2, 0.2)
-    frequency_radps: float = 0.3
-    phase_rad: float = 0.0
-    max_speed_mps: float = 0.5
+    base_velocity: Tuple[float, float] = field(default=(0.3, 0.3), metadata={"range": "[-10, 10]"})
+    amplitude: Tuple[float, float] = field(default=(0.2, 0.2), metadata={"range": "[-10, 10]"})
+    frequency_radps: float = field(default=0.3, metadata={"range": "[-100, 100]"})
+    phase_rad: float = field(default=0.0, metadata={"range": "[-1000, 1000]"})
+    max_speed_mps: float = field(default=0.5, metadata={"range": "[0, 10]"})
     is_target: bool = False
     collides: bool = True
-    name: str = ""
+    name: str = field(default="", metadata={"pattern": NAME_OR_EMPTY, "pattern_doc": "empty or " + SAFE_NAME_RULE})
+
+    def __post_init__(self) -> None:
+        if self.motion not in SCRIPTED_MOTIONS:
+            raise ValueError(
+                f"motion: unknown motion {self.motion!r}; expected one of "
+                f"{', '.join(SCRIPTED_MOTIONS)}"
+            )
+        if self.motion == "waypoints" and len(self.waypoints) < 1:
+            raise ValueError("waypoints: at least one waypoint is required for motion 'waypoints'")
+        if not 0 < self.radius_m < float("inf"):
+            raise ValueError(f"radius_m: must be a finite number > 0 m, got {self.radius_m}")
+        points = [*self.start, *(c for w in self.waypoints for c in w)]
+        if not all(abs(c) <= WORLD_BOUND_M for c in points):  # NaN fails too
+            raise ValueError(
+                f"start/waypoints: coordinates must be finite and within ±{WORLD_BOUND_M:g} m"
+            )
 
 
 class StaticMotion:

@@ -24,7 +24,7 @@ cycle) are our assumptions for a camera+LIDAR detector and are meant to be swept
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Optional
 
 import numpy as np
@@ -38,15 +38,15 @@ __all__ = ["PeopleDetectorConfig", "SimulatedPeopleDetector"]
 class PeopleDetectorConfig:
     """Simulated detector parameters (see the module docstring for the model and sources)."""
 
-    rate_hz: float = 10.0
-    max_range_m: float = 6.0
-    min_range_m: float = 0.0
-    fov_rad: float = 2.0 * math.pi
-    position_noise_m: float = 0.05
-    miss_rate: float = 0.1
-    false_positive_rate: float = 0.3
-    true_confidence: float = 1.0
-    false_positive_confidence: float = 1.0
+    rate_hz: float = field(default=10.0, metadata={"range": "(0, 1000]"})
+    max_range_m: float = field(default=6.0, metadata={"range": "(0, 100]"})
+    min_range_m: float = field(default=0.0, metadata={"range": "[0, 100]"})
+    fov_rad: float = field(default=2.0 * math.pi, metadata={"range": "(0, 6.283185307179587]"})
+    position_noise_m: float = field(default=0.05, metadata={"range": "[0, 10]"})
+    miss_rate: float = field(default=0.1, metadata={"range": "[0, 1]"})
+    false_positive_rate: float = field(default=0.3, metadata={"range": "[0, 100]"})
+    true_confidence: float = field(default=1.0, metadata={"range": "[0, 1]"})
+    false_positive_confidence: float = field(default=1.0, metadata={"range": "[0, 1]"})
 
     def __post_init__(self) -> None:
         if not self.rate_hz > 0:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import List, Optional, Sequence, Tuple
@@ -31,6 +32,8 @@ __all__ = [
     "PedestrianTruth",
     "build_model",
     "ModelBuildError",
+    "check_obstacle_names",
+    "obstacle_geom_name",
 ]
 
 log = logging.getLogger(__name__)
@@ -82,9 +85,33 @@ def _ellipse_prism_mesh(a: float, b: float, h: float, n: int = 128) -> np.ndarra
     return np.vstack([bottom, top])
 
 
+def obstacle_geom_name(i: int, ob: ObstacleSpec) -> str:
+    """The MuJoCo geom name of obstacle ``i``: its own name, else ``obstacle_<i>``."""
+    return ob.name or f"obstacle_{i:03d}"
+
+
+def check_obstacle_names(obstacles: Sequence[ObstacleSpec]) -> None:
+    """``ValueError`` naming the first obstacle whose MuJoCo name is taken (by another obstacle,
+    a generated ``pedestrian_<i>`` or ``corridor_wall_<i>`` name, or an element of the robot and scene
+    model), which MuJoCo would refuse to compile."""
+    base = mujoco.MjModel.from_xml_path(str(C.SCENE_XML))
+    taken = {base.geom(i).name for i in range(base.ngeom)}
+    taken |= {f"{base.mesh(i).name}" for i in range(base.nmesh)}
+    names = [obstacle_geom_name(i, ob) for i, ob in enumerate(obstacles)]
+    for i, name in enumerate(names):
+        clash = (
+            name in taken
+            or name in names[:i]
+            or f"{name}_mesh" in taken
+            or re.fullmatch(r"pedestrian_\d{3}|corridor_wall_\d+", name) is not None
+        )
+        if clash:
+            raise ValueError(f"obstacles[{i}].name: {name!r} is already taken; names must be unique")
+
+
 def _add_obstacle(spec: mujoco.MjSpec, i: int, ob: ObstacleSpec) -> None:
     wb = spec.worldbody
-    name = ob.name or f"obstacle_{i:03d}"
+    name = obstacle_geom_name(i, ob)
     g = wb.add_geom()
     g.name = name
     g.contype = C.OBSTACLE_CONTYPE
@@ -280,12 +307,12 @@ class World:
         for i in range(self.n_peds):
             self._geom_ped[m.geom(f"pedestrian_{i:03d}").id] = i
         for i, ob in enumerate(spec.obstacles):
-            self._geom_obs[m.geom(ob.name or f"obstacle_{i:03d}").id] = i
+            self._geom_obs[m.geom(obstacle_geom_name(i, ob)).id] = i
         self._robot_geom = np.zeros(m.ngeom, dtype=bool)
         self._robot_geom[m.geom(C.FOOTPRINT_GEOM).id] = True
         self._footprint_id = m.geom(C.FOOTPRINT_GEOM).id
         self._obstacle_geom_ids = np.array(
-            [m.geom(ob.name or f"obstacle_{i:03d}").id for i, ob in enumerate(spec.obstacles)],
+            [m.geom(obstacle_geom_name(i, ob)).id for i, ob in enumerate(spec.obstacles)],
             dtype=np.int64,
         )
         self._walls, self._circles = _static_map(spec.obstacles)

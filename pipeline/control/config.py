@@ -86,20 +86,20 @@ class NmpcVelocityConfig:
     is the literal thesis cost.
     """
 
-    heading: str = "velocity"
-    gain_set: str = "thesis"
-    sigmoid_s: float = 20.0
-    sigmoid_n: float = 0.5
-    accel_weight: float = 0.1
+    heading: str = field(default="velocity", metadata={"choices": HEADING_METHODS})
+    gain_set: str = field(default="thesis", metadata={"choices": tuple(GAIN_SETS)})
+    sigmoid_s: float = field(default=20.0, metadata={"range": "(0, 1000]"})
+    sigmoid_n: float = field(default=0.5, metadata={"range": "(0, 100]"})
+    accel_weight: float = field(default=0.1, metadata={"range": "[0, 1e4]"})
     reverse_flip: bool = True
-    min_speed_for_heading_mps: float = 0.02
+    min_speed_for_heading_mps: float = field(default=0.02, metadata={"range": "[0, 10]"})
     jerk_limits: bool = False  # Eq. 6.58–6.59 (Table 6.1 jerk); off: see nmpc.py
-    jerk_scope: str = "plan"  # Eq. 6.58 literally (or "applied"), see nmpc.py
+    jerk_scope: str = field(default="plan", metadata={"choices": ("applied", "plan")})  # Eq. 6.58 literally (or "applied"), see nmpc.py
     travel_direction: bool = False
-    direction_trigger_rad: float = 2.356  # 3π/4
-    direction_margin_rad: float = 0.2
-    direction_at_rest_mps: float = 0.05
-    direction_attractor_m: float = 0.5
+    direction_trigger_rad: float = field(default=2.356, metadata={"range": "[0, 3.1416]"})  # 3π/4
+    direction_margin_rad: float = field(default=0.2, metadata={"range": "[0, 3.1416]"})
+    direction_at_rest_mps: float = field(default=0.05, metadata={"range": "[0, 10]"})
+    direction_attractor_m: float = field(default=0.5, metadata={"range": "[0, 100]"})
 
 
 @dataclass(frozen=True)
@@ -115,16 +115,16 @@ class NmpcPositionConfig:
     ≥ 0.01 makes N = 7 oscillate on a moving target (measured), so it is opt-in here.
     """
 
-    q_x: float = 10.0
-    q_y: float = 10.0
-    q_theta: float = 0.1
-    r_v: float = 0.0
-    r_omega: float = 0.0
-    reference: str = "ramp"
-    lookahead_steps: int = 1
-    accel_weight: float = 1e-3
+    q_x: float = field(default=10.0, metadata={"range": "[0, 1e4]"})
+    q_y: float = field(default=10.0, metadata={"range": "[0, 1e4]"})
+    q_theta: float = field(default=0.1, metadata={"range": "[0, 1e4]"})
+    r_v: float = field(default=0.0, metadata={"range": "[0, 1e4]"})
+    r_omega: float = field(default=0.0, metadata={"range": "[0, 1e4]"})
+    reference: str = field(default="ramp", metadata={"choices": ("ramp", "next_pose")})
+    lookahead_steps: int = field(default=1, metadata={"range": "[0, 100]"})
+    accel_weight: float = field(default=1e-3, metadata={"range": "[0, 1e4]"})
     jerk_limits: bool = False  # Eq. 6.39–6.40 (§6.4 Test 3); off: see nmpc.py
-    jerk_scope: str = "plan"  # Eq. 6.39 literally (or "applied"), see nmpc.py
+    jerk_scope: str = field(default="plan", metadata={"choices": ("applied", "plan")})  # Eq. 6.39 literally (or "applied"), see nmpc.py
 
 
 @dataclass(frozen=True)
@@ -137,16 +137,16 @@ class BoundedMpcConfig:
     wants to evaluate the DS at P itself).
     """
 
-    epsilon_m: float = 0.2
-    q_v: float = 1.0
-    q_omega: float = 1.0
-    qn_v: float = 1.0
-    qn_omega: float = 1.0
-    r_a: float = 0.1
-    r_alpha: float = 0.1
-    eps_abs: float = 1e-4
-    eps_rel: float = 1e-4
-    max_iter: int = 4000
+    epsilon_m: float = field(default=0.2, metadata={"range": "(0, 5]"})
+    q_v: float = field(default=1.0, metadata={"range": "[0, 1e4]"})
+    q_omega: float = field(default=1.0, metadata={"range": "[0, 1e4]"})
+    qn_v: float = field(default=1.0, metadata={"range": "[0, 1e4]"})
+    qn_omega: float = field(default=1.0, metadata={"range": "[0, 1e4]"})
+    r_a: float = field(default=0.1, metadata={"range": "[0, 1e4]"})
+    r_alpha: float = field(default=0.1, metadata={"range": "[0, 1e4]"})
+    eps_abs: float = field(default=1e-4, metadata={"range": "(0, 1]"})
+    eps_rel: float = field(default=1e-4, metadata={"range": "(0, 1]"})
+    max_iter: int = field(default=4000, metadata={"range": "[1, 100000]"})
 
 
 @dataclass(frozen=True)
@@ -160,12 +160,12 @@ class StabilizedFeedbackConfig:
     which barely moves the robot; see :class:`~pipeline.control.config.ControlConfig`).
     """
 
-    k1: float = 1.5
-    k2: float = 1.8
-    k3: float = 2.5
+    k1: float = field(default=1.5, metadata={"range": "(0, 100]"})
+    k2: float = field(default=1.8, metadata={"range": "(0, 100]"})
+    k3: float = field(default=2.5, metadata={"range": "(0, 100]"})
     bound_gamma: bool = True
-    gamma_eps: float = 1e-6
-    lookahead_s: float = 1.0
+    gamma_eps: float = field(default=1e-6, metadata={"range": "[0, 1]"})
+    lookahead_s: float = field(default=1.0, metadata={"range": "(0, 100]"})
 
 
 @dataclass(frozen=True)
@@ -178,8 +178,8 @@ class FlatnessConfig:
     thesis's k = 10 makes v = k/T huge (its conclusion: "unusable").
     """
 
-    n_step: int = 10
-    k: float = 0.0
+    n_step: int = field(default=10, metadata={"range": "[1, 1000]"})
+    k: float = field(default=0.0, metadata={"range": "[0, 1000]"})
 
 
 @dataclass(frozen=True)
@@ -192,11 +192,11 @@ class FaultInjection:
     (added to the modelled compute time, or slept with ``deadline_clock = "wall"``); ``raise_steps``: the solve raises an exception.
     """
 
-    fail_steps: Tuple[int, ...] = ()
-    nan_steps: Tuple[int, ...] = ()
-    delay_steps: Tuple[int, ...] = ()
-    delay_ms: float = 0.0
-    raise_steps: Tuple[int, ...] = ()
+    fail_steps: Tuple[int, ...] = field(default=(), metadata={"range": "[0, 1e9]"})
+    nan_steps: Tuple[int, ...] = field(default=(), metadata={"range": "[0, 1e9]"})
+    delay_steps: Tuple[int, ...] = field(default=(), metadata={"range": "[0, 1e9]"})
+    delay_ms: float = field(default=0.0, metadata={"range": "[0, 1e4]"})
+    raise_steps: Tuple[int, ...] = field(default=(), metadata={"range": "[0, 1e9]"})
 
 
 @dataclass(frozen=True)
@@ -219,7 +219,7 @@ class ControlConfig:
     )
     horizon: int = field(
         default=20,
-        metadata={"range": "[1, inf)", "doc": "MPC horizon N (steps of the control period)"},
+        metadata={"range": "[1, 200]", "doc": "MPC horizon N (steps of the control period)"},
     )
     # Set by whoever wires the pipeline to a robot (experiments/: the robot spec, the control
     # period sim.physics.control_dt_s and the step deadline pipeline.deadline_ms); the defaults
@@ -239,15 +239,15 @@ class ControlConfig:
     limits: RobotLimits = field(default=RobotLimits(), metadata={"derived": "robot"})
     jit: bool = False
     max_iter: int = field(
-        default=100, metadata={"range": "[1, inf)", "doc": "solver iteration cap (bounds overruns)"}
+        default=100, metadata={"range": "[1, 10000]", "doc": "solver iteration cap (bounds overruns)"}
     )
-    tol: float = field(default=1e-6, metadata={"range": "(0, inf)", "doc": "solver tolerance"})
+    tol: float = field(default=1e-6, metadata={"range": "(0, 1]", "doc": "solver tolerance"})
     rti_qpsol: str = field(
         default="hpipm",
         metadata={"choices": RTI_QP_SOLVERS, "doc": "QP solver of the real-time iteration"},
     )
     rti_iterations: int = field(
-        default=1, metadata={"range": "[1, inf)", "doc": "SQP steps per control step (rti)"}
+        default=1, metadata={"range": "[1, 100]", "doc": "SQP steps per control step (rti)"}
     )
     nmpc_velocity: NmpcVelocityConfig = NmpcVelocityConfig()
     nmpc_position: NmpcPositionConfig = NmpcPositionConfig()

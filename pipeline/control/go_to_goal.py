@@ -7,7 +7,7 @@ rate-limited at the acceleration limits (so the command is always feasible).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -25,7 +25,7 @@ class GoToGoalConfig:
     """Gain of the heading error; the period and the limits are the control config's
     (``ControlConfig.dt_s`` / ``limits``: the robot's)."""
 
-    k_omega: float = 2.0
+    k_omega: float = field(default=2.0, metadata={"range": "(0, 100]"})
 
 
 class GoToGoalController:

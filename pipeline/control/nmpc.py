@@ -130,6 +130,14 @@ class NmpcProblem:
     ) -> None:
         if kind not in ("velocity", "position"):
             raise ValueError(f"unknown nMPC kind {kind!r}")
+        # Baked into the NLP: a NaN weight would make every solve iterate to max_iter or hang.
+        if not (0.0 <= accel_weight < float("inf") and 0.0 < dt_s < float("inf")):
+            raise ValueError(
+                f"nMPC: accel_weight must be finite and >= 0 and dt_s finite and > 0, got "
+                f"{accel_weight}, {dt_s}"
+            )
+        if not (1 <= int(horizon) and 1 <= int(max_iter) and 0.0 < tol < float("inf")):
+            raise ValueError("nMPC: need horizon >= 1, max_iter >= 1, 0 < tol < inf")
         self.kind, self.N, self.dt, self.solver_name = kind, int(horizon), float(dt_s), solver
         self.limits = limits
         self.jerk = bool(jerk_limits)
@@ -401,6 +409,12 @@ class NmpcProblem:
         if ref.size != self._n_ref:
             raise ValueError(f"ref has {ref.size} values, expected {self._n_ref}")
         p = np.concatenate([state0, [float(theta_ref)], ref, np.asarray(weights, float)])
+        if not np.isfinite(p).all():
+            # A NaN/inf parameter can keep the solver iterating without ever converging (a hang
+            # at step 0 with fatrop): refuse it; the guard then falls back or brakes.
+            raise ValueError(
+                "nMPC: non-finite solver input (state, heading reference, reference or weights)"
+            )
         if self.rti is not None:
             return self.rti.solve(state0, theta_ref, ref, weights, guess, direction, warm_from)
         if warm_from is not None:  # before x0: the shifted previous solution is the initial guess

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from sklearn.cluster import DBSCAN
@@ -18,9 +18,9 @@ class DBSCANConfig:
     """``eps_m`` neighbourhood, ``min_samples`` core size; clusters wider than ``max_width_m``
     (walls) are dropped."""
 
-    eps_m: float = 0.25
-    min_samples: int = 3
-    max_width_m: float = 1.0
+    eps_m: float = field(default=0.25, metadata={"range": "(0, 10]"})
+    min_samples: int = field(default=3, metadata={"range": "[1, 1000]"})
+    max_width_m: float = field(default=1.0, metadata={"range": "(0, 100]"})
 
 
 def dbscan_labels(points: np.ndarray, cfg: DBSCANConfig = DBSCANConfig()) -> np.ndarray:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Optional
 
 import numpy as np
@@ -35,14 +35,14 @@ class GMMConfig:
     line 20 does; "mean" averages them.
     """
 
-    n_components: int = 15
+    n_components: int = field(default=15, metadata={"range": "[1, 100]"})
     covariance_type: str = "full"
     warm_start: bool = True
-    reset_period_s: float = 1.0
-    max_iter: int = 20
-    d_fuse_m: float = 0.7
-    min_weight: float = 0.01
-    reg_covar: float = 1e-4
+    reset_period_s: float = field(default=1.0, metadata={"range": "[0, 10000]"})
+    max_iter: int = field(default=20, metadata={"range": "[1, 1000]"})
+    d_fuse_m: float = field(default=0.7, metadata={"range": "[0, 10]"})
+    min_weight: float = field(default=0.01, metadata={"range": "[0, 1]"})
+    reg_covar: float = field(default=1e-4, metadata={"range": "(0, 1]"})
     fuse_cov: str = "sum"
     literal_thesis_axes: bool = False
 
@@ -188,10 +188,10 @@ class GMMApproachConfig:
     r_robot + ε_safe, Eq 7.30) and reports their moment-matched union; approach 2 mirrors the
     points about the centroid (Eq 7.31) and fits one ``covariance_type`` component."""
 
-    max_assign_m: float = 1.0
+    max_assign_m: float = field(default=1.0, metadata={"range": "(0, 10]"})
     covariance_type: str = "spherical"
-    min_points: int = 2
-    max_iter: int = 20
+    min_points: int = field(default=2, metadata={"range": "[1, 1000]"})
+    max_iter: int = field(default=20, metadata={"range": "[1, 1000]"})
 
 
 def mirror_points(points: np.ndarray, centroid) -> np.ndarray:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Optional, Tuple
 
 import numpy as np
@@ -31,12 +31,12 @@ class KMeansConfig:
     ``min_points`` drops clusters with fewer points (a stray beam is not a person).
     """
 
-    n_clusters: int = 10
-    max_iter: int = 20
-    n_init: int = 3
-    d_fuse_m: float = 0.7
+    n_clusters: int = field(default=10, metadata={"range": "[1, 100]"})
+    max_iter: int = field(default=20, metadata={"range": "[1, 1000]"})
+    n_init: int = field(default=3, metadata={"range": "[1, 100]"})
+    d_fuse_m: float = field(default=0.7, metadata={"range": "[0, 10]"})
     shape: str = "spherical"
-    min_points: int = 2
+    min_points: int = field(default=2, metadata={"range": "[1, 1000]"})
     literal_thesis_axes: bool = False
 
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from sklearn.neighbors import LocalOutlierFactor
@@ -15,11 +15,11 @@ __all__ = ["LOFConfig", "lof_inlier_mask", "remove_outliers"]
 class LOFConfig:
     """sklearn LocalOutlierFactor parameters of the thesis' Test 1 (§7.2.3); n_jobs = 1."""
 
-    n_neighbors: int = 20
-    contamination: float = 0.1
+    n_neighbors: int = field(default=20, metadata={"range": "[1, 1000]"})
+    contamination: float = field(default=0.1, metadata={"range": "(0, 0.5]"})
     algorithm: str = "ball_tree"
-    leaf_size: int = 30
-    n_jobs: int = 1
+    leaf_size: int = field(default=30, metadata={"range": "[1, 1000]"})
+    n_jobs: int = field(default=1, metadata={"range": "[1, 64]"})
 
 
 def lof_inlier_mask(points: np.ndarray, cfg: LOFConfig = LOFConfig()) -> np.ndarray:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Optional
 
 import numpy as np
@@ -42,26 +42,26 @@ class SegmentationConfig:
     ``emit_walls=False`` drops them.
     """
 
-    jump_abs_m: float = 0.12
-    jump_rel: float = 3.0
-    max_beam_gap: int = 2
-    cusp_m: float = 0.04
-    min_points: int = 3
-    merge_m: float = 0.3
-    radius_prior_m: float = 0.25
-    radius_prior_sigma_m: float = 0.05
-    noise_sigma_m: float = 0.02
-    min_radius_m: float = 0.08
-    max_radius_m: float = 0.6
-    max_width_m: float = 1.0
-    line_std_m: float = 0.012
-    line_min_width_m: float = 0.3
-    max_rms_m: float = 0.08
-    wall_min_axis_m: float = 0.05
-    wall_depth_m: float = 0.2
+    jump_abs_m: float = field(default=0.12, metadata={"range": "[0, 10]"})
+    jump_rel: float = field(default=3.0, metadata={"range": "[0, 100]"})
+    max_beam_gap: int = field(default=2, metadata={"range": "[0, 8192]"})
+    cusp_m: float = field(default=0.04, metadata={"range": "[0, 10]"})
+    min_points: int = field(default=3, metadata={"range": "[1, 8192]"})
+    merge_m: float = field(default=0.3, metadata={"range": "[0, 10]"})
+    radius_prior_m: float = field(default=0.25, metadata={"range": "(0, 5]"})
+    radius_prior_sigma_m: float = field(default=0.05, metadata={"range": "(0, 5]"})
+    noise_sigma_m: float = field(default=0.02, metadata={"range": "(0, 1]"})
+    min_radius_m: float = field(default=0.08, metadata={"range": "[0, 5]"})
+    max_radius_m: float = field(default=0.6, metadata={"range": "(0, 10]"})
+    max_width_m: float = field(default=1.0, metadata={"range": "(0, 100]"})
+    line_std_m: float = field(default=0.012, metadata={"range": "[0, 10]"})
+    line_min_width_m: float = field(default=0.3, metadata={"range": "[0, 100]"})
+    max_rms_m: float = field(default=0.08, metadata={"range": "(0, 10]"})
+    wall_min_axis_m: float = field(default=0.05, metadata={"range": "[0, 10]"})
+    wall_depth_m: float = field(default=0.2, metadata={"range": "[0, 10]"})
     background_fragments: bool = True
     emit_walls: bool = True
-    n_iter: int = 2
+    n_iter: int = field(default=2, metadata={"range": "[0, 100]"})
 
 
 def segment_labels(sp: ScanPoints, cfg: SegmentationConfig = SegmentationConfig()):

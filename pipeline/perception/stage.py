@@ -22,7 +22,7 @@ from pipeline.perception.segmentation import SegmentationConfig
 from pipeline.perception.target_choice import TargetChoiceConfig, TargetChooser
 from pipeline.perception.tracking import MultiTargetTracker, TrackerConfig, TrackSet
 from pipeline.perception.velocity import VELOCITY_FILTERS
-from pipeline.types import Obstacles, PeopleDetections, RobotState, Scan, Target
+from pipeline.types import WORLD_RANGE, Obstacles, PeopleDetections, RobotState, Scan, Target
 
 __all__ = [
     "METHODS",
@@ -53,11 +53,11 @@ class PerceptionConfig:
     method: str = "segments"
     velocity_filter: str = "kalman"
     enlargement: str = "linear"
-    robot_radius_m: float = 0.3
-    safety_margin_m: float = 0.2
-    max_view_rad_m: float = 6.0
-    analysis_rad_m: float = 3.0
-    initial_target_hint: Optional[Tuple[float, float]] = None
+    robot_radius_m: float = field(default=0.3, metadata={"range": "[0, 5]"})
+    safety_margin_m: float = field(default=0.2, metadata={"range": "[0, 5]"})
+    max_view_rad_m: float = field(default=6.0, metadata={"range": "(0, 100]"})
+    analysis_rad_m: float = field(default=3.0, metadata={"range": "(0, 100]"})
+    initial_target_hint: Optional[Tuple[float, float]] = field(default=None, metadata={"range": WORLD_RANGE})
     exclude_target: bool = True
     limit_threads: bool = True
     segmentation: SegmentationConfig = SegmentationConfig()

@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Optional, Tuple
 
 import numpy as np
 
 from pipeline.perception.tracking import TrackSet
-from pipeline.types import PeopleDetections, Target
+from pipeline.types import WORLD_RANGE, PeopleDetections, Target
 
 __all__ = ["TargetChoiceConfig", "TargetChooser", "thesis_target_choice"]
 
@@ -72,27 +72,27 @@ class TargetChoiceConfig:
       ``lost_timeout_s`` (which may only pick tracks not known to be someone else).
     """
 
-    initial_target_hint: Optional[Tuple[float, float]] = None
-    hint_radius_m: float = 1.0
-    people_match_radius_m: float = 0.5
-    confirm_detections: int = 3
+    initial_target_hint: Optional[Tuple[float, float]] = field(default=None, metadata={"range": WORLD_RANGE})
+    hint_radius_m: float = field(default=1.0, metadata={"range": "(0, 100]"})
+    people_match_radius_m: float = field(default=0.5, metadata={"range": "(0, 10]"})
+    confirm_detections: int = field(default=3, metadata={"range": "[1, 1000]"})
     robust: bool = True
-    reacquire_radius_m: float = 0.7
-    search_speed_mps: float = 0.8
-    max_reacquire_radius_m: float = 2.0
-    predict_horizon_s: float = 1.5
-    lost_timeout_s: float = 5.0
-    default_radius_m: float = 0.3
-    reacquire_velocity_gate_mps: float = 0.45
-    velocity_gate_growth_mps2: float = 0.15
-    max_velocity_gate_mps: float = 0.9
-    heading_min_speed_mps: float = 0.25
-    max_heading_change_rad: float = 1.05
-    reacquire_confirm_detections: int = 3
-    reacquire_confirm_steps: int = 3
-    coexist_separation_m: float = 0.35
-    coexist_min_steps: int = 4
-    max_inconsistent_steps: int = 10
+    reacquire_radius_m: float = field(default=0.7, metadata={"range": "[0, 100]"})
+    search_speed_mps: float = field(default=0.8, metadata={"range": "[0, 100]"})
+    max_reacquire_radius_m: float = field(default=2.0, metadata={"range": "[0, 1000]"})
+    predict_horizon_s: float = field(default=1.5, metadata={"range": "[0, 100]"})
+    lost_timeout_s: float = field(default=5.0, metadata={"range": "[0, 10000]"})
+    default_radius_m: float = field(default=0.3, metadata={"range": "(0, 5]"})
+    reacquire_velocity_gate_mps: float = field(default=0.45, metadata={"range": "[0, 100]"})
+    velocity_gate_growth_mps2: float = field(default=0.15, metadata={"range": "[0, 100]"})
+    max_velocity_gate_mps: float = field(default=0.9, metadata={"range": "[0, 100]"})
+    heading_min_speed_mps: float = field(default=0.25, metadata={"range": "[0, 100]"})
+    max_heading_change_rad: float = field(default=1.05, metadata={"range": "[0, 6.3]"})
+    reacquire_confirm_detections: int = field(default=3, metadata={"range": "[1, 1000]"})
+    reacquire_confirm_steps: int = field(default=3, metadata={"range": "[1, 1000]"})
+    coexist_separation_m: float = field(default=0.35, metadata={"range": "[0, 100]"})
+    coexist_min_steps: int = field(default=4, metadata={"range": "[0, 10000]"})
+    max_inconsistent_steps: int = field(default=10, metadata={"range": "[0, 10000]"})
 
     def __post_init__(self) -> None:
         for name in (

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Optional
 
 import numpy as np
@@ -41,21 +41,21 @@ class TrackerConfig:
     ``t_filter`` = T_filter = 15) or "finite_difference" (Eq 7.38).
     """
 
-    gate_m: float = 0.6
-    gate_growth_mps: float = 0.5
-    max_gate_m: float = 1.0
-    confirm_hits: int = 3
-    tentative_max_misses: int = 1
-    max_misses: int = 20
-    output_max_misses: int = 10
-    out_of_view_max_misses: int = 40
-    view_margin_m: float = 0.1
+    gate_m: float = field(default=0.6, metadata={"range": "(0, 10]"})
+    gate_growth_mps: float = field(default=0.5, metadata={"range": "[0, 10]"})
+    max_gate_m: float = field(default=1.0, metadata={"range": "(0, 100]"})
+    confirm_hits: int = field(default=3, metadata={"range": "[1, 1000]"})
+    tentative_max_misses: int = field(default=1, metadata={"range": "[0, 10000]"})
+    max_misses: int = field(default=20, metadata={"range": "[0, 100000]"})
+    output_max_misses: int = field(default=10, metadata={"range": "[0, 100000]"})
+    out_of_view_max_misses: int = field(default=40, metadata={"range": "[0, 100000]"})
+    view_margin_m: float = field(default=0.1, metadata={"range": "[0, 10]"})
     velocity_filter: str = "kalman"
-    t_filter: int = 15
+    t_filter: int = field(default=15, metadata={"range": "[1, 1000]"})
     kalman: KalmanConfig = KalmanConfig()
-    shape_smoothing: float = 0.3
-    max_speed_mps: float = 3.0
-    nominal_dt_s: float = 0.05
+    shape_smoothing: float = field(default=0.3, metadata={"range": "[0, 1]"})
+    max_speed_mps: float = field(default=3.0, metadata={"range": "(0, 100]"})
+    nominal_dt_s: float = field(default=0.05, metadata={"range": "(0, 10]"})
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -63,9 +63,9 @@ class KalmanConfig:
     prior on the velocity of a new track.
     """
 
-    accel_sigma_mps2: float = 1.5
-    meas_sigma_m: float = 0.04
-    init_vel_sigma_mps: float = 1.0
+    accel_sigma_mps2: float = field(default=1.5, metadata={"range": "(0, 100]"})
+    meas_sigma_m: float = field(default=0.04, metadata={"range": "(0, 10]"})
+    init_vel_sigma_mps: float = field(default=1.0, metadata={"range": "(0, 100]"})
 
 
 def kalman_init_cov(n: int, cfg: KalmanConfig = KalmanConfig()) -> np.ndarray:

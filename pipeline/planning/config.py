@@ -67,9 +67,9 @@ class PlannerConfig:
     enlarged target radius r_target + r_robot + ε_safe = 0.3 + 0.3 + 0.2 (Eq. 8.1, ch. 8 values).
     """
 
-    mode: str = "default"
-    attractor: str = "side"
-    side: str = "left"
+    mode: str = field(default="default", metadata={"choices": ("default", "continuous", "reference_compat")})
+    attractor: str = field(default="side", metadata={"choices": ATTRACTORS})
+    side: str = field(default="left", metadata={"choices": ("left", "right")})
     side_offset_m: float = field(
         default=0.8,
         metadata={"range": "[0, 10]", "doc": "r_max of Alg. 4 = 0.3 + 0.3 + 0.2 (Eq. 8.1)"},
@@ -99,12 +99,12 @@ class PlannerConfig:
     target_as_obstacle: bool = True  # §5.10.2: the target is obstacle K+1, radius Eq. 8.1
     update_reference_points: bool = True  # shared reference point per cluster (§5.8)
     obstacle_velocity_decay: bool = True
-    inside_repulsion_speed_mps: float = 0.5
-    inside_ramp_gamma: float = 0.2
+    inside_repulsion_speed_mps: float = field(default=0.5, metadata={"range": "[0, 10]"})
+    inside_ramp_gamma: float = field(default=0.2, metadata={"range": "(0, 1]"})
     attractor_as_obstacle: bool = False
-    attractor_gamma_scale_m: float = 1.0
-    attractor_inside_policy: str = "project"  # §5.9: "project" the DS equilibrium out, or "keep"
-    attractor_clearance_m: float = 0.05  # projected equilibrium this far outside (ours)
+    attractor_gamma_scale_m: float = field(default=1.0, metadata={"range": "(0, 100]"})
+    attractor_inside_policy: str = field(default="project", metadata={"choices": ("project", "keep")})  # §5.9: "project" the DS equilibrium out, or "keep"
+    attractor_clearance_m: float = field(default=0.05, metadata={"range": "[0, 10]"})  # projected equilibrium this far outside (ours)
     # Alg. 5 (moving local attractor)
     k_attr: float = field(
         default=3.0, metadata={"range": "[0, 100]", "doc": "Eq. 5.33, ch. 6 / ch. 8"}

@@ -15,20 +15,31 @@ no start within ``clear_radius_m`` of ``robot_start``, no goal within it of ``ro
 
 ``density_ppsm`` (people per m²; classes 0.15 / 0.65 / 1.0) overrides ``count`` by density × area
 (area of the region, of the corridor, or of the disc πR² for the circle).
-Sampling is random sequential addition with batched vectorised checks; it raises ``ValueError``
-when the layout cannot hold the requested people (about 1.4 people/m² at r = 0.3 m).
+Sampling is random sequential addition (RSA) with batched vectorised checks.  A crowd is refused
+when it is built (``CrowdSpec``, ``ValueError`` naming ``count`` or ``density_ppsm``) if it asks for
+more than :func:`crowd_capacity`: RSA of discs of diameter ``separation_m`` jams at 54.7 % of the
+area they can be placed in (Feder 1980; about 1.4 people/m² at r = 0.3 m), and never more than
+:data:`MAX_CROWD_PEOPLE`.  Below that bound sampling stops after :data:`MAX_SPAWN_CANDIDATES`
+candidates and raises :class:`SpawnError` (seconds, not minutes) when it could not place everyone
+(an unlucky draw near the bound, or ``clear_radius_m`` zones that take the room).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Optional, Tuple
 
 import numpy as np
 
+from pipeline.types import WORLD_RANGE
+from sim.constants import SAFE_NAME, SAFE_NAME_RULE
+
 __all__ = [
     "CrowdSpec",
+    "SpawnError",
+    "crowd_capacity",
+    "MAX_CROWD_PEOPLE",
     "spawn_crowd",
     "corridor_walls",
     "CROWD_MODELS",
@@ -37,6 +48,21 @@ __all__ = [
 ]
 
 CROWD_MODELS = ("social_force", "orca", "replay")
+#: At most this many people in a crowd (spawned or replayed): each is a MuJoCo body, a LIDAR
+#: target and a row of every crowd model's pairwise terms.
+MAX_CROWD_PEOPLE = 1000
+#: Random sequential addition of equal discs jams at this share of the area (Feder 1980).
+RSA_JAMMING_COVERAGE = 0.547
+#: The spawner draws at most this many candidate positions before giving up (a bounded time).
+MAX_SPAWN_CANDIDATES = 200_000
+
+
+class SpawnError(ValueError):
+    """The crowd could not be placed; ``key`` is the dotted scenario key to change."""
+
+    def __init__(self, key: str, message: str) -> None:
+        super().__init__(message)
+        self.key = key
 CROWD_LAYOUTS = ("circle_crossing", "corridor", "random_crossing")
 
 
@@ -44,33 +70,33 @@ CROWD_LAYOUTS = ("circle_crossing", "corridor", "random_crossing")
 class CrowdSpec:
     """A reactive or replayed crowd (scenario ``[crowd]`` table).  World frame, SI units."""
 
-    model: str = "social_force"
-    layout: str = "circle_crossing"
-    count: int = 5
-    density_ppsm: Optional[float] = None
-    region: Tuple[float, float, float, float] = (-5.0, -5.0, 5.0, 5.0)
-    center: Tuple[float, float] = (0.0, 0.0)
-    circle_radius_m: float = 4.0
-    jitter_m: float = 0.5
-    corridor_width_m: float = 5.6
-    corridor_length_m: float = 20.0
-    radius_m: float = 0.3
-    preferred_speed_mps: float = 1.0
-    min_separation_m: Optional[float] = None
+    model: str = field(default="social_force", metadata={"choices": CROWD_MODELS})
+    layout: str = field(default="circle_crossing", metadata={"choices": CROWD_LAYOUTS})
+    count: int = field(default=5, metadata={"range": f"[0, {MAX_CROWD_PEOPLE}]"})
+    density_ppsm: Optional[float] = field(default=None, metadata={"range": "[0, 10]"})
+    region: Tuple[float, float, float, float] = field(default=(-5.0, -5.0, 5.0, 5.0), metadata={"range": WORLD_RANGE})
+    center: Tuple[float, float] = field(default=(0.0, 0.0), metadata={"range": WORLD_RANGE})
+    circle_radius_m: float = field(default=4.0, metadata={"range": "(0, 1000]"})
+    jitter_m: float = field(default=0.5, metadata={"range": "[0, 100]"})
+    corridor_width_m: float = field(default=5.6, metadata={"range": "(0, 1000]"})
+    corridor_length_m: float = field(default=20.0, metadata={"range": "(0, 10000]"})
+    radius_m: float = field(default=0.3, metadata={"range": "[0.05, 2]"})
+    preferred_speed_mps: float = field(default=1.0, metadata={"range": "[0, 10]"})
+    min_separation_m: Optional[float] = field(default=None, metadata={"range": "[0, 100]"})
     robot_visible: bool = True
-    clear_radius_m: float = 1.0
-    robot_start: Optional[Tuple[float, float]] = None
-    robot_goal: Optional[Tuple[float, float]] = None
-    on_goal: str = "stop"
+    clear_radius_m: float = field(default=1.0, metadata={"range": "[0, 1000]"})
+    robot_start: Optional[Tuple[float, float]] = field(default=None, metadata={"range": WORLD_RANGE})
+    robot_goal: Optional[Tuple[float, float]] = field(default=None, metadata={"range": WORLD_RANGE})
+    on_goal: str = field(default="stop", metadata={"choices": ("stop", "new_goal", "swap")})
     # Replay (model = "replay"): ``dataset`` is a file stem in the data folder ("zara1", "eth",
     # ...); ``max_pedestrians`` caps the bodies (None: as many as the data has at once).
-    dataset: str = "zara1"
-    dt_row_s: Optional[float] = None
-    time_offset_s: float = 0.0
-    crop: Optional[Tuple[float, float, float, float]] = None
-    origin_shift: Tuple[float, float] = (0.0, 0.0)
-    replace_pedestrian: Optional[int] = None
-    max_pedestrians: Optional[int] = None
+    dataset: str = field(default="zara1", metadata={"pattern": SAFE_NAME, "pattern_doc": SAFE_NAME_RULE})
+    dt_row_s: Optional[float] = field(default=None, metadata={"range": "(0, 100]"})
+    time_offset_s: float = field(default=0.0, metadata={"range": "[0, 1e6]"})
+    crop: Optional[Tuple[float, float, float, float]] = field(default=None, metadata={"range": WORLD_RANGE})
+    origin_shift: Tuple[float, float] = field(default=(0.0, 0.0), metadata={"range": WORLD_RANGE})
+    replace_pedestrian: Optional[int] = field(default=None, metadata={"range": "[0, 1e9]"})
+    max_pedestrians: Optional[int] = field(default=None, metadata={"range": f"[0, {MAX_CROWD_PEOPLE}]"})
 
     def __post_init__(self) -> None:
         if self.model not in CROWD_MODELS:
@@ -88,6 +114,20 @@ class CrowdSpec:
         xmin, ymin, xmax, ymax = self.region
         if not (xmax > xmin and ymax > ymin):
             raise ValueError(f"crowd.region must be (xmin, ymin, xmax, ymax), got {self.region}")
+        if self.model != "replay":
+            if self.layout == "corridor" and not self.corridor_width_m > 2 * self.radius_m:
+                raise ValueError(
+                    f"corridor_width_m: must exceed the pedestrian diameter 2 × radius_m = "
+                    f"{2 * self.radius_m:g} m, got {self.corridor_width_m:g}"
+                )
+            n, cap = crowd_count(self), crowd_capacity(self)
+            if n > cap:
+                key = "density_ppsm" if self.density_ppsm is not None else "count"
+                raise ValueError(
+                    f"{key}: {n} people do not fit the {self.layout} layout at separation "
+                    f"{self.separation_m:g} m: at most {cap} (random sequential addition jams at "
+                    f"{RSA_JAMMING_COVERAGE:.1%} of the area; never more than {MAX_CROWD_PEOPLE})"
+                )
 
     @property
     def separation_m(self) -> float:
@@ -123,6 +163,36 @@ def crowd_count(spec: CrowdSpec) -> int:
     if spec.density_ppsm is not None:
         return int(round(spec.density_ppsm * spec.layout_area_m2()))
     return int(spec.count)
+
+
+def crowd_capacity(spec: CrowdSpec) -> int:
+    """The most people ``spec.layout`` can hold at ``spec.separation_m`` (the bound a crowd is
+    checked against when it is built).
+
+    The area where centres can be placed (the region or the corridor shrunk by the radius, the
+    jittered ring of the circle) times the RSA jamming coverage, over the area of one exclusion
+    disc π(s/2)²; a ring thinner than a person holds what fits along its length.  At most
+    :data:`MAX_CROWD_PEOPLE`.
+    """
+    sep = spec.separation_m
+    if sep <= 0:
+        return MAX_CROWD_PEOPLE
+    disc = math.pi * (0.5 * sep) ** 2
+    r = spec.radius_m
+    if spec.layout == "circle_crossing":
+        length = 2.0 * math.pi * spec.circle_radius_m
+        area = length * (2.0 * spec.jitter_m + sep)
+        cap = max(RSA_JAMMING_COVERAGE * area / disc, length / sep)
+    elif spec.layout == "corridor":
+        length = max(spec.corridor_length_m - 2.0 * (r + 0.2), 0.0) + sep
+        width = max(spec.corridor_width_m - 2.0 * r, 0.0) + sep
+        cap = RSA_JAMMING_COVERAGE * length * width / disc
+    else:
+        xmin, ymin, xmax, ymax = spec.region
+        w = max(xmax - xmin - 2.0 * r, 0.0) + sep
+        h = max(ymax - ymin - 2.0 * r, 0.0) + sep
+        cap = RSA_JAMMING_COVERAGE * w * h / disc
+    return int(min(cap, MAX_CROWD_PEOPLE))
 
 
 def corridor_walls(spec: CrowdSpec) -> np.ndarray:
@@ -161,12 +231,15 @@ def _sample_pairs(
     clear = spec.clear_radius_m + spec.radius_m
     batch = 64
     tries = 0
-    max_tries = 2000 * max(count, 1)
+    max_tries = min(2000 * max(count, 1), MAX_SPAWN_CANDIDATES)
     while starts.shape[0] < count:
         if tries > max_tries:
-            raise ValueError(
-                f"spawn_crowd: could only place {starts.shape[0]} of {count} people "
-                f"({spec.layout}, separation {sep:.2f} m); lower the count or density"
+            key = "density_ppsm" if spec.density_ppsm is not None else "count"
+            raise SpawnError(
+                f"crowd.{key}",
+                f"could only place {starts.shape[0]} of {count} people in {tries} draws "
+                f"({spec.layout}, separation {sep:.2f} m, clear_radius_m {spec.clear_radius_m:g} "
+                f"around robot_start/robot_goal); lower the count or density",
             )
         s, g = sampler(rng, batch)
         tries += batch

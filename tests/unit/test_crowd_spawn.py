@@ -5,7 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sim.crowd.spawn import CrowdSpec, crowd_count, spawn_crowd
+from sim.crowd.spawn import (
+    MAX_CROWD_PEOPLE,
+    CrowdSpec,
+    SpawnError,
+    crowd_capacity,
+    crowd_count,
+    spawn_crowd,
+)
 
 
 def _min_pairwise(x):
@@ -60,10 +67,27 @@ def test_same_seed_same_crowd():
     np.testing.assert_array_equal(a[1], b[1])
 
 
-def test_impossible_density_raises_a_clear_error():
-    spec = CrowdSpec(layout="random_crossing", density_ppsm=3.0, region=(-1, -1, 1, 1))
-    with pytest.raises(ValueError, match="could only place"):
+def test_a_density_beyond_the_layout_capacity_is_refused_when_the_spec_is_built():
+    with pytest.raises(ValueError, match=r"density_ppsm: 12 people do not fit .* at most 6"):
+        CrowdSpec(layout="random_crossing", density_ppsm=3.0, region=(-1, -1, 1, 1))
+    with pytest.raises(ValueError, match=r"count: .* do not fit"):
+        CrowdSpec(layout="circle_crossing", count=500)
+
+
+def test_capacity_bounds_every_layout_and_the_shipped_crowds_fit():
+    for layout in ("circle_crossing", "corridor", "random_crossing"):
+        cap = crowd_capacity(CrowdSpec(layout=layout, count=0))
+        assert 1 <= cap <= MAX_CROWD_PEOPLE
+        CrowdSpec(layout=layout, count=cap)  # the bound itself is accepted
+
+
+def test_an_unplaceable_crowd_fails_fast_with_the_key_to_change():
+    # Within capacity, but the robot's clear zone covers the whole region: nothing fits.
+    spec = CrowdSpec(layout="random_crossing", count=3, region=(-1, -1, 1, 1),
+                     robot_start=(0.0, 0.0), clear_radius_m=5.0)
+    with pytest.raises(SpawnError, match="could only place 0 of 3") as info:
         spawn_crowd(spec, np.random.default_rng(0))
+    assert info.value.key == "crowd.count"
 
 
 def test_bad_spec_is_rejected():

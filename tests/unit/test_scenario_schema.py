@@ -25,7 +25,7 @@ def _write(tmp_path, text, name="bad.toml"):
         (GOOD + "\n[robot]\nstart = [0, 0, 0]\nwheels = 3\n", "robot.wheels: unknown key"),
         (GOOD + "\n[robot]\nstart = 'here'\n", "robot.start: expected a list of 3 values"),
         (GOOD.replace("duration_s = 1.0", "duration_s = -1"), "duration_s"),
-        (GOOD + "\n[[obstacles]]\nshape = 'blob'\n", "obstacles[0]: obstacles.shape: must be one of"),
+        (GOOD + "\n[[obstacles]]\nshape = 'blob'\n", "obstacles[0].shape: expected one of circle"),
         (GOOD + "\n[sim.lidar]\nbeams = 0\n", "sim.lidar.beams"),
         (GOOD + "\n[sim.physics]\ntimestep_s = 0.0\n", "sim.physics.timestep_s"),
         (GOOD + "\n[pipeline.control]\nhorizon = 'long'\n", "pipeline.control.horizon: expected an integer"),
