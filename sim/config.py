@@ -36,14 +36,22 @@ def _check(cond: bool, key: str, allowed: str) -> None:
 class PhysicsConfig:
     """Physics stepping. ``implicitfast`` at 2 ms: Euler/RK4 blow up with stiff wheel servos."""
 
-    timestep_s: float = field(default=0.002, metadata={"range": "(0, 0.02]"})
-    integrator: str = field(default="implicitfast", metadata={"choices": ("implicitfast", "implicit", "Euler", "RK4")})
-    drive_dt_s: float = field(default=0.01, metadata={"range": "(0, 1]"})  # the wheel-command rate limiter runs at 100 Hz
-    crowd_dt_s: float = field(default=0.05, metadata={"range": "(0, 1]"})  # crowd models step at 20 Hz; bodies are interpolated at 100 Hz
-    control_dt_s: float = field(default=CONTROL_PERIOD_S, metadata={"range": "(0, 1]"})  # 20 Hz (thesis Table 6.2)
+    timestep_s: float = field(default=0.002, metadata={"range": "[0.0001, 0.02]"})
+    integrator: str = field(
+        default="implicitfast", metadata={"choices": ("implicitfast", "implicit", "Euler", "RK4")}
+    )
+    drive_dt_s: float = field(
+        default=0.01, metadata={"range": "(0, 1]"}
+    )  # the wheel-command rate limiter runs at 100 Hz
+    crowd_dt_s: float = field(
+        default=0.05, metadata={"range": "(0, 1]"}
+    )  # crowd models step at 20 Hz; bodies are interpolated at 100 Hz
+    control_dt_s: float = field(
+        default=CONTROL_PERIOD_S, metadata={"range": "(0, 1]"}
+    )  # 20 Hz (thesis Table 6.2)
 
     def __post_init__(self) -> None:
-        _check(0 < self.timestep_s <= 0.02, "sim.physics.timestep_s", "in (0, 0.02] s")
+        _check(1e-4 <= self.timestep_s <= 0.02, "sim.physics.timestep_s", "in [0.0001, 0.02] s")
         _check(
             self.integrator in ("implicitfast", "implicit", "Euler", "RK4"),
             "sim.physics.integrator",
@@ -133,7 +141,9 @@ class NoiseConfig:
     pose-estimate noise N(0, σ) on (x, y, θ).  Off by default; scenarios opt in."""
 
     input_frac: float = field(default=0.0, metadata={"range": "[0, 1]"})
-    pose_std: Tuple[float, float, float] = field(default=(0.0, 0.0, 0.0), metadata={"range": "[0, 10]"})
+    pose_std: Tuple[float, float, float] = field(
+        default=(0.0, 0.0, 0.0), metadata={"range": "[0, 10]"}
+    )
     twist_std: Tuple[float, float] = field(default=(0.0, 0.0), metadata={"range": "[0, 10]"})
 
     def __post_init__(self) -> None:
@@ -236,32 +246,37 @@ class ObstacleSpec:
 
     shape: str = field(default="circle", metadata={"choices": OBSTACLE_SHAPES})
     center: Tuple[float, float] = field(default=(0.0, 0.0), metadata={"range": WORLD_RANGE})
-    radius_m: float = field(default=0.3, metadata={"range": "(0, 1000]"})
-    semi_axes: Tuple[float, float] = field(default=(0.3, 0.3), metadata={"range": "(0, 1000]"})
-    half_extents: Tuple[float, float] = field(default=(0.5, 0.5), metadata={"range": "(0, 1000]"})
+    radius_m: float = field(default=0.3, metadata={"range": "[0.001, 1000]"})
+    semi_axes: Tuple[float, float] = field(default=(0.3, 0.3), metadata={"range": "[0.001, 1000]"})
+    half_extents: Tuple[float, float] = field(
+        default=(0.5, 0.5), metadata={"range": "[0.001, 1000]"}
+    )
     angle_rad: float = field(default=0.0, metadata={"range": "[-1000, 1000]"})
     start: Tuple[float, float] = field(default=(0.0, 0.0), metadata={"range": WORLD_RANGE})
     end: Tuple[float, float] = field(default=(1.0, 0.0), metadata={"range": WORLD_RANGE})
-    thickness_m: float = field(default=0.1, metadata={"range": "(0, 100]"})
-    height_m: float = field(default=1.0, metadata={"range": "(0, 100]"})
-    name: str = field(default="", metadata={"pattern": NAME_OR_EMPTY, "pattern_doc": "empty or " + SAFE_NAME_RULE})
+    thickness_m: float = field(default=0.1, metadata={"range": "[0.001, 100]"})
+    height_m: float = field(default=1.0, metadata={"range": "[0.01, 100]"})
+    name: str = field(
+        default="", metadata={"pattern": NAME_OR_EMPTY, "pattern_doc": "empty or " + SAFE_NAME_RULE}
+    )
 
     def __post_init__(self) -> None:
         _check(
             self.shape in OBSTACLE_SHAPES, "obstacles.shape", f"one of {', '.join(OBSTACLE_SHAPES)}"
         )
-        _check(self.radius_m > 0, "obstacles.radius_m", "> 0")
-        _check(min(self.semi_axes) > 0, "obstacles.semi_axes", "two values > 0")
-        _check(min(self.half_extents) > 0, "obstacles.half_extents", "two values > 0")
-        _check(self.thickness_m > 0, "obstacles.thickness_m", "> 0")
-        _check(self.height_m > 0, "obstacles.height_m", "> 0")
         # MuJoCo's collision functions crash on non-finite or astronomically large geometry
         # (mj_geomDistance segfaults): refuse it whoever builds the spec (files, gym, dm_env).
         label = f"obstacle {self.name!r} ({self.shape})" if self.name else f"{self.shape} obstacle"
-        sizes = (self.radius_m, *self.semi_axes, *self.half_extents, self.thickness_m, self.height_m)
-        if not all(0 < x <= WORLD_BOUND_M for x in sizes):
+        sizes = (
+            self.radius_m,
+            *self.semi_axes,
+            *self.half_extents,
+            self.thickness_m,
+            self.height_m,
+        )
+        if not all(1e-3 <= x <= WORLD_BOUND_M for x in sizes):  # degenerate meshes fail too
             raise ValueError(
-                f"{label}: sizes must be finite, > 0 and <= {WORLD_BOUND_M:g} m, got {sizes}"
+                f"{label}: sizes must be finite, in [0.001, {WORLD_BOUND_M:g}] m, got {sizes}"
             )
         coords = (*self.center, *self.start, *self.end)
         if not all(abs(x) <= WORLD_BOUND_M for x in coords):
@@ -270,9 +285,14 @@ class ObstacleSpec:
                 f"got {coords}"
             )
         if not abs(self.angle_rad) <= 1000.0:
-            raise ValueError(f"{label}: angle_rad must be finite (|angle| <= 1000), got {self.angle_rad}")
+            raise ValueError(
+                f"{label}: angle_rad must be finite (|angle| <= 1000), got {self.angle_rad}"
+            )
         if self.shape == "wall":
-            _check(self.start != self.end, "obstacles.end", "different from start")
+            length = (
+                (self.end[0] - self.start[0]) ** 2 + (self.end[1] - self.start[1]) ** 2
+            ) ** 0.5
+            _check(length >= 1e-3, "obstacles.end", "at least 1 mm from start")
 
 
 RENDER_CAMERAS = ("high_chase", "follow", "top", "chase")

@@ -107,7 +107,9 @@ class PedestrianSpec:
     max_speed_mps: float = field(default=0.5, metadata={"range": "[0, 10]"})
     is_target: bool = False
     collides: bool = True
-    name: str = field(default="", metadata={"pattern": NAME_OR_EMPTY, "pattern_doc": "empty or " + SAFE_NAME_RULE})
+    name: str = field(
+        default="", metadata={"pattern": NAME_OR_EMPTY, "pattern_doc": "empty or " + SAFE_NAME_RULE}
+    )
 
     def __post_init__(self) -> None:
         if self.motion not in SCRIPTED_MOTIONS:

@@ -94,9 +94,8 @@ def check_obstacle_names(obstacles: Sequence[ObstacleSpec]) -> None:
     """``ValueError`` naming the first obstacle whose MuJoCo name is taken (by another obstacle,
     a generated ``pedestrian_<i>`` or ``corridor_wall_<i>`` name, or an element of the robot and scene
     model), which MuJoCo would refuse to compile."""
-    base = mujoco.MjModel.from_xml_path(str(C.SCENE_XML))
-    taken = {base.geom(i).name for i in range(base.ngeom)}
-    taken |= {f"{base.mesh(i).name}" for i in range(base.nmesh)}
+    base = mujoco.MjSpec.from_file(str(C.SCENE_XML))  # parsed, not compiled: ~1 ms
+    taken = {g.name for g in base.geoms} | {m.name for m in base.meshes}
     names = [obstacle_geom_name(i, ob) for i, ob in enumerate(obstacles)]
     for i, name in enumerate(names):
         clash = (
@@ -106,7 +105,9 @@ def check_obstacle_names(obstacles: Sequence[ObstacleSpec]) -> None:
             or re.fullmatch(r"pedestrian_\d{3}|corridor_wall_\d+", name) is not None
         )
         if clash:
-            raise ValueError(f"obstacles[{i}].name: {name!r} is already taken; names must be unique")
+            raise ValueError(
+                f"obstacles[{i}].name: {name!r} is already taken; names must be unique"
+            )
 
 
 def _add_obstacle(spec: mujoco.MjSpec, i: int, ob: ObstacleSpec) -> None:

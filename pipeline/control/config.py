@@ -94,7 +94,9 @@ class NmpcVelocityConfig:
     reverse_flip: bool = True
     min_speed_for_heading_mps: float = field(default=0.02, metadata={"range": "[0, 10]"})
     jerk_limits: bool = False  # Eq. 6.58–6.59 (Table 6.1 jerk); off: see nmpc.py
-    jerk_scope: str = field(default="plan", metadata={"choices": ("applied", "plan")})  # Eq. 6.58 literally (or "applied"), see nmpc.py
+    jerk_scope: str = field(
+        default="plan", metadata={"choices": ("applied", "plan")}
+    )  # Eq. 6.58 literally (or "applied"), see nmpc.py
     travel_direction: bool = False
     direction_trigger_rad: float = field(default=2.356, metadata={"range": "[0, 3.1416]"})  # 3π/4
     direction_margin_rad: float = field(default=0.2, metadata={"range": "[0, 3.1416]"})
@@ -124,7 +126,9 @@ class NmpcPositionConfig:
     lookahead_steps: int = field(default=1, metadata={"range": "[0, 100]"})
     accel_weight: float = field(default=1e-3, metadata={"range": "[0, 1e4]"})
     jerk_limits: bool = False  # Eq. 6.39–6.40 (§6.4 Test 3); off: see nmpc.py
-    jerk_scope: str = field(default="plan", metadata={"choices": ("applied", "plan")})  # Eq. 6.39 literally (or "applied"), see nmpc.py
+    jerk_scope: str = field(
+        default="plan", metadata={"choices": ("applied", "plan")}
+    )  # Eq. 6.39 literally (or "applied"), see nmpc.py
 
 
 @dataclass(frozen=True)
@@ -219,7 +223,7 @@ class ControlConfig:
     )
     horizon: int = field(
         default=20,
-        metadata={"range": "[1, 200]", "doc": "MPC horizon N (steps of the control period)"},
+        metadata={"range": "[1, 100]", "doc": "MPC horizon N (steps of the control period)"},
     )
     # Set by whoever wires the pipeline to a robot (experiments/: the robot spec, the control
     # period sim.physics.control_dt_s and the step deadline pipeline.deadline_ms); the defaults
@@ -239,7 +243,8 @@ class ControlConfig:
     limits: RobotLimits = field(default=RobotLimits(), metadata={"derived": "robot"})
     jit: bool = False
     max_iter: int = field(
-        default=100, metadata={"range": "[1, 10000]", "doc": "solver iteration cap (bounds overruns)"}
+        default=100,
+        metadata={"range": "[1, 1000]", "doc": "solver iteration cap (bounds overruns)"},
     )
     tol: float = field(default=1e-6, metadata={"range": "(0, 1]", "doc": "solver tolerance"})
     rti_qpsol: str = field(

@@ -57,7 +57,9 @@ class PerceptionConfig:
     safety_margin_m: float = field(default=0.2, metadata={"range": "[0, 5]"})
     max_view_rad_m: float = field(default=6.0, metadata={"range": "(0, 100]"})
     analysis_rad_m: float = field(default=3.0, metadata={"range": "(0, 100]"})
-    initial_target_hint: Optional[Tuple[float, float]] = field(default=None, metadata={"range": WORLD_RANGE})
+    initial_target_hint: Optional[Tuple[float, float]] = field(
+        default=None, metadata={"range": WORLD_RANGE}
+    )
     exclude_target: bool = True
     limit_threads: bool = True
     segmentation: SegmentationConfig = SegmentationConfig()

@@ -72,7 +72,9 @@ class TargetChoiceConfig:
       ``lost_timeout_s`` (which may only pick tracks not known to be someone else).
     """
 
-    initial_target_hint: Optional[Tuple[float, float]] = field(default=None, metadata={"range": WORLD_RANGE})
+    initial_target_hint: Optional[Tuple[float, float]] = field(
+        default=None, metadata={"range": WORLD_RANGE}
+    )
     hint_radius_m: float = field(default=1.0, metadata={"range": "(0, 100]"})
     people_match_radius_m: float = field(default=0.5, metadata={"range": "(0, 10]"})
     confirm_detections: int = field(default=3, metadata={"range": "[1, 1000]"})

@@ -67,7 +67,9 @@ class PlannerConfig:
     enlarged target radius r_target + r_robot + ε_safe = 0.3 + 0.3 + 0.2 (Eq. 8.1, ch. 8 values).
     """
 
-    mode: str = field(default="default", metadata={"choices": ("default", "continuous", "reference_compat")})
+    mode: str = field(
+        default="default", metadata={"choices": ("default", "continuous", "reference_compat")}
+    )
     attractor: str = field(default="side", metadata={"choices": ATTRACTORS})
     side: str = field(default="left", metadata={"choices": ("left", "right")})
     side_offset_m: float = field(
@@ -103,8 +105,12 @@ class PlannerConfig:
     inside_ramp_gamma: float = field(default=0.2, metadata={"range": "(0, 1]"})
     attractor_as_obstacle: bool = False
     attractor_gamma_scale_m: float = field(default=1.0, metadata={"range": "(0, 100]"})
-    attractor_inside_policy: str = field(default="project", metadata={"choices": ("project", "keep")})  # §5.9: "project" the DS equilibrium out, or "keep"
-    attractor_clearance_m: float = field(default=0.05, metadata={"range": "[0, 10]"})  # projected equilibrium this far outside (ours)
+    attractor_inside_policy: str = field(
+        default="project", metadata={"choices": ("project", "keep")}
+    )  # §5.9: "project" the DS equilibrium out, or "keep"
+    attractor_clearance_m: float = field(
+        default=0.05, metadata={"range": "[0, 10]"}
+    )  # projected equilibrium this far outside (ours)
     # Alg. 5 (moving local attractor)
     k_attr: float = field(
         default=3.0, metadata={"range": "[0, 100]", "doc": "Eq. 5.33, ch. 6 / ch. 8"}

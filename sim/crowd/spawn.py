@@ -63,6 +63,8 @@ class SpawnError(ValueError):
     def __init__(self, key: str, message: str) -> None:
         super().__init__(message)
         self.key = key
+
+
 CROWD_LAYOUTS = ("circle_crossing", "corridor", "random_crossing")
 
 
@@ -74,29 +76,39 @@ class CrowdSpec:
     layout: str = field(default="circle_crossing", metadata={"choices": CROWD_LAYOUTS})
     count: int = field(default=5, metadata={"range": f"[0, {MAX_CROWD_PEOPLE}]"})
     density_ppsm: Optional[float] = field(default=None, metadata={"range": "[0, 10]"})
-    region: Tuple[float, float, float, float] = field(default=(-5.0, -5.0, 5.0, 5.0), metadata={"range": WORLD_RANGE})
+    region: Tuple[float, float, float, float] = field(
+        default=(-5.0, -5.0, 5.0, 5.0), metadata={"range": WORLD_RANGE}
+    )
     center: Tuple[float, float] = field(default=(0.0, 0.0), metadata={"range": WORLD_RANGE})
-    circle_radius_m: float = field(default=4.0, metadata={"range": "(0, 1000]"})
+    circle_radius_m: float = field(default=4.0, metadata={"range": "[0.1, 1000]"})
     jitter_m: float = field(default=0.5, metadata={"range": "[0, 100]"})
-    corridor_width_m: float = field(default=5.6, metadata={"range": "(0, 1000]"})
-    corridor_length_m: float = field(default=20.0, metadata={"range": "(0, 10000]"})
+    corridor_width_m: float = field(default=5.6, metadata={"range": "[0.1, 1000]"})
+    corridor_length_m: float = field(default=20.0, metadata={"range": "[1, 10000]"})
     radius_m: float = field(default=0.3, metadata={"range": "[0.05, 2]"})
-    preferred_speed_mps: float = field(default=1.0, metadata={"range": "[0, 10]"})
+    preferred_speed_mps: float = field(default=1.0, metadata={"range": "[0.01, 10]"})
     min_separation_m: Optional[float] = field(default=None, metadata={"range": "[0, 100]"})
     robot_visible: bool = True
     clear_radius_m: float = field(default=1.0, metadata={"range": "[0, 1000]"})
-    robot_start: Optional[Tuple[float, float]] = field(default=None, metadata={"range": WORLD_RANGE})
+    robot_start: Optional[Tuple[float, float]] = field(
+        default=None, metadata={"range": WORLD_RANGE}
+    )
     robot_goal: Optional[Tuple[float, float]] = field(default=None, metadata={"range": WORLD_RANGE})
     on_goal: str = field(default="stop", metadata={"choices": ("stop", "new_goal", "swap")})
     # Replay (model = "replay"): ``dataset`` is a file stem in the data folder ("zara1", "eth",
     # ...); ``max_pedestrians`` caps the bodies (None: as many as the data has at once).
-    dataset: str = field(default="zara1", metadata={"pattern": SAFE_NAME, "pattern_doc": SAFE_NAME_RULE})
+    dataset: str = field(
+        default="zara1", metadata={"pattern": SAFE_NAME, "pattern_doc": SAFE_NAME_RULE}
+    )
     dt_row_s: Optional[float] = field(default=None, metadata={"range": "(0, 100]"})
     time_offset_s: float = field(default=0.0, metadata={"range": "[0, 1e6]"})
-    crop: Optional[Tuple[float, float, float, float]] = field(default=None, metadata={"range": WORLD_RANGE})
+    crop: Optional[Tuple[float, float, float, float]] = field(
+        default=None, metadata={"range": WORLD_RANGE}
+    )
     origin_shift: Tuple[float, float] = field(default=(0.0, 0.0), metadata={"range": WORLD_RANGE})
     replace_pedestrian: Optional[int] = field(default=None, metadata={"range": "[0, 1e9]"})
-    max_pedestrians: Optional[int] = field(default=None, metadata={"range": f"[0, {MAX_CROWD_PEOPLE}]"})
+    max_pedestrians: Optional[int] = field(
+        default=None, metadata={"range": f"[0, {MAX_CROWD_PEOPLE}]"}
+    )
 
     def __post_init__(self) -> None:
         if self.model not in CROWD_MODELS:
@@ -175,9 +187,9 @@ def crowd_capacity(spec: CrowdSpec) -> int:
     :data:`MAX_CROWD_PEOPLE`.
     """
     sep = spec.separation_m
-    if sep <= 0:
-        return MAX_CROWD_PEOPLE
     disc = math.pi * (0.5 * sep) ** 2
+    if not disc > 0:  # no separation at all (or one that underflows): only the hard cap
+        return MAX_CROWD_PEOPLE
     r = spec.radius_m
     if spec.layout == "circle_crossing":
         length = 2.0 * math.pi * spec.circle_radius_m

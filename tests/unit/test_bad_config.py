@@ -33,8 +33,8 @@ def _run_bad(tmp_path, capsys, text):
 @pytest.mark.parametrize(
     "extra,needles",
     [
-        ("[pipeline.control]\nhorizon = -1", ("pipeline.control", "horizon", "[1, 200]")),
-        ("[pipeline.control]\nhorizon = 0", ("pipeline.control", "horizon", "[1, 200]")),
+        ("[pipeline.control]\nhorizon = -1", ("pipeline.control", "horizon", "[1, 100]")),
+        ("[pipeline.control]\nhorizon = 0", ("pipeline.control", "horizon", "[1, 100]")),
         ("[pipeline.control]\ndt_s = 0.05", ("pipeline.control.dt_s", "sim.physics.control_dt_s")),
         ("[pipeline.control]\ndeadline_ms = 9", ("pipeline.control.deadline_ms", "pipeline.deadline_ms")),
         ("[pipeline.control.limits]\nv_max_mps = 1", ("pipeline.control.limits", "derived", "robot")),
