@@ -99,7 +99,7 @@ class StackConfig:
     deadline_ms: float = field(
         default=DEADLINE_MS,
         metadata={
-            "range": "(0, 1e6]",
+            "range": "(0, 1e9]",
             "doc": "real-time budget of one step (ms); also the solver deadline",
         },
     )

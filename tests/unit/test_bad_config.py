@@ -54,7 +54,7 @@ def _run_bad(tmp_path, capsys, text):
         ("[metrics]\nfollow_side = 'up'", ("metrics.follow_side", "left, right, behind")),
         ("[pipeline.control]\ncontroller = 'magic'", ("pipeline.control", "controller", "nmpc_velocity")),
         ("[pipeline.control]\nhorizont = 5", ("pipeline.control.horizont", "unknown key", "horizon")),
-        ("[pipeline]\ndeadline_ms = 0", ("pipeline", "deadline_ms", "(0, 1e6]")),
+        ("[pipeline]\ndeadline_ms = 0", ("pipeline", "deadline_ms", "(0, 1e9]")),
         ("[pipeline]\nperception_source = 'radar'", ("pipeline", "perception_source", "lidar")),
         ("[pipeline.perception]\nmethod = 'magic'", ("pipeline.perception", "method", "segments")),
         ("[sim.lidar]\nbeams = 0", ("sim.lidar.beams", "[1, 8192]")),
