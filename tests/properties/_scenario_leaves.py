@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import re
 import types
 import typing
 from typing import Any, Dict, Iterator, List, Tuple, Union
@@ -145,13 +146,19 @@ def set_path(doc: Dict[str, Any], path: Path_, value: Any) -> None:
     node[path[-1]] = value
 
 
-def known_key(key: str) -> bool:
-    """True when ``key`` (as an error names it: ``obstacles[0].center``, ``crowd``) is a leaf or a
-    table of the scenario tree."""
-    bare = key.replace("[0]", "").split("[")[0]
+def _tree_keys() -> frozenset:
+    """Every leaf and table key of the tree, without array indices (``obstacles.center``)."""
+    keys = set()
     for p, _, _ in leaves():
         parts = [x for x in p if not isinstance(x, int)]
-        for i in range(1, len(parts) + 1):
-            if ".".join(parts[:i]) == bare:
-                return True
-    return False
+        keys.update(".".join(parts[:i]) for i in range(1, len(parts) + 1))
+    return frozenset(keys)
+
+
+TREE_KEYS = _tree_keys()
+
+
+def known_key(key: str) -> bool:
+    """True when ``key`` (as an error names it: ``obstacles[1].center``, ``crowd``) is a leaf or a
+    table of the scenario tree."""
+    return re.sub(r"\[\d+\]", "", key) in TREE_KEYS

@@ -197,7 +197,7 @@ def test_a_fuzzed_scenario_runs_within_bounds_or_exits_2(case):
 
 
 @pytest.mark.slow
-@settings(max_examples=150, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=60, suppress_health_check=[HealthCheck.too_slow])
 @given(scenario_documents(valid=True, exclude=frozenset(NOT_RUN_FUZZED)))
 def test_many_fuzzed_scenarios_run_within_bounds_or_exit_2(case):
     doc, _ = case
@@ -205,7 +205,7 @@ def test_many_fuzzed_scenarios_run_within_bounds_or_exit_2(case):
 
 
 @pytest.mark.slow
-@settings(max_examples=50, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=30, suppress_health_check=[HealthCheck.too_slow])
 @given(scenario_documents(exclude=frozenset(NOT_RUN_FUZZED)))
 def test_hostile_scenarios_run_or_exit_2_in_a_subprocess(case):
     doc, _ = case
@@ -227,3 +227,39 @@ def test_every_number_of_the_tree_has_a_finite_documented_bound():
         if _is_numeric(tp):
             assert math.isfinite(hi) and math.isfinite(lo), (dotted(p), spec)
     assert len(_all_leaf_keys()) > 300
+
+
+def _hostile_values(tp: Any) -> List[Any]:
+    """The systematic probe's values for one annotation: non-finite, huge, tiny, negative, zero,
+    wrong type, empty string and list."""
+    origin, args = typing.get_origin(tp), typing.get_args(tp)
+    if origin is typing.Union or type(tp).__name__ == "UnionType":
+        return _hostile_values([a for a in args if a is not type(None)][0])
+    if tp is float:
+        return [math.nan, math.inf, -math.inf, -1.0, 0.0, 1e-300, 1e300, -1e300, 1e6, "x", True, []]
+    if tp is int:
+        return [-1, 0, 10**9, 2**63 - 1, -(2**63), 1.5, "x", True]
+    if tp is str:
+        return ["", "..", "../x", "/abs/x", "x" * 300, "a b/c", 1, "nan"]
+    if tp is bool:
+        return ["x", 1]
+    if origin is tuple:
+        if len(args) == 2 and args[1] is Ellipsis:
+            return [[], [[math.nan, 0.0]], [[1e300, 1e300]], [-1], ["x"], "x"]
+        n = len(args)
+        out: List[Any] = [[], [0.0] * (n + 1), "x"]
+        for bad in (math.nan, math.inf, 1e300, -1e300, -1.0, 0.0):
+            out += [[bad] * n, [bad] + [0.5] * (n - 1)]
+        return out
+    return ["x", 1]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("leaf", LEAVES, ids=[dotted(p) for p, _, _ in LEAVES])
+def test_every_leaf_with_every_hostile_value_is_refused_with_its_key_or_loads(leaf):
+    path, tp, _ = leaf
+    for base in base_documents(path):
+        for value in _hostile_values(tp):
+            doc = json.loads(json.dumps(base))
+            set_path(doc, path, value)
+            check_load(doc)

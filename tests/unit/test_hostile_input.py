@@ -78,7 +78,7 @@ def test_geometry_at_the_world_bound_runs_with_finite_metrics(tmp_path):
                         str(out), "--quiet", "--no-rerun"], cwd=tmp_path, capture_output=True,
                        text=True, timeout=240, env={**os.environ, "PYTHONPATH": str(ROOT)})
     assert r.returncode == 0, r.stderr
-    m = json.loads((out / "ok" / "0" / "metrics.json").read_text(), parse_constant=float.__call__)
+    m = json.loads((out / "ok" / "0" / "metrics.json").read_text())
     assert 1.4 < m["min_clearance_obstacles_m"] < 1.7  # the wall's face 2 m − 0.05 from the axis
 
 
