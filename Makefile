@@ -46,7 +46,7 @@ demo: $(STAMP)
 	$(BIN)/qolo demo
 
 # Lint, format and type checks of pipeline/ and sim/ (configured in pyproject.toml).
-CHECKED = pipeline sim
+CHECKED = pipeline sim crowd_models
 
 check: $(STAMP)
 	$(BIN)/ruff check $(CHECKED)

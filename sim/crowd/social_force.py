@@ -45,10 +45,18 @@ from __future__ import annotations
 import logging
 import math
 from dataclasses import dataclass
-from typing import Optional, Tuple
+from typing import Tuple
 
 import numpy as np
 
+from crowd_models.social_force import (
+    closest_on_segment,
+    finite_or_zero,
+    norm2,
+    relaxation,
+    repulsion,
+    unit,
+)
 from sim.crowd.goal_seeking import GoalSeekingCrowd
 from sim.pedestrians import CrowdContext
 
@@ -111,103 +119,6 @@ class SocialForceConfig:
                 raise ValueError(f"SocialForceConfig.{name} must be > 0, got {getattr(self, name)}")
 
 
-def _repulsion(
-    groups,
-    heading: np.ndarray,
-    desired: np.ndarray,
-    cfg: SocialForceConfig,
-    fric_cap: float,
-    out: np.ndarray,
-) -> np.ndarray:
-    """Add social + body + friction accelerations over interacting pairs to ``out`` (n, 2).
-
-    ``groups`` is a list of ``(rows, s, n, dv, strength, range)``, pairs flat per group: ``rows``
-    (M,) the pedestrian each pair acts on, ``s`` (M,) surface distances, ``n`` (M, 2) unit normals
-    away from the other body, ``dv`` (M, 2) the other's velocity minus the pedestrian's;
-    ``heading`` / ``desired`` (n, 2) unit vectors per pedestrian.  The per-pair arithmetic runs
-    once over all groups; each group's sum is then added in turn (group order kept).
-    """
-    groups = [g for g in groups if g[0].shape[0]]
-    if not groups:
-        return out
-    if len(groups) == 1:
-        rows, s, n, dv, strength, rng_m = groups[0]
-    else:
-        rows = np.concatenate([g[0] for g in groups])
-        s = np.concatenate([g[1] for g in groups])
-        n = np.concatenate([g[2] for g in groups])
-        dv = np.concatenate([g[3] for g in groups])
-        strength = np.concatenate([np.full(g[0].shape[0], float(g[4])) for g in groups])
-        rng_m = np.concatenate([np.full(g[0].shape[0], float(g[5])) for g in groups])
-    hd = heading[rows]
-    de = desired[rows]
-    nx, ny = n[:, 0], n[:, 1]
-    # Visual field: cos of the angle between own heading and the direction to the other (-n).
-    cos_phi = -(nx * hd[:, 0] + ny * hd[:, 1])
-    w = np.where(cos_phi >= math.cos(cfg.fov_half_angle_rad), 1.0, cfg.behind_weight)
-    pen = np.maximum(-s, 0.0)
-    social = w * strength * np.exp(-np.maximum(s, -rng_m) / rng_m)
-    mag_n = social + cfg.body_stiffness_ps2 * pen
-    # Tangent t = (-ny, nx): sliding friction (HFV 2000) and the side-step (own addition).
-    gain = np.minimum(cfg.friction_coeff_pmps * pen, fric_cap)
-    mag_t = gain * (-dv[:, 0] * ny + dv[:, 1] * nx)
-    if cfg.evasion_gain > 0.0:
-        # Side-step around what lies ahead on the desired path; ties go to the right.
-        dex, dey = de[:, 0], de[:, 1]
-        t_de = -ny * dex + nx * dey
-        t_right = -ny * dey - nx * dex
-        sign = np.where(t_de + cfg.right_bias * t_right >= 0.0, 1.0, -1.0)
-        ahead = np.maximum(-(nx * dex + ny * dey), 0.0)
-        mag_t = mag_t + cfg.evasion_gain * social * ahead * sign
-    ax = mag_n * nx - mag_t * ny
-    ay = mag_n * ny + mag_t * nx
-    n_rows = out.shape[0]
-    i0 = 0
-    for g in groups:
-        i1 = i0 + g[0].shape[0]
-        out[:, 0] += np.bincount(g[0], ax[i0:i1], minlength=n_rows)
-        out[:, 1] += np.bincount(g[0], ay[i0:i1], minlength=n_rows)
-        i0 = i1
-    return out
-
-
-def _norm2(d: np.ndarray) -> np.ndarray:
-    """Euclidean norm over the last axis of (..., 2) offsets (bitwise as ``np.linalg.norm``)."""
-    dx = d[..., 0]
-    dy = d[..., 1]
-    return np.sqrt(dx * dx + dy * dy)
-
-
-def _unit(d: np.ndarray, dist: Optional[np.ndarray] = None) -> Tuple[np.ndarray, np.ndarray]:
-    """Unit vectors of ``d`` (..., 2) and their norms (``dist``: the norms, if already known)."""
-    if dist is None:
-        dist = _norm2(d)
-    ok = dist > _EPS
-    safe = np.where(ok, dist, 1.0)
-    n = d / safe[..., None]
-    # Coincident centres: push along +x (deterministic) rather than NaN.
-    if not ok.all():
-        n[~ok] = (1.0, 0.0)
-    return n, dist
-
-
-def _finite_or_zero(a: np.ndarray) -> np.ndarray:
-    """``np.nan_to_num(a)`` (a copy), skipping the work when everything is finite."""
-    return a.copy() if np.isfinite(a).all() else np.nan_to_num(a)
-
-
-def _closest_on_segment(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``geometry.closest_point_on_segment`` for float arrays (same arithmetic, fewer calls)."""
-    ab = b - a
-    abx = ab[..., 0]
-    aby = ab[..., 1]
-    pa = points - a
-    denom = abx * abx + aby * aby
-    t = (pa[..., 0] * abx + pa[..., 1] * aby) / np.maximum(denom, 1e-12)
-    t = np.minimum(np.maximum(np.where(denom > 1e-12, t, 0.0), 0.0), 1.0)
-    return a + t[..., None] * ab
-
-
 class SocialForceMotion(GoalSeekingCrowd):
     """Social-force pedestrians (MotionModel).  See the module docstring for the model."""
 
@@ -224,12 +135,12 @@ class SocialForceMotion(GoalSeekingCrowd):
         for _ in range(k):
             acc = self._acceleration(self._pos, self._vel, env, h)
             v = self._vel + h * acc
-            v *= np.minimum(1.0, vmax / np.maximum(_norm2(v), _EPS))[:, None]
+            v *= np.minimum(1.0, vmax / np.maximum(norm2(v), _EPS))[:, None]
             x = self._pos + h * v
             if cfg.resolve_overlaps:
                 x = self._project(x, env)
             v = (x - self._pos) / h
-            self._vel = v * np.minimum(1.0, vmax / np.maximum(_norm2(v), _EPS))[:, None]
+            self._vel = v * np.minimum(1.0, vmax / np.maximum(norm2(v), _EPS))[:, None]
             self._pos = x
         self._handle_goals()
         return self._pos.copy(), self._vel.copy()
@@ -245,7 +156,7 @@ class SocialForceMotion(GoalSeekingCrowd):
         o_rad = np.asarray(ctx.radii, dtype=float)[others]
         env = {
             "o_pos": o_pos,
-            "o_vel": _finite_or_zero(np.asarray(ctx.velocities, dtype=float)[others]),
+            "o_vel": finite_or_zero(np.asarray(ctx.velocities, dtype=float)[others]),
             "o_rad": o_rad,
             "walls": np.asarray(ctx.walls, dtype=float).reshape(-1, 2, 2),
             "circles": np.asarray(ctx.circles, dtype=float).reshape(-1, 3),
@@ -258,15 +169,15 @@ class SocialForceMotion(GoalSeekingCrowd):
             seg = np.asarray(ctx.robot_segment, dtype=float).reshape(2, 2)
             if np.isfinite(seg).all():
                 rv = np.asarray(ctx.robot_velocity, dtype=float).reshape(-1)[:2]
-                env["robot"] = (seg, float(ctx.robot_radius_m), _finite_or_zero(rv))
+                env["robot"] = (seg, float(ctx.robot_radius_m), finite_or_zero(rv))
         return env
 
     def _heading(
         self, pos: np.ndarray, vel: np.ndarray
     ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
         to_goal = self._goal - pos
-        e, dist = _unit(to_goal)
-        speed = _norm2(vel)
+        e, dist = unit(to_goal)
+        speed = norm2(vel)
         vdir = vel / np.maximum(speed, _EPS)[:, None]
         heading = np.where((speed > 0.1)[:, None], vdir, e)
         return e, dist, heading
@@ -280,7 +191,7 @@ class SocialForceMotion(GoalSeekingCrowd):
         if cfg.on_goal == "stop":
             v_des = v_des * np.minimum(np.maximum(gdist / 1.0, 0.0), 1.0)
         v_des = np.where(self._arrived, 0.0, v_des)
-        acc = (v_des[:, None] * e - vel) / cfg.relaxation_time_s
+        acc = relaxation(v_des, e, vel, cfg.relaxation_time_s)
 
         # Pedestrians: own group plus the others from the context (pairs within the cut-off).
         o_pos = env["o_pos"]
@@ -290,12 +201,12 @@ class SocialForceMotion(GoalSeekingCrowd):
         else:
             all_pos, all_vel = pos, vel
         d = pos[:, None, :] - all_pos[None, :, :]
-        dist = _norm2(d)
+        dist = norm2(d)
         s = dist - self.radii[:, None] - env["all_rad"][None, :]
         mask = s < cfg.interaction_cutoff_m
         np.fill_diagonal(mask, False)
         rows, cols = np.nonzero(mask)
-        nrm, _ = _unit(d[rows, cols], dist[rows, cols])
+        nrm, _ = unit(d[rows, cols], dist[rows, cols])
         groups = [
             (
                 rows,
@@ -310,8 +221,8 @@ class SocialForceMotion(GoalSeekingCrowd):
         # Robot capsule.
         if env["robot"] is not None:
             seg, rr, rv = env["robot"]
-            c = _closest_on_segment(pos, seg[0], seg[1])
-            nrm, dist = _unit(pos - c)
+            c = closest_on_segment(pos, seg[0], seg[1])
+            nrm, dist = unit(pos - c)
             s = dist - self.radii - rr
             rows = np.flatnonzero(s < cfg.interaction_cutoff_m)
             groups.append(
@@ -329,19 +240,19 @@ class SocialForceMotion(GoalSeekingCrowd):
         walls = env["walls"]
         circles = env["circles"]
         if walls.shape[0] or circles.shape[0]:
-            c = _closest_on_segment(pos[:, None, :], walls[None, :, 0], walls[None, :, 1])
+            c = closest_on_segment(pos[:, None, :], walls[None, :, 0], walls[None, :, 1])
             dw = np.concatenate(
                 [pos[:, None, :] - c, pos[:, None, :] - circles[None, :, :2]], axis=1
             )
             ro = np.concatenate([np.zeros(walls.shape[0]), circles[:, 2]])
-            dist = _norm2(dw)
+            dist = norm2(dw)
             s = dist - self.radii[:, None] - ro[None, :]
             rows, cols = np.nonzero(s < cfg.interaction_cutoff_m)
-            nrm, _ = _unit(dw[rows, cols], dist[rows, cols])
+            nrm, _ = unit(dw[rows, cols], dist[rows, cols])
             groups.append(
                 (rows, s[rows, cols], nrm, -vel[rows], cfg.wall_strength_mps2, cfg.wall_range_m)
             )
-        return _repulsion(groups, heading, e, cfg, fric_cap, acc)
+        return repulsion(groups, heading, e, cfg, fric_cap, acc)
 
     def _project(self, x: np.ndarray, env: dict) -> np.ndarray:
         """Remove residual penetration (Jacobi passes over the overlapping pairs only)."""
@@ -375,7 +286,7 @@ class SocialForceMotion(GoalSeekingCrowd):
             np.fill_diagonal(over, False)
             rows, cols = np.nonzero(over)
             if rows.shape[0]:
-                nrm, dist = _unit(d[rows, cols], np.sqrt(dist2[rows, cols]))
+                nrm, dist = unit(d[rows, cols], np.sqrt(dist2[rows, cols]))
                 pen = 0.5 * (rsum[rows, cols] - dist)
                 disp = np.zeros_like(x)
                 disp[:, 0] += np.bincount(rows, pen * nrm[:, 0], minlength=n)
@@ -386,11 +297,11 @@ class SocialForceMotion(GoalSeekingCrowd):
             if circles.shape[0]:
                 parts.append(x[:, None, :] - circles[None, :, :2])
             if walls.shape[0]:
-                c = _closest_on_segment(x[:, None, :], walls[None, :, 0], walls[None, :, 1])
+                c = closest_on_segment(x[:, None, :], walls[None, :, 0], walls[None, :, 1])
                 parts.append(x[:, None, :] - c)
             if env["robot"] is not None:
                 seg = env["robot"][0]
-                c = _closest_on_segment(x, seg[0], seg[1])
+                c = closest_on_segment(x, seg[0], seg[1])
                 parts.append((x - c)[:, None, :])
             for dd, lim, lim2 in zip(parts, lims, lims2):
                 ddx = dd[..., 0]
@@ -400,7 +311,7 @@ class SocialForceMotion(GoalSeekingCrowd):
                 if not over.any():
                     continue
                 rows, cols = np.nonzero(over)
-                nrm, dist = _unit(dd[rows, cols], np.sqrt(dd2[rows, cols]))
+                nrm, dist = unit(dd[rows, cols], np.sqrt(dd2[rows, cols]))
                 pen = np.broadcast_to(lim, over.shape)[rows, cols] - dist
                 if disp is None:
                     disp = np.zeros_like(x)

@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from crowd_models.orca import _lp2, _lp3
 from sim.crowd.geometry import capsule_surface_distance
-from sim.crowd.orca import OrcaConfig, OrcaMotion, _lp2, _lp3
+from sim.crowd.orca import OrcaConfig, OrcaMotion
 from sim.crowd.spawn import CrowdSpec, spawn_crowd
 from sim.pedestrians import CrowdContext
 

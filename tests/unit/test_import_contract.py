@@ -10,11 +10,12 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_top_level_packages_are_ours():
+    import crowd_models
     import experiments
     import pipeline
     import sim
 
-    for mod in (sim, pipeline, experiments):
+    for mod in (sim, pipeline, experiments, crowd_models):
         assert Path(mod.__file__).resolve().is_relative_to(ROOT), mod.__file__
 
 
