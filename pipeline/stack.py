@@ -20,10 +20,11 @@ from typing import Any, Dict, Optional, Sequence
 
 import numpy as np
 
-from pipeline.control import ControlConfig, make_controller
+from pipeline.control import ControlConfig
 from pipeline.perception import Perception, PerceptionConfig
 from pipeline.perception.enlargement import enlarge_obstacles
 from pipeline.planning import DSPlanner, PlannerConfig
+from pipeline.policy import POLICIES, PoliciesConfig, make_policy
 from pipeline.types import (
     DEADLINE_CLOCKS,
     DEADLINE_MS,
@@ -69,8 +70,11 @@ class StackConfig:
     """Configuration tree of the whole pipeline (thesis defaults beside each stage's code).
 
     ``perception_source``: "lidar" (the perception stage on the scans) or "ground_truth"
-    (obstacles and target from the simulator, for ablations).  The low-level controller is
-    ``control.controller`` (``make_controller``; "go_to_goal" is the simple proportional baseline).
+    (obstacles and target from the simulator, for ablations).  ``policy`` selects what drives the
+    robot (:data:`pipeline.policy.POLICIES`): "ds_mpc" (the thesis stack: the DS planner and the
+    low-level controller ``control.controller``, ``make_controller``; "go_to_goal" is the simple
+    proportional baseline) or a baseline ("orca", "social_force", "dwa", parameters in
+    ``policies``) on the same perception output and the planner's attractor.
     ``target_source``: "perception" (Alg. 13 on the people detections) or "ground_truth" (the
     thesis §8.1 "simulated target": known exactly; the LIDAR track on it is dropped from the
     obstacles within ``target_exclusion_m`` of its centre).
@@ -96,6 +100,15 @@ class StackConfig:
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
     planning: PlannerConfig = field(default_factory=PlannerConfig)
     control: ControlConfig = field(default_factory=ControlConfig)
+    policy: str = field(
+        default="ds_mpc",
+        metadata={
+            "choices": tuple(POLICIES),
+            "doc": "what drives the robot: ds_mpc (the thesis stack) or a baseline on the same "
+            "perception output and attractor: orca, social_force, dwa",
+        },
+    )
+    policies: PoliciesConfig = field(default_factory=PoliciesConfig)
     deadline_ms: float = field(
         default=DEADLINE_MS,
         metadata={
@@ -132,6 +145,8 @@ class StackConfig:
     def __post_init__(self) -> None:
         if self.perception_source not in PERCEPTION_SOURCES:
             raise ValueError(f"perception_source: must be one of {', '.join(PERCEPTION_SOURCES)}")
+        if self.policy not in POLICIES:
+            raise ValueError(f"policy: must be one of {', '.join(POLICIES)}")
         if self.target_source not in TARGET_SOURCES:
             raise ValueError(f"target_source: must be one of {', '.join(TARGET_SOURCES)}")
         if not self.deadline_ms > 0:
@@ -205,7 +220,8 @@ class Stack:
         self.goal_xy = None if goal_xy is None else np.asarray(goal_xy, dtype=float)
         self.perception = Perception(config.perception, seed=self.seed)
         self.planner = DSPlanner(config.planning)
-        self.controller = make_controller(config.control)
+        self.policy = make_policy(config.policy, config.policies, config.planning, config.control)
+        self.controller = self.policy.controller  # the guarded stage faults are injected into
         self._last_cmd = Command(0.0, 0.0)
         self._logged: set = set()
         self.fault_counts: Dict[str, int] = {}
@@ -215,6 +231,7 @@ class Stack:
     def describe(self) -> Dict[str, Any]:
         c = self.config
         return {
+            "policy": c.policy,
             "perception_source": c.perception_source,
             "perception_method": getattr(c.perception, "method", None),
             "planner_mode": getattr(c.planning, "mode", None),
@@ -228,7 +245,7 @@ class Stack:
     def reset(self) -> None:
         self.perception.reset()
         self.planner.reset()
-        self.controller.reset()
+        self.policy.reset()
         self._last_cmd = Command(0.0, 0.0)
         self._logged = set()
         self.fault_counts = {}
@@ -354,6 +371,7 @@ class Stack:
         # -- planning
         try:
             plan = self.planner.step(robot_state, obstacles, target, self.goal_xy, t_s)
+            plan = self.policy.plan(robot_state, plan, obstacles, target, t_s)
             if not np.all(np.isfinite(plan.xi_dot)):
                 raise FloatingPointError("non-finite desired velocity")
         except Exception as exc:
@@ -368,7 +386,7 @@ class Stack:
         t2 = time.perf_counter()
         # -- control
         try:
-            cmd = self.controller.step(robot_state, plan, t_s)
+            cmd = self.policy.control(robot_state, plan, obstacles, target, t_s)
         except Exception as exc:
             errors.append(self._fault("control", exc))
             cmd = self._brake(f"controller exception: {exc}")
@@ -402,7 +420,7 @@ class Stack:
             else ("brake" if cmd.status is CommandStatus.BRAKE else "fallback")
         )
         fp = fv = None
-        if with_field and cfg.field_grid > 0:
+        if with_field and cfg.field_grid > 0 and POLICIES[cfg.policy].ds_field:
             try:
                 g = np.linspace(-cfg.field_half_width_m, cfg.field_half_width_m, cfg.field_grid)
                 gx, gy = np.meshgrid(g, g)

@@ -8,7 +8,7 @@ rate-limited at the acceleration limits (so the command is always feasible).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Tuple
 
 import numpy as np
 
@@ -17,7 +17,18 @@ from pipeline.types import Command, CommandStatus, PlannerOutput, RobotState, wr
 if TYPE_CHECKING:  # ControlConfig holds this controller's config
     from pipeline.control.config import ControlConfig
 
-__all__ = ["GoToGoalConfig", "GoToGoalController"]
+__all__ = ["GoToGoalConfig", "GoToGoalController", "track_velocity"]
+
+
+def track_velocity(xi_dot, theta_rad: float, k_omega: float) -> Tuple[float, float]:
+    """The proportional tracking law: e = atan2(ξ̇_y, ξ̇_x) − θ, ω = k_ω·e, v = ‖ξ̇‖·max(cos e, 0)
+    (unclipped; (0, 0) for a desired speed below 1e-6 m/s)."""
+    xd = np.asarray(xi_dot, dtype=float)
+    speed = float(np.hypot(*xd))
+    if speed < 1e-6:
+        return 0.0, 0.0
+    err = float(wrap_angle(np.arctan2(xd[1], xd[0]) - theta_rad))
+    return speed * max(np.cos(err), 0.0), k_omega * err
 
 
 @dataclass(frozen=True)
@@ -46,14 +57,7 @@ class GoToGoalController:
         pose = np.asarray(state.pose, dtype=float)
         if not (np.all(np.isfinite(xd)) and np.all(np.isfinite(pose))):
             return Command.brake(*self._prev, dt_s=cfg.dt_s, limits=lim, message="non-finite input")
-        speed = float(np.hypot(*xd))
-        if speed < 1e-6:
-            v_ref, w_ref = 0.0, 0.0
-        else:
-            err = float(wrap_angle(np.arctan2(xd[1], xd[0]) - pose[2]))
-            w_ref = self.k_omega * err
-            v_ref = speed * max(np.cos(err), 0.0)
-        v_ref, w_ref = lim.clip(v_ref, w_ref)
+        v_ref, w_ref = lim.clip(*track_velocity(xd, float(pose[2]), self.k_omega))
         dv, dw = lim.accel_max_mps2 * cfg.dt_s, lim.ang_accel_max_radps2 * cfg.dt_s
         v = self._prev[0] + float(np.clip(v_ref - self._prev[0], -dv, dv))
         w = self._prev[1] + float(np.clip(w_ref - self._prev[1], -dw, dw))

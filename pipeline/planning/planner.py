@@ -41,7 +41,13 @@ from pipeline.planning.modulation import (
 from pipeline.planning.reference_points import cluster_reference_points
 from pipeline.types import Obstacles, PlannerOutput, RobotState, Target, clip_scalar
 
-__all__ = ["DSPlanner", "ObstacleArrays", "obstacle_arrays", "enlarged_axes"]
+__all__ = [
+    "DSPlanner",
+    "ObstacleArrays",
+    "obstacle_arrays",
+    "enlarged_axes",
+    "target_obstacle_radius",
+]
 
 _log = logging.getLogger(__name__)
 _F_CAP = 1e6  # cap of ‖f‖ before modulation (the output is saturated to ≤ a few m/s anyway)
@@ -93,6 +99,13 @@ def obstacle_arrays(obstacles: Optional[Obstacles], extra_m: float = 0.0) -> Obs
 def enlarged_axes(axes, robot_radius_m: float, safety_margin_m: float = 0.0) -> np.ndarray:
     """new r = r + r_robot (Eq. 5.31) + ε_safe (Eq. 5.32), per semi-axis."""
     return np.asarray(axes, float) + robot_radius_m + safety_margin_m
+
+
+def target_obstacle_radius(radius_m: float, config: PlannerConfig) -> float:
+    """Radius of the target as obstacle K+1: r_target + r_robot + ε_safe (Eq. 8.1, enlarged
+    target radius; a non-finite radius counts as 0.3 m)."""
+    r_t = radius_m if np.isfinite(radius_m) else 0.3
+    return max(r_t, 0.0) + config.robot_radius_m + config.safety_margin_m
 
 
 def _finite_vec(v) -> bool:
@@ -209,10 +222,7 @@ class DSPlanner:
             xa = np.asarray(goal_xy, float).reshape(2).copy()
             va = np.zeros(2)
         if tgt is not None and cfg.target_as_obstacle:
-            r_t = tgt.radius_m if np.isfinite(tgt.radius_m) else 0.3
-            r_t = (
-                max(r_t, 0.0) + cfg.robot_radius_m + cfg.safety_margin_m
-            )  # Eq. 8.1, enlarged target radius
+            r_t = target_obstacle_radius(tgt.radius_m, cfg)
             arr = ObstacleArrays(
                 np.vstack([arr.centers, xt]),
                 np.vstack([arr.axes, [r_t, r_t]]),
