@@ -218,6 +218,13 @@ class DwaConfig:
     clearance_cap_m: float = field(
         default=1.0, metadata={"range": "(0, 20]", "doc": "clearance counted up to this (m)"}
     )
+    predict_motion: bool = field(
+        default=True,
+        metadata={
+            "doc": "tracked obstacles move at their estimated velocity over the horizon "
+            "(false: static, as in Fox et al. 1997)"
+        },
+    )
 
     def __post_init__(self) -> None:
         _check_positive(self, "horizon_s", "sim_dt_s", "clearance_cap_m")

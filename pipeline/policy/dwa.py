@@ -123,7 +123,8 @@ class DwaController(GuardedController):
         clearance = np.full(v.shape, np.inf)
         admissible = np.ones(v.shape, bool)
         caps = self._caps if self._caps is not None else capsules(None, None, self.planning)
-        vel = np.where(caps.tracked[:, None], caps.velocity, 0.0)
+        moving = caps.tracked if cfg.predict_motion else np.zeros_like(caps.tracked)
+        vel = np.where(moving[:, None], caps.velocity, 0.0)
         c0 = closest_on_segment(np.array([x0, y0])[None], caps.a, caps.b)
         d0 = np.linalg.norm(np.array([x0, y0]) - c0, axis=-1) - caps.radius  # (K,)
         # Obstacles that no arc can come within the clearance cap of change neither the
