@@ -13,14 +13,22 @@ Written into the sweep's output folder (see :mod:`experiments.sweep`):
   Σ wᵢ · meanᵢ (each mean divided by the median over groups of |meanᵢ| when ``normalize``, so the
   weights are unit-free: λ = 1 weighs a doubling of either cost equally), and the non-dominated
   groups over the objective's terms (each minimised for w > 0, maximised for w < 0).
-- ``summary.txt`` (the printed summary) and ``summary.png`` (matplotlib, Agg): one panel per
-  summary metric (group means with 95 % CI bars, or a histogram of group means when there are
-  many groups) and, with ≥ 2 objective terms, their scatter with the Pareto front and the best.
+- ``summary.txt`` (the printed summary), ``summary.md`` (one Markdown row per group: the
+  varying parameters, n, and mean ± 95 % CI of every summary metric) and ``summary.png``
+  (matplotlib, Agg): one panel per summary metric (group means with 95 % CI bars — grouped by
+  scenario, one colour per value, when one parameter varies besides the scenario — or a histogram
+  of group means when there are many groups) and, with ≥ 2 objective terms, their scatter with
+  the Pareto front and the best.
+
+Summary metrics may be glob patterns over the flattened metric names (``social.*``): they expand
+to the metrics the cells wrote, sorted, so metrics added to metrics.json appear without editing
+the sweep; a plain name no cell wrote is left out of the table and the figure.
 """
 
 from __future__ import annotations
 
 import csv
+import fnmatch
 import json
 import logging
 import math
@@ -33,7 +41,7 @@ import numpy as np
 from experiments.io import atomic_path, atomic_write_text
 
 __all__ = ["Aggregate", "aggregate_sweep", "flatten_metrics", "summary_lines", "write_table",
-           "read_csv_table", "group_stats"]
+           "read_csv_table", "group_stats", "expand_metrics", "markdown_table"]
 
 log = logging.getLogger(__name__)
 
@@ -83,6 +91,19 @@ def group_stats(values: Sequence[float]) -> Tuple[float, float, float]:
         return mean, math.nan, math.nan
     std = float(a.std(ddof=1))
     return mean, std, float(stats.t.ppf(0.975, n - 1) * std / math.sqrt(n))
+
+
+def expand_metrics(patterns: Sequence[str], groups: Sequence[Mapping[str, Any]]) -> Tuple[str, ...]:
+    """Summary metrics with glob patterns (``*?[``) expanded to the group means present, sorted;
+    plain names kept as given (in order, without duplicates)."""
+    present = sorted({k[:-5] for g in groups for k in g if k.endswith(".mean")})
+    out: Dict[str, None] = {}
+    for p in patterns:
+        if any(ch in p for ch in "*?["):
+            out.update(dict.fromkeys(m for m in present if fnmatch.fnmatchcase(m, p)))
+        else:
+            out[p] = None
+    return tuple(out)
 
 
 def _columns(rows: Sequence[Mapping[str, Any]], first: Sequence[str]) -> List[str]:
@@ -234,9 +255,12 @@ def aggregate_sweep(spec: Any, cells: Sequence[Any], out_dir: Path) -> Aggregate
         files.append(out_dir / "best.json")
         if pareto:
             files += write_table(pareto, out_dir / "pareto.csv", ["scenario", "n", "objective"])[:1]
-    agg = Aggregate(tuple(rows), tuple(groups), tuple(spec.summary_metrics), best, tuple(pareto), ())
+    metrics = expand_metrics(spec.summary_metrics, groups)
+    agg = Aggregate(tuple(rows), tuple(groups), metrics, best, tuple(pareto), ())
     atomic_write_text(out_dir / "summary.txt", "\n".join(summary_lines(agg)) + "\n")
     files.append(out_dir / "summary.txt")
+    atomic_write_text(out_dir / "summary.md", markdown_table(agg))
+    files.append(out_dir / "summary.md")
     try:
         files.append(plot_summary(agg, spec.objective.terms, out_dir / "summary.png", spec.name))
     except Exception as exc:  # noqa: BLE001 - a figure never fails the sweep
@@ -271,6 +295,22 @@ def _fmt(mean: Any, ci: Any) -> str:
     if isinstance(ci, float) and math.isfinite(ci):
         s += f" ± {ci:.2g}"
     return s
+
+
+def markdown_table(agg: Aggregate) -> str:
+    """One row per group (scenario, the varying parameters, n), a column per summary metric that
+    some group has: mean ± 95 % CI (t over seeds), ``n/a`` where no cell of the group has it."""
+    groups = [g for g in agg.groups if g["n"] > 0]
+    varying = _varying(groups) if groups else ["scenario"]
+    keys = ["scenario"] + [k for k in varying if k != "scenario"]
+    metrics = [m for m in agg.summary_metrics if any(f"{m}.mean" in g for g in groups)]
+    head = [k if k == "scenario" else k[6:].split(".")[-1] for k in keys] + ["n"] + [f"`{m}`" for m in metrics]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(keys) + "---:|" * (1 + len(metrics))]
+    for g in groups:
+        cells = [str(g.get(k)) for k in keys] + [str(g["n"])]
+        cells += [_fmt(g.get(f"{m}.mean"), g.get(f"{m}.ci95")) for m in metrics]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
 
 
 def summary_lines(agg: Optional[Aggregate], max_groups: int = 20) -> List[str]:
@@ -320,6 +360,25 @@ def _distinct_results(groups: Sequence[Mapping[str, Any]], metrics: Sequence[str
     return len(seen)
 
 
+def _grouped_bars(ax, groups, metric: str, scenarios, key: str, values) -> None:
+    """Mean ± 95 % CI of ``metric``: one cluster per scenario, one bar (colour) per parameter value."""
+    width = 0.8 / max(1, len(values))
+    for j, val in enumerate(values):
+        mean, ci = [], []
+        for sc in scenarios:
+            g = next((g for g in groups if g["scenario"] == sc
+                      and json.dumps(g.get(key), default=str) == val), {})
+            mean.append(g.get(f"{metric}.mean", math.nan))
+            ci.append(g.get(f"{metric}.ci95", math.nan))
+        x = np.arange(len(scenarios)) + (j - (len(values) - 1) / 2) * width
+        c = np.asarray(ci, float)
+        ax.bar(x, np.asarray(mean, float), width, yerr=np.where(np.isfinite(c), c, 0.0), capsize=2,
+               label=json.loads(val) if val.startswith('"') else val)
+    ax.set_xticks(np.arange(len(scenarios)))
+    ax.set_xticklabels(scenarios, rotation=30, ha="right", fontsize=6)
+    ax.legend(fontsize=6, title=key[6:].split(".")[-1], title_fontsize=6)
+
+
 def plot_summary(agg: Aggregate, terms, path: Path, title: str) -> Path:
     import matplotlib
 
@@ -338,12 +397,20 @@ def plot_summary(agg: Aggregate, terms, path: Path, title: str) -> Path:
     flat = list(axes.ravel())
     varying = _varying(groups)
     labels = [_label(g, varying) for g in groups]
+    series = None  # (scenarios, parameter key, its values): bars grouped by scenario
+    if len(varying) == 2 and "scenario" in varying:
+        key = next(k for k in varying if k != "scenario")
+        series = (list(dict.fromkeys(g["scenario"] for g in groups)), key,
+                  list(dict.fromkeys(json.dumps(g.get(key), default=str) for g in groups)))
     for ax, m in zip(flat, metrics):
         mean = np.array([g.get(f"{m}.mean", math.nan) for g in groups], float)
         if many:
             ax.hist(mean[np.isfinite(mean)], bins=30, color="tab:blue")
             ax.set_xlabel(f"{m} (group mean)")
             ax.set_ylabel("groups")
+        elif series is not None:
+            _grouped_bars(ax, groups, m, *series)
+            ax.set_ylabel(m)
         else:
             ci = np.array([g.get(f"{m}.ci95", math.nan) for g in groups], float)
             x = np.arange(len(groups))
