@@ -165,6 +165,10 @@ def run_sweep(
         "spec": dataclasses.asdict(spec), "cells": [c.describe() for c in cells]})
     skipped = [c for c in cells if cell_done(cells_dir, c)]
     todo_cells = [c for c in cells if c.cell_id not in {s.cell_id for s in skipped}]
+    # Seed by seed (each seed's cells in file order): an interrupted sweep has every group at
+    # about the same number of seeds instead of the first scenarios complete and the rest empty.
+    rank = {s: i for i, s in enumerate(dict.fromkeys(c.seed for c in cells))}
+    todo_cells.sort(key=lambda c: rank[c.seed])
     todo = [{**c.describe(), "payload": c.payload_json} for c in todo_cells]
     nworkers = default_workers() if workers is None else int(workers)
     if nworkers < 0:
