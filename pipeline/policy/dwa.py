@@ -10,7 +10,7 @@ towards it, Eq. 5.29, saturated at max_ds, Eq. 8.3); the control stage is the se
 2. each (v, ω) is held over the horizon: the exact unicycle arc (Eq. 6.23 integrated in closed
    form) against the obstacle capsules moving at their estimated velocities;
 3. admissible: no enlarged outline is penetrated deeper than it is now, and v ≤ √(2·a·clearance)
-   (the robot can stop within the clearance at the deceleration limit);
+   to the outlines it is outside of (it can stop before them at the deceleration limit);
 4. score = w_h·heading + w_c·clearance + w_v·velocity (:class:`~pipeline.policy.config.DwaConfig`);
    when the best admissible arc does not move (blocked in front of an obstacle: the heading term's
    local minimum), the arc whose end faces the most room along a straight probe is taken instead
@@ -138,7 +138,9 @@ class DwaController(GuardedController):
             # An outline the robot is already inside may not be entered deeper (way out allowed).
             admissible = np.all(d_min >= np.minimum(d0, 0.0)[None] - 1e-9, axis=1)
             clearance = d_min.min(axis=1)
-            admissible &= v <= np.sqrt(2.0 * lim.accel_max_mps2 * np.maximum(clearance, 0.0)) + 1e-9
+            # Able to stop before the outlines it is outside of (inside one, the rule above holds).
+            room = np.where((d0 > 0.0)[None], d_min, np.inf).min(axis=1)
+            admissible &= v <= np.sqrt(2.0 * lim.accel_max_mps2 * np.maximum(room, 0.0)) + 1e-9
         pref = np.asarray(plan.xi_dot, float)
         v_pref = float(np.hypot(*pref)) if np.all(np.isfinite(pref)) else 0.0
         goal = np.asarray(plan.attractor, float)
@@ -168,10 +170,10 @@ class DwaController(GuardedController):
             qx = end[:, 0:1] + probe[None] * np.cos(th[:, -1:])  # (M, P)
             qy = end[:, 1:2] + probe[None] * np.sin(th[:, -1:])
             t_end = np.full(probe.shape, t[-1])
-            room = _arc_clearances(
+            ahead = _arc_clearances(
                 qx, qy, caps.a[near], caps.b[near], vel[near], caps.radius[near], t_end
             ).min(axis=(1, 2))
-            i = int(np.argmax(np.where(admissible, room + 0.05 * heading, -np.inf)))
+            i = int(np.argmax(np.where(admissible, ahead + 0.05 * heading, -np.inf)))
         states = np.column_stack([pts[i], th[i]])
         return RawSolution(True, float(v[i]), float(w[i]), horizon_states=states)
 
