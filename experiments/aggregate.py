@@ -293,7 +293,8 @@ def _fmt(mean: Any, ci: Any) -> str:
         return "n/a"
     s = f"{mean:.4g}"
     if isinstance(ci, float) and math.isfinite(ci):
-        s += f" ± {ci:.2g}"
+        # rounding noise of identical seeds (a replayed crowd) is shown as 0
+        s += f" ± {ci:.2g}" if ci > 1e-9 * max(1.0, abs(mean)) else " ± 0"
     return s
 
 
