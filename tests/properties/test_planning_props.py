@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
+from scipy.integrate import solve_ivp
 
 from pipeline.planning import DSPlanner, ModulationConfig, PlannerConfig, linear_ds, modulated_field
 from pipeline.planning.modulation import ellipse_gamma
@@ -86,27 +87,61 @@ def _separated_scene(rng, n_obs):
     return centers, axes, angles, attractor, starts
 
 
+def _integrate_field(x0, attractor, centers, axes, angles, cfg, t_end_s=30.0):
+    """The modulated field integrated from every start at once with an adaptive step (RK45,
+    scipy ``solve_ivp``), stopped when a path crosses an obstacle boundary (Γ = 1) or all are
+    within 0.02 m of the attractor.  Returns (end positions, min Γ over the steps, entered).
+
+    A fixed explicit Euler step is not a test of the continuous DS: at the 2 m/s saturation a
+    0.02 s step moves 4 cm, and a path that grazes a 0.2 m wide ellipse (continuous min Γ 1.0075)
+    jumps across its boundary."""
+    m = len(x0)
+
+    def rhs(_t, y):
+        p = y.reshape(m, 2)
+        return modulated_field(p, linear_ds(p, attractor), centers, axes, angles,
+                               config=cfg).velocity.ravel()
+
+    def entered(_t, y):  # changes sign where a path crosses a boundary
+        return float(ellipse_gamma(y.reshape(m, 2), centers, axes, angles)[0].min()) - 1.0
+
+    def converged(_t, y):
+        return float(np.max(np.hypot(*(y.reshape(m, 2) - attractor).T))) - 0.02
+
+    entered.terminal = converged.terminal = True
+    sol = solve_ivp(rhs, (0.0, t_end_s), np.asarray(x0, float).ravel(), method="RK45",
+                    rtol=1e-6, atol=1e-8, events=(entered, converged))
+    min_gamma = min(entered(0.0, y) for y in sol.y.T) + 1.0
+    return sol.y[:, -1].reshape(m, 2), min_gamma, sol.t_events[0].size > 0
+
+
 @settings(max_examples=50, **SETTINGS)
 @given(seed=st.integers(0, 2**32 - 1), n_obs=st.integers(1, 3), mode=MODES)
+@example(seed=14263, n_obs=1, mode="default")  # grazes a thin ellipse: min Γ 1.0075
 def test_integrated_field_never_enters_and_converges_to_attractor(seed, n_obs, mode):
     rng = np.random.default_rng(seed)
     centers, axes, angles, attractor, x = _separated_scene(rng, n_obs)
     if attractor is None or len(x) == 0:
         return
     cfg = ModulationConfig(mode=mode, max_speed_mps=2.0, influence_radius_m=3.0)
-    dt = 0.02
-    min_gamma = np.inf
-    for _ in range(1500):
-        f = linear_ds(x, attractor)
-        res = modulated_field(x, f, centers, axes, angles, config=cfg)
-        min_gamma = min(min_gamma, float(res.gamma.min()))
-        assert not res.inside.any(), "a trajectory entered an obstacle"
-        x = x + dt * res.velocity
-        if np.max(np.hypot(*(x - attractor).T)) < 0.02:
-            break
-    err = np.hypot(*(x - attractor).T)
-    assert min_gamma >= 1.0
+    end, min_gamma, entered = _integrate_field(x, attractor, centers, axes, angles, cfg)
+    assert not entered and min_gamma >= 1.0, f"a trajectory entered an obstacle (min Γ {min_gamma})"
+    err = np.hypot(*(end - attractor).T)
     assert np.max(err) < 0.05, f"not converged: {np.sort(err)[-3:]}"
+
+
+def test_integration_detects_a_path_through_an_obstacle():
+    """The check above is not vacuous: without modulation (no obstacle within the influence
+    radius) the linear DS runs straight through an obstacle and the integration says so."""
+    centers, axes, angles = np.array([[0.0, 0.0]]), np.array([[0.3, 0.6]]), np.array([0.4])
+    starts, attractor = np.array([[-3.0, 0.1], [-2.0, -0.2]]), np.array([3.0, 0.0])
+    off = ModulationConfig(mode="default", max_speed_mps=2.0, influence_radius_m=1e-9)
+    _, min_gamma, entered = _integrate_field(starts, attractor, centers, axes, angles, off)
+    assert entered and min_gamma <= 1.0 + 1e-6
+    on = ModulationConfig(mode="default", max_speed_mps=2.0, influence_radius_m=3.0)
+    end, min_gamma, entered = _integrate_field(starts, attractor, centers, axes, angles, on)
+    assert not entered and min_gamma > 1.0
+    assert np.max(np.hypot(*(end - attractor).T)) < 0.05
 
 
 obstacle_rows = st.lists(
