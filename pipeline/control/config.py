@@ -74,16 +74,18 @@ class NmpcVelocityConfig:
     N = 7 starts to oscillate on a moving target (0.5: ω std 1.1 rad/s), so keep it ≤ 0.1;
     0 gives the literal thesis cost.  ``reverse_flip``: the thesis says "θ_mod = −θ_mod" when |θ_mod − θ_target| > π/2;
     negating an angle has no geometric meaning, we read it as "drive backwards" (θ_mod + π).
-    ``travel_direction`` (not in the thesis): the solve restricts the sign of v to the direction
-    the heading reference implies when starting from rest, and makes the robot turn round (sign
-    restricted, heading weighted like the velocity) when it faces more than
-    ``direction_trigger_rad`` away from θ_ref within ``direction_attractor_m`` of the attractor
+    ``travel_direction`` (not in the thesis, on by default): when the DS implies forward travel
+    for the heading reference, the solve restricts v to forward on a cold start (the first solve,
+    or the one after a failure), and makes the robot turn round (v restricted, heading weighted
+    like the velocity) once it has reversed (v < −``direction_reversing_mps``) facing more than
+    ``direction_trigger_rad`` away from θ_ref for ``direction_reversing_s``, until it faces within
+    π/2 of θ_ref
     (:func:`~pipeline.control.references.travel_direction`; braking from the current speed stays
     feasible).  The thesis cost is symmetric under (v, θ) → (−v, θ + π); with the thesis gains
     (q_θ = 1 against q_V = 10) the heading term cannot pay for the ≈2 s turn round within the
-    horizon, and the first solve from rest picks its branch from the DS alone: on the §6.5.1
-    moving target N = 15 and 20 started backwards and kept reversing, heading π off.  ``False``
-    is the literal thesis cost.
+    horizon, and the first solve from rest picks its branch from the DS alone: without the rule,
+    on the §6.5.1 moving target N = 15 and 20 start backwards and keep reversing, heading π off,
+    and the default N = 20 reverses through the whole demo.  ``False`` is the literal thesis cost.
     """
 
     heading: str = "velocity"
@@ -95,11 +97,11 @@ class NmpcVelocityConfig:
     min_speed_for_heading_mps: float = 0.02
     jerk_limits: bool = False  # Eq. 6.58–6.59 (Table 6.1 jerk); off: see nmpc.py
     jerk_scope: str = "plan"  # Eq. 6.58 literally (or "applied"), see nmpc.py
-    travel_direction: bool = False
-    direction_trigger_rad: float = 2.356  # 3π/4
-    direction_margin_rad: float = 0.2
-    direction_at_rest_mps: float = 0.05
-    direction_attractor_m: float = 0.5
+    travel_direction: bool = True  # choose forward travel on a cold start and after long reversals
+    direction_trigger_rad: float = 2.356  # 3π/4: facing this far from θ_ref while reversing counts
+    direction_margin_rad: float = 0.2  # band around ±π/2 in which the DS implies no direction
+    direction_reversing_mps: float = 0.05  # v below minus this counts as reversing
+    direction_reversing_s: float = 3.0  # reversing facing away this long: the robot turns round
 
 
 @dataclass(frozen=True)

@@ -56,6 +56,7 @@ import numpy as np
 from pipeline.control.config import GAIN_SETS, ControlConfig
 from pipeline.control.guard import GuardedController, RawSolution
 from pipeline.control.references import (
+    DirectionState,
     heading_reference,
     implied_direction,
     reference_positions,
@@ -454,13 +455,13 @@ class _NmpcController(GuardedController):
         )
         self._w_prev: Optional[np.ndarray] = None
         self._prev_prev: Optional[np.ndarray] = None
-        self._direction_held = 0
+        self._direction_state = DirectionState()
         super().__init__(config)
 
     def _reset_impl(self) -> None:
         self._w_prev = None
         self._prev_prev = None
-        self._direction_held = 0
+        self._direction_state = DirectionState()
 
     def _on_failure(self) -> None:
         self._w_prev = None
@@ -543,18 +544,19 @@ class NmpcVelocityController(_NmpcController):
         implied = implied_direction(
             plan.xi_dot, theta_ref, c.direction_margin_rad, c.min_speed_for_heading_mps
         )
-        direction, self._direction_held = travel_direction(
+        direction, self._direction_state = travel_direction(
             implied,
             theta_ref,
             float(state0[2]),
             float(state0[3]),
-            float(np.hypot(*(state0[:2] - plan.attractor))),
-            self._direction_held,
+            self._w_prev is None,
+            self._direction_state,
+            self.dt_s,
             c.direction_trigger_rad,
-            c.direction_at_rest_mps,
-            c.direction_attractor_m,
+            c.direction_reversing_mps,
+            c.direction_reversing_s,
         )
-        return direction, self._direction_held != 0
+        return direction, self._direction_state.turning_round
 
 
 class NmpcPositionController(_NmpcController):

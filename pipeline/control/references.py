@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Tuple
 
 import numpy as np
@@ -15,6 +16,7 @@ __all__ = [
     "heading_reference",
     "unwrap_near",
     "implied_direction",
+    "DirectionState",
     "travel_direction",
     "reference_positions",
 ]
@@ -106,41 +108,56 @@ def implied_direction(
     return 1 if c > band else (-1 if c < -band else 0)
 
 
+@dataclass(frozen=True)
+class DirectionState:
+    """What :func:`travel_direction` carries from one control step to the next: whether the robot
+    is turning round (forward travel held) and for how long it has reversed facing away."""
+
+    turning_round: bool = False
+    reversed_s: float = 0.0
+
+
 def travel_direction(
     implied: int,
     theta_ref: float,
     heading_rad: float,
     v_prev: float,
-    attractor_distance_m: float,
-    held: int = 0,
+    cold_start: bool,
+    state: DirectionState,
+    dt_s: float,
     trigger_rad: float = 0.75 * np.pi,
-    at_rest_mps: float = 0.05,
-    attractor_m: float = 0.5,
-) -> Tuple[int, int]:
-    """(direction imposed on this solve, direction held for the next): +1, −1 or 0 (free).
+    reversing_mps: float = 0.05,
+    reversing_s: float = 3.0,
+) -> Tuple[int, DirectionState]:
+    """(direction imposed on this solve: +1 forward or 0 free, the state for the next step).
 
     The velocity cost of Eq. 6.48 is the same for (v, θ) and (−v, θ + π), and with the thesis
-    gains the heading term (q_θ = 1 against q_V = 10) rarely decides between the two branches:
-    the nMPC keeps the one its warm start is on.  The ``implied`` direction
-    (:func:`implied_direction`) is imposed
+    gains the heading term (q_θ = 1 against q_V = 10) cannot pay for a turn round within the
+    horizon: the nMPC keeps the branch its warm start is on.  When the DS implies forward travel
+    (``implied`` > 0, :func:`implied_direction`) forward is imposed
 
-    * forward when starting from rest (|v_prev| < ``at_rest_mps``), for that step: otherwise
-      the first solve picks a branch from the DS alone and the warm start carries it on (a
-      backward start is left to the nMPC);
-    * when the robot, within ``attractor_m`` of the attractor, faces more than ``trigger_rad``
-      away from ``theta_ref``: it turns round, and the direction is held (``held``) until it
-      faces within π/2 of ``theta_ref`` or the DS stops implying it.  Further from the attractor
-      it may keep reversing — as in thesis §8.1 Test 3, "reverses until it reaches the
-      attractor, then turns round".
+    * on a cold start (no previous solution to warm-start from: the first solve, or the one after
+      a failure), for that step: otherwise that solve picks a branch from the DS alone and the
+      warm start carries it on;
+    * when the robot has reversed (v_prev < −``reversing_mps``) facing more than ``trigger_rad``
+      away from ``theta_ref`` for ``reversing_s``: it turns round, and forward travel is held
+      until it faces within π/2 of ``theta_ref`` or the DS stops implying it.
+
+    A shorter reversal (a three-point turn) is left to the nMPC, and so is a reversal the DS
+    implies (pushed out of an obstacle backwards, ``implied`` ≤ 0).  Forcing forward travel at
+    every stop instead makes the robot turn on the spot, and a robot limited to the target's
+    speed never makes up the distance that costs.
     """
+    if implied <= 0:
+        return 0, DirectionState()
     facing = abs(float(wrap_angle(heading_rad - theta_ref)))
-    if held != 0 and implied == held and facing > 0.5 * np.pi:
-        return held, held
-    if implied != 0 and facing > trigger_rad and attractor_distance_m < attractor_m:
-        return implied, implied
-    if implied > 0 and abs(v_prev) < at_rest_mps:
-        return 1, 0
-    return 0, 0
+    if state.turning_round and facing > 0.5 * np.pi:
+        return 1, state
+    away = facing > trigger_rad and v_prev < -reversing_mps
+    reversed_s = state.reversed_s + dt_s if away else 0.0
+    if reversed_s >= reversing_s - 1e-9:
+        return 1, DirectionState(turning_round=True)
+    return (1 if cold_start else 0), DirectionState(reversed_s=reversed_s)
 
 
 def reference_positions(

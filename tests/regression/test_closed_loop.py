@@ -1,11 +1,13 @@
 """Physics-in-the-loop regressions: thesis and crowd scenarios in closed loop, with thresholds.
 
-Each scenario runs once (seed 0) through the whole stack in MuJoCo.  Thresholds come from runs
-measured on the development machine (seed 0, 2026-12-13) with margin; the measured value is in
-the comment beside each.  The controllers' 50 ms wall-clock deadline is lifted here so that a
-loaded CI machine cannot change the trajectory; deadline misses are wall-clock timing, which
-belongs to `qolo bench`, so they are not asserted (a shared machine made 10-35 % of the steps
-miss 50 ms).
+Each scenario runs on the seeds ``SEEDS`` through the whole stack in MuJoCo (the seed moves the
+LIDAR noise, the K-means initialisation of the clustering and the crowds).  Safety holds on every
+seed (no contact, no solver failure, the goal reached); the following errors and the time to the
+goal are gated on their mean over the seeds, the jerk on its maximum.  The thresholds are the
+measured values (in the comment beside each: mean over the seeds, and the per-seed range) with a
+margin.  The controllers' 50 ms wall-clock deadline is lifted here so that a loaded CI machine
+cannot change the trajectory; deadline misses are wall-clock timing, which belongs to
+`qolo bench`, so they are not asserted (a shared machine made 10-35 % of the steps miss 50 ms).
 
 The ch. 8 obstacle entries of §8.1 Tests 1, 3, 4, 5 are asserted over seeds in
 test_thesis_ch8.py; here the same scenarios only keep their following and contact thresholds.
@@ -13,6 +15,7 @@ test_thesis_ch8.py; here the same scenarios only keep their following and contac
 
 import tomllib
 
+import numpy as np
 import pytest
 
 from experiments.config import list_scenarios, parse_scenario
@@ -46,25 +49,33 @@ CASES = {
 }
 
 
-def _run(name, tmp_path):
+SEEDS = (0, 1, 2)
+
+
+def _run(name, seed, tmp_path):
     data = tomllib.loads(list_scenarios()[name].read_text())
     data.setdefault("pipeline", {})["deadline_ms"] = 1.0e4  # 10 s: valid as a solver time limit too
     sc = parse_scenario(data, name)
-    return run_episode(sc, seed=0, out_dir=tmp_path / name, rerun=False).metrics
+    return run_episode(sc, seed=seed, out_dir=tmp_path / f"{name}-{seed}", rerun=False).metrics
 
 
 @pytest.mark.parametrize("name", sorted(CASES))
-def test_scenario_meets_its_regression_thresholds(name, tmp_path):
+def test_scenario_meets_its_regression_thresholds_over_seeds(name, tmp_path):
     lim = CASES[name]
-    m = _run(name, tmp_path)
-    assert m["collisions"] <= lim["collisions"], m["collisions"]
-    assert m["motion"]["max_jerk"] <= lim["jerk"], m["motion"]["max_jerk"]
-    assert m["solver_failures"] == 0, m["command_status"]
+    runs = [_run(name, seed, tmp_path) for seed in SEEDS]
+    for seed, m in zip(SEEDS, runs):  # safety: on every seed
+        assert m["collisions"] <= lim["collisions"], (seed, m["collisions"])
+        assert m["solver_failures"] == 0, (seed, m["command_status"])
+        if "goal_by_s" in lim:
+            assert m["goal"]["reached"], (seed, m["goal"])
+        if lim["collisions"] == 0:
+            assert m["success"], seed
+    assert max(m["motion"]["max_jerk"] for m in runs) <= lim["jerk"]
     if "mean" in lim:
-        assert m["target"]["mean_error_m"] <= lim["mean"], m["target"]
-        assert m["target"]["p95_error_m"] <= lim["p95"], m["target"]
+        mean_error = np.mean([m["target"]["mean_error_m"] for m in runs])
+        p95_error = np.mean([m["target"]["p95_error_m"] for m in runs])
+        assert mean_error <= lim["mean"], [m["target"]["mean_error_m"] for m in runs]
+        assert p95_error <= lim["p95"], [m["target"]["p95_error_m"] for m in runs]
     if "goal_by_s" in lim:
-        assert m["goal"]["reached"], m["goal"]
-        assert m["goal"]["time_to_goal_s"] <= lim["goal_by_s"], m["goal"]
-    if lim["collisions"] == 0:
-        assert m["success"]
+        goal_s = np.mean([m["goal"]["time_to_goal_s"] for m in runs])
+        assert goal_s <= lim["goal_by_s"], [m["goal"]["time_to_goal_s"] for m in runs]

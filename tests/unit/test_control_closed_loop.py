@@ -149,14 +149,16 @@ def test_velocity_nmpc_follows_a_moving_attractor_without_oscillating(heading, g
     assert np.all(log["status"] == "ok")
 
 
-def _follow_straight_target(horizon, heading, travel_direction=True):
+def _follow_straight_target(horizon, heading, **nmpc_velocity):
     from pipeline.control.closed_loop import run_closed_loop as run
     from pipeline.control.closed_loop import straight_target_ds
 
     cfg = ControlConfig(horizon=horizon, deadline_ms=1e4, nmpc_velocity=NmpcVelocityConfig(
-        heading=heading, gain_set="thesis", travel_direction=travel_direction))
-    log = run(make_controller(cfg), straight_target_ds(), duration_s=8.0)
-    settled = log["t_s"] >= 3.0  # the DS points behind the robot at the start: it may back off
+        heading=heading, gain_set="thesis", **nmpc_velocity))
+    log = run(make_controller(cfg), straight_target_ds(), duration_s=14.0)
+    # the DS points behind the robot at the start: it backs off, and turns round after 3 s of
+    # reversing facing away from the target's heading (measured: forwards from 5.6-5.9 s on)
+    settled = log["t_s"] >= 8.0
     reverse_share = float(np.mean(log["v"][settled] < -1e-3))
     heading_error = np.abs(np.angle(np.exp(1j * log["pose"][settled, 2])))  # target heads +x
     return log, reverse_share, float(np.degrees(heading_error.mean()))
@@ -165,11 +167,11 @@ def _follow_straight_target(horizon, heading, travel_direction=True):
 @pytest.mark.parametrize("heading", ["target", "sigmoid"])
 @pytest.mark.parametrize("horizon", [7, 10, 15, 20, 40])
 def test_velocity_nmpc_follows_a_walking_target_forwards_at_every_horizon(horizon, heading):
-    """§6.5.1 Tests 2–4 (thesis gains q_θ = 1, q_V = 10): the target walks along +x at 0.3 m/s and
-    the first DS velocity points slightly behind the robot.  Every horizon ends up driving
-    forwards, facing the target's heading."""
+    """§6.5.1 Tests 2–4 (thesis gains q_θ = 1, q_V = 10, the default ``travel_direction``): the
+    target walks along +x at 0.3 m/s and the first DS velocity points slightly behind the robot.
+    Every horizon ends up driving forwards, facing the target's heading."""
     log, reverse_share, heading_error_deg = _follow_straight_target(horizon, heading)
-    assert reverse_share <= 0.02, f"reversing in {reverse_share:.0%} of the steps after 3 s"
+    assert reverse_share <= 0.02, f"reversing in {reverse_share:.0%} of the steps after 8 s"
     assert heading_error_deg < 45.0  # reversing with the heading π off: ≈150–180°
     assert log["v"][-40:].mean() > 0.2  # keeps up with the walker
     assert np.all(log["status"] == "ok")

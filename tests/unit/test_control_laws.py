@@ -9,9 +9,12 @@ from pipeline.control.bounded_mpc import BoundedMpcQP, feedback_linearisation, p
 from pipeline.control.flatness import cubic_path, flat_inputs, plan_flat
 from pipeline.control.nmpc import NmpcProblem, discrete_dynamics
 from pipeline.control.references import (
+    DirectionState,
     heading_reference,
+    implied_direction,
     reference_positions,
     sigmoid_heading,
+    travel_direction,
     unwrap_near,
 )
 from pipeline.control.stabilized_feedback import (
@@ -141,6 +144,44 @@ def test_unwrap_and_reference_ramp():
     ref = reference_positions([1, 2, 0], [0.5, 0], 0.05, 3, "ramp")
     assert np.allclose(ref[:, 0], [1.025, 1.05, 1.075])
     assert np.allclose(reference_positions([1, 2, 0], [0.5, 0], 0.05, 3, "next_pose")[:, 0], 1.025)
+
+
+def test_implied_direction_follows_the_heading_reference():
+    assert implied_direction([0.3, 0.0], 0.0) == 1
+    assert implied_direction([-0.3, 0.0], 0.0) == -1
+    assert implied_direction([0.0, 0.3], 0.0) == 0  # perpendicular: within the margin
+    assert implied_direction([0.0, 0.0], 0.0) == 0
+
+
+def test_travel_direction_starts_forwards_on_a_cold_start_only():
+    """Without a warm start a DS implying forward travel imposes forward (facing anywhere); with
+    one, or with a DS implying backwards, the nMPC is free."""
+    rest = DirectionState()
+    assert travel_direction(1, 0.0, 1.7, 0.0, True, rest, 0.05)[0] == 1
+    assert travel_direction(1, 0.0, 1.7, 0.0, False, rest, 0.05)[0] == 0
+    assert travel_direction(-1, 0.0, 0.3, 0.0, True, rest, 0.05)[0] == 0
+
+
+def test_travel_direction_turns_round_after_reversing_facing_away():
+    """Reversing facing > 3π/4 away from θ_ref is left alone for ``reversing_s``, then the robot
+    turns round, held until it faces within π/2 of θ_ref; a DS implying backwards ends it."""
+    state, dt = DirectionState(), 0.05
+    for _ in range(59):  # 2.95 s of reversing facing π away
+        direction, state = travel_direction(1, 0.0, np.pi, -0.4, False, state, dt, reversing_s=3.0)
+        assert direction == 0 and not state.turning_round
+    direction, state = travel_direction(1, 0.0, np.pi, -0.4, False, state, dt, reversing_s=3.0)
+    assert direction == 1 and state.turning_round
+    # held while turning, at any speed, until facing within π/2
+    direction, state = travel_direction(1, 0.0, 1.8, 0.0, False, state, dt)
+    assert direction == 1 and state.turning_round
+    direction, state = travel_direction(1, 0.0, 1.2, 0.1, False, state, dt)
+    assert direction == 0 and not state.turning_round
+    # an interrupted reversal starts the count again
+    state = DirectionState(reversed_s=2.5)
+    assert travel_direction(1, 0.0, np.pi, 0.2, False, state, dt)[1].reversed_s == 0.0
+    # a reversal the DS implies (pushed out backwards) is never interrupted
+    state = DirectionState(turning_round=True)
+    assert travel_direction(-1, 0.0, np.pi, -0.4, False, state, dt) == (0, DirectionState())
 
 
 # ----------------------------------------------------------------------------- bounded MPC
