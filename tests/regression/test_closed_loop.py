@@ -1,9 +1,10 @@
 """Physics-in-the-loop regressions: thesis and crowd scenarios in closed loop, with thresholds.
 
 Each scenario runs on the seeds ``SEEDS`` through the whole stack in MuJoCo (the seed moves the
-LIDAR noise, the K-means initialisation of the clustering and the crowds).  Safety holds on every
-seed (no contact, no solver failure, the goal reached); the following errors and the time to the
-goal are gated on their mean over the seeds, the jerk on its maximum.  The thresholds are the
+LIDAR noise, the K-means initialisation of the clustering and the crowds; the ch. 6 scenarios,
+with ground-truth perception and no noise, give the same run on every seed and run on one).
+Safety holds on every seed (no contact, no solver failure, the goal reached); the following
+errors and the time to the goal are gated on their mean over the seeds, the jerk on its maximum.  The thresholds are the
 measured values (in the comment beside each: mean over the seeds, and the per-seed range) with a
 margin.  The controllers' 50 ms wall-clock deadline is lifted here so that a loaded CI machine
 cannot change the trajectory; deadline misses are wall-clock timing, which belongs to
@@ -21,30 +22,27 @@ import pytest
 from experiments.config import list_scenarios, parse_scenario
 from experiments.runner import run_episode
 
-# scenario: (max collisions, max mean following error, max p95 error, max |jerk|, goal by [s] or None)
+# scenario: max collisions (every seed), max mean following error and p95 error (mean over the
+# seeds), max |jerk| (every seed), goal by [s] (mean over the seeds), seeds when not SEEDS
 CASES = {
-    # measured: goal 21.3–21.5 s, jerk 16.3–18.9, 0 collisions
-    "thesis_ch6_static_ellipses": dict(collisions=0, jerk=30.0, goal_by_s=24.0),
-    # measured: mean 0.37, p95 1.58, jerk 28–33
-    "thesis_ch6_moving_target": dict(collisions=0, mean=0.6, p95=2.0, jerk=45.0),
-    # measured (seed 0): Test 1 mean 1.40, p95 2.29 (a walker crosses ahead, 6-7 s); Test 2 mean
-    # 0.70, p95 1.34; Test 3 mean 1.61, p95 2.37 (crossing walker, then reverses); jerk 60 (= ±1.5
-    # m/s² reversal in a step)
+    # measured: goal 21.5 s, jerk 16.3, 0 collisions (the same run on seeds 0-2)
+    "thesis_ch6_static_ellipses": dict(collisions=0, jerk=30.0, goal_by_s=24.0, seeds=(0,)),
+    # measured: mean 0.37, p95 1.58, jerk 28.5 (the same run on seeds 0-2)
+    "thesis_ch6_moving_target": dict(collisions=0, mean=0.6, p95=2.0, jerk=45.0, seeds=(0,)),
+    # measured (seeds 0-2, 30 s): see docs/thesis.md §8.1; jerk 60 = a ±1.5 m/s² reversal in a step
     "thesis_ch8_sim_target_test1": dict(collisions=0, mean=1.8, p95=2.8, jerk=61.0),
     "thesis_ch8_sim_target_test2": dict(collisions=0, mean=1.3, p95=1.9, jerk=61.0),
     "thesis_ch8_sim_target_test3": dict(collisions=0, mean=2.0, p95=2.9, jerk=61.0),
-    # measured: Test 4 mean 1.28, p95 1.99, jerk 60; Test 5 mean 1.29, p95 2.08, jerk 50 (both
-    # with the crossing walker of §8.1)
     "thesis_ch8_sim_target_test4": dict(collisions=0, mean=1.7, p95=2.6, jerk=61.0),
     "thesis_ch8_sim_target_test5": dict(collisions=0, mean=1.7, p95=2.6, jerk=61.0),
-    # measured: mean 1.16–1.19, p95 1.97, jerk 51–60
+    # measured: Test 1 mean 1.18-1.19, p95 1.97, jerk 30-55 (seeds 0, 1)
     "thesis_ch8_detected_target_test1": dict(collisions=0, mean=1.6, p95=2.5, jerk=61.0),
     "thesis_ch8_detected_target_test2": dict(collisions=0, mean=1.6, p95=2.5, jerk=61.0),
-    # measured: goal 32.2–32.4 s, jerk 15
+    # measured: goal 31.9-33.3 s (mean 32.5), jerk 15-28
     "crowd_corridor": dict(collisions=0, jerk=61.0, goal_by_s=40.0),
-    # measured: goal 21.0–22.3 s, jerk 30–57
+    # measured: goal 20.4-24.0 s (mean 22.1), jerk 21-57
     "crowd_density_0.15": dict(collisions=0, jerk=61.0, goal_by_s=30.0),
-    # measured: mean 0.39, p95 1.81, 24.8 s of 30 in the band (DS saturation 0.8 m/s)
+    # measured: mean 0.53-0.57, p95 1.80-1.81, jerk 51-60, min clearance 0.015-0.29 m
     "demo_crowd_follow": dict(collisions=0, mean=0.8, p95=2.4, jerk=61.0),
 }
 
@@ -62,8 +60,9 @@ def _run(name, seed, tmp_path):
 @pytest.mark.parametrize("name", sorted(CASES))
 def test_scenario_meets_its_regression_thresholds_over_seeds(name, tmp_path):
     lim = CASES[name]
-    runs = [_run(name, seed, tmp_path) for seed in SEEDS]
-    for seed, m in zip(SEEDS, runs):  # safety: on every seed
+    seeds = lim.get("seeds", SEEDS)
+    runs = [_run(name, seed, tmp_path) for seed in seeds]
+    for seed, m in zip(seeds, runs):  # safety: on every seed
         assert m["collisions"] <= lim["collisions"], (seed, m["collisions"])
         assert m["solver_failures"] == 0, (seed, m["command_status"])
         if "goal_by_s" in lim:
