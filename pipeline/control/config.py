@@ -76,7 +76,8 @@ class NmpcVelocityConfig:
     negating an angle has no geometric meaning, we read it as "drive backwards" (θ_mod + π).
     ``travel_direction`` (not in the thesis, on by default): when the DS implies forward travel
     for the heading reference, the solve restricts v to forward on a cold start (the first solve,
-    or the one after a failure), and makes the robot turn round (v restricted, heading weighted
+    or the one after a failure) unless the robot faces more than ``direction_trigger_rad`` away
+    from θ_ref, and makes the robot turn round (v restricted, heading weighted
     like the velocity) once it has reversed (v < −``direction_reversing_mps``) facing more than
     ``direction_trigger_rad`` away from θ_ref for ``direction_reversing_s``, until it faces within
     π/2 of θ_ref

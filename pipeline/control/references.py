@@ -137,8 +137,9 @@ def travel_direction(
     (``implied`` > 0, :func:`implied_direction`) forward is imposed
 
     * on a cold start (no previous solution to warm-start from: the first solve, or the one after
-      a failure), for that step: otherwise that solve picks a branch from the DS alone and the
-      warm start carries it on;
+      a failure) unless the robot faces more than ``trigger_rad`` away from ``theta_ref``, for
+      that step: otherwise that solve picks a branch from the DS alone and the warm start
+      carries it on;
     * when the robot has reversed (v_prev < −``reversing_mps``) facing more than ``trigger_rad``
       away from ``theta_ref`` for ``reversing_s``: it turns round, and forward travel is held
       until it faces within π/2 of ``theta_ref`` or the DS stops implying it.
@@ -157,7 +158,8 @@ def travel_direction(
     reversed_s = state.reversed_s + dt_s if away else 0.0
     if reversed_s >= reversing_s - 1e-9:
         return 1, DirectionState(turning_round=True)
-    return (1 if cold_start else 0), DirectionState(reversed_s=reversed_s)
+    start = cold_start and facing <= trigger_rad
+    return (1 if start else 0), DirectionState(reversed_s=reversed_s)
 
 
 def reference_positions(

@@ -154,10 +154,12 @@ def test_implied_direction_follows_the_heading_reference():
 
 
 def test_travel_direction_starts_forwards_on_a_cold_start_only():
-    """Without a warm start a DS implying forward travel imposes forward (facing anywhere); with
-    one, or with a DS implying backwards, the nMPC is free."""
+    """Without a warm start a DS implying forward travel imposes forward, unless the robot faces
+    more than 3π/4 away from θ_ref (it may start backwards); with a warm start, or with a DS
+    implying backwards, the nMPC is free."""
     rest = DirectionState()
     assert travel_direction(1, 0.0, 1.7, 0.0, True, rest, 0.05)[0] == 1
+    assert travel_direction(1, 0.0, 2.8, 0.0, True, rest, 0.05)[0] == 0
     assert travel_direction(1, 0.0, 1.7, 0.0, False, rest, 0.05)[0] == 0
     assert travel_direction(-1, 0.0, 0.3, 0.0, True, rest, 0.05)[0] == 0
 
