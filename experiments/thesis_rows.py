@@ -12,7 +12,7 @@ import sys
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
+from typing import Any, Dict, Iterator, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -109,13 +109,12 @@ def row_numbers(metrics: Mapping[str, Any], traj: Mapping[str, np.ndarray]) -> D
     return out
 
 
-def run_rows(names: Optional[Sequence[str]] = None) -> List[Tuple[str, int, str, float]]:
+def run_rows(names: Optional[Sequence[str]] = None) -> Iterator[Tuple[str, int, str, float]]:
     """(row, seed, quantity, value) of the selected rows (all by default; a name selects the
-    rows that contain it)."""
+    rows that contain it), run by run."""
     from experiments.config import load_scenario, resolve_scenario
     from experiments.runner import run_episode
 
-    out = []
     for name, row in ROWS.items():
         if names and not any(n in name for n in names):
             continue
@@ -126,13 +125,13 @@ def run_rows(names: Optional[Sequence[str]] = None) -> List[Tuple[str, int, str,
                 res = run_episode(scenario, seed, Path(tmp), rerun=False)
                 traj = dict(np.load(res.out_dir / "trajectory.npz"))
             for key, val in row_numbers(res.metrics, traj).items():
-                out.append((name, seed, key, val))
-    return out
+                yield name, seed, key, val
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     for name, seed, key, val in run_rows(list(argv if argv is not None else sys.argv[1:])):
         sys.stdout.write(f"{name}  seed {seed}  {key}  {val:.4g}\n")
+        sys.stdout.flush()
     return 0
 
 
