@@ -29,13 +29,16 @@ CASES = {
     "thesis_ch6_static_ellipses": dict(collisions=0, jerk=30.0, goal_by_s=24.0, seeds=(0,)),
     # measured: mean 0.37, p95 1.58, jerk 28.5 (the same run on seeds 0-2)
     "thesis_ch6_moving_target": dict(collisions=0, mean=0.6, p95=2.0, jerk=45.0, seeds=(0,)),
-    # measured (seeds 0-2, 30 s): see docs/thesis.md §8.1; jerk 60 = a ±1.5 m/s² reversal in a step
+    # measured (seeds 0-2): Test 1 mean 1.39-1.41, p95 2.27-2.29; Test 2 mean 0.69-1.11 (0.85),
+    # p95 1.34-1.67 (1.45); Test 3 mean 1.49-1.98 (1.81), p95 2.41-2.72 (2.60); Test 4 mean
+    # 1.27-1.28, p95 1.99; Test 5 mean 1.25-1.29, p95 2.02-2.08; jerk 35-60 (60 = a ±1.5 m/s²
+    # reversal in a step)
     "thesis_ch8_sim_target_test1": dict(collisions=0, mean=1.8, p95=2.8, jerk=61.0),
     "thesis_ch8_sim_target_test2": dict(collisions=0, mean=1.3, p95=1.9, jerk=61.0),
     "thesis_ch8_sim_target_test3": dict(collisions=0, mean=2.0, p95=2.9, jerk=61.0),
     "thesis_ch8_sim_target_test4": dict(collisions=0, mean=1.7, p95=2.6, jerk=61.0),
     "thesis_ch8_sim_target_test5": dict(collisions=0, mean=1.7, p95=2.6, jerk=61.0),
-    # measured: Test 1 mean 1.18-1.19, p95 1.97, jerk 30-55 (seeds 0, 1)
+    # measured: Test 1 mean 1.18-1.19, p95 1.97, jerk 30-55 (seeds 0, 1); Test 2 (seed 0) 1.15, 1.97
     "thesis_ch8_detected_target_test1": dict(collisions=0, mean=1.6, p95=2.5, jerk=61.0),
     "thesis_ch8_detected_target_test2": dict(collisions=0, mean=1.6, p95=2.5, jerk=61.0),
     # measured: goal 31.9-33.3 s (mean 32.5), jerk 15-28
