@@ -74,16 +74,19 @@ class NmpcVelocityConfig:
     N = 7 starts to oscillate on a moving target (0.5: ω std 1.1 rad/s), so keep it ≤ 0.1;
     0 gives the literal thesis cost.  ``reverse_flip``: the thesis says "θ_mod = −θ_mod" when |θ_mod − θ_target| > π/2;
     negating an angle has no geometric meaning, we read it as "drive backwards" (θ_mod + π).
-    ``travel_direction`` (not in the thesis): the solve restricts the sign of v to the direction
-    the heading reference implies when starting from rest, and makes the robot turn round (sign
-    restricted, heading weighted like the velocity) when it faces more than
-    ``direction_trigger_rad`` away from θ_ref within ``direction_attractor_m`` of the attractor
+    ``travel_direction`` (not in the thesis, on by default): when the DS implies forward travel
+    for the heading reference, the solve restricts v to forward on a cold start (the first solve,
+    or the one after a failure) unless the robot faces more than ``direction_trigger_rad`` away
+    from θ_ref, and makes the robot turn round (v restricted, heading weighted
+    like the velocity) once it has reversed (v < −``direction_reversing_mps``) facing more than
+    ``direction_trigger_rad`` away from θ_ref for ``direction_reversing_s``, until it faces within
+    π/2 of θ_ref
     (:func:`~pipeline.control.references.travel_direction`; braking from the current speed stays
     feasible).  The thesis cost is symmetric under (v, θ) → (−v, θ + π); with the thesis gains
     (q_θ = 1 against q_V = 10) the heading term cannot pay for the ≈2 s turn round within the
-    horizon, and the first solve from rest picks its branch from the DS alone: on the §6.5.1
-    moving target N = 15 and 20 started backwards and kept reversing, heading π off.  ``False``
-    is the literal thesis cost.
+    horizon, and the first solve from rest picks its branch from the DS alone: without the rule,
+    on the §6.5.1 moving target N = 15 and 20 start backwards and keep reversing, heading π off,
+    and the default N = 20 reverses through the whole demo.  ``False`` is the literal thesis cost.
     """
 
     heading: str = field(default="velocity", metadata={"choices": HEADING_METHODS})
@@ -97,11 +100,15 @@ class NmpcVelocityConfig:
     jerk_scope: str = field(
         default="plan", metadata={"choices": ("applied", "plan")}
     )  # Eq. 6.58 literally (or "applied"), see nmpc.py
-    travel_direction: bool = False
-    direction_trigger_rad: float = field(default=2.356, metadata={"range": "[0, 3.1416]"})  # 3π/4
+    travel_direction: bool = True  # choose forward travel on a cold start and after long reversals
+    # 3π/4: facing this far from θ_ref while reversing counts
+    direction_trigger_rad: float = field(default=2.356, metadata={"range": "[0, 3.1416]"})
+    # band around ±π/2 in which the DS implies no direction
     direction_margin_rad: float = field(default=0.2, metadata={"range": "[0, 3.1416]"})
-    direction_at_rest_mps: float = field(default=0.05, metadata={"range": "[0, 10]"})
-    direction_attractor_m: float = field(default=0.5, metadata={"range": "[0, 100]"})
+    # v below minus this counts as reversing
+    direction_reversing_mps: float = field(default=0.05, metadata={"range": "[0, 10]"})
+    # reversing facing away this long: the robot turns round
+    direction_reversing_s: float = field(default=3.0, metadata={"range": "[0, 600]"})
 
 
 @dataclass(frozen=True)
