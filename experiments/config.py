@@ -110,6 +110,9 @@ class MetricsConfig:
     path_changed_m: float = field(default=0.1, metadata={
         "range": "(0, 10]",
         "doc": "a pedestrian's path changed: deviation from its counterfactual path above this (m)"})
+    min_seen_share: float = field(default=0.5, metadata={
+        "range": "[0, 1]", "doc": "following success needs the target present, and reported "
+                                  "visible by perception, on at least this share of the steps"})
 
     def __post_init__(self) -> None:
         if self.follow_side not in ("left", "right", "behind"):

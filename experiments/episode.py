@@ -163,6 +163,7 @@ class Episode:
             config=sc.metrics, dt_s=self.dt_s, goal=self.goal,
             goal_tolerance_m=sc.goal.tolerance_m if sc.goal else 0.3,
             deadline_ms=sc.pipeline.deadline_ms, target_index=self.world.target_index,
+            has_target=sc.target is not None,
         )
         self.evaluator = self.policy.make_evaluator() if self.policy is not None else None
         hooks: List[Hook] = []

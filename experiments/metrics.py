@@ -18,6 +18,14 @@ Definitions (frames and formulas; the README's metrics table repeats them):
   ``follow_offset_m`` to its ``follow_side`` (perpendicular to its velocity); time in band = time
   with error ≤ ``band_m``; lost frames = steps where perception reports the target not visible.
 - ``discomfort_frequency``: share of steps with a pedestrian surface distance < ``discomfort_m``.
+- ``success`` is true only for something that happened: no collision, and per task
+  - goal: the robot centre came within ``tolerance_m`` (finite) of a finite goal at a step after
+    the first (a robot that starts within tolerance has achieved nothing);
+  - following: the target was present on at least ``min_seen_share`` of the steps
+    (``target.present_ratio``), perception reported it visible on at least that share
+    (``target.visibility_ratio``, when the policy reports visibility) and the p95 following error
+    is within 3·``band_m`` + ``follow_offset_m``.
+  A scenario with a target whose target never exists, or with neither task, is not a success.
 - Compute: wall-clock ms per stage (median / p99 / max); deadline misses = steps over 50 ms.
 """
 
@@ -179,6 +187,7 @@ class MetricsRecorder:
     goal: Optional[np.ndarray] = None
     goal_tolerance_m: float = 0.3
     deadline_ms: float = DEADLINE_MS
+    has_target: bool = False  # the scenario has a target to follow (following task)
     t: List[float] = field(default_factory=list)
     pose: List[np.ndarray] = field(default_factory=list)
     cmd: List[tuple] = field(default_factory=list)
@@ -279,6 +288,21 @@ class MetricsRecorder:
         out["path_irregularity_rad"] = path_irregularity(pose, self.goal, self.goal_tolerance_m)
         return out
 
+    def _success(self, fe: np.ndarray, steps: int, visibility: Optional[float]) -> bool:
+        """The module docstring's ``success``: no collision and the scenario's task achieved."""
+        tasks = []
+        if self.goal is not None:
+            tasks.append(bool(
+                self.goal_time is not None and self.goal_time > 0.0
+                and np.all(np.isfinite(self.goal)) and np.isfinite(self.goal_tolerance_m)))
+        if self.has_target:
+            share = self.config.min_seen_share
+            present = fe.size > 0 and fe.size / steps >= share
+            seen = visibility is None or visibility >= share
+            bound = 3.0 * self.config.band_m + self.config.follow_offset_m
+            tasks.append(bool(present and seen and float(np.percentile(fe, 95)) <= bound))
+        return bool(tasks and all(tasks) and self.collisions == 0 and steps > 0)
+
     def summary(self, scenario: str, seed: int, realtime_factor: float, wall_s: float) -> Dict[str, Any]:
         pose = np.asarray(self.pose).reshape(-1, 3)
         cmd = np.asarray(self.cmd, float).reshape(-1, 2)
@@ -304,19 +328,15 @@ class MetricsRecorder:
                 float(np.mean(self.target_visible)) if self.target_visible else None
             ),
         }
-        has_target = fe.size > 0
-        success_parts = [self.collisions == 0]
-        if self.goal is not None:
-            success_parts.append(self.goal_reached)
-        if has_target:
-            success_parts.append(float(np.percentile(fe, 95)) <= 3.0 * self.config.band_m + self.config.follow_offset_m)
+        target["present_ratio"] = float(fe.size / steps) if steps else 0.0
+        success = self._success(fe, steps, target["visibility_ratio"])
         finite = lambda x: None if not np.isfinite(x) else float(x)  # noqa: E731
         out: Dict[str, Any] = {
             "scenario": scenario,
             "seed": int(seed),
             "sim_time_s": float(steps * dt),
             "steps": steps,
-            "success": bool(all(success_parts)),
+            "success": success,
             "collisions": int(self.collisions),
             "collisions_pedestrians": int(self.ped_collisions),
             "collisions_obstacles": int(self.obstacle_collisions),

@@ -82,7 +82,25 @@ def _ellipse_prism_mesh(a: float, b: float, h: float, n: int = 128) -> np.ndarra
     return np.vstack([bottom, top])
 
 
+#: Largest coordinate or size (m) an obstacle may have: MuJoCo's geometry (and its float32
+#: rendering) is meaningless far beyond it, and non-finite values make a geom vanish.
+MAX_OBSTACLE_EXTENT_M = 1e6
+
+
+def _check_obstacle(i: int, ob: ObstacleSpec) -> None:
+    """Refuse an obstacle MuJoCo cannot represent (non-finite or astronomically large values)."""
+    fields = {"center": ob.center, "radius_m": ob.radius_m, "semi_axes": ob.semi_axes,
+              "half_extents": ob.half_extents, "angle_rad": ob.angle_rad, "start": ob.start,
+              "end": ob.end, "thickness_m": ob.thickness_m, "height_m": ob.height_m}
+    for key, value in fields.items():
+        v = np.asarray(value, dtype=float)
+        if not np.all(np.isfinite(v)) or np.any(np.abs(v) > MAX_OBSTACLE_EXTENT_M):
+            raise ModelBuildError(f"obstacles[{i}].{key}: expected finite values within "
+                                  f"±{MAX_OBSTACLE_EXTENT_M:g}, got {value!r}")
+
+
 def _add_obstacle(spec: mujoco.MjSpec, i: int, ob: ObstacleSpec) -> None:
+    _check_obstacle(i, ob)
     wb = spec.worldbody
     name = ob.name or f"obstacle_{i:03d}"
     g = wb.add_geom()
@@ -510,14 +528,21 @@ class World:
             fmax = max(fmax, abs(float(self._force[0])))
         return Contacts(np.unique(peds[peds >= 0]), np.unique(obs[obs >= 0]), fmax)
 
-    def obstacle_clearance(self, distmax: float = 10.0) -> float:
-        """Surface distance (m) from the robot footprint to the nearest static obstacle."""
+    def obstacle_clearance(self) -> float:
+        """Surface distance (m) from the robot footprint to the nearest static obstacle.
+
+        ``mj_geomDistance`` returns its ``distmax`` argument for pairs farther apart than that;
+        each pair's ``distmax`` is the gap between the geoms' centres plus both bounding radii
+        (``geom_rbound``), an upper bound of their surface distance, so the true distance is
+        returned however far the obstacle is.
+        """
         best = np.inf
         fromto = np.zeros(6)
+        m, d, fp = self.model, self.data, self._footprint_id
         for gid in self._obstacle_geom_ids:
-            dist = mujoco.mj_geomDistance(
-                self.model, self.data, self._footprint_id, int(gid), distmax, fromto
-            )
+            gap = float(np.linalg.norm(d.geom_xpos[gid] - d.geom_xpos[fp]))
+            distmax = gap + float(m.geom_rbound[gid] + m.geom_rbound[fp]) + 1.0
+            dist = mujoco.mj_geomDistance(m, d, fp, int(gid), distmax, fromto)
             best = min(best, float(dist))
         return best
 
