@@ -6,7 +6,9 @@ Written into the sweep's output folder (see :mod:`experiments.sweep`):
   ``id, dir, scenario, seed, status, error``, the cell's parameters as ``param.<dotted key>`` and
   every metric flattened to dotted names (``motion.distance_cost``, ``compute.step_ms.p99`` ...).
 - ``groups.csv`` (and ``.parquet``): one row per group = all parameters except the seed
-  (scenario + overrides): ``n`` (finished cells), ``n_failed``, and for every numeric metric
+  (scenario + overrides): ``n`` (finished cells: the seeds each mean is over), ``n_expected``
+  (the sweep's seeds), ``complete`` (n = n_expected; an incomplete group is named in the summary
+  and left out of the best group and the Pareto front), ``n_failed``, and for every numeric metric
   ``<m>.mean``, ``<m>.std`` (ddof 1) and ``<m>.ci95`` = t₀.₉₇₅,ₙ₋₁ · std / √n (scipy.stats;
   NaN when n < 2).  Booleans count as 0/1 (``success.mean`` is the success rate).
 - ``best.json`` / ``pareto.csv`` when the sweep has an ``[objective]``: the group minimising
@@ -31,6 +33,7 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 import numpy as np
 
 from experiments.io import atomic_path, atomic_write_text
+from experiments.sweep_cells import verify_cell, write_json
 
 __all__ = ["Aggregate", "aggregate_sweep", "flatten_metrics", "summary_lines", "write_table",
            "read_csv_table", "group_stats"]
@@ -189,8 +192,12 @@ def aggregate_sweep(spec: Any, cells: Sequence[Any], out_dir: Path) -> Aggregate
         try:
             meta = json.loads((d / "cell.json").read_text(encoding="utf-8"))
             row["status"], row["error"] = meta.get("status", "missing"), meta.get("error")
-        except (OSError, ValueError):
+        except (OSError, ValueError, AttributeError):
             pass
+        if row["status"] == "ok":
+            reason = verify_cell(cells_dir, c)
+            if reason is not None:  # changed after it finished: not averaged
+                row["status"], row["error"] = "corrupt", reason
         if row["status"] == "ok":
             try:
                 m = json.loads((d / "metrics.json").read_text(encoding="utf-8"))
@@ -210,7 +217,8 @@ def aggregate_sweep(spec: Any, cells: Sequence[Any], out_dir: Path) -> Aggregate
     for gk, g in gkeys.items():
         ok = [r for r in members[gk] if r["status"] == "ok"]
         grp = dict(g)
-        grp.update(n=len(ok), n_failed=len(members[gk]) - len(ok),
+        grp.update(n=len(ok), n_expected=len(members[gk]), n_failed=len(members[gk]) - len(ok),
+                   complete=len(ok) == len(members[gk]),
                    seeds=" ".join(str(r["seed"]) for r in ok))
         metric_keys = sorted({k for r in ok for k in r} - meta_cols - set(g))
         for k in metric_keys:
@@ -220,17 +228,19 @@ def aggregate_sweep(spec: Any, cells: Sequence[Any], out_dir: Path) -> Aggregate
             mean, std, ci = group_stats([v for v in vals if v is not None])
             grp[f"{k}.mean"], grp[f"{k}.std"], grp[f"{k}.ci95"] = mean, std, ci
         groups.append(grp)
-    best, pareto = _objective(groups, spec.objective.terms, spec.objective.normalize)
+    best, pareto = _objective([g for g in groups if g["complete"]], spec.objective.terms,
+                              spec.objective.normalize)
     files: List[Path] = []
     files += write_table(rows, out_dir / "results.csv", ["id", "dir", "scenario", "seed", "status", "error"])
-    files += write_table(groups, out_dir / "groups.csv", ["scenario", "n", "n_failed", "seeds"])
+    files += write_table(groups, out_dir / "groups.csv",
+                         ["scenario", "n", "n_expected", "complete", "n_failed", "seeds"])
     if spec.objective.terms:
         best_doc = {"objective": {"terms": dict(spec.objective.terms),
                                   "normalize": spec.objective.normalize,
                                   "definition": "argmin over groups of sum(w * mean / median(|mean|))"
                                   if spec.objective.normalize else "argmin over groups of sum(w * mean)"},
                     "best": best, "pareto_size": len(pareto)}
-        atomic_write_text(out_dir / "best.json", json.dumps(best_doc, indent=2, default=str, allow_nan=True))
+        write_json(out_dir / "best.json", best_doc)
         files.append(out_dir / "best.json")
         if pareto:
             files += write_table(pareto, out_dir / "pareto.csv", ["scenario", "n", "objective"])[:1]
@@ -282,11 +292,17 @@ def summary_lines(agg: Optional[Aggregate], max_groups: int = 20) -> List[str]:
     if any(g.get("objective") is not None for g in groups):
         groups.sort(key=lambda g: (g.get("objective") is None, g.get("objective") or 0.0))
     ok = sum(1 for r in agg.results if r["status"] == "ok")
-    lines = [f"groups             {len(groups)} ({ok} finished cells; mean ± 95 % CI over seeds)"]
+    lines = [f"groups             {len(groups)} ({ok} finished cells; mean ± 95 % CI over the "
+             "n seeds of each group)"]
+    incomplete = [g for g in groups if not g["complete"]]
+    if incomplete:
+        lines.append(f"incomplete         {len(incomplete)} groups have fewer finished seeds than "
+                     "the sweep asked for: their means are over fewer seeds, and they are left "
+                     "out of the best group and the Pareto front")
     for g in groups[:max_groups]:
         vals = ", ".join(f"{m} {_fmt(g.get(f'{m}.mean'), g.get(f'{m}.ci95'))}" for m in agg.summary_metrics)
-        fail = f", {g['n_failed']} failed" if g["n_failed"] else ""
-        lines.append(f"  {_label(g, varying)} [n={g['n']}{fail}]: {vals}")
+        fail = f", {g['n_failed']} failed: INCOMPLETE" if g["n_failed"] else ""
+        lines.append(f"  {_label(g, varying)} [n={g['n']} of {g['n_expected']} seeds{fail}]: {vals}")
     if len(groups) > max_groups:
         lines.append(f"  ... {len(groups) - max_groups} more groups in groups.csv")
     n_distinct = _distinct_results(groups, agg.summary_metrics)

@@ -1,19 +1,31 @@
-"""Atomic file writes: everything goes to a temporary name beside the target, then is renamed.
+"""Atomic writes: files and whole folders are built under a temporary name beside the target, then renamed.
 
 An interrupted run never leaves a half-written file: the target is either absent, the previous
-version, or complete.  ``atomic_path`` is the one definition; the helpers wrap it.
+version, or complete.  ``atomic_path`` is the one definition for a file, ``atomic_dir`` for a
+folder (a run folder, a sweep cell): it holds the folder's lock (:class:`FolderLock`, refusing a
+concurrent writer), builds the new folder in a scratch sibling, and swaps it into place as a whole
+(``renameat2(RENAME_EXCHANGE)`` where the kernel has it), so the folder always holds exactly one
+complete run and nothing left from an earlier one.  Scratch folders of dead writers are removed by
+the next writer of the same folder.
 """
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import errno
+import fcntl
 import os
+import re
+import shutil
+import time
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any, Iterator, Optional
 
 import numpy as np
 
-__all__ = ["atomic_path", "atomic_write_text", "atomic_savez"]
+__all__ = ["atomic_path", "atomic_write_text", "atomic_savez", "atomic_dir", "replace_dir",
+           "FolderLock", "FolderBusyError", "clean_scratch"]
 
 
 @contextlib.contextmanager
@@ -40,3 +52,136 @@ def atomic_savez(path: Path, **arrays: Any) -> None:
     """``numpy.savez_compressed(path, **arrays)``, atomically."""
     with atomic_path(path) as tmp:
         np.savez_compressed(tmp, **arrays)
+
+
+# --------------------------------------------------------------------------- whole folders
+class FolderBusyError(RuntimeError):
+    """Another process holds the lock of the folder to be written."""
+
+
+class FolderLock:
+    """An exclusive ``fcntl.flock`` on ``.<name>.lock`` beside ``target``, refused (not waited
+    for) when another process holds it.
+
+    The kernel releases the lock when its holder dies (even by SIGKILL); the file is removed on
+    release, and an acquirer that locked a file removed meanwhile retries on the new one.
+    """
+
+    def __init__(self, target: Path) -> None:
+        self.target = Path(target)
+        self.path = self.target.with_name(f".{self.target.name}.lock")
+        self._fd: Optional[int] = None
+
+    def acquire(self) -> "FolderLock":
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        while True:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                holder = os.pread(fd, 64, 0).decode(errors="replace").strip() or "?"
+                os.close(fd)
+                raise FolderBusyError(
+                    f"{self.target}: another process (pid {holder}) is writing this folder "
+                    f"(lock {self.path}); wait for it to finish or choose another --out") from None
+            try:
+                same = os.stat(self.path).st_ino == os.fstat(fd).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                os.ftruncate(fd, 0)
+                os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+                self._fd = fd
+                return self
+            os.close(fd)  # the previous holder removed the file after we opened it: retry
+
+    def release(self) -> None:
+        if self._fd is None:
+            return
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(self.path)  # while still holding it: nobody can be using this inode
+        os.close(self._fd)
+        self._fd = None
+
+    def __enter__(self) -> "FolderLock":
+        return self.acquire()
+
+    def __exit__(self, *exc: Any) -> None:
+        self.release()
+
+
+def _scratch_pattern(target: Path) -> "re.Pattern[str]":
+    return re.compile(rf"\.{re.escape(target.name)}\.(?:new|old)-\d+-\d+")
+
+
+def _scratch_name(target: Path, kind: str) -> Path:
+    return target.with_name(f".{target.name}.{kind}-{os.getpid()}-{time.monotonic_ns()}")
+
+
+def clean_scratch(target: Path) -> None:
+    """Remove the scratch folders left beside ``target`` by writers that died (call it holding
+    ``target``'s lock: then no live writer owns one)."""
+    target = Path(target)
+    pattern = _scratch_pattern(target)
+    if not target.parent.is_dir():
+        return
+    for p in target.parent.iterdir():
+        if pattern.fullmatch(p.name):
+            shutil.rmtree(p, ignore_errors=True)
+
+
+_AT_FDCWD = -100
+_RENAME_EXCHANGE = 2
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Atomically swap two existing paths (Linux ``renameat2(RENAME_EXCHANGE)``); False when
+    the C library or the filesystem does not support it."""
+    try:
+        fn = ctypes.CDLL(None, use_errno=True).renameat2
+    except (AttributeError, OSError):
+        return False
+    fn.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+    if fn(_AT_FDCWD, os.fsencode(str(a)), _AT_FDCWD, os.fsencode(str(b)), _RENAME_EXCHANGE) == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.EINVAL, errno.ENOSYS, errno.EOPNOTSUPP):
+        return False
+    raise OSError(err, os.strerror(err), str(b))
+
+
+def replace_dir(new: Path, final: Path) -> None:
+    """Put the finished folder ``new`` in place of ``final`` as a whole, then delete the old one.
+
+    With an exchange the switch is one atomic step; without, the old folder is renamed aside
+    first (``final`` is briefly absent, never a mix of two runs).
+    """
+    new, final = Path(new), Path(final)
+    if final.exists() and _exchange(new, final):
+        shutil.rmtree(new, ignore_errors=True)  # ``new`` now names the previous folder
+        return
+    if final.exists():
+        trash = _scratch_name(final, "old")
+        os.replace(final, trash)
+        os.replace(new, final)
+        shutil.rmtree(trash, ignore_errors=True)
+    else:
+        os.replace(new, final)
+
+
+@contextlib.contextmanager
+def atomic_dir(final: Path) -> Iterator[Path]:
+    """Lock ``final``, yield an empty scratch folder beside it to fill, and replace ``final`` by
+    it as a whole when the block completes; when the block raises, ``final`` is untouched and the
+    scratch folder removed.  Raises :class:`FolderBusyError` if another writer holds the lock."""
+    final = Path(final)
+    with FolderLock(final):
+        clean_scratch(final)
+        scratch = _scratch_name(final, "new")
+        scratch.mkdir()
+        try:
+            yield scratch
+            replace_dir(scratch, final)
+        finally:
+            if scratch.exists():
+                shutil.rmtree(scratch, ignore_errors=True)

@@ -5,8 +5,10 @@
 20 Hz) to the end and writes into ``out_dir``: ``metrics.json``, ``config.toml`` (the complete
 resolved configuration: ``qolo run out_dir/config.toml`` reproduces the run), ``trajectory.npz``,
 ``recording.rrd`` (when ``rerun``) and ``video.mp4`` (when ``video``).  The trajectory, the
-recording and the video are episode hooks.  Files are written to a temporary name and renamed
-(``experiments.io``), so a crashed run leaves no half-written file.
+recording and the video are episode hooks.  The folder is built in a scratch sibling under the
+folder's lock and replaced as a whole when the run is complete (``experiments.io.atomic_dir``):
+it always holds one complete run (never a mix of two, never a file left from an earlier one), and
+a concurrent writer of the same folder is refused (``experiments.io.FolderBusyError``).
 """
 
 from __future__ import annotations
@@ -17,13 +19,13 @@ import logging
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Dict, List, Optional, Sequence
+from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
 from experiments.config import ScenarioConfig, to_toml
 from experiments.episode import Episode, Hook, StepRecord
-from experiments.io import atomic_savez, atomic_write_text
+from experiments.io import atomic_dir, atomic_savez, atomic_write_text
 from experiments.video import frame_state
 
 __all__ = ["run_episode", "EpisodeResult", "TrajectoryHook"]
@@ -111,21 +113,30 @@ def run_episode(
     trajectory = TrajectoryHook()
     ep = Episode(scenario, seed, policy, hooks=[trajectory, *hooks])
     ep.reset()  # everything validated (faults included): now write
-    world = ep.world
+    with atomic_dir(out_dir) as scratch:  # locked; the folder is replaced as a whole at the end
+        summary, video_name, video_error = _write_run(ep, scenario, seed, scratch, out_dir,
+                                                      trajectory, video, rerun, progress)
+    return EpisodeResult(out_dir, summary, out_dir / video_name if video_name else None,
+                         out_dir / "recording.rrd" if rerun else None, video_error)
 
-    out_dir.mkdir(parents=True, exist_ok=True)
+
+def _write_run(ep: Episode, scenario: ScenarioConfig, seed: int, scratch: Path, out_dir: Path,
+               trajectory: TrajectoryHook, video: bool, rerun: bool,
+               progress: bool) -> Tuple[Dict[str, Any], Optional[str], Optional[str]]:
+    """Run ``ep`` writing every output into ``scratch`` (renamed to ``out_dir`` by the caller);
+    returns the summary, the video's file name (None when not written) and why not."""
+    world = ep.world
     recorder = None
-    rrd_path = out_dir / "recording.rrd"
     if rerun:
         from experiments.recording import Recorder
 
-        recorder = Recorder(out_dir / ".recording.rrd.tmp", scenario.name, f"{scenario.name}-{seed}")
+        recorder = Recorder(scratch / ".recording.rrd.tmp", scenario.name, f"{scenario.name}-{seed}")
         recorder.log_scene(world.spec.obstacles)
     composer, video_error = None, None
     if video:
         from experiments.video import open_video
 
-        composer, video_error = open_video(world.model, scenario.render, out_dir / "video.mp4",
+        composer, video_error = open_video(world.model, scenario.render, scratch / "video.mp4",
                                            ep.dt_s, world.spec.obstacles)
     if recorder is not None or composer is not None:
         ep.with_field = True  # the recording and the video's map draw the DS field
@@ -137,25 +148,26 @@ def run_episode(
         bar.close()
     summary = ep.summary()
 
-    video_path = None
+    video_name = None
     if composer is not None:
-        video_path = composer.close()
+        written = composer.close()
+        video_name = Path(written).name if written is not None else None
         summary["video"] = composer.summary()
     if recorder is not None:
         recorder.close()
-        os.replace(out_dir / ".recording.rrd.tmp", rrd_path)  # rerun writes the file itself
+        os.replace(scratch / ".recording.rrd.tmp", scratch / "recording.rrd")  # rerun writes it
     atomic_savez(
-        out_dir / "trajectory.npz",
+        scratch / "trajectory.npz",
         **{k: np.asarray(v, dtype=float) for k, v in trajectory.traj.items()},
         ped_radii=world.radii, target_index=np.array(world.target_index),
         obstacle_circles=_padded(trajectory.circles),
     )
     resolved = dataclasses.replace(scenario, seed=seed)
-    atomic_write_text(out_dir / "config.toml", to_toml(
+    atomic_write_text(scratch / "config.toml", to_toml(
         resolved, f"{scenario.name}, seed {seed}: the complete resolved configuration of this run\n"
                   f"(from {scenario.source}); `qolo run {out_dir / 'config.toml'}` reproduces it"))
-    atomic_write_text(out_dir / "metrics.json", json.dumps(summary, indent=2, sort_keys=True))
-    return EpisodeResult(out_dir, summary, video_path, rrd_path if rerun else None, video_error)
+    atomic_write_text(scratch / "metrics.json", json.dumps(summary, indent=2, sort_keys=True))
+    return summary, video_name, video_error
 
 
 def _padded(per_step: list) -> np.ndarray:

@@ -67,8 +67,17 @@ Output layout (``--out``, default ``runs/sweeps/<name>``)::
 
 Resumability: a cell is computed in ``cells/.tmp-*`` and renamed into place when done (failed
 cells too, with ``status = "failed"`` and their traceback), so an interrupted sweep (Ctrl-C, a
-killed worker or driver) loses nothing that finished.  A re-run skips cells whose ``cell.json``
-says ``ok`` and retries failed and missing ones.  A cell's id is a hash of its kind, scenario name,
+killed worker or driver) loses nothing that finished.  A re-run skips the cells that verify
+(``cell.json`` says ``ok`` and matches the cell, every file has the SHA-1 recorded when it
+finished, metrics.json parses: ``experiments.sweep_cells.verify_cell``) and recomputes failed,
+missing and corrupted ones.  One driver at a time writes a sweep folder (``.sweep.lock``, an
+``flock``: a second ``qolo sweep`` on it exits 2), and workers die with their driver (Linux
+``PR_SET_PDEATHSIG``), so a killed sweep leaves nothing computing.  A group whose mean is over
+fewer seeds than the sweep asked for is marked incomplete in ``groups.csv`` and the summary, and
+takes no part in the best group and the Pareto front.
+
+Every number of a sweep file must be finite (a ``nan`` is a bad input, exit 2), and a sweep has at
+most ``MAX_CELLS`` cells.  A cell's id is a hash of its kind, scenario name,
 *effective* scenario document (after overrides, without the seed) or function params, and seed:
 editing a scenario file recomputes exactly the cells it affects.  Directory names are readable:
 ``<scenario>__<key=value>...__s<seed>__<id>``.  A failing cell never aborts the sweep.
@@ -77,6 +86,7 @@ editing a scenario file recomputes exactly the cells it affects.  Directory name
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import logging
 import time
 from dataclasses import dataclass
@@ -84,6 +94,7 @@ from pathlib import Path
 from typing import Any, Optional, Tuple
 
 from experiments.gain_grid import GainGridParams, gain_grid_cell
+from experiments.io import FolderLock
 from experiments.schema import (
     ScenarioError,
 )
@@ -93,7 +104,7 @@ from experiments.sweep_cells import (
     clean_stale,
     execute_cell,
     expand_cells,
-    read_cell_json,
+    verify_cell,
     write_json,
 )
 from experiments.sweep_spec import (
@@ -151,24 +162,41 @@ def run_sweep(
     aggregate: bool = True,
 ) -> SweepResult:
     """Run the missing/failed cells of ``spec`` and aggregate every finished cell."""
-    from experiments.aggregate import aggregate_sweep
-
     if backend not in ("local", "ray"):
         raise ScenarioError(f"--backend: expected 'local' or 'ray', got {backend!r}")
+    nworkers = default_workers() if workers is None else int(workers)
+    if nworkers < 0:
+        raise ScenarioError(f"--workers: expected >= 0, got {nworkers}")
+    if backend == "ray" and importlib.util.find_spec("ray") is None:
+        raise ScenarioError("--backend ray: ray is not installed (pip install 'qolo-testbed[ray]')")
     out = Path(out_dir) if out_dir is not None else Path("runs") / "sweeps" / spec.name
-    cells = expand_cells(spec)
+    cells = expand_cells(spec)  # every cell validated before anything is written
+    # One driver per sweep folder: a second is refused (FolderBusyError), so no cell is computed
+    # twice at once; the lock dies with its holder, whose workers die with it.
+    with FolderLock(out / "sweep"):
+        return _run_locked(spec, cells, out, backend, address, nworkers, progress, aggregate)
+
+
+def _run_locked(spec: SweepSpec, cells, out: Path, backend: str, address: Optional[str],
+                nworkers: int, progress: bool, aggregate: bool) -> SweepResult:
+    from experiments.aggregate import aggregate_sweep
+
     cells_dir = out / "cells"
     cells_dir.mkdir(parents=True, exist_ok=True)
     clean_stale(cells_dir)
     write_json(out / "sweep.json", {
         "name": spec.name, "source": spec.source, "kind": spec.kind, "description": spec.description,
         "spec": dataclasses.asdict(spec), "cells": [c.describe() for c in cells]})
-    skipped = [c for c in cells if cell_done(cells_dir, c)]
-    todo_cells = [c for c in cells if c.cell_id not in {s.cell_id for s in skipped}]
+    skipped, todo_cells = [], []
+    for c in cells:
+        reason = verify_cell(cells_dir, c)
+        if reason is None:
+            skipped.append(c)
+            continue
+        if reason != "missing":
+            log.warning("cell %s: %s; computing it again", c.dirname, reason)
+        todo_cells.append(c)
     todo = [{**c.describe(), "payload": c.payload_json} for c in todo_cells]
-    nworkers = default_workers() if workers is None else int(workers)
-    if nworkers < 0:
-        raise ScenarioError(f"--workers: expected >= 0, got {nworkers}")
     log.info("sweep %s: %d cells, %d finished, %d to run on %s", spec.name, len(cells),
              len(skipped), len(todo), backend)
     t0 = time.perf_counter()
@@ -182,11 +210,7 @@ def run_sweep(
     finally:
         bar.close()
     wall = time.perf_counter() - t0
-    failed = []
-    for c in cells:
-        meta = read_cell_json(cells_dir / c.dirname)
-        if not meta or meta.get("status") != "ok":
-            failed.append(c.cell_id)
+    failed = [c.cell_id for c in cells if not cell_done(cells_dir, c)]
     agg = aggregate_sweep(spec, cells, out) if aggregate else None
     return SweepResult(spec, out, tuple(cells), tuple(c.cell_id for c in todo_cells),
                        tuple(c.cell_id for c in skipped), tuple(failed), wall, agg)

@@ -14,11 +14,11 @@ from typing import Any, Dict, List, Optional
 from experiments.schema import (
     ScenarioError,
 )
+from experiments.io import replace_dir
 from experiments.sweep_cells import (
     cell_done,
     clean_stale,
     execute_cell,
-    publish_dir,
     read_cell_json,
     write_json,
 )
@@ -60,7 +60,8 @@ def run_local(todo: List[Dict[str, Any]], cells_dir: Path, workers: int, bar,
         # Cells in flight when a worker died run alone first, each in its own one-worker pool:
         # if that pool breaks too, the cell killed its worker and is recorded as failed.
         for c in [c for c in pending if c["id"] in suspects]:
-            ex = ProcessPoolExecutor(max_workers=1, mp_context=ctx, initializer=_worker_init)
+            ex = ProcessPoolExecutor(max_workers=1, mp_context=ctx, initializer=_worker_init,
+                                     initargs=(os.getpid(),))
             try:
                 meta = ex.submit(execute_cell, c, str(cells_dir), "local").result()
             except BrokenProcessPool:
@@ -77,7 +78,7 @@ def run_local(todo: List[Dict[str, Any]], cells_dir: Path, workers: int, bar,
         if not pending:
             break
         ex = ProcessPoolExecutor(max_workers=min(workers, len(pending)), mp_context=ctx,
-                                 initializer=_worker_init)
+                                 initializer=_worker_init, initargs=(os.getpid(),))
         futs = {ex.submit(execute_cell, c, str(cells_dir), "local"): c for c in pending}
         broken = False
         try:
@@ -133,16 +134,42 @@ def _record_crash(c: Dict[str, Any], cells_dir: Path, error: str = _CRASH,
     meta.update(status="failed", attempt=int(prev.get("attempt", 0)) + 1, backend=backend, error=error)
     (tmp / "traceback.txt").write_text(meta["error"] + "\n", encoding="utf-8")
     write_json(tmp / "cell.json", meta)
-    publish_dir(tmp, final)
+    replace_dir(tmp, final)
     log.warning("cell %s: %s", c["dir"], meta["error"])
     return meta
 
 
-def _worker_init() -> None:
-    """Workers ignore SIGINT: Ctrl-C is handled once, by the driver, which stops the pool."""
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def _worker_init(parent_pid: int) -> None:
+    """Workers ignore SIGINT (Ctrl-C is handled once, by the driver, which stops the pool) and
+    die with the driver: a driver killed by SIGKILL leaves no worker computing cells that a
+    re-run would compute again.
+
+    Linux: ``prctl(PR_SET_PDEATHSIG, SIGKILL)``; elsewhere a thread polls the parent's pid.
+    """
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        armed = libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        armed = False
+    if os.getppid() != parent_pid:  # the driver died before the signal was armed
+        os._exit(1)
+    if not armed:
+        import threading
+
+        def watch() -> None:
+            while os.getppid() == parent_pid:
+                time.sleep(0.5)
+            os._exit(1)
+
+        threading.Thread(target=watch, name="parent-watchdog", daemon=True).start()
 
 
 def _terminate_pool(ex: ProcessPoolExecutor) -> None:
@@ -194,7 +221,7 @@ def run_ray(todo: List[Dict[str, Any]], cells_dir: Path, address: Optional[str],
                     tmp.mkdir(parents=True)
                     for name in sorted(files, key=lambda n: n == "cell.json"):  # cell.json last
                         (tmp / name).write_bytes(files[name])
-                    publish_dir(tmp, cells_dir / c["dir"])
+                    replace_dir(tmp, cells_dir / c["dir"])
                     results.append(meta)
                 except Exception as exc:  # noqa: BLE001 - the worker died (after Ray's retries)
                     results.append(_record_crash(c, cells_dir, f"ray task failed: {type(exc).__name__}: {exc}", "ray"))

@@ -1,7 +1,9 @@
 """Sweep cells: the grid expanded into cells (ids, folder names) and one cell's execution.
 
 A cell is computed in a scratch folder and renamed into place when done (``execute_cell``);
-both backends (``experiments.sweep_backends``) call the same function.
+both backends (``experiments.sweep_backends``) call the same function.  A finished cell records
+the hash of what it computed and of every file it wrote; ``verify_cell`` checks them before the
+cell is trusted (skipped on a re-run, averaged).
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import hashlib
 import itertools
 import json
 import logging
+import math
 import os
 import re
 import shutil
@@ -24,7 +27,7 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence
 
 import numpy as np
 
-from experiments.io import atomic_write_text
+from experiments.io import atomic_write_text, replace_dir
 from experiments.schema import (
     ScenarioError,
     apply_override,
@@ -47,7 +50,8 @@ def _fmt_value(v: Any) -> str:
 
 
 def _dirname(scenario: str, params: Mapping[str, Any], varying: Sequence[str], seed: int, cid: str) -> str:
-    parts = [re.sub(r"[^A-Za-z0-9_.-]+", "-", scenario)[:40]]
+    # Never hidden: hidden entries of cells/ are scratch (``clean_stale`` removes them).
+    parts = [re.sub(r"[^A-Za-z0-9_.-]+", "-", scenario)[:40].lstrip(".") or "x"]
     for k in varying:
         if k in params:
             parts.append(f"{k.split('.')[-1]}={_fmt_value(params[k])}"[:32])
@@ -138,9 +142,59 @@ def read_cell_json(d: Path) -> Optional[Dict[str, Any]]:
         return None
 
 
+def _sha1(path: Path) -> str:
+    h = hashlib.sha1()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def payload_digest(payload_json: str) -> str:
+    """The hash of what a cell computes (effective scenario document or function params)."""
+    return hashlib.sha1(payload_json.encode()).hexdigest()
+
+
+def verify_cell(cells_dir: Path, cell: Cell) -> Optional[str]:
+    """None when ``cells_dir/<dir>`` holds this cell finished and intact, else why not.
+
+    Intact: cell.json parses, says ``ok`` and matches the spec's cell (id, kind, seed, parameters,
+    the payload's hash), every file it lists has the recorded SHA-1, and metrics.json parses to a
+    table of this seed.  Anything else is recomputed, never trusted.
+    """
+    d = cells_dir / cell.dirname
+    if not d.is_dir():
+        return "missing"
+    meta = read_cell_json(d)
+    if not isinstance(meta, dict):
+        return "cell.json missing or unreadable"
+    if meta.get("status") != "ok":
+        return f"status {meta.get('status')!r}"
+    expected = {"id": cell.cell_id, "kind": cell.kind, "seed": cell.seed, "params": cell.params,
+                "payload_sha1": payload_digest(cell.payload_json)}
+    for key, want in expected.items():
+        if meta.get(key) != want:
+            return f"cell.json {key} does not match the sweep's cell"
+    files = meta.get("files")
+    if not isinstance(files, dict) or "metrics.json" not in files:
+        return "cell.json lists no files"
+    for name, digest in files.items():
+        p = d / str(name)
+        if not p.is_file() or _sha1(p) != digest:
+            return f"{name} missing or changed since the cell finished"
+    try:
+        metrics = json.loads((d / "metrics.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        return f"metrics.json unreadable: {exc}"
+    if not isinstance(metrics, dict):
+        return "metrics.json is not a table"
+    if cell.kind == "episode" and metrics.get("seed") != cell.seed:
+        return "metrics.json is of another seed"
+    return None
+
+
 def cell_done(cells_dir: Path, cell: Cell) -> bool:
-    meta = read_cell_json(cells_dir / cell.dirname)
-    return bool(meta and meta.get("status") == "ok" and (cells_dir / cell.dirname / "metrics.json").is_file())
+    return verify_cell(cells_dir, cell) is None
 
 
 def execute_cell(cell_desc: Dict[str, Any], cells_dir: Optional[str], backend: str = "local") -> Dict[str, Any]:
@@ -188,34 +242,35 @@ def execute_cell(cell_desc: Dict[str, Any], cells_dir: Optional[str], backend: s
         log.warning("cell %s failed: %s", cell_desc["dir"], meta["error"])
     meta["elapsed_s"] = time.perf_counter() - t0
     meta["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+    meta["payload_sha1"] = payload_digest(cell_desc["payload"])
+    meta["files"] = {p.name: _sha1(p) for p in sorted(tmp.iterdir()) if p.is_file()}
     write_json(tmp / "cell.json", meta)
-    publish_dir(tmp, final)
+    replace_dir(tmp, final)
     return meta
 
 
 def write_json(path: Path, obj: Any) -> None:
-    atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=True, default=_json_default))
+    """Strict JSON (a non-finite number is written as null), atomically."""
+    atomic_write_text(path, json.dumps(strict_json(obj), indent=2, sort_keys=True, allow_nan=False))
 
 
-def _json_default(o: Any) -> Any:
-    if isinstance(o, np.generic):
-        return o.item()
+def strict_json(o: Any) -> Any:
+    """``o`` with numpy values as Python ones, dataclasses as tables and NaN/±inf as None."""
+    if isinstance(o, dict):
+        return {str(k): strict_json(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [strict_json(v) for v in o]
     if isinstance(o, np.ndarray):
-        return o.tolist()
-    if dataclasses.is_dataclass(o):
-        return dataclasses.asdict(o)
+        return strict_json(o.tolist())
+    if isinstance(o, np.generic):
+        return strict_json(o.item())
+    if isinstance(o, float):
+        return o if math.isfinite(o) else None
+    if isinstance(o, (str, int, bool)) or o is None:
+        return o
+    if dataclasses.is_dataclass(o) and not isinstance(o, type):
+        return strict_json(dataclasses.asdict(o))
     return str(o)
-
-
-def publish_dir(tmp: Path, final: Path) -> None:
-    """Rename the finished temp dir over ``final`` (an old failed attempt is moved aside first)."""
-    if final.exists():
-        trash = final.with_name(f".old-{final.name}-{os.getpid()}-{time.monotonic_ns()}")
-        os.replace(final, trash)
-        os.replace(tmp, final)
-        shutil.rmtree(trash, ignore_errors=True)
-    else:
-        os.replace(tmp, final)
 
 
 def _run_episode_cell(payload: Mapping[str, Any], seed: int, out: Path) -> Dict[str, Any]:
@@ -244,7 +299,10 @@ def _run_function_cell(payload: Mapping[str, Any], seed: int) -> Dict[str, Any]:
 
 
 def clean_stale(cells_dir: Path) -> None:
-    for p in cells_dir.glob(".tmp-*"):
-        shutil.rmtree(p, ignore_errors=True)
-    for p in cells_dir.glob(".old-*"):
-        shutil.rmtree(p, ignore_errors=True)
+    """Remove every hidden entry of ``cells/``: scratch folders (``.tmp-*``, an episode's own
+    scratch and lock) of cells whose worker died.  Only called while no worker runs."""
+    for p in cells_dir.glob(".*"):
+        if p.is_dir() and not p.is_symlink():
+            shutil.rmtree(p, ignore_errors=True)
+        else:
+            p.unlink(missing_ok=True)

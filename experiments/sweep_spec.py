@@ -8,6 +8,7 @@ from __future__ import annotations
 import importlib
 import json
 import logging
+import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,6 +34,10 @@ _TOP_KEYS = {"name", "description", "kind", "scenarios", "function", "seeds", "s
 _GENERATORS = ("linspace", "arange")
 DEFAULT_SUMMARY = ("success", "collisions", "min_clearance_m", "target.mean_error_m",
                    "motion.distance_cost", "motion.derivative_cost")
+#: Most cells a sweep may have (scenarios × variants × seeds), and so most values a generator
+#: or a seed count may produce: beyond it the expansion alone would exhaust memory.
+MAX_CELLS = 100_000
+_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")  # one path component, never hidden, never ".."
 
 
 # --------------------------------------------------------------------------- the spec
@@ -128,13 +133,24 @@ def _expand_values(v: Any, where: str) -> List[Any]:
             raise ScenarioError(f"{where}: {{{gen} = [start, stop, {'num' if gen == 'linspace' else 'step'}]}}"
                                 f": expected a list of 3 numbers, got {args!r}")
         if gen == "linspace":
-            if not isinstance(args[2], int) or args[2] < 1:
-                raise ScenarioError(f"{where}: linspace count must be an integer >= 1")
+            if not isinstance(args[2], int) or not 1 <= args[2] <= MAX_CELLS:
+                raise ScenarioError(f"{where}: linspace count: expected an integer in [1, {MAX_CELLS}], "
+                                    f"got {args[2]!r}")
             vals = np.linspace(args[0], args[1], args[2])
         else:
             if args[2] == 0:
                 raise ScenarioError(f"{where}: arange step must not be 0")
+            count = (args[1] - args[0]) / args[2]
+            if not count <= MAX_CELLS:
+                raise ScenarioError(f"{where}: arange: expected at most {MAX_CELLS} values, "
+                                    f"[start, stop, step] = {args!r} gives {count:.3g}")
             vals = np.arange(args[0], args[1], args[2])
+            if not vals.size:
+                raise ScenarioError(f"{where}: arange: [start, stop, step] = {args!r} gives no value")
+            if not np.all(np.isfinite(vals)):
+                raise ScenarioError(f"{where}: arange: [start, stop, step] = {args!r} overflows")
+        if not np.all(np.isfinite(vals)):
+            raise ScenarioError(f"{where}: {gen}: [start, stop, n] = {args!r} overflows")
         ints = all(isinstance(a, int) for a in args)
         return [int(x) if ints else float(x) for x in vals]
     if not isinstance(v, list) or not v:
@@ -170,18 +186,33 @@ def import_callable(ref: str, source: str) -> Callable:
     return fn
 
 
+def _check_finite(node: Any, source: str, key: str) -> None:
+    """Every number of the document is finite (TOML allows nan and inf): else a ScenarioError
+    naming the dotted key."""
+    if isinstance(node, float) and not math.isfinite(node):
+        raise ScenarioError(f"{source}: {key or '(document)'}: expected a finite number, got {node!r}")
+    if isinstance(node, dict):
+        for k, v in node.items():
+            _check_finite(v, source, f"{key}.{k}" if key else str(k))
+    elif isinstance(node, list):
+        for i, v in enumerate(node):
+            _check_finite(v, source, f"{key}[{i}]")
+
+
 def parse_sweep(data: Mapping[str, Any], source: str) -> SweepSpec:
     """Validate a sweep document (structure only; :func:`expand_cells` validates every cell)."""
     from experiments.config import resolve_scenario
 
+    _check_finite(data, source, "")
     unknown = sorted(set(data) - _TOP_KEYS)
     if unknown:
         raise ScenarioError(f"{source}: {unknown[0]}: unknown key; allowed top-level keys: "
                             f"{', '.join(sorted(_TOP_KEYS))}")
     kw: Dict[str, Any] = {"source": source}
     name = data.get("name", Path(source).stem)
-    if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_.-]+", name):
-        raise ScenarioError(f"{source}: name: expected a non-empty string of [A-Za-z0-9_.-], got {name!r}")
+    if not isinstance(name, str) or not _NAME.fullmatch(name) or len(name) > 100:
+        raise ScenarioError(f"{source}: name: expected 1-100 characters of [A-Za-z0-9_.-], not "
+                            f"starting with '.' or '-', got {name!r}")
     kw["name"] = name
     if not isinstance(data.get("description", ""), str):
         raise ScenarioError(f"{source}: description: expected a string")
@@ -218,7 +249,7 @@ def parse_sweep(data: Mapping[str, Any], source: str) -> SweepSpec:
         kw["function"] = ref
     if "seeds" in data:
         s = data["seeds"]
-        if isinstance(s, int) and not isinstance(s, bool) and s >= 1:
+        if isinstance(s, int) and not isinstance(s, bool) and 1 <= s <= MAX_CELLS:
             seeds = tuple(range(s))
         elif (isinstance(s, list) and s
               and all(isinstance(x, int) and not isinstance(x, bool) and x >= 0 for x in s)):
@@ -226,7 +257,8 @@ def parse_sweep(data: Mapping[str, Any], source: str) -> SweepSpec:
             if len(set(seeds)) != len(seeds):
                 raise ScenarioError(f"{source}: seeds: duplicate seeds {list(s)}")
         else:
-            raise ScenarioError(f"{source}: seeds: expected a count >= 1 or a list of integers >= 0, got {s!r}")
+            raise ScenarioError(f"{source}: seeds: expected a count in [1, {MAX_CELLS}] or a list "
+                                f"of integers >= 0, got {s!r}")
         kw["seeds"] = seeds
     elif kind == "function":
         kw["seeds"] = (0,)
@@ -258,6 +290,12 @@ def parse_sweep(data: Mapping[str, Any], source: str) -> SweepSpec:
                 raise ScenarioError(f"{source}: cases[{i}].{k}: seed, or also in [set]/[grid]")
         flat_cases.append(fc)
     kw["cases_json"] = canonical(flat_cases)
+    n_cells = (len(kw.get("scenarios", ())) or 1) * max(1, len(flat_cases)) * len(kw.get("seeds") or (0,))
+    for k, v in grid:
+        n_cells *= len(json.loads(v))
+    if n_cells > MAX_CELLS:
+        raise ScenarioError(f"{source}: grid: expected at most {MAX_CELLS} cells (scenarios x cases x "
+                            f"grid x seeds), got {n_cells}")
     obj = data.get("objective", {})
     extra = sorted(set(obj) - {"terms", "normalize"})
     if extra:
