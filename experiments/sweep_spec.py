@@ -136,7 +136,8 @@ def _expand_values(v: Any, where: str) -> List[Any]:
             if not isinstance(args[2], int) or not 1 <= args[2] <= MAX_CELLS:
                 raise ScenarioError(f"{where}: linspace count: expected an integer in [1, {MAX_CELLS}], "
                                     f"got {args[2]!r}")
-            vals = np.linspace(args[0], args[1], args[2])
+            with np.errstate(over="ignore", invalid="ignore"):  # overflow is checked below
+                vals = np.linspace(args[0], args[1], args[2])
         else:
             if args[2] == 0:
                 raise ScenarioError(f"{where}: arange step must not be 0")
@@ -144,7 +145,8 @@ def _expand_values(v: Any, where: str) -> List[Any]:
             if not count <= MAX_CELLS:
                 raise ScenarioError(f"{where}: arange: expected at most {MAX_CELLS} values, "
                                     f"[start, stop, step] = {args!r} gives {count:.3g}")
-            vals = np.arange(args[0], args[1], args[2])
+            with np.errstate(over="ignore", invalid="ignore"):
+                vals = np.arange(args[0], args[1], args[2])
             if not vals.size:
                 raise ScenarioError(f"{where}: arange: [start, stop, step] = {args!r} gives no value")
             if not np.all(np.isfinite(vals)):
