@@ -30,6 +30,17 @@ def seed_flaky_cell(params, seed):
     return {"value": float(params["x"]) + 0.1 * seed}
 
 
+def held_cell(params, seed):
+    """Records its pid, then computes for as long as the ``hold`` file exists (at most 120 s)."""
+    marker = Path(params["marks"]) / f"x{params['x']}"
+    with open(marker, "a") as fh:
+        fh.write(f"{os.getpid()}\n")
+    t0 = time.monotonic()
+    while Path(params["hold"]).exists() and time.monotonic() - t0 < 120:
+        time.sleep(0.05)
+    return {"value": params["x"]}
+
+
 def _cell_dirs(out: Path) -> dict:
     return {json.loads((d / "cell.json").read_text())["seed"] * 10
             + json.loads((d / "cell.json").read_text())["params"]["x"]: d
@@ -116,14 +127,25 @@ def _alive(pid: int) -> bool:
 
 
 def test_workers_die_with_a_killed_driver(tmp_path):
-    spec_path = _function_spec(tmp_path, xs=list(range(4)), seeds=[0], sleep=8.0)
+    marks, hold = tmp_path / "marks", tmp_path / "hold"
+    marks.mkdir()
+    hold.write_text("cells compute while this file exists")
+    spec_path = _write(tmp_path, "held.toml", f"""
+        name = "held"
+        kind = "function"
+        function = "tests.regression.test_sweep_integrity:held_cell"
+        [set]
+        marks = "{marks}"
+        hold = "{hold}"
+        [grid]
+        x = [0, 1, 2, 3]
+    """)
     out = tmp_path / "out"
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
     driver = subprocess.Popen(
         [sys.executable, "-m", "experiments.cli", "sweep", str(spec_path), "--out", str(out),
          "--workers", "2", "--quiet"], cwd=ROOT, env=env, start_new_session=True,
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    marks = tmp_path / "marks"
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and len(list(marks.iterdir())) < 2:
         time.sleep(0.05)
@@ -135,11 +157,11 @@ def test_workers_die_with_a_killed_driver(tmp_path):
     while time.monotonic() < deadline and any(_alive(p) for p in workers):
         time.sleep(0.05)
     assert not any(_alive(p) for p in workers), "orphan workers kept computing"
-    assert not [d for d in (out / "cells").iterdir() if not d.name.startswith(".")]
-    # the re-run computes every cell once: nothing else is computing them
+    hold.unlink()  # an orphan, had one survived, would now finish its cell beside the re-run
     res = run_sweep(load_sweep(spec_path), out, workers=0)
     assert len(res.executed) == 4 and not res.failed
-    assert all(n <= 2 for n in _runs(tmp_path).values()) and sum(_runs(tmp_path).values()) == 6
+    runs = {p.name: len(p.read_text().split()) for p in marks.iterdir()}
+    assert sum(runs.values()) == 6 and all(n <= 2 for n in runs.values())  # 2 in flight ran twice
 
 
 @pytest.mark.parametrize("grid, key", [
