@@ -234,6 +234,15 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+#: What ``str.splitlines`` splits on, escaped: an error quoting a user's string stays one line.
+_LINE_BREAKS = {c: repr(chr(c))[1:-1] for c in (0x0A, 0x0B, 0x0C, 0x0D, 0x1C, 0x1D, 0x1E, 0x85,
+                                                0x2028, 0x2029)}
+
+
+def _one_line(message: str) -> str:
+    return message.translate(_LINE_BREAKS)
+
+
 def main(argv: Optional[List[str]] = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -262,14 +271,14 @@ def main(argv: Optional[List[str]] = None) -> int:
         if args.command == "view":
             return cmd_view(args)
     except (ScenarioError, FolderBusyError) as exc:
-        print(f"qolo: error: {exc}", file=sys.stderr)
+        print(f"qolo: error: {_one_line(str(exc))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("qolo: interrupted", file=sys.stderr)
         return 1
     except Exception as exc:  # noqa: BLE001 - last resort: one line, exit 1
         log.debug("unhandled", exc_info=True)
-        print(f"qolo: error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        print(f"qolo: error: {type(exc).__name__}: {_one_line(str(exc))}", file=sys.stderr)
         return 1
     parser.error(f"unknown command {args.command}")
     return 2

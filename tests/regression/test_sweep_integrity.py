@@ -227,6 +227,14 @@ def test_specs_that_would_exhaust_memory_or_escape_are_bad_input(tmp_path, capsy
     assert sorted(p.name for p in tmp_path.iterdir()) == cwd_before
 
 
+def test_error_quoting_a_line_break_stays_one_line(tmp_path, capsys):
+    spec = tmp_path / "bad.toml"
+    spec.write_text('scenarios = ["a\\u000bb\\nc"]\n', encoding="utf-8")
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "scenarios[0]" in err and "\\x0b" in err
+
+
 def test_strict_json_everywhere_in_a_sweep_folder(tmp_path):
     """best.json and sweep.json hold std = NaN (one seed) and the like as null."""
     spec = load_sweep(_function_spec(tmp_path, xs=[0, 1], seeds=[0]))
