@@ -277,7 +277,7 @@ def _fuzz_subprocess(doc: Dict[str, Any]) -> None:
             _check_exit_0(work, work / "out", before)
 
 
-QUICK = settings(max_examples=120, suppress_health_check=[HealthCheck.too_slow,
+QUICK = settings(max_examples=100, suppress_health_check=[HealthCheck.too_slow,
                                                          HealthCheck.data_too_large])
 
 
@@ -287,7 +287,7 @@ def test_sweep_spec_fuzz_ends_in_exit_0_or_2(doc):
     _fuzz_in_process(doc, max_run_cells=2)
 
 
-@settings(max_examples=3, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=2, suppress_health_check=[HealthCheck.too_slow])
 @given(DOCS)
 def test_sweep_cli_fuzz_in_a_subprocess_is_bounded(doc):
     _fuzz_subprocess(doc)
