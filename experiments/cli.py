@@ -1,6 +1,7 @@
 """The ``qolo`` command line: run, demo, config, scenarios, figures, sweep, regress, bench, soak, view.
 
-Exit codes: 0 success, 2 bad input (scenario/config), 1 anything else.
+Exit codes: 0 success, 2 bad input (scenario/config) or an output folder another process is
+writing, 1 anything else.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import logging  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import List, Optional  # noqa: E402
 
+from experiments.io import FolderBusyError  # noqa: E402
 from experiments.schema import ScenarioError  # noqa: E402
 
 log = logging.getLogger("qolo")
@@ -234,6 +236,15 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+#: What ``str.splitlines`` splits on, escaped: an error quoting a user's string stays one line.
+_LINE_BREAKS = {c: repr(chr(c))[1:-1] for c in (0x0A, 0x0B, 0x0C, 0x0D, 0x1C, 0x1D, 0x1E, 0x85,
+                                                0x2028, 0x2029)}
+
+
+def _one_line(message: str) -> str:
+    return message.translate(_LINE_BREAKS)
+
+
 def main(argv: Optional[List[str]] = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -261,15 +272,15 @@ def main(argv: Optional[List[str]] = None) -> int:
             return cmd_soak(args)
         if args.command == "view":
             return cmd_view(args)
-    except ScenarioError as exc:
-        print(f"qolo: error: {exc}", file=sys.stderr)
+    except (ScenarioError, FolderBusyError) as exc:
+        print(f"qolo: error: {_one_line(str(exc))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("qolo: interrupted", file=sys.stderr)
         return 1
     except Exception as exc:  # noqa: BLE001 - last resort: one line, exit 1
         log.debug("unhandled", exc_info=True)
-        print(f"qolo: error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        print(f"qolo: error: {type(exc).__name__}: {_one_line(str(exc))}", file=sys.stderr)
         return 1
     parser.error(f"unknown command {args.command}")
     return 2
