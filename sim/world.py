@@ -110,35 +110,7 @@ def check_obstacle_names(obstacles: Sequence[ObstacleSpec]) -> None:
             )
 
 
-#: Largest coordinate or size (m) an obstacle may have: MuJoCo's geometry (and its float32
-#: rendering) is meaningless far beyond it, and non-finite values make a geom vanish.
-MAX_OBSTACLE_EXTENT_M = 1e6
-
-
-def _check_obstacle(i: int, ob: ObstacleSpec) -> None:
-    """Refuse an obstacle MuJoCo cannot represent (non-finite or astronomically large values)."""
-    fields = {
-        "center": ob.center,
-        "radius_m": ob.radius_m,
-        "semi_axes": ob.semi_axes,
-        "half_extents": ob.half_extents,
-        "angle_rad": ob.angle_rad,
-        "start": ob.start,
-        "end": ob.end,
-        "thickness_m": ob.thickness_m,
-        "height_m": ob.height_m,
-    }
-    for key, value in fields.items():
-        v = np.asarray(value, dtype=float)
-        if not np.all(np.isfinite(v)) or np.any(np.abs(v) > MAX_OBSTACLE_EXTENT_M):
-            raise ModelBuildError(
-                f"obstacles[{i}].{key}: expected finite values within "
-                f"±{MAX_OBSTACLE_EXTENT_M:g}, got {value!r}"
-            )
-
-
 def _add_obstacle(spec: mujoco.MjSpec, i: int, ob: ObstacleSpec) -> None:
-    _check_obstacle(i, ob)
     wb = spec.worldbody
     name = obstacle_geom_name(i, ob)
     g = wb.add_geom()

@@ -13,7 +13,7 @@ from experiments.config import GoalSpec, MetricsConfig, parse_scenario
 from experiments.metrics import MetricsRecorder, StepMeter
 from experiments.runner import run_episode
 from sim.config import ObstacleSpec, WorldSpec
-from sim.world import ModelBuildError, World
+from sim.world import World
 
 FOLLOW = {
     "name": "honest_follow",
@@ -123,12 +123,14 @@ def test_far_obstacle_clearance_is_the_true_distance(obstacle, expected):
     assert world.obstacle_clearance() == pytest.approx(expected, abs=2e-3)
 
 
-@pytest.mark.parametrize("obstacle", [
-    ObstacleSpec(shape="circle", center=(math.nan, 0.0)),
-    ObstacleSpec(shape="circle", center=(3.0, 0.0), radius_m=math.inf),
-    ObstacleSpec(shape="box", center=(3.0, 0.0), angle_rad=math.inf),
-    ObstacleSpec(shape="wall", start=(-1e300, 0.0), end=(1e300, 0.0)),
+@pytest.mark.parametrize("kwargs", [
+    dict(shape="circle", center=(math.nan, 0.0)),
+    dict(shape="circle", center=(3.0, 0.0), radius_m=math.inf),
+    dict(shape="box", center=(3.0, 0.0), angle_rad=math.inf),
+    dict(shape="wall", start=(-1e300, 0.0), end=(1e300, 0.0)),
 ])
-def test_world_refuses_obstacles_mujoco_cannot_represent(obstacle):
-    with pytest.raises(ModelBuildError, match=r"obstacles\[0\]\.\w+: expected finite"):
-        World(WorldSpec(obstacles=(obstacle,)), np.random.default_rng(0))
+def test_obstacles_mujoco_cannot_represent_are_refused(kwargs):
+    """An obstacle never silently vanishes: the spec itself refuses what MuJoCo cannot hold, so
+    no world (scenario file, gym or dm_env) can be built with it."""
+    with pytest.raises(ValueError, match=r"must be finite|expected"):
+        World(WorldSpec(obstacles=(ObstacleSpec(**kwargs),)), np.random.default_rng(0))

@@ -105,12 +105,12 @@ def test_sigkill_during_the_final_writes_keeps_the_previous_run(scenario, tmp_pa
     killer = textwrap.dedent(f"""
         import os, signal, sys
         import experiments.runner as runner
-        real = runner.atomic_write_text
-        def dying(path, text):
+        real = runner.atomic_write_json
+        def dying(path, obj, *args, **kwargs):
             if path.name == "metrics.json":
                 os.kill(os.getpid(), signal.SIGKILL)
-            real(path, text)
-        runner.atomic_write_text = dying
+            real(path, obj, *args, **kwargs)
+        runner.atomic_write_json = dying
         from experiments.cli import main
         sys.exit(main(["run", {str(scenario)!r}, "--out", {str(out)!r}, "--quiet"]))
     """)
