@@ -111,9 +111,14 @@ class FaultInjector:
                 )
         for _, cfg in config.faults:
             if isinstance(cfg, StageExceptionFault):
-                attr = {"perception": "perception", "planning": "planner",
-                        "control": "controller"}[cfg.stage]
-                self.stage_proxies[cfg.stage] = _wrap_stage(self.stack, attr)
+                if cfg.stage == "control":
+                    # The policy's guarded controller is what the stack's control stage calls.
+                    proxy = _wrap_stage(self.stack.policy, "controller")
+                    self.stack.controller = proxy
+                else:
+                    attr = {"perception": "perception", "planning": "planner"}[cfg.stage]
+                    proxy = _wrap_stage(self.stack, attr)
+                self.stage_proxies[cfg.stage] = proxy
         if "perception" in self.stage_proxies:
             self._perception = self.stage_proxies["perception"]
 
