@@ -105,7 +105,7 @@ def expand_cells(spec: SweepSpec) -> List[Cell]:
         try:
             base = tomllib.loads(Path(spath).read_text(encoding="utf-8"))
         except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-            raise ScenarioError(f"{spath}: cannot read scenario: {exc}") from exc
+            raise ScenarioError(f"{spec.source}: scenarios: {spath}: cannot read scenario: {exc}") from exc
         for p in variants:
             doc = copy.deepcopy(base)
             where = f"{spec.source} [scenario {Path(spath).name}]"
