@@ -96,10 +96,10 @@ class NmpcVelocityConfig:
     accel_weight: float = field(default=0.1, metadata={"range": "[0, 1e4]"})
     reverse_flip: bool = True
     min_speed_for_heading_mps: float = field(default=0.02, metadata={"range": "[0, 10]"})
-    jerk_limits: bool = False  # Eq. 6.58–6.59 (Table 6.1 jerk); off: see nmpc.py
+    jerk_limits: bool = False  # Eq. 6.58–6.59 (Table 6.1 jerk); off: see nmpc_problem.py
     jerk_scope: str = field(
         default="plan", metadata={"choices": ("applied", "plan")}
-    )  # Eq. 6.58 literally (or "applied"), see nmpc.py
+    )  # Eq. 6.58 literally (or "applied"), see nmpc_problem.py
     travel_direction: bool = True  # choose forward travel on a cold start and after long reversals
     # 3π/4: facing this far from θ_ref while reversing counts
     direction_trigger_rad: float = field(default=2.356, metadata={"range": "[0, 3.1416]"})
@@ -132,10 +132,10 @@ class NmpcPositionConfig:
     reference: str = field(default="ramp", metadata={"choices": ("ramp", "next_pose")})
     lookahead_steps: int = field(default=1, metadata={"range": "[0, 100]"})
     accel_weight: float = field(default=1e-3, metadata={"range": "[0, 1e4]"})
-    jerk_limits: bool = False  # Eq. 6.39–6.40 (§6.4 Test 3); off: see nmpc.py
+    jerk_limits: bool = False  # Eq. 6.39–6.40 (§6.4 Test 3); off: see nmpc_problem.py
     jerk_scope: str = field(
         default="plan", metadata={"choices": ("applied", "plan")}
-    )  # Eq. 6.39 literally (or "applied"), see nmpc.py
+    )  # Eq. 6.39 literally (or "applied"), see nmpc_problem.py
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,6 @@
 """Real-time iteration (RTI) of the nMPC: one Gauss–Newton SQP step per control step.
 
-The NLP of :class:`~pipeline.control.nmpc.NmpcProblem` is a sum of squared weighted residuals
+The NLP of :class:`~pipeline.control.nmpc_problem.NmpcProblem` is a sum of squared weighted residuals
 R(w, p) (Eq. 6.30 / 6.48) under the multiple-shooting equalities (Eq. 6.41–6.42) and bounds.
 At the warm start w̄ (the previous solution shifted by one stage) the step solves the QP
 

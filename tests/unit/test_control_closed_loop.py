@@ -207,7 +207,7 @@ def test_real_time_iteration_commands_agree_with_the_converged_solve(controller)
 def test_real_time_iteration_steps_converge_to_the_nlp_solution():
     """Iterated, the RTI's Gauss–Newton steps reach fatrop's optimum (to the NLP tolerance); the
     controller's cold start runs ``cold_iterations`` (5) of them, the warm steps one."""
-    from pipeline.control.nmpc import NmpcProblem
+    from pipeline.control.nmpc_problem import NmpcProblem
     from pipeline.control.rti import RtiSolver
 
     weights = np.array([1.0, 100.0, 100.0, 0.25, 0.25])

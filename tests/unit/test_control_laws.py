@@ -7,7 +7,7 @@ import pytest
 from pipeline.control import ControlConfig, GAIN_SETS, grid_search
 from pipeline.control.bounded_mpc import BoundedMpcQP, feedback_linearisation, point_p
 from pipeline.control.flatness import cubic_path, flat_inputs, plan_flat
-from pipeline.control.nmpc import NmpcProblem, discrete_dynamics
+from pipeline.control.nmpc_problem import NmpcProblem, discrete_dynamics
 from pipeline.control.references import (
     DirectionState,
     heading_reference,
@@ -281,7 +281,7 @@ def test_nmpc_as_named_casadi_function(problems):
 def test_jerk_scope_plan_limits_the_plan_but_not_the_first_step_eq_6_58():
     """Eq. 6.58 has U_1 − 2U_0 + U_prev: no command before U_prev, so a_0 is free of the previous
     acceleration while every later second difference of the plan is jerk-limited."""
-    from pipeline.control.nmpc import NmpcProblem
+    from pipeline.control.nmpc_problem import NmpcProblem
 
     lim = RobotLimits()
     s0 = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])  # at rest, previous acceleration 0

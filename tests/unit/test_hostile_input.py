@@ -23,7 +23,7 @@ import pytest
 from experiments.cli import main
 from experiments.io import atomic_write_json, dumps_json
 from pipeline.control import ControlConfig, make_controller
-from pipeline.control.nmpc import NmpcProblem
+from pipeline.control.nmpc_problem import NmpcProblem
 from pipeline.types import Command, CommandStatus, PlannerOutput, RobotLimits, RobotState
 from sim.config import ObstacleSpec, RobotSpec
 from sim.pedestrians import PedestrianSpec
