@@ -8,7 +8,9 @@
   for circles; walls become thin capsules instead of huge discs.  The target is obstacle K+1 with
   the radius of Eq. 8.1, as in the planner; the robot is then a point;
 * :class:`VelocityTracker`: the unicycle controller that tracks a holonomic policy's velocity
-  (the proportional law of :mod:`pipeline.control.go_to_goal`) inside the real-time guard.
+  (the proportional law of :mod:`pipeline.control.go_to_goal`) inside the real-time guard;
+* :class:`ControllerPolicy`: the base of every policy — the plan passes unchanged and the guarded
+  ``controller`` turns it into the command; a policy overrides what it does differently.
 """
 
 from __future__ import annotations
@@ -19,16 +21,18 @@ from typing import Optional, Tuple
 import numpy as np
 
 from pipeline.control.config import ControlConfig
+from pipeline.control.factory import Controller
 from pipeline.control.go_to_goal import track_velocity
 from pipeline.control.guard import GuardedController, RawSolution
 from pipeline.planning.config import PlannerConfig
 from pipeline.planning.modulation import linear_ds, saturate
 from pipeline.planning.planner import obstacle_arrays, target_obstacle_radius
 from pipeline.policy.config import TrackerConfig
-from pipeline.types import Obstacles, PlannerOutput, RobotState, Target
+from pipeline.types import Command, Obstacles, PlannerOutput, RobotState, Target
 
 __all__ = [
     "Capsules",
+    "ControllerPolicy",
     "VelocityTracker",
     "capsules",
     "planar_velocity",
@@ -112,3 +116,33 @@ class VelocityTracker(GuardedController):
     ) -> RawSolution:
         v, w = track_velocity(plan.xi_dot, state.theta_rad, self.k_omega)
         return RawSolution(ok=True, v_mps=v, omega_radps=w)
+
+
+class ControllerPolicy:
+    """A policy whose control stage is its guarded ``controller`` stepping on the plan; the plan
+    passes unchanged and ``reset`` resets the controller (subclasses set ``controller``)."""
+
+    controller: Controller
+
+    def reset(self) -> None:
+        self.controller.reset()
+
+    def plan(
+        self,
+        state: RobotState,
+        plan: PlannerOutput,
+        obstacles: Optional[Obstacles],
+        target: Optional[Target],
+        t_s: float,
+    ) -> PlannerOutput:
+        return plan
+
+    def control(
+        self,
+        state: RobotState,
+        plan: PlannerOutput,
+        obstacles: Optional[Obstacles],
+        target: Optional[Target],
+        t_s: float,
+    ) -> Command:
+        return self.controller.step(state, plan, t_s)

@@ -30,7 +30,7 @@ from crowd_models.social_force import closest_on_segment
 from pipeline.control.config import ControlConfig
 from pipeline.control.guard import GuardedController, RawSolution
 from pipeline.planning.config import PlannerConfig
-from pipeline.policy.common import Capsules, capsules, preferred_velocity
+from pipeline.policy.common import Capsules, ControllerPolicy, capsules, preferred_velocity
 from pipeline.policy.config import DwaConfig, PoliciesConfig
 from pipeline.types import Command, Obstacles, PlannerOutput, RobotState, Target, wrap_angle
 
@@ -178,17 +178,16 @@ class DwaController(GuardedController):
         return RawSolution(True, float(v[i]), float(w[i]), horizon_states=states)
 
 
-class DwaPolicy:
+class DwaPolicy(ControllerPolicy):
     """Preferred velocity and attractor (planning stage) → the DWA search (control stage)."""
+
+    controller: DwaController
 
     def __init__(
         self, policies: PoliciesConfig, planning: PlannerConfig, control: ControlConfig
     ) -> None:
         self.planning = planning
         self.controller = DwaController(control, policies.dwa, planning)
-
-    def reset(self) -> None:
-        self.controller.reset()
 
     def plan(
         self,

@@ -21,18 +21,19 @@ from crowd_models.social_force import closest_on_segment
 from pipeline.control.config import ControlConfig
 from pipeline.planning.config import PlannerConfig
 from pipeline.policy.common import (
+    ControllerPolicy,
     VelocityTracker,
     capsules,
     planar_velocity,
     preferred_velocity,
 )
 from pipeline.policy.config import PoliciesConfig
-from pipeline.types import Command, Obstacles, PlannerOutput, RobotState, Target
+from pipeline.types import Obstacles, PlannerOutput, RobotState, Target
 
 __all__ = ["OrcaPolicy"]
 
 
-class OrcaPolicy:
+class OrcaPolicy(ControllerPolicy):
     """ORCA velocity (planning stage) → unicycle velocity tracker (control stage)."""
 
     def __init__(
@@ -41,9 +42,6 @@ class OrcaPolicy:
         self.config = policies.orca
         self.planning = planning
         self.controller = VelocityTracker(control, policies.tracker)
-
-    def reset(self) -> None:
-        self.controller.reset()
 
     def plan(
         self,
@@ -82,13 +80,3 @@ class OrcaPolicy:
         if not np.all(np.isfinite(v)):
             v = np.zeros(2)
         return dataclasses.replace(plan, xi_dot=v)
-
-    def control(
-        self,
-        state: RobotState,
-        plan: PlannerOutput,
-        obstacles: Optional[Obstacles],
-        target: Optional[Target],
-        t_s: float,
-    ) -> Command:
-        return self.controller.step(state, plan, t_s)

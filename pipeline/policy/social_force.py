@@ -27,18 +27,19 @@ from crowd_models.social_force import closest_on_segment, norm2, relaxation, rep
 from pipeline.control.config import ControlConfig
 from pipeline.planning.config import PlannerConfig
 from pipeline.policy.common import (
+    ControllerPolicy,
     VelocityTracker,
     capsules,
     planar_velocity,
     preferred_velocity,
 )
 from pipeline.policy.config import PoliciesConfig
-from pipeline.types import Command, Obstacles, PlannerOutput, RobotState, Target
+from pipeline.types import Obstacles, PlannerOutput, RobotState, Target
 
 __all__ = ["SocialForcePolicy"]
 
 
-class SocialForcePolicy:
+class SocialForcePolicy(ControllerPolicy):
     """Social-force velocity (planning stage) → unicycle velocity tracker (control stage)."""
 
     def __init__(
@@ -51,7 +52,7 @@ class SocialForcePolicy:
         self._u: Optional[np.ndarray] = None
 
     def reset(self) -> None:
-        self.controller.reset()
+        super().reset()
         self._u = None
 
     def plan(
@@ -104,13 +105,3 @@ class SocialForcePolicy:
             u = u * min(1.0, vmax / max(float(norm2(u)[0]), 1e-9))
         self._u = u[0] if np.all(np.isfinite(u)) else np.zeros(2)
         return dataclasses.replace(plan, xi_dot=self._u.copy())
-
-    def control(
-        self,
-        state: RobotState,
-        plan: PlannerOutput,
-        obstacles: Optional[Obstacles],
-        target: Optional[Target],
-        t_s: float,
-    ) -> Command:
-        return self.controller.step(state, plan, t_s)
