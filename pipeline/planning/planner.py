@@ -307,39 +307,7 @@ class DSPlanner:
         return arr.centers.copy()
 
     def _modulate(self, pts, f, arr: ObstacleArrays, refs, xa):
-        if self.config.mode == "reference_compat":
-            from pipeline.planning.reference_compat import compat_field
-
-            v = compat_field(
-                pts,
-                f,
-                arr.centers,
-                arr.axes,
-                arr.angles,
-                arr.velocities,
-                arr.angular_velocities,
-                gamma="euclidean",
-                tail_effect=True,
-                ref_points=refs,
-            )
-            res = modulated_field(
-                pts,
-                f,
-                arr.centers,
-                arr.axes,
-                arr.angles,
-                refs,
-                arr.velocities,
-                arr.angular_velocities,
-                self._mod_cfg,
-                xa,
-            )
-            v = saturate(np.where(np.isfinite(v), v, 0.0), self.config.max_speed_mps)
-            # the library leaves a point inside an obstacle with λr = 0 (no way out); in closed
-            # loop we use the default mode's outward repulsion there (documented difference)
-            v = np.where(res.inside[:, None], res.velocity, v)
-            return res._replace(velocity=v)
-        if pts.shape[0] == 1 and arr.n:
+        if pts.shape[0] == 1 and arr.n and self.config.mode != "reference_compat":
             one = modulated_velocity(
                 pts[0],
                 f[0],
@@ -359,7 +327,7 @@ class DSPlanner:
                 np.array([one.inside]),
                 one.active[None],
             )
-        return modulated_field(
+        res = modulated_field(
             pts,
             f,
             arr.centers,
@@ -371,6 +339,27 @@ class DSPlanner:
             self._mod_cfg,
             xa,
         )
+        if self.config.mode != "reference_compat":
+            return res
+        from pipeline.planning.reference_compat import compat_field
+
+        v = compat_field(
+            pts,
+            f,
+            arr.centers,
+            arr.axes,
+            arr.angles,
+            arr.velocities,
+            arr.angular_velocities,
+            gamma="euclidean",
+            tail_effect=True,
+            ref_points=refs,
+        )
+        v = saturate(np.where(np.isfinite(v), v, 0.0), self.config.max_speed_mps)
+        # the library leaves a point inside an obstacle with λr = 0 (no way out); in closed
+        # loop we use the default mode's outward repulsion there (documented difference)
+        v = np.where(res.inside[:, None], res.velocity, v)
+        return res._replace(velocity=v)
 
     def _zero(self, n_in: int, status: str, xa) -> PlannerOutput:
         xa = np.asarray(xa, float)
