@@ -176,8 +176,9 @@ def _objective(groups: List[Dict[str, Any]], terms, normalize: bool):
         med = float(np.median(finite)) if finite.size else 1.0
         scale[k] = med if (normalize and med > 0) else 1.0
     score = np.zeros(len(groups))
-    for k, w in terms:
-        score += w * means[k] / scale[k]
+    with np.errstate(over="ignore", invalid="ignore"):  # extreme means: inf → no objective, below
+        for k, w in terms:
+            score += w * means[k] / scale[k]
     for g, s in zip(groups, score):
         g["objective"] = float(s) if math.isfinite(s) else None
     ok = np.isfinite(score)

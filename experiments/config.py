@@ -205,6 +205,13 @@ def _check_scenario(sc: ScenarioConfig, source: str) -> None:
     """Checks across tables (each table validated itself already)."""
     if sc.goal is None and sc.target is None:
         raise ScenarioError(f"{source}: goal: a scenario needs a [goal] or a [target] table")
+    marked = [i for i, p in enumerate(sc.pedestrians) if p.is_target]
+    if marked and sc.target is not None:
+        raise ScenarioError(f"{source}: pedestrians[{marked[0]}].is_target: the [target] table "
+                            "already names the person to follow; set is_target only without it")
+    if len(marked) > 1:
+        raise ScenarioError(f"{source}: pedestrians[{marked[1]}].is_target: at most one pedestrian "
+                            f"may be the target (pedestrians[{marked[0]}] is already)")
     if sc.crowd is not None and sc.crowd.model == "replay":  # a missing data file is bad input
         try:
             rows = load_trajectories(dataset_path(sc.crowd.dataset))

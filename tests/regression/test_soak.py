@@ -4,17 +4,11 @@ metrics.json.  The 10,000-step run is ``slow`` (``pytest -m slow tests/regressio
 or ``qolo soak``); a 300-step run is in the default suite."""
 
 import json
-import os
 
 import pytest
 
 from experiments.cli import main
 from experiments.soak import METRICS_KEYS, run_soak
-
-
-def _needs_slow(request):
-    if "slow" not in (request.config.getoption("markexpr") or "") and not os.environ.get("QOLO_SLOW"):
-        pytest.skip("slow: run with -m slow (or QOLO_SLOW=1)")
 
 
 def _check(rep, steps):
@@ -48,8 +42,7 @@ def test_short_soak_and_cli(tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_soak_10000_steps(tmp_path, request):
-    _needs_slow(request)
+def test_soak_10000_steps(tmp_path):
     rep = run_soak(10000, seed=0, out_dir=tmp_path / "soak")
     _check(rep, 10000)
     assert all(v > 0 for v in rep["faults_injected_steps"].values()), rep["faults_injected_steps"]

@@ -228,6 +228,10 @@ def test_no_module_writes_json_but_through_the_strict_writer():
     ("[[obstacles]]\nname = 'a'\n[[obstacles]]\nname = 'a'\ncenter = [3.0, 3.0]",
      ("obstacles[1].name", "already taken")),
     ("[[obstacles]]\nname = 'footprint'", ("obstacles[0].name", "already taken")),
+    ("[target]\nstart = [2.0, 0.0]\n[[pedestrians]]\nstart = [1.0, 1.0]\nis_target = true",
+     ("pedestrians[0].is_target", "[target] table")),
+    ("[[pedestrians]]\nstart = [1.0, 1.0]\nis_target = true\n"
+     "[[pedestrians]]\nstart = [2.0, 1.0]\nis_target = true", ("pedestrians[1].is_target", "at most one")),
     ("[crowd]\nradius_m = nan", ("crowd.radius_m", "finite")),
     ("[crowd]\nregion = [0.0, 0.0, inf, 1.0]", ("crowd.region", "finite")),
     ("[crowd]\npreferred_speed_mps = 0.0", ("crowd.preferred_speed_mps", "[0.01, 10]")),
