@@ -71,6 +71,19 @@ class ModulationResult(NamedTuple):
     active: np.ndarray
 
 
+def _obstacle_motion(velocities, angular_velocities, n_obs: int):
+    """The obstacles' linear (K, 2) and angular (K,) velocities, zeros where not given."""
+    vel = (
+        np.zeros((n_obs, 2)) if velocities is None else np.asarray(velocities, float).reshape(-1, 2)
+    )
+    om = (
+        np.zeros(n_obs)
+        if angular_velocities is None
+        else np.asarray(angular_velocities, float).reshape(-1)
+    )
+    return vel, om
+
+
 def linear_ds(points, attractor, attractor_velocity=None, gain: float = 1.0) -> np.ndarray:
     """f(ξ) = −A(ξ − ξa) + ξ̇a (Eq. 5.25 and 5.29); ``points`` (..., 2), A scalar or (2, 2)."""
     points = np.asarray(points, dtype=float)
@@ -235,16 +248,7 @@ def modulated_field(
     if velocities is None and angular_velocities is None:
         u0 = u1 = None
     else:
-        vel = (
-            np.zeros((n_obs, 2))
-            if velocities is None
-            else np.asarray(velocities, float).reshape(-1, 2)
-        )
-        om = (
-            np.zeros(n_obs)
-            if angular_velocities is None
-            else np.asarray(angular_velocities, float).reshape(-1)
-        )
+        vel, om = _obstacle_motion(velocities, angular_velocities, n_obs)
         u0 = vel[:, 0] - om * d[..., 1]
         u1 = vel[:, 1] + om * d[..., 0]
         if config.obstacle_velocity_decay:
@@ -467,16 +471,7 @@ def _modulate_point(
         uz = None
         gz = fz
     else:
-        vel = (
-            np.zeros((n_obs, 2))
-            if velocities is None
-            else np.asarray(velocities, float).reshape(-1, 2)
-        )
-        om = (
-            np.zeros(n_obs)
-            if angular_velocities is None
-            else np.asarray(angular_velocities, float).reshape(-1)
-        )
+        vel, om = _obstacle_motion(velocities, angular_velocities, n_obs)
         uz = (vel[:, 0] + 1j * vel[:, 1]) + 1j * om * d
         if config.obstacle_velocity_decay:
             uz = uz * np.exp(-(np.maximum(gamma, 1.0) - 1.0))
