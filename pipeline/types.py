@@ -24,6 +24,8 @@ __all__ = [
     "WORLD_BOUND_M",
     "WORLD_RANGE",
     "RobotLimits",
+    "Footprint",
+    "QOLO_FOOTPRINT",
     "Scan",
     "RobotState",
     "PeopleDetections",
@@ -117,6 +119,28 @@ DEADLINE_CLOCKS = ("model", "wall")
 WORLD_BOUND_M = 1.0e4
 #: :data:`WORLD_BOUND_M` as a configuration range (the ``"range"`` metadata of a coordinate field).
 WORLD_RANGE = f"[-{WORLD_BOUND_M:g}, {WORLD_BOUND_M:g}]"
+
+
+@dataclass(frozen=True)
+class Footprint:
+    """The robot's outline in the plane: a capsule whose axis runs along the robot's x axis from
+    ``front_x_m`` to ``rear_x_m`` (metres from the reference point between the wheels), radius
+    ``radius_m``.  Qolo's is :data:`QOLO_FOOTPRINT`, the one definition the MJCF's footprint geom,
+    the metrics and the speed governor share."""
+
+    front_x_m: float
+    rear_x_m: float
+    radius_m: float
+
+    def segment(self, pose) -> np.ndarray:
+        """The axis in the world, rows (front, rear) (2, 2), for a pose (x, y, θ)."""
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        xs = np.array([self.front_x_m, self.rear_x_m])
+        return np.stack([pose[0] + c * xs, pose[1] + s * xs], axis=1)
+
+
+#: Qolo: 0.8 m wide, 1.35 m long (0.45 m ahead of the wheel axle, 0.9 m behind it).
+QOLO_FOOTPRINT = Footprint(front_x_m=0.05, rear_x_m=-0.50, radius_m=0.40)
 
 
 @dataclass(frozen=True)

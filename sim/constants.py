@@ -2,6 +2,8 @@
 
 from pathlib import Path
 
+from pipeline.types import QOLO_FOOTPRINT
+
 #: A name that is one safe file-name component (scenario names, which name their run folder;
 #: replay dataset names, which name a data file; obstacle and pedestrian names, which name MuJoCo
 #: elements): ASCII letters, digits, ``.``, ``_``, ``-``, 1-64 characters, starting with a letter
@@ -36,9 +38,9 @@ FOLLOW_CAMERA = "follow"
 # Geometry (metres), the same numbers as in assets/qolo.xml.
 WHEEL_RADIUS_M = 0.152
 TRACK_M = 0.548
-FOOTPRINT_FRONT_X_M = 0.05
-FOOTPRINT_REAR_X_M = -0.50
-FOOTPRINT_RADIUS_M = 0.40
+FOOTPRINT_FRONT_X_M = QOLO_FOOTPRINT.front_x_m  # one definition: pipeline.types.QOLO_FOOTPRINT
+FOOTPRINT_REAR_X_M = QOLO_FOOTPRINT.rear_x_m
+FOOTPRINT_RADIUS_M = QOLO_FOOTPRINT.radius_m
 FOOTPRINT_Z_M = 0.55
 
 # Collision bits (see the header of assets/qolo.xml).

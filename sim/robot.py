@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from pipeline.types import RobotState, clip_scalar
+from pipeline.types import QOLO_FOOTPRINT, RobotState, clip_scalar
 from sim import constants as C
 from sim.config import NoiseConfig, RobotSpec
 
@@ -38,14 +38,10 @@ def unicycle_from_wheels(omega_l: float, omega_r: float) -> tuple:
 
 
 def footprint_segment(pose) -> np.ndarray:
-    """The footprint capsule's axis in the world, rows (front, rear) (2, 2), for a pose (x, y, θ).
-
-    The capsule's radius is ``constants.FOOTPRINT_RADIUS_M``; metrics and crowd models use this one
-    definition of Qolo's outline.
-    """
-    c, s = np.cos(pose[2]), np.sin(pose[2])
-    xs = np.array([C.FOOTPRINT_FRONT_X_M, C.FOOTPRINT_REAR_X_M])
-    return np.stack([pose[0] + c * xs, pose[1] + s * xs], axis=1)
+    """The footprint capsule's axis in the world, rows (front, rear) (2, 2), for a pose (x, y, θ)
+    (:data:`pipeline.types.QOLO_FOOTPRINT`, whose radius is ``constants.FOOTPRINT_RADIUS_M``);
+    metrics and crowd models use this one definition of Qolo's outline."""
+    return QOLO_FOOTPRINT.segment(pose)
 
 
 def yaw_from_quat(q: np.ndarray) -> float:

@@ -25,7 +25,7 @@ import logging
 import time
 from collections import deque
 from dataclasses import dataclass
-from typing import Deque, Optional, Tuple
+from typing import Callable, Deque, Optional, Tuple
 
 import numpy as np
 
@@ -72,6 +72,10 @@ def rate_limit(
     return v, w
 
 
+#: (state, v, ω) → the (v, ω) to command instead.
+CommandFilter = Callable[[RobotState, float, float], Tuple[float, float]]
+
+
 class GuardedController:
     """Base class: subclasses implement :meth:`_solve` (and optionally the reset/failure hooks)."""
 
@@ -82,6 +86,9 @@ class GuardedController:
         self.limits = config.limits
         self.dt_s = config.dt_s
         self._pending: Deque[Tuple[str, float]] = deque()
+        #: Optional safety filter on a successful solve's (v, ω), applied before the rate limits
+        #: (a policy's speed governor, :mod:`pipeline.policy.governor`).
+        self.command_filter: Optional[CommandFilter] = None
         self.reset()
 
     # ------------------------------------------------------------------ public API
@@ -171,7 +178,10 @@ class GuardedController:
                     f"deadline {self.config.deadline_ms:.2f} ms"
                 )
         if not reason and raw is not None:  # (raw is None only with a reason)
-            v, w = rate_limit(raw.v_mps, raw.omega_radps, prev, self.dt_s, self.limits)
+            v, w = raw.v_mps, raw.omega_radps
+            if self.command_filter is not None:
+                v, w = self.command_filter(state, v, w)
+            v, w = rate_limit(v, w, prev, self.dt_s, self.limits)
             self._plan_states = raw.horizon_states
             self._plan_inputs = raw.horizon_inputs
             self._plan_age = 0

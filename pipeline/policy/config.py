@@ -16,6 +16,7 @@ import numpy as np
 
 __all__ = [
     "TrackerConfig",
+    "DsMpcPolicyConfig",
     "OrcaPolicyConfig",
     "SocialForcePolicyConfig",
     "DwaConfig",
@@ -236,11 +237,40 @@ class DwaConfig:
 
 
 @dataclass(frozen=True)
+class DsMpcPolicyConfig:
+    """The thesis stack's optional footprint speed governor (ours; the thesis has none).
+
+    With ``speed_governor`` on, each command (v, ω) of the controller is scaled by the largest
+    s ∈ [0, 1] that keeps every point of the robot's real outline approaching every obstacle at
+    most ``closing_rate_per_s`` times the gap between the outline and the obstacle: a first-order
+    control-barrier condition on the footprint that keeps the path's curvature
+    (:mod:`pipeline.policy.governor`)."""
+
+    speed_governor: bool = field(
+        default=False,
+        metadata={
+            "doc": "scale each command so the footprint approaches no one faster than α·gap (ours)"
+        },
+    )
+    closing_rate_per_s: float = field(
+        default=1.0,  # 0.5: as few contacts, goal at 0.15 people/m² in 3 of 5 seeds (1.0: 5)
+        metadata={
+            "range": "(0, 100]",
+            "doc": "α of the governor: allowed approach speed / gap (1/s)",
+        },
+    )
+
+    def __post_init__(self) -> None:
+        _check_positive(self, "closing_rate_per_s")
+
+
+@dataclass(frozen=True)
 class PoliciesConfig:
     """Parameters of each policy ``pipeline.policy`` can select (the thesis stack's are
     ``pipeline.planning`` and ``pipeline.control``)."""
 
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
+    ds_mpc: DsMpcPolicyConfig = field(default_factory=DsMpcPolicyConfig)
     orca: OrcaPolicyConfig = field(default_factory=OrcaPolicyConfig)
     social_force: SocialForcePolicyConfig = field(default_factory=SocialForcePolicyConfig)
     dwa: DwaConfig = field(default_factory=DwaConfig)

@@ -43,9 +43,9 @@ CASES = {
     "thesis_ch8_detected_target_test2": dict(collisions=0, mean=1.6, p95=2.5, jerk=61.0),
     # measured: goal 31.9-33.3 s (mean 32.5), jerk 15-28
     "crowd_corridor": dict(collisions=0, jerk=61.0, goal_by_s=40.0),
-    # measured: goal 20.4-27.9 s, jerk 21-57; seed 1 makes 2 contacts, both at fault (the robot
-    # drives into a crosser): a known weakness of the stack in crowds, gated at what it does now
-    "crowd_density_0.15": dict(collisions=2, jerk=61.0, goal_by_s=30.0),
+    # with the footprint speed governor the scenario turns on (without it seed 1 made 2 contacts,
+    # both at fault: the robot drove into a crosser)
+    "crowd_density_0.15": dict(collisions=0, jerk=61.0, goal_by_s=30.0),
     # measured: mean 0.53-0.57, p95 1.80-1.81, jerk 51-60, min clearance 0.015-0.29 m
     "demo_crowd_follow": dict(collisions=0, mean=0.8, p95=2.4, jerk=61.0),
 }

@@ -14,10 +14,12 @@ from pipeline.control.unicycle import UnicycleSim
 from pipeline.perception.enlargement import enlarge_obstacles
 from pipeline.planning import DSPlanner, PlannerConfig
 from pipeline.policy import POLICIES, PoliciesConfig, make_policy
-from pipeline.policy.common import capsules
+from pipeline.policy.common import Capsules, capsules
+from pipeline.policy.config import DsMpcPolicyConfig
+from pipeline.policy.governor import footprint_speed_scale
 from pipeline.policy.dwa import dynamic_window
 from pipeline.stack import Stack, StackConfig
-from pipeline.types import Obstacles, RobotState, Target
+from pipeline.types import QOLO_FOOTPRINT, Obstacles, RobotState, Target
 
 GOAL = np.array([5.0, 0.0])
 PERSON_R = 0.25
@@ -184,3 +186,70 @@ def test_baseline_solver_failure_gives_the_guards_fallback(name):
     assert cmd.status.value in ("fallback", "brake")
     assert np.isfinite(cmd.v_mps) and abs(cmd.v_mps) < 0.4  # braking from 0.4 m/s
     assert info.timings.control_ms >= 0.0
+
+
+# ------------------------------------------------------------------ the ds_mpc speed governor
+def _one_capsule(center, radius, velocity=(0.0, 0.0)):
+    c = np.array([center], float)
+    return Capsules(c, c.copy(), np.array([radius]), np.array([velocity], float), np.array([True]))
+
+
+FP = QOLO_FOOTPRINT  # front 0.05 m ahead of the axle, rear 0.5 m behind it, radius 0.4 m
+
+
+def test_governor_keeps_the_footprints_approach_speed_below_alpha_times_the_gap():
+    pose = np.zeros(3)
+    # a person of radius 0.25 whose centre is 1.0 m ahead: gap 1.0 − 0.05 − 0.4 − 0.25 = 0.3 m
+    caps = _one_capsule((1.0, 0.0), 0.75)
+    s, h = footprint_speed_scale(pose, 0.5, 0.0, caps, np.array([0.25]), FP, 0.5)
+    assert h == pytest.approx(0.3)
+    assert s * 0.5 == pytest.approx(0.5 * 0.3)  # approach speed = α h
+    # moving away or standing still: no bound; far away: no bound
+    assert footprint_speed_scale(pose, -0.5, 0.0, caps, np.array([0.25]), FP, 0.5)[0] == 1.0
+    assert footprint_speed_scale(pose, 0.0, 0.0, caps, np.array([0.25]), FP, 0.5)[0] == 1.0
+    far = _one_capsule((6.0, 0.0), 0.75)
+    assert footprint_speed_scale(pose, 0.5, 0.0, far, np.array([0.25]), FP, 0.5)[0] == 1.0
+    # touching while approaching: stop
+    touching = _one_capsule((0.65, 0.0), 0.75)
+    assert footprint_speed_scale(pose, 0.5, 0.0, touching, np.array([0.25]), FP, 0.5)[0] == 0.0
+
+
+def test_governor_slows_a_turn_on_the_spot_that_swings_the_rear_into_a_person():
+    # a person beside Qolo's rear (0.5 m behind the axle, 0.8 m to the left): turning clockwise
+    # (ω < 0) swings the rear towards them at ≈ 0.5 |ω|; a disc robot would not approach at all
+    pose = np.zeros(3)
+    caps = _one_capsule((-0.5, 0.8), 0.75)  # gap 0.8 − 0.4 − 0.25 = 0.15 m
+    s_cw, h = footprint_speed_scale(pose, 0.0, -1.0, caps, np.array([0.25]), FP, 0.5)
+    assert h == pytest.approx(0.15)
+    assert s_cw * 0.5 == pytest.approx(0.5 * 0.15)  # |ω| s · 0.5 m lever = α h
+    assert footprint_speed_scale(pose, 0.0, 1.0, caps, np.array([0.25]), FP, 0.5)[0] == 1.0
+
+
+def test_governor_ignores_the_persons_own_motion():
+    # the robot's approach speed is what the at-fault rule judges: a person walking at the robot
+    # changes nothing (their velocity is not an input), so a robot moving away is never stopped
+    walking = _one_capsule((1.0, 0.0), 0.75, velocity=(-1.0, 0.0))
+    assert footprint_speed_scale(np.zeros(3), -0.5, 0.0, walking, np.array([0.25]), FP, 0.5)[0] == 1.0
+
+
+def test_governed_ds_mpc_slows_before_a_standing_person_and_never_touches_them():
+    planning = PlannerConfig(attractor="goal")
+    governed = PoliciesConfig(ds_mpc=DsMpcPolicyConfig(speed_governor=True, closing_rate_per_s=0.5))
+    policy = make_policy("ds_mpc", governed, planning, ControlConfig())
+    planner = DSPlanner(planning)
+    person = _person(x=2.5, y=0.0)  # dead ahead on the line to the goal
+    sim = UnicycleSim(pose=(0.0, 0.0, 0.0), dt_s=DT)
+    scales, gaps = [], []
+    for k in range(int(20.0 / DT)):
+        t = k * DT
+        state = RobotState(t, sim.pose, sim.twist)
+        plan = planner.step(state, person, None, GOAL, t)
+        cmd = policy.control(state, policy.plan(state, plan, person, None, t), person, None, t)
+        sim.apply(cmd.v_mps, cmd.omega_radps)
+        scales.append(policy.last_speed_scale)
+        seg = QOLO_FOOTPRINT.segment(sim.pose)
+        ab = seg[1] - seg[0]
+        tt = np.clip(((np.array([2.5, 0.0]) - seg[0]) @ ab) / (ab @ ab), 0.0, 1.0)
+        gaps.append(np.hypot(*(np.array([2.5, 0.0]) - seg[0] - tt * ab)) - 0.4 - PERSON_R)
+    assert min(scales) < 1.0  # it did slow down
+    assert min(gaps) > 0.0  # and the real outline never touched the person
