@@ -378,23 +378,28 @@ def _distinct_results(groups: Sequence[Mapping[str, Any]], metrics: Sequence[str
     return len(seen)
 
 
-def _grouped_bars(ax, groups, metric: str, scenarios, key: str, values) -> None:
-    """Mean ± 95 % CI of ``metric``: one cluster per scenario, one bar (colour) per parameter value."""
-    width = 0.8 / max(1, len(values))
-    for j, val in enumerate(values):
+def _series_label(g: Mapping[str, Any], keys: Sequence[str]) -> str:
+    """:func:`_label` of the keys this group sets (a case that leaves a key unset shows without it)."""
+    return _label(g, [k for k in keys if g.get(k) is not None]) or "(defaults)"
+
+
+def _grouped_bars(ax, groups, metric: str, scenarios, keys: Sequence[str], series) -> None:
+    """Mean ± 95 % CI of ``metric``: one cluster per scenario, one bar (colour) per combination of
+    the other varying parameters ``keys`` (``series``: their labels, in order)."""
+    width = 0.8 / max(1, len(series))
+    for j, name in enumerate(series):
         mean, ci = [], []
         for sc in scenarios:
-            g = next((g for g in groups if g["scenario"] == sc
-                      and json.dumps(g.get(key), default=str) == val), {})
+            g = next((g for g in groups if g["scenario"] == sc and _series_label(g, keys) == name),
+                     {})
             mean.append(g.get(f"{metric}.mean", math.nan))
             ci.append(g.get(f"{metric}.ci95", math.nan))
-        x = np.arange(len(scenarios)) + (j - (len(values) - 1) / 2) * width
+        x = np.arange(len(scenarios)) + (j - (len(series) - 1) / 2) * width
         c = np.asarray(ci, float)
         ax.bar(x, np.asarray(mean, float), width, yerr=np.where(np.isfinite(c), c, 0.0), capsize=2,
-               label=json.loads(val) if val.startswith('"') else val)
+               label=name)
     ax.set_xticks(np.arange(len(scenarios)))
     ax.set_xticklabels(scenarios, rotation=30, ha="right", fontsize=6)
-    ax.legend(fontsize=6, title=key[6:].split(".")[-1], title_fontsize=6)
 
 
 def plot_summary(agg: Aggregate, terms, path: Path, title: str) -> Path:
@@ -415,11 +420,12 @@ def plot_summary(agg: Aggregate, terms, path: Path, title: str) -> Path:
     flat = list(axes.ravel())
     varying = _varying(groups)
     labels = [_label(g, varying) for g in groups]
-    series = None  # (scenarios, parameter key, its values): bars grouped by scenario
-    if len(varying) == 2 and "scenario" in varying:
-        key = next(k for k in varying if k != "scenario")
-        series = (list(dict.fromkeys(g["scenario"] for g in groups)), key,
-                  list(dict.fromkeys(json.dumps(g.get(key), default=str) for g in groups)))
+    series = None  # (scenarios, the other varying keys, their combinations): bars by scenario
+    others = [k for k in varying if k != "scenario"]
+    if "scenario" in varying and others:
+        combos = list(dict.fromkeys(_series_label(g, others) for g in groups))
+        if len(combos) <= 8:  # more bars per cluster than that are unreadable: one bar per group
+            series = (list(dict.fromkeys(g["scenario"] for g in groups)), others, combos)
     for ax, m in zip(flat, metrics):
         mean = np.array([g.get(f"{m}.mean", math.nan) for g in groups], float)
         if many:
@@ -458,8 +464,12 @@ def plot_summary(agg: Aggregate, terms, path: Path, title: str) -> Path:
         ax.set_title(f"{kx} vs {ky}", fontsize=9)
     for ax in flat[n_pan:]:
         ax.axis("off")
+    if series is not None:  # one legend for every panel: the same colours throughout
+        handles, names = flat[0].get_legend_handles_labels()
+        fig.legend(handles, names, loc="upper center", ncol=min(len(names), 5), fontsize=8,
+                   bbox_to_anchor=(0.5, 1.0 - 0.35 / fig.get_figheight()))
     fig.suptitle(f"sweep {title}: group means ± 95 % CI", fontsize=10)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 1.0 - (0.8 if series is not None else 0.0) / fig.get_figheight()))
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110)
     plt.close(fig)
