@@ -35,3 +35,29 @@ def test_policy_runs_the_corridor_crowd_to_the_end(name, tmp_path):
     assert np.all(np.abs(cmd[:, 1]) <= lim.omega_max_radps + 1e-9)
     # it drove (not frozen by the counter-flow): at least 1.5 m of path in 8 s
     assert m["motion"]["path_length_m"] > 1.5, m["motion"]
+
+
+def _dense(governor: bool, seed: int, tmp_path):
+    data = tomllib.loads(list_scenarios()["crowd_density_0.65"].read_text())
+    data["duration_s"] = 20.0
+    data["pipeline"]["deadline_ms"] = 1.0e4
+    data["pipeline"]["policies"] = {"ds_mpc": {"speed_governor": governor}}
+    sc = parse_scenario(data, "crowd_density_0.65")
+    out = tmp_path / f"{governor}-{seed}"
+    return run_episode(sc, seed=seed, out_dir=out, rerun=False).metrics
+
+
+def test_footprint_governor_removes_the_thesis_stacks_at_fault_contacts_in_a_dense_crowd(tmp_path):
+    # measured (20 s, seeds 0-2): without it 10 / 20 / 11 contacts, 9 / 16 / 10 at fault; with it
+    # 1 / 1 / 0 contacts, none at fault, 4.1-5.7 m of path (baselines sweep, 10 seeds x 40 s:
+    # 24.7 -> 0.2 at-fault contacts per run)
+    seeds = (0, 1, 2)
+    off = [_dense(False, s, tmp_path) for s in seeds]
+    on = [_dense(True, s, tmp_path) for s in seeds]
+    off_fault = sum(m["collisions_at_fault"] for m in off)
+    on_fault = sum(m["collisions_at_fault"] for m in on)
+    assert off_fault >= 15, [m["collisions_at_fault"] for m in off]  # the weakness it addresses
+    assert on_fault <= 2, [m["collisions_at_fault"] for m in on]
+    assert all(m["solver_failures"] == 0 for m in on)
+    # it still moves through the crowd (not frozen in place): ≥ 2 m of path in 20 s on each seed
+    assert all(m["motion"]["path_length_m"] >= 2.0 for m in on), [m["motion"] for m in on]
