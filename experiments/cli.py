@@ -54,7 +54,7 @@ def _load(args: argparse.Namespace):
     from experiments.schema import parse_assignment
 
     path = resolve_scenario(args.scenario)
-    overrides = [parse_assignment(a, f"{path}: --set") for a in (args.set or ())]
+    overrides = [parse_assignment(a, f"{path}: --set") for a in (getattr(args, "set", None) or ())]
     if getattr(args, "seed", None) is not None:  # --seed is the key `seed`, validated like it
         overrides.append(("seed", args.seed))
     return load_scenario(path, overrides)
@@ -160,9 +160,10 @@ def _count(text: str) -> int:
 def cmd_view(args: argparse.Namespace) -> int:
     from experiments.viewer import ViewerOptions, run_viewer
 
-    opts = ViewerOptions(seed=args.seed, speed=args.speed, paused=args.paused,
+    scenario = _load(args)  # --seed validated as the key `seed`, like `qolo run`'s
+    opts = ViewerOptions(seed=scenario.seed, speed=args.speed, paused=args.paused,
                          max_steps=args.max_steps, crowd_count=args.crowd_count)
-    run_viewer(args.scenario, opts, on_event=lambda line: print(f"qolo view: {line}", flush=True))
+    run_viewer(scenario, opts, on_event=lambda line: print(f"qolo view: {line}", flush=True))
     return 0
 
 

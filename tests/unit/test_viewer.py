@@ -53,6 +53,10 @@ def test_view_bad_input_exits_2(capsys):
     assert exc.value.code == 2
     assert main(["view", "thesis_ch6_static_ellipses", "--crowd-count", "3"]) == 2
     assert "--crowd-count" in capsys.readouterr().err
+    # --seed is the key `seed`, refused as `qolo run` refuses it (before any window opens)
+    assert main(["view", "demo_crowd_follow", "--seed", "-1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "seed" in err and ">= 0" in err, err
 
 
 def _start_xvfb():
