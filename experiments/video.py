@@ -76,10 +76,14 @@ class VideoComposer:
         self.dt_s = float(dt_s)
         size3d, sizemap = panel_sizes(config)
         self.renderer = None
-        # One worker thread owns the GL context and draws, composes and encodes a frame while the
-        # simulation goes on (MuJoCo's rendering releases the GIL); at most one frame in flight.
+        # A two-stage pipeline beside the simulation: one thread owns the GL context and draws the
+        # 3-D panel (MuJoCo's rendering releases the GIL), a second one draws the map and the HUD
+        # and feeds the encoder, so frame k is composed while frame k + 1 is drawn.  At most one
+        # frame in each stage: memory stays bounded.
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="qolo-video")
+        self._post = ThreadPoolExecutor(max_workers=1, thread_name_prefix="qolo-video-compose")
         self._pending: Optional[Future] = None
+        self._post_pending: Optional[Future] = None
         if size3d is not None:
             from sim.render import Renderer
 
@@ -87,6 +91,7 @@ class VideoComposer:
                 self.renderer = self._pool.submit(Renderer, model, config, size3d).result()
             except BaseException:
                 self._pool.shutdown()
+                self._post.shutdown()
                 raise
         self.map = MapView(*sizemap, config.map_span_m, obstacles) if sizemap else None
         self._size3d = size3d
@@ -122,7 +127,10 @@ class VideoComposer:
                                     field_vectors=self._field[1])
         self._wait()  # the scene is reused: the previous frame must be drawn first
         self._prepare(data, state)
-        self._pending = self._pool.submit(self._finish, state, n)
+        drawn = self._pool.submit(self._draw3d) if self.renderer is not None else None
+        self._pending = drawn
+        self._wait_post()  # the previous frame composed and handed to the encoder
+        self._post_pending = self._post.submit(self._finish, state, n, drawn)
         self._next += n
 
     def _wait(self) -> None:
@@ -130,24 +138,34 @@ class VideoComposer:
             pending, self._pending = self._pending, None
             pending.result()  # re-raises a failure of the worker
 
+    def _wait_post(self) -> None:
+        if self._post_pending is not None:
+            pending, self._post_pending = self._post_pending, None
+            pending.result()
+
     def _prepare(self, data: Any, state: FrameState) -> None:
         if self.renderer is not None:
             self.renderer.prepare(data, points=state.scan_points, circles=state.enlarged, path=state.horizon)
             vis = self.renderer.last_visibility
             self.frames_robot_visible += int(vis is not None and vis.visible)
 
-    def _finish(self, state: FrameState, repeat: int) -> None:
-        frame = self._compose_prepared(state)
+    def _draw3d(self) -> np.ndarray:
+        """The prepared 3-D panel, copied (the renderer reuses its buffer); in the GL thread."""
+        return np.array(self.renderer.draw(), copy=True)
+
+    def _finish(self, state: FrameState, repeat: int, drawn: Optional[Future]) -> None:
+        frame = self._compose(state, None if drawn is None else drawn.result())
         self.stream.add(frame, repeat=repeat)
 
-    def _compose_prepared(self, state: FrameState) -> np.ndarray:
-        parts = []
-        if self.renderer is not None:
-            parts.append(self.renderer.draw())
+    def _compose(self, state: FrameState, panel3d: Optional[np.ndarray]) -> np.ndarray:
+        parts = [] if panel3d is None else [panel3d]
         if self.map is not None:
             parts.append(self.map.draw(state))
-        # A frame of our own (the renderer reuses its buffer), which the HUD then draws on.
-        frame = np.array(parts[0], copy=True) if len(parts) == 1 else np.concatenate(parts, axis=1)
+        # A frame of our own (the map view reuses its buffer), which the HUD then draws on.
+        if len(parts) > 1:
+            frame = np.concatenate(parts, axis=1)
+        else:
+            frame = parts[0] if panel3d is not None else np.array(parts[0], copy=True)
         if self.config.hud:
             self._hud(frame, state)
         self.frames_rendered += 1
@@ -157,8 +175,10 @@ class VideoComposer:
     def compose(self, data: Any, state: FrameState) -> np.ndarray:
         """One composite frame (H, W, 3) uint8 of ``state`` (``data``: the MuJoCo state)."""
         self._wait()
+        self._wait_post()
         self._prepare(data, state)
-        return self._pool.submit(self._compose_prepared, state).result()
+        panel = self._pool.submit(self._draw3d).result() if self.renderer is not None else None
+        return self._compose(state, panel)
 
     def _hud(self, frame: np.ndarray, state: FrameState) -> None:
         """Draw the HUD on ``frame`` (in place)."""
@@ -203,6 +223,7 @@ class VideoComposer:
     def close(self) -> Optional[Path]:
         try:
             self._wait()
+            self._wait_post()
         except BaseException:
             self.abort()
             raise
@@ -212,6 +233,7 @@ class VideoComposer:
     def abort(self) -> None:
         try:
             self._wait()
+            self._wait_post()
         except Exception:  # aborting anyway: the partial file is removed below
             log.debug("video worker failed while aborting", exc_info=True)
         self._release()
@@ -222,6 +244,7 @@ class VideoComposer:
             self._pool.submit(self.renderer.close).result()  # in the thread owning the context
             self.renderer = None
         self._pool.shutdown()
+        self._post.shutdown()
 
 
 def open_video(model: Any, config: RenderConfig, path: Path, dt_s: float,

@@ -266,20 +266,10 @@ class Renderer:
         if self.config.overlays:
             if points is not None and len(points):
                 _add_markers(scn, points[:: max(1, len(points) // 400)], 0.03, [1, 0.1, 0.1, 1], z)
-            if circles is not None:
-                ang = np.linspace(0, 2 * np.pi, 24)
-                unit = np.stack([np.cos(ang), np.sin(ang)], 1)
-                for c in np.asarray(circles).reshape(-1, 3):
-                    _add_polyline(scn, c[:2] + c[2] * unit, [0.2, 0.4, 1, 1], z)
+            if circles is not None and len(circles):
+                _add_rings(scn, np.asarray(circles, float).reshape(-1, 3), [0.2, 0.4, 1, 1], z)
             if path is not None and len(path) > 1:
-                _add_connectors(
-                    scn,
-                    np.asarray(path)[:, :2],
-                    [0.1, 0.85, 0.1, 1],
-                    z + 0.02,
-                    mujoco.mjtGeom.mjGEOM_LINE,
-                    5.0,
-                )
+                _add_connectors(scn, np.asarray(path)[:, :2], [0.1, 0.85, 0.1, 1], z + 0.02, 5.0)
 
     def draw(self) -> np.ndarray:
         """Rasterise the prepared scene (GL: in the thread that created this renderer)."""
@@ -289,73 +279,70 @@ class Renderer:
         self._r.close()
 
 
+_LINE = mujoco.mjtGeom.mjGEOM_LINE
+_ZERO3 = np.zeros(3)
+_EYE9 = np.eye(3).ravel()
+
+
+def _add_lines(
+    scn, a: np.ndarray, b: np.ndarray, rgba: Sequence[float] | np.ndarray, width: float
+) -> None:
+    """Line geoms from ``a`` to ``b`` (N, 3), in order, while the scene has room; segments with a
+    non-finite or coinciding end are skipped.  The checks are vectorised and the constant
+    arguments shared, so each geom costs two MuJoCo calls (this runs once per video frame)."""
+    a = np.asarray(a, float).reshape(-1, 3)
+    b = np.asarray(b, float).reshape(-1, 3)
+    ok = np.isfinite(a).all(axis=1) & np.isfinite(b).all(axis=1)
+    ok &= ~np.isclose(a[:, :2], b[:, :2]).all(axis=1)
+    col = np.asarray(rgba, np.float32)
+    for i in np.flatnonzero(ok):
+        if scn.ngeom >= scn.maxgeom:
+            return
+        g = scn.geoms[scn.ngeom]
+        mujoco.mjv_initGeom(g, _LINE, _ZERO3, _ZERO3, _EYE9, col)
+        mujoco.mjv_connector(g, _LINE, width, a[i], b[i])
+        scn.ngeom += 1
+
+
 def _add_markers(scn, pts: np.ndarray, size: float, rgba: Sequence[float], z: float) -> None:
     """Dots of about 2·``size`` as short 4-px lines: llvmpipe draws a line for a fraction of a
     shaded box's cost (every geom is one draw call with its own lighting)."""
-    col = np.asarray(rgba, np.float32)
-    for p in pts:
-        if scn.ngeom >= scn.maxgeom:
-            return
-        if not np.all(np.isfinite(p)):
-            continue
-        g = scn.geoms[scn.ngeom]
-        mujoco.mjv_initGeom(
-            g, mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3), np.eye(3).ravel(), col
-        )
-        mujoco.mjv_connector(
-            g,
-            mujoco.mjtGeom.mjGEOM_LINE,
-            4.0,
-            np.array([p[0] - size, p[1], z]),
-            np.array([p[0] + size, p[1], z]),
-        )
-        scn.ngeom += 1
+    p = np.asarray(pts, float).reshape(-1, 2)
+    zs = np.full((len(p), 1), z)
+    left = np.hstack([p - [size, 0.0], zs])
+    right = np.hstack([p + [size, 0.0], zs])
+    _add_lines(scn, left, right, rgba, 4.0)
 
 
 def _add_grid(scn, centre: np.ndarray, half: int) -> None:
     """1 m grid lines on the floor, ``half`` metres either side of ``centre``."""
     x0, y0 = np.floor(centre).astype(int)
-    lo, hi = -half, half
-    for k in range(lo, hi + 1):
-        for a, b in (
-            ((x0 + k, y0 + lo), (x0 + k, y0 + hi)),
-            ((x0 + lo, y0 + k), (x0 + hi, y0 + k)),
-        ):
-            if scn.ngeom >= scn.maxgeom:
-                return
-            g = scn.geoms[scn.ngeom]
-            mujoco.mjv_initGeom(
-                g,
-                mujoco.mjtGeom.mjGEOM_LINE,
-                np.zeros(3),
-                np.zeros(3),
-                np.eye(3).ravel(),
-                _GRID_RGBA,
-            )
-            mujoco.mjv_connector(
-                g,
-                mujoco.mjtGeom.mjGEOM_LINE,
-                1.5,
-                np.array([a[0], a[1], 0.002]),
-                np.array([b[0], b[1], 0.002]),
-            )
-            scn.ngeom += 1
+    k = np.arange(-half, half + 1)
+    n = len(k)
+    a = np.empty((2 * n, 3))
+    b = np.empty((2 * n, 3))
+    # interleaved as before: for each k the line x = x0 + k, then the line y = y0 + k
+    a[0::2] = np.column_stack([x0 + k, np.full(n, y0 - half), np.full(n, 0.002)])
+    b[0::2] = np.column_stack([x0 + k, np.full(n, y0 + half), np.full(n, 0.002)])
+    a[1::2] = np.column_stack([np.full(n, x0 - half), y0 + k, np.full(n, 0.002)])
+    b[1::2] = np.column_stack([np.full(n, x0 + half), y0 + k, np.full(n, 0.002)])
+    _add_lines(scn, a, b, _GRID_RGBA, 1.5)
 
 
-def _add_polyline(scn, pts: np.ndarray, rgba: Sequence[float], z: float) -> None:
-    _add_connectors(scn, pts, rgba, z, mujoco.mjtGeom.mjGEOM_LINE, 3.0)
+_RING = np.stack([np.cos(np.linspace(0, 2 * np.pi, 24)), np.sin(np.linspace(0, 2 * np.pi, 24))], 1)
 
 
-def _add_connectors(
-    scn, pts: np.ndarray, rgba: Sequence[float], z: float, kind, width: float
-) -> None:
-    col = np.asarray(rgba, np.float32)
-    for a, b in zip(pts[:-1], pts[1:]):
-        if scn.ngeom >= scn.maxgeom:
-            return
-        if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))) or np.allclose(a, b):
-            continue
-        g = scn.geoms[scn.ngeom]
-        mujoco.mjv_initGeom(g, kind, np.zeros(3), np.zeros(3), np.eye(3).ravel(), col)
-        mujoco.mjv_connector(g, kind, width, np.array([a[0], a[1], z]), np.array([b[0], b[1], z]))
-        scn.ngeom += 1
+def _add_rings(scn, circles: np.ndarray, rgba: Sequence[float], z: float) -> None:
+    """Each circle (K, 3: x, y, r) as a 23-segment ring of 3-px lines."""
+    pts = circles[:, None, :2] + circles[:, None, 2:3] * _RING[None]  # (K, 24, 2)
+    pts3 = np.concatenate([pts, np.full(pts.shape[:2] + (1,), z)], axis=2)
+    _add_lines(scn, pts3[:, :-1].reshape(-1, 3), pts3[:, 1:].reshape(-1, 3), rgba, 3.0)
+
+
+def _add_connectors(scn, pts: np.ndarray, rgba: Sequence[float], z: float, width: float) -> None:
+    """Consecutive points (N, 2) joined by line geoms of ``width`` px at height ``z``."""
+    p = np.asarray(pts, float).reshape(-1, 2)
+    if len(p) < 2:
+        return
+    p3 = np.hstack([p, np.full((len(p), 1), z)])
+    _add_lines(scn, p3[:-1], p3[1:], rgba, width)
