@@ -38,12 +38,21 @@ def footprint_speed_scale(
     footprint: Footprint,
     rate_per_s: float,
 ) -> Tuple[float, float]:
-    """(s, the smallest gap h_i in metres) for the command (v, ω); s = 1 when nothing bounds it.
+    """(s, the smallest gap h_i in metres) for the command (v, ω); s = 1 when nothing bounds it,
+    always finite in [0, 1].
 
     ``obstacle_radius`` (K,) is each capsule's radius without the planner's enlargement.
     """
     if len(caps) == 0 or not (np.all(np.isfinite(pose)) and np.isfinite(v_mps + omega_radps)):
         return 1.0, float("inf")
+    finite = (
+        np.isfinite(caps.a).all(axis=1)
+        & np.isfinite(caps.b).all(axis=1)
+        & np.isfinite(caps.radius)
+        & np.isfinite(obstacle_radius)
+    )
+    if not finite.all():  # perception sanitises obstacles; this is the last line: stop
+        return 0.0, float("nan")
     seg = footprint.segment(pose)
     fa, fb = seg[0][None], seg[1][None]
     # nearest points of the two segments: the obstacle axis point nearest the robot's reference

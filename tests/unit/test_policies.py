@@ -225,6 +225,14 @@ def test_governor_slows_a_turn_on_the_spot_that_swings_the_rear_into_a_person():
     assert footprint_speed_scale(pose, 0.0, 1.0, caps, np.array([0.25]), FP, 0.5)[0] == 1.0
 
 
+def test_governor_scale_is_finite_for_non_finite_obstacles():
+    for bad in (np.nan, np.inf):
+        caps = Capsules(np.array([[1.0, bad]]), np.array([[1.0, 0.0]]), np.array([bad]),
+                        np.zeros((1, 2)), np.array([True]))
+        s, _ = footprint_speed_scale(np.zeros(3), 0.5, 0.3, caps, np.array([bad]), FP, 1.0)
+        assert 0.0 <= s <= 1.0
+
+
 def test_governor_ignores_the_persons_own_motion():
     # the robot's approach speed is what the at-fault rule judges: a person walking at the robot
     # changes nothing (their velocity is not an input), so a robot moving away is never stopped
