@@ -329,7 +329,8 @@ def _add_grid(scn, centre: np.ndarray, half: int) -> None:
     _add_lines(scn, a, b, _GRID_RGBA, 1.5)
 
 
-_RING = np.stack([np.cos(np.linspace(0, 2 * np.pi, 24)), np.sin(np.linspace(0, 2 * np.pi, 24))], 1)
+_RING_ANGLES = np.linspace(0, 2 * np.pi, 24)
+_RING = np.stack([np.cos(_RING_ANGLES), np.sin(_RING_ANGLES)], 1)  # unit circle, closed
 
 
 def _add_rings(scn, circles: np.ndarray, rgba: Sequence[float], z: float) -> None:
