@@ -4,7 +4,8 @@
   domain, with a named ``Physics`` over the simulator's model); ``experiments.envs.dm.QoloEnv``
   is the same class under its dm_env name;
 - ``experiments.envs.gym.QoloGymEnv``: a ``gymnasium.Env``, registered as ``Qolo/Follow-v0``;
-- ``experiments.envs.core``: the shared episode logic and ``EnvConfig``;
+- ``experiments.envs.core``: the shared episode logic;
+- ``experiments.envs.options``: ``EnvConfig``, the options, and their validation;
 - ``experiments.envs.rewards``: the documented reward and terminations.
 
 Importing this package registers ``Qolo/Follow-v0`` with gymnasium when gymnasium is installed
@@ -17,11 +18,18 @@ an optional dependency (extra ``envs``); this package imports neither adapter at
 
 from __future__ import annotations
 
-from experiments.envs.core import ACTION_MODES, OBSERVATION_KEYS, EnvConfig, QoloCore
+from experiments.envs.core import QoloCore
+from experiments.envs.options import (
+    ACTION_MODES,
+    ACTION_SPACES,
+    OBSERVATION_KEYS,
+    EnvConfig,
+    make_config,
+)
 from experiments.envs.rewards import RewardConfig
 
-__all__ = ["EnvConfig", "RewardConfig", "QoloCore", "register_envs", "ENV_ID",
-           "OBSERVATION_KEYS", "ACTION_MODES"]
+__all__ = ["EnvConfig", "RewardConfig", "QoloCore", "register_envs", "make_config", "ENV_ID",
+           "OBSERVATION_KEYS", "ACTION_MODES", "ACTION_SPACES"]
 
 ENV_ID = "Qolo/Follow-v0"
 

@@ -4,10 +4,13 @@
 ``World``, people detector, pipeline stack, fault hooks and per-step measures), with the agent's
 action in place of the policy's command; per control step (20 Hz):
 
-1. the agent's action becomes a command (``direct``: the action *is* (v, ω); ``residual``: the
-   action is added to the pipeline's command computed on the current observation), clipped to the
-   robot's Table 6.1 limits (|v| ≤ 1.5 m/s, |ω| ≤ 3 rad/s by default); non-finite entries are 0;
-   with ``normalize_actions`` the action in [-1, 1]² is first mapped onto the bounds;
+1. the agent's action becomes a command.  With ``action_space="normalized"`` (the default) the
+   action lies in [-1, 1]² and is mapped linearly onto the physical bounds (−1 → the lower bound,
+   +1 → the upper); with ``"raw"`` it is given in those bounds.  The physical bounds are the
+   robot's Table 6.1 limits (v ∈ [v_min, v_max] = ±1.5 m/s, |ω| ≤ 3 rad/s by default) in
+   ``direct`` mode, where the action *is* (v, ω), and ± ``residual_scale`` in ``residual`` mode,
+   where the action is added to the pipeline's command computed on the current observation.  The
+   command is clipped to the robot's limits; non-finite entries are 0;
 2. the world advances one control period (physics ≈500 Hz, crowd 100 Hz);
 3. the next observation is sensed (``Episode.observe``: scans, the noisy pose estimate, people
    detections, faults), and the reward and terminations are computed from the step's measures
@@ -43,104 +46,34 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any, Dict, Optional, Tuple, Union
+from dataclasses import dataclass
+from typing import Any, Dict, Optional, Tuple
 
 import numpy as np
 
 from experiments.config import ScenarioConfig, load_scenario, resolve_scenario, with_overrides
-from experiments.envs.rewards import RewardConfig, RewardTracker, StepOutcome
+from experiments.envs.options import (
+    ACTION_MODES,
+    ACTION_SPACES,
+    OBSERVATION_KEYS,
+    EnvConfig,
+    make_config,
+)
+from experiments.envs.rewards import RewardTracker, StepOutcome
 from experiments.episode import Episode, Observation
 from experiments.wiring import GroundTruthView, build_policy
 from pipeline.types import Obstacles, RobotState
 from sim.world import World
 
 __all__ = ["EnvConfig", "QoloCore", "ArraySpec", "make_config", "load_env_scenario",
-           "OBSERVATION_KEYS", "ACTION_MODES"]
+           "OBSERVATION_KEYS", "ACTION_MODES", "ACTION_SPACES", "NO_FOLLOW_ERROR"]
+
+#: ``info["follow_error_m"]`` of a step without a following error (no target in the scenario, or
+#: the target absent): a negative distance instead of NaN, so that infos compare equal across
+#: identical episodes (gymnasium's checker) and the key is present, with one type, every step.
+NO_FOLLOW_ERROR = -1.0
 
 log = logging.getLogger(__name__)
-
-OBSERVATION_KEYS = ("lidar", "twist", "target", "obstacles", "ds_velocity", "pipeline_command",
-                    "goal")
-ACTION_MODES = ("direct", "residual")
-SOURCES = ("perception", "ground_truth")
-
-
-@dataclass(frozen=True)
-class EnvConfig:
-    """Configuration of a Qolo learning environment (frozen; every field has a default).
-
-    ``scenario``: a shipped scenario name, a path to a .toml file, or a ``ScenarioConfig``.
-    ``crowd_count`` overrides the scenario crowd's size; ``max_episode_s`` its duration.
-    ``residual_scale``: bounds (Δv m/s, Δω rad/s) of a residual action.  ``normalize_actions``:
-    the action space is [-1, 1]² and is mapped linearly onto those bounds (RL libraries prefer it).
-    ``position_bound_m`` / ``velocity_bound_mps``: observation bounds (values are clipped).
-    ``pipeline_seed``: seed of the stack (None: the scenario's seed).  ``run_pipeline`` runs the
-    stack every step even when no observation needs it (``info["pipeline_command"]`` is then the
-    pipeline's command; otherwise zeros).
-    ``render_width`` / ``render_height`` / ``render_camera`` override the scenario's ``[render]``.
-    """
-
-    scenario: Union[str, Path, ScenarioConfig] = "demo_crowd_follow"
-    action_mode: str = "direct"
-    observations: Tuple[str, ...] = ("lidar", "twist", "target", "obstacles", "ds_velocity")
-    target_source: str = "perception"
-    obstacle_source: str = "perception"
-    max_obstacles: int = 8
-    lidar_bins: Optional[int] = None
-    residual_scale: Tuple[float, float] = (0.5, 1.0)
-    crowd_count: Optional[int] = None
-    max_episode_s: Optional[float] = None
-    pipeline_seed: Optional[int] = None
-    deterministic_pipeline: bool = True
-    run_pipeline: bool = False
-    normalize_actions: bool = False
-    position_bound_m: float = 20.0
-    velocity_bound_mps: float = 5.0
-    rewards: RewardConfig = field(default_factory=RewardConfig)
-    render_width: Optional[int] = None
-    render_height: Optional[int] = None
-    render_camera: Optional[str] = None
-
-    def __post_init__(self) -> None:
-        if self.action_mode not in ACTION_MODES:
-            raise ValueError(f"action_mode: must be one of {ACTION_MODES}, got {self.action_mode!r}")
-        obs = tuple(self.observations)
-        object.__setattr__(self, "observations", obs)
-        bad = [k for k in obs if k not in OBSERVATION_KEYS]
-        if bad or not obs or len(set(obs)) != len(obs):
-            raise ValueError(f"observations: a non-empty list of distinct keys from {OBSERVATION_KEYS}")
-        if self.target_source not in SOURCES or self.obstacle_source not in SOURCES:
-            raise ValueError(f"target_source / obstacle_source: must be one of {SOURCES}")
-        if not 1 <= self.max_obstacles <= 256:
-            raise ValueError("max_obstacles: must be in [1, 256]")
-        if self.lidar_bins is not None and not 1 <= self.lidar_bins <= 8192:
-            raise ValueError("lidar_bins: must be None or in [1, 8192]")
-        if len(self.residual_scale) != 2 or min(self.residual_scale) <= 0:
-            raise ValueError("residual_scale: two values > 0 (m/s, rad/s)")
-        if self.crowd_count is not None and self.crowd_count < 0:
-            raise ValueError("crowd_count: must be >= 0")
-        if self.max_episode_s is not None and not self.max_episode_s > 0:
-            raise ValueError("max_episode_s: must be > 0 s")
-        if not (self.position_bound_m > 0 and self.velocity_bound_mps > 0):
-            raise ValueError("position_bound_m / velocity_bound_mps: must be > 0")
-
-
-def make_config(config: Optional[EnvConfig] = None, **overrides: Any) -> EnvConfig:
-    """``config`` (or the defaults) with ``overrides`` of its fields; ``rewards`` may be a dict."""
-    base = config if config is not None else EnvConfig()
-    if isinstance(overrides.get("rewards"), dict):
-        overrides["rewards"] = dataclasses.replace(base.rewards, **overrides["rewards"])
-    names = {f.name for f in dataclasses.fields(EnvConfig)}
-    unknown = sorted(set(overrides) - names)
-    if unknown:
-        raise TypeError(f"unknown environment option(s) {unknown}; options: {sorted(names)}")
-    for key in ("observations", "residual_scale"):
-        if key in overrides:
-            overrides[key] = tuple(overrides[key])
-    return dataclasses.replace(base, **overrides) if overrides else base
-
 
 @dataclass(frozen=True)
 class ArraySpec:
@@ -172,14 +105,12 @@ def load_env_scenario(config: EnvConfig) -> ScenarioConfig:
         over["duration_s"] = float(config.max_episode_s)
     if config.deterministic_pipeline:
         over["pipeline.deadline_ms"] = 1e9  # no wall-clock fallback: results independent of load
-    for key, v in (("width", config.render_width), ("height", config.render_height),
-                   ("camera", config.render_camera)):
-        if v is not None:
-            over[f"render.{key}"] = v
-    if over:
-        sc = with_overrides(sc, over, f"{sc.source} (environment overrides)")
-        if config.crowd_count is not None:  # a count replaces the file's density
-            sc = dataclasses.replace(sc, crowd=dataclasses.replace(sc.crowd, density_ppsm=None))
+    over["render.width"], over["render.height"] = config.render_width, config.render_height
+    if config.render_camera is not None:
+        over["render.camera"] = config.render_camera
+    sc = with_overrides(sc, over, f"{sc.source} (environment overrides)")
+    if config.crowd_count is not None:  # a count replaces the file's density
+        sc = dataclasses.replace(sc, crowd=dataclasses.replace(sc.crowd, density_ppsm=None))
     return sc
 
 
@@ -198,8 +129,8 @@ def _rot_to_robot(pose: np.ndarray, v: np.ndarray) -> np.ndarray:
 class QoloCore:
     """One environment instance: builds the stack once, a new seeded world every ``reset``."""
 
-    def __init__(self, config: EnvConfig = EnvConfig()) -> None:
-        self.config = config
+    def __init__(self, config: Optional[EnvConfig] = None) -> None:
+        self.config = config = make_config(config)  # validated however it was built
         self.scenario = load_env_scenario(config)
         sc = self.scenario
         self.dt_s = float(sc.sim.physics.control_dt_s)
@@ -266,12 +197,13 @@ class QoloCore:
         return specs
 
     def action_spec(self) -> ArraySpec:
-        """Bounds of the action: [-1, 1]² when ``normalize_actions``, else the physical ones."""
-        if self.config.normalize_actions:
+        """Bounds of the action: [-1, 1]² (``action_space="normalized"``) or the physical ones."""
+        if self.config.action_space == "normalized":
             return _spec((2,), -1.0, 1.0)
         return self.physical_action_spec()
 
     def physical_action_spec(self) -> ArraySpec:
+        """(v, ω) within the robot's limits (``direct``) or ± ``residual_scale`` (``residual``)."""
         if self.config.action_mode == "residual":
             dv, dw = self.config.residual_scale
             return _spec((2,), [-dv, -dw], [dv, dw])
@@ -308,7 +240,7 @@ class QoloCore:
             raise ValueError(f"action: expected shape (2,), got {np.shape(action)}")
         a = np.where(np.isfinite(a), a, 0.0)
         phys = self.physical_action_spec()
-        if self.config.normalize_actions:
+        if self.config.action_space == "normalized":
             a = phys.low + (np.clip(a, -1.0, 1.0) + 1.0) * 0.5 * (phys.high - phys.low)
         if self.config.action_mode == "residual":
             a = self._pipeline_cmd + np.clip(a, phys.low, phys.high)
@@ -364,11 +296,14 @@ class QoloCore:
         return obs, out.reward, out.terminated, truncated, info
 
     def step_info(self, out: Optional[StepOutcome]) -> Dict[str, Any]:
-        """Deterministic per-step info (no wall-clock timings), same keys every step."""
+        """Deterministic per-step info (no wall-clock timings), same keys and types every step,
+        never NaN: ``follow_error_m`` is :data:`NO_FOLLOW_ERROR` when there is no following error
+        (and at reset); ``min_clearance_m`` is ``inf`` without another pedestrian."""
         return {
             "pipeline_command": self._pipeline_cmd.copy(),
             "command": np.asarray(self._last_cmd, float).copy(),
-            "follow_error_m": float(out.follow_error_m) if out else float("nan"),
+            "follow_error_m": (float(out.follow_error_m) if out and np.isfinite(out.follow_error_m)
+                               else NO_FOLLOW_ERROR),
             "min_clearance_m": float(out.min_clearance_m) if out else float("inf"),
             "collisions": int(self._collisions),
             "goal_reached": bool(out.goal_reached) if out else False,

@@ -70,7 +70,7 @@ class QoloPhysics(dm_mujoco.Physics):
     _core: QoloCore
 
     @classmethod
-    def from_world(cls, core: QoloCore) -> "QoloPhysics":
+    def from_world(cls, core: QoloCore) -> QoloPhysics:
         """A physics over ``core.world`` (the core must have been reset)."""
         physics = cls(wrapper.MjData(core.world.data))
         physics._core = core
@@ -231,8 +231,8 @@ class QoloEnvironment(control.Environment):
 
     def __init__(self, config: Optional[EnvConfig] = None, seed: Optional[int] = None,
                  **overrides: Any) -> None:
-        self.config = make_config(config, **overrides)
-        self.core = QoloCore(self.config)
+        self.core = QoloCore(make_config(config, **overrides))
+        self.config = self.core.config
         task = QoloTask(self.core, random=seed)
         # A world to wrap before the first episode: the scenario's own seed (the first reset
         # replaces it with the episode's world).
@@ -267,7 +267,9 @@ def load(scenario: Any = "demo_crowd_follow", seed: Optional[int] = None,
          **options: Any) -> QoloEnvironment:
     """The Qolo environment of ``scenario`` (a shipped name, a .toml path or a ``ScenarioConfig``).
 
-    ``options`` are ``EnvConfig`` fields (``action_mode``, ``observations``, ``crowd_count``,
-    ``max_episode_s``, ``rewards={...}``, …); unknown names raise ``TypeError``.
+    ``options`` are ``EnvConfig`` fields (``action_mode``, ``action_space``, ``observations``,
+    ``crowd_count``, ``max_episode_s``, ``rewards={...}``, …), validated as the gymnasium
+    environment's are (``experiments.envs.options``): unknown names raise ``TypeError``, a bad
+    value a one-line ``ValueError`` naming the option.
     """
     return QoloEnvironment(seed=seed, scenario=scenario, **options)

@@ -1,26 +1,37 @@
 """Gymnasium adapter of the Qolo environment (``gymnasium.make("Qolo/Follow-v0", ...)``).
 
 Spaces: ``observation_space`` is a ``Dict`` of float32 ``Box`` es (keys and bounds in
-``experiments.envs.core``); ``action_space`` a float32 ``Box`` (2,): (v m/s, ω rad/s) within the
-robot's Table 6.1 limits, or a residual (Δv, Δω) within ``residual_scale`` in ``residual`` mode.
-The reward and terminations are documented in ``experiments.envs.rewards``.
+``experiments.envs.core``); ``action_space`` a float32 ``Box`` [-1, 1]², mapped linearly onto
+(v m/s, ω rad/s) within the robot's Table 6.1 limits, or onto a residual (Δv, Δω) within
+± ``residual_scale`` in ``residual`` mode (``action_space="raw"``: the Box is those physical
+bounds).  The reward and terminations are documented in ``experiments.envs.rewards``.
+
+``spec.max_episode_steps`` is the number of steps after which the environment truncates the
+episode itself (the scenario's duration, or ``max_episode_s``, over the 0.05 s control period),
+whether the environment was made by ``gymnasium.make`` or constructed directly; no
+``TimeLimit`` wrapper is needed.  ``info`` has the same keys and types every step and never holds
+NaN (``follow_error_m`` is ``experiments.envs.core.NO_FOLLOW_ERROR`` when undefined), so
+``gymnasium.utils.env_checker.check_env`` passes without a warning.
 
 Seeding follows gymnasium: ``reset(seed=s)`` seeds ``np_random`` and builds the world with seed
 ``s``; ``reset()`` without a seed draws the next episode seed from ``np_random`` (``options`` is
 accepted and ignored).  ``step()`` after a terminal step raises until ``reset()``; the vector
 envs' autoreset handles this.  ``render()``
-with ``render_mode="rgb_array"`` returns an RGB frame from the EGL renderer (set
-``MUJOCO_GL=egl`` before mujoco is imported).
+with ``render_mode="rgb_array"`` returns an RGB frame (``render_height`` × ``render_width``,
+360 × 640 by default) from the EGL renderer (set ``MUJOCO_GL=egl`` before mujoco is imported).
 """
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any, Dict, Optional, Tuple
 
 import gymnasium
 import numpy as np
 from gymnasium import spaces
+from gymnasium.envs.registration import EnvSpec
 
+from experiments.envs import ENV_ID
 from experiments.envs.core import ArraySpec, EnvConfig, QoloCore, make_config
 
 __all__ = ["QoloGymEnv", "make_config"]
@@ -34,19 +45,37 @@ class QoloGymEnv(gymnasium.Env):
     """Qolo following a target through a crowd (or reaching a goal), as a ``gymnasium.Env``."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
+    _spec: Optional[EnvSpec] = None
 
     def __init__(self, config: Optional[EnvConfig] = None, render_mode: Optional[str] = None,
                  **overrides: Any) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode: must be None or one of {self.metadata['render_modes']}")
-        self.config = make_config(config, **overrides)
+        self.core = QoloCore(make_config(config, **overrides))
+        self.config = self.core.config
         self.render_mode = render_mode
-        self.core = QoloCore(self.config)
+        # Until gymnasium.make replaces it: a spec that re-makes this environment.
+        kwargs: Dict[str, Any] = {"config": self.config}
+        if render_mode is not None:
+            kwargs["render_mode"] = render_mode
+        self._spec: Optional[EnvSpec] = EnvSpec(
+            id=ENV_ID, entry_point=f"{__name__}:{type(self).__name__}", kwargs=kwargs)
         self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.core.dt_s))}
         self.observation_space = spaces.Dict(
             {k: _box(s) for k, s in self.core.observation_specs().items()})
         self.action_space = _box(self.core.action_spec())
         self._needs_reset = True
+
+    @property
+    def spec(self) -> Optional[EnvSpec]:  # type: ignore[override]
+        """The environment's spec, with ``max_episode_steps`` = the steps of one episode."""
+        if self._spec is None:
+            return None
+        return dataclasses.replace(self._spec, max_episode_steps=self.core.max_steps)
+
+    @spec.setter
+    def spec(self, value: Optional[EnvSpec]) -> None:
+        self._spec = value
 
     def reset(self, *, seed: Optional[int] = None,
               options: Optional[Dict[str, Any]] = None) -> Tuple[Dict[str, np.ndarray], Dict[str, Any]]:

@@ -45,45 +45,47 @@ Truncation (``truncated``, discount 1): the episode reached its time limit (the 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Dict, Optional, Tuple
+from dataclasses import dataclass, field
+from typing import Any, Dict, Optional, Tuple
 
 import numpy as np
-
 from dm_control.utils.rewards import tolerance
 
 from experiments.metrics import StepMeasures
 
-__all__ = ["RewardConfig", "RewardTracker", "StepOutcome"]
+__all__ = ["RewardConfig", "RewardTracker", "StepOutcome", "WEIGHT_RANGE"]
+
+
+#: Bounds of a reward weight: finite, and small enough that no term can swamp the others into
+#: a float overflow over an episode (the default weights are 0.1 to 10).
+WEIGHT_RANGE = "[0, 1000]"
+
+
+def _weight(default: float) -> Any:
+    return field(default=default, metadata={"range": WEIGHT_RANGE})
 
 
 @dataclass(frozen=True)
 class RewardConfig:
-    """Weights and thresholds of the reward (see the module docstring for the formula)."""
+    """Weights and thresholds of the reward (see the module docstring for the formula).
 
-    w_band: float = 1.0
-    band_margin_m: float = 0.0
-    w_error: float = 0.5
-    error_clip_m: float = 5.0
-    w_progress: float = 1.0
-    w_goal: float = 10.0
-    w_collision: float = 5.0
-    w_discomfort: float = 0.1
-    w_smooth: float = 0.1
-    w_lost: float = 5.0
-    lost_error_m: float = 5.0
-    lost_patience_s: float = 2.0
+    The ranges in the field metadata are checked when an environment is built
+    (``experiments.envs.options.make_config``): weights finite in [0, 1000], distances finite.
+    """
+
+    w_band: float = _weight(1.0)
+    band_margin_m: float = field(default=0.0, metadata={"range": "[0, 100]"})
+    w_error: float = _weight(0.5)
+    error_clip_m: float = field(default=5.0, metadata={"range": "(0, 100]"})
+    w_progress: float = _weight(1.0)
+    w_goal: float = _weight(10.0)
+    w_collision: float = _weight(5.0)
+    w_discomfort: float = _weight(0.1)
+    w_smooth: float = _weight(0.1)
+    w_lost: float = _weight(5.0)
+    lost_error_m: float = field(default=5.0, metadata={"range": "(0, 100]"})
+    lost_patience_s: float = field(default=2.0, metadata={"range": "[0, 86400]"})
     terminate_on_collision: bool = False
-
-    def __post_init__(self) -> None:
-        for name in ("w_band", "w_error", "w_progress", "w_goal", "w_collision", "w_discomfort",
-                     "w_smooth", "w_lost", "lost_patience_s", "band_margin_m"):
-            if not getattr(self, name) >= 0:
-                raise ValueError(f"rewards.{name}: must be >= 0")
-        if not self.error_clip_m > 0:
-            raise ValueError("rewards.error_clip_m: must be > 0 m")
-        if not self.lost_error_m > 0:
-            raise ValueError("rewards.lost_error_m: must be > 0 m")
 
 
 @dataclass(frozen=True)

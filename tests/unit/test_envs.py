@@ -13,8 +13,8 @@ import warnings
 import numpy as np
 import pytest
 
-from experiments.envs import ENV_ID, EnvConfig, RewardConfig, register_envs
-from experiments.envs.core import QoloCore
+from experiments.envs import ENV_ID, EnvConfig, RewardConfig, make_config, register_envs
+from experiments.envs.core import NO_FOLLOW_ERROR, QoloCore
 
 try:  # dm_env's contract tests are a unittest mixin: the class exists only with dm-env installed
     from absl.testing import absltest
@@ -56,36 +56,94 @@ def test_registered_and_made_by_id(gymnasium):
     env.close()
 
 
-def test_gymnasium_check_env_direct(gymnasium):
-    from gymnasium.utils.env_checker import check_env
-
-    env = gymnasium.make(ENV_ID, max_episode_s=1.0, **CHEAP)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        check_env(env.unwrapped)
-    # the only advice gymnasium gives is to normalise the physical (v, ω) action box
-    others = [w for w in caught if "symmetric and normalized" not in str(w.message)]
-    assert not others, [str(w.message) for w in others]
+def test_spec_max_episode_steps_is_the_episode_length(gymnasium):
+    """0.5 s at the 20 Hz control rate: 10 steps, through make and direct construction, and the
+    environment truncates on exactly that step."""
+    made = gymnasium.make(ENV_ID, max_episode_s=0.5, observations=("twist",), **CHEAP)
+    assert made.spec.max_episode_steps == 10
+    assert made.unwrapped.spec.max_episode_steps == 10
+    made.close()
+    env = _gym(observations=("twist",))  # the scenario's own duration_s
+    assert env.spec.max_episode_steps == round(env.core.scenario.duration_s / env.core.dt_s)
+    env.close()
+    env = _gym(max_episode_s=0.5, observations=("twist",))
+    assert env.spec.max_episode_steps == 10 and env.spec.id == ENV_ID
+    env.reset(seed=0)
+    ends = [env.step(np.zeros(2, np.float32))[3] for _ in range(10)]
+    assert ends == [False] * 9 + [True]
     env.close()
 
 
-def test_gymnasium_check_env_residual_normalized_no_warnings(gymnasium):
+# One scenario of each shipped kind; the episodes are short (check_env steps a few times).
+CHECK_SCENARIOS = {
+    "goal": dict(scenario="thesis_ch6_static_ellipses"),
+    "following": dict(scenario="thesis_ch6_moving_target"),
+    "crowd": dict(scenario="crowd_corridor", crowd_count=3),
+}
+
+
+@pytest.mark.parametrize("kind", sorted(CHECK_SCENARIOS))
+def test_gymnasium_check_env_passes_without_warnings(kind, gymnasium):
+    """gymnasium's own checker, every warning an error: normalised action box, infos comparable
+    across resets (no NaN), and (for one scenario) the rgb_array render of a re-made env."""
+    from gymnasium.utils.env_checker import check_env
+
+    env = gymnasium.make(ENV_ID, max_episode_s=0.5, lidar_bins=32,
+                         **CHECK_SCENARIOS[kind]).unwrapped
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            check_env(env, skip_render_check=kind != "following")
+    except Exception as exc:
+        from sim.render import RenderUnavailable
+
+        if isinstance(exc, RenderUnavailable):
+            pytest.skip(str(exc))
+        raise
+    finally:
+        env.close()
+
+
+def test_gymnasium_check_env_residual_every_observation_no_warnings(gymnasium):
     from gymnasium.utils.env_checker import check_env
 
     env = gymnasium.make(
-        ENV_ID, max_episode_s=1.0, action_mode="residual", normalize_actions=True,
+        ENV_ID, max_episode_s=1.0, action_mode="residual",
         observations=("lidar", "twist", "target", "obstacles", "ds_velocity", "pipeline_command",
                       "goal"),
         lidar_bins=32, target_source="ground_truth", obstacle_source="ground_truth", **CHEAP,
     ).unwrapped
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        check_env(env)
-    assert not caught, [str(w.message) for w in caught]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env, skip_render_check=True)
     obs, _ = env.reset(seed=0)
     assert obs["lidar"].shape == (64,)
     assert obs["target"][4] == 1.0  # ground-truth target is known
     assert obs["obstacles_mask"].sum() >= 1
+    env.close()
+
+
+def test_goal_scenario_info_has_no_nan():
+    """No target, so no following error: the documented sentinel, the same keys every step."""
+    env = _gym(scenario="thesis_ch6_static_ellipses", crowd_count=None, observations=("twist",),
+               max_episode_s=0.3)
+    _, info0 = env.reset(seed=0)
+    infos = [info0] + [env.step(np.array([0.5, 0.0], np.float32))[4] for _ in range(6)]
+    for info in infos:
+        assert set(info) == set(info0)
+        assert info["follow_error_m"] == NO_FOLLOW_ERROR
+        numbers = {k: v for k, v in info.items() if not isinstance(v, str)}
+        for key, v in numbers.items():
+            assert not np.isnan(np.asarray(v, float)).any(), key
+    env.close()
+
+
+def test_following_error_is_reported_while_the_target_is_present():
+    env = _gym(observations=("twist",), max_episode_s=0.3)
+    _, info = env.reset(seed=0)
+    assert info["follow_error_m"] == NO_FOLLOW_ERROR  # nothing measured before the first step
+    _, _, _, _, info = env.step(np.zeros(2, np.float32))
+    assert info["follow_error_m"] >= 0.0
     env.close()
 
 
@@ -139,17 +197,119 @@ def test_scenario_by_path_goal_scenario():
     env.close()
 
 
-def test_config_validation():
-    with pytest.raises(ValueError):
-        EnvConfig(action_mode="torque")
-    with pytest.raises(ValueError):
-        EnvConfig(observations=("lidar", "sonar"))
-    with pytest.raises(TypeError, match="unknown environment option"):
-        _gym(lidar_beams=3)
-    with pytest.raises(ValueError):
-        RewardConfig(w_band=-1.0)
-    env = _gym(rewards={"w_band": 2.0}, observations=("twist",))
-    assert env.config.rewards.w_band == 2.0
+# ---------------------------------------------------------------------------- options
+BAD_OPTIONS = [
+    # (options, the option the message must name, what it must say was expected)
+    (dict(action_mode="residual", residual_scale=(1e308, 1.0)), "residual_scale", "(0, 10]"),
+    (dict(residual_scale=(0.5, float("nan"))), "residual_scale[1]", "finite"),
+    (dict(residual_scale=(0.5,)), "residual_scale", "a list of 2 values"),
+    (dict(rewards={"w_band": float("inf")}), "rewards.w_band", "finite"),
+    (dict(rewards={"w_goal": 1e6}), "rewards.w_goal", "[0, 1000]"),
+    (dict(rewards={"w_smooth": -0.1}), "rewards.w_smooth", "[0, 1000]"),
+    (dict(rewards={"lost_patience_s": True}), "rewards.lost_patience_s", "a number"),
+    (dict(rewards={"w_nope": 1.0}), "rewards.w_nope", "unknown key"),
+    (dict(crowd_count=True), "crowd_count", "an integer"),
+    (dict(crowd_count=2.7), "crowd_count", "an integer"),
+    (dict(crowd_count=-1), "crowd_count", "[0, 1000]"),
+    (dict(max_obstacles=2.5), "max_obstacles", "an integer"),
+    (dict(max_obstacles=0), "max_obstacles", "[1, 256]"),
+    (dict(lidar_bins=True), "lidar_bins", "an integer"),
+    (dict(max_episode_s=float("nan")), "max_episode_s", "finite"),
+    (dict(max_episode_s=0.0), "max_episode_s", "(0, 86400]"),
+    (dict(pipeline_seed=-1), "pipeline_seed", ">= 0"),
+    (dict(position_bound_m=float("inf")), "position_bound_m", "finite"),
+    (dict(velocity_bound_mps=0.0), "velocity_bound_mps", "(0, 100]"),
+    (dict(run_pipeline=1), "run_pipeline", "true or false"),
+    (dict(action_mode="torque"), "action_mode", "direct, residual"),
+    (dict(action_space="unit"), "action_space", "normalized, raw"),
+    (dict(observations="lidar"), "observations", "a list of"),
+    (dict(observations=("lidar", "sonar")), "observations", "distinct keys from"),
+    (dict(observations=("twist", "twist")), "observations", "distinct keys from"),
+    (dict(render_width=8), "render_width", "[16, 4096]"),
+    (dict(render_height=360.0), "render_height", "an integer"),
+    (dict(render_camera="bird"), "render_camera", "high_chase"),
+]
+
+
+@pytest.mark.parametrize("options,key,expected", BAD_OPTIONS,
+                         ids=[f"{k}-{i}" for i, (_, k, _) in enumerate(BAD_OPTIONS)])
+def test_bad_option_is_one_line_naming_the_option(options, key, expected):
+    with pytest.raises(ValueError) as err:
+        make_config(**options)
+    msg = str(err.value)
+    assert "\n" not in msg
+    assert msg.startswith(f"environment options: {key}: "), msg
+    assert expected in msg, msg
+
+
+@pytest.mark.parametrize("options,key", [
+    (dict(lidar_beams=3), "unknown environment option"),
+    (dict(scenario=3), "scenario: expected"),
+    (dict(rewards=3), "rewards: expected"),
+])
+def test_wrong_kind_of_option_is_a_type_error(options, key):
+    with pytest.raises(TypeError, match=key):
+        make_config(**options)
+
+
+def test_every_environment_validates_its_options(dm_env):
+    """The adapters and the core validate, however the config was built (a directly built
+    ``EnvConfig`` is not checked until an environment is made from it)."""
+    from experiments.envs.dm import QoloEnv
+
+    with pytest.raises(ValueError, match="crowd_count: expected an integer, got True"):
+        _gym(crowd_count=True)
+    with pytest.raises(ValueError, match="rewards.w_band: expected a finite number"):
+        QoloEnv(rewards={"w_band": float("inf")}, **CHEAP)
+    with pytest.raises(ValueError, match="max_obstacles: expected an integer, got 2.5"):
+        QoloCore(EnvConfig(max_obstacles=2.5))
+    with pytest.raises(ValueError, match="rewards.w_lost"):
+        _gym(rewards=RewardConfig(w_lost=float("nan")))
+
+
+def test_options_accept_numpy_scalars_and_merge_rewards():
+    cfg = make_config(crowd_count=np.int64(3), residual_scale=np.array([0.2, 0.4]),
+                      max_episode_s=np.float32(0.5), rewards={"w_band": 2})
+    assert cfg.crowd_count == 3 and type(cfg.crowd_count) is int
+    assert cfg.residual_scale == (0.2, 0.4) and cfg.max_episode_s == 0.5
+    assert cfg.rewards.w_band == 2.0 and cfg.rewards.w_goal == RewardConfig().w_goal
+    again = make_config(cfg, rewards={"w_goal": 1.0})
+    assert again.rewards.w_band == 2.0 and again.rewards.w_goal == 1.0 and again.crowd_count == 3
+
+
+def test_normalized_actions_map_onto_the_robot_limits():
+    core = QoloCore(EnvConfig(observations=("twist",), **CHEAP))
+    spec = core.action_spec()
+    np.testing.assert_array_equal(spec.low, [-1.0, -1.0])
+    np.testing.assert_array_equal(spec.high, [1.0, 1.0])
+    (v0, v1), w = core.v_limits, core.omega_max
+    np.testing.assert_allclose(core.command_from_action([-1.0, -1.0]), [v0, -w])
+    np.testing.assert_allclose(core.command_from_action([1.0, 1.0]), [v1, w])
+    np.testing.assert_allclose(core.command_from_action([0.0, 0.5]), [(v0 + v1) / 2, w / 2])
+    np.testing.assert_allclose(core.command_from_action([7.0, np.nan]), [v1, 0.0])
+    core.close()
+
+
+def test_raw_action_space_is_the_physical_box():
+    core = QoloCore(EnvConfig(observations=("twist",), action_space="raw", **CHEAP))
+    spec = core.action_spec()
+    np.testing.assert_array_equal(spec.low, [core.v_limits[0], -core.omega_max])
+    np.testing.assert_array_equal(spec.high, [core.v_limits[1], core.omega_max])
+    np.testing.assert_allclose(core.command_from_action([0.3, -0.2]), [0.3, -0.2])
+    core.close()
+    res = QoloCore(EnvConfig(observations=("twist",), action_space="raw", action_mode="residual",
+                             residual_scale=(0.2, 0.4), **CHEAP))
+    np.testing.assert_array_equal(res.action_spec().high, np.float32([0.2, 0.4]))
+    res.close()
+
+
+def test_largest_residual_scale_gives_a_finite_command_and_reward():
+    env = _gym(action_mode="residual", residual_scale=(10.0, 10.0), observations=("twist",),
+               max_episode_s=0.2)
+    env.reset(seed=0)
+    _, r, _, _, info = env.step(np.ones(2, np.float32))
+    np.testing.assert_allclose(info["command"], [env.core.v_limits[1], env.core.omega_max])
+    assert np.isfinite(r)
     env.close()
 
 
@@ -160,13 +320,15 @@ def _rollout(env, n_steps, agent, seed):
     for _ in range(n_steps):
         obs, r, term, trunc, info = env.step(agent(obs, info))
         rewards.append(r)
-        errors.append(info["follow_error_m"])
+        e = info["follow_error_m"]
+        errors.append(e if e != NO_FOLLOW_ERROR else np.nan)
         if term or trunc:
             episodes += 1
             obs, info = env.reset()
     return np.asarray(rewards), np.asarray(errors), episodes
 
 
+@pytest.mark.slow
 def test_random_vs_pipeline_1000_steps():
     """Random policy and the full stack as the agent, 1000 steps each, on the same reward."""
     env_r = _gym(observations=("lidar", "twist", "target"), target_source="ground_truth",
@@ -175,7 +337,8 @@ def test_random_vs_pipeline_1000_steps():
     r_rand, e_rand, ep_rand = _rollout(env_r, 1000, lambda o, i: env_r.action_space.sample(), 0)
     env_r.close()
     # the full stack as the agent: the action is the pipeline's command for this observation
-    env_p = _gym(observations=("lidar", "twist", "target"), lidar_bins=60, run_pipeline=True)
+    env_p = _gym(observations=("lidar", "twist", "target"), lidar_bins=60, run_pipeline=True,
+                 action_space="raw")
     r_pipe, e_pipe, _ = _rollout(env_p, 1000, lambda o, i: i["pipeline_command"], 0)
     env_p.close()
     assert len(r_rand) == len(r_pipe) == 1000
@@ -261,7 +424,7 @@ def test_lost_target_terminates_with_discount_zero(dm_env):
 
 
 # ---------------------------------------------------------------------------- rendering
-def test_render_rgb_array():
+def test_render_rgb_array_size_is_an_option():
     from sim.render import RenderUnavailable
 
     env = _gym(render_mode="rgb_array", render_width=64, render_height=48, max_episode_s=0.2,
@@ -275,6 +438,21 @@ def test_render_rgb_array():
     assert frame.std() > 0
     env.step(np.zeros(2, np.float32))
     assert env.render().shape == (48, 64, 3)
+    env.close()
+
+
+def test_render_default_size_is_640_by_360():
+    """The default frame is 640 × 360 whatever the scenario's video size."""
+    from sim.render import RenderUnavailable
+
+    env = _gym(render_mode="rgb_array", max_episode_s=0.2, observations=("twist",))
+    assert (env.core.scenario.render.width, env.core.scenario.render.height) == (640, 360)
+    env.reset(seed=0)
+    try:
+        frame = env.render()
+    except RenderUnavailable as exc:
+        pytest.skip(str(exc))
+    assert frame.shape == (360, 640, 3)
     env.close()
 
 

@@ -10,9 +10,10 @@ from dm_control import mujoco as dm_mujoco
 from dm_control.rl import control
 from dm_env import test_utils
 
-from experiments.envs import dmc
-from experiments.envs.rewards import RewardConfig, RewardTracker
 from experiments.config import MetricsConfig
+from experiments.envs import dmc
+from experiments.envs.options import make_config
+from experiments.envs.rewards import RewardConfig, RewardTracker
 from experiments.metrics import StepMeter
 from sim import constants as C
 from sim.robot import yaw_from_quat
@@ -212,6 +213,36 @@ def test_unknown_option_is_rejected():
         dmc.load(lidar_beams=3, **CHEAP)
 
 
+@pytest.mark.parametrize("options,message", [
+    (dict(crowd_count=2.7), "environment options: crowd_count: expected an integer, got 2.7"),
+    (dict(lidar_bins=True), "environment options: lidar_bins: expected an integer, got True"),
+    (dict(action_mode="residual", residual_scale=(1e308, 1.0)),
+     "environment options: residual_scale: expected a value in (0, 10]"),
+    (dict(rewards={"w_collision": float("inf")}),
+     "environment options: rewards.w_collision: expected a finite number, got inf"),
+])
+def test_bad_option_is_rejected_before_anything_is_built(options, message):
+    with pytest.raises(ValueError) as err:
+        dmc.load(seed=0, **{**CHEAP, **options})
+    assert str(err.value).startswith(message), str(err.value)
+
+
+def test_action_spec_is_normalized_unless_raw():
+    """[-1, 1]² by default (mapped onto the robot's limits); the physical box with ``raw``."""
+    env = dmc.load(seed=0, observations=("twist",), max_episode_s=0.2, **CHEAP)
+    spec = env.action_spec()
+    np.testing.assert_array_equal(spec.minimum, [-1.0, -1.0])
+    np.testing.assert_array_equal(spec.maximum, [1.0, 1.0])
+    env.reset(seed=0)
+    env.step(np.array([1.0, -1.0], np.float32))
+    np.testing.assert_allclose(env.last_info["command"], [env.core.v_limits[1], -env.core.omega_max])
+    env.close()
+    raw = dmc.load(seed=0, observations=("twist",), max_episode_s=0.2, action_space="raw", **CHEAP)
+    np.testing.assert_array_equal(raw.action_spec().maximum,
+                                  np.float32([raw.core.v_limits[1], raw.core.omega_max]))
+    raw.close()
+
+
 def test_band_reward_is_dm_control_tolerance():
     """margin 0: exactly the band indicator 1[e <= band]; margin > 0: dm_control's Gaussian
     falloff, 0.1 at ``band_margin_m`` beyond the band."""
@@ -234,8 +265,8 @@ def test_band_reward_is_dm_control_tolerance():
     assert band_term(0.5, band - 0.01) == 1.0
     assert band_term(0.5, band + 0.5) == pytest.approx(0.1)
     assert 0.1 < band_term(0.5, band + 0.25) < 1.0
-    with pytest.raises(ValueError):
-        RewardConfig(band_margin_m=-1.0)
+    with pytest.raises(ValueError, match="rewards.band_margin_m"):
+        make_config(rewards={"band_margin_m": -1.0})
 
 
 class TestQoloDmControlEnv(test_utils.EnvironmentTestMixin, absltest.TestCase):
@@ -243,7 +274,6 @@ class TestQoloDmControlEnv(test_utils.EnvironmentTestMixin, absltest.TestCase):
 
     def make_object_under_test(self):
         return dmc.load(seed=1, max_episode_s=0.4, lidar_bins=16, action_mode="residual",
-                        normalize_actions=True,
                         observations=("lidar", "twist", "target", "obstacles", "ds_velocity",
                                       "pipeline_command", "goal"), **CHEAP)
 
