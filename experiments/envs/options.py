@@ -95,6 +95,9 @@ class EnvConfig:
 
     def __post_init__(self) -> None:
         # What a field's metadata cannot say (the metadata is checked by make_config).
+        if not isinstance(self.observations, (list, tuple)):
+            raise TypeError(f"observations: expected a list of keys from "
+                            f"{', '.join(OBSERVATION_KEYS)}, got {self.observations!r}")
         obs = tuple(self.observations)
         object.__setattr__(self, "observations", obs)
         bad = [k for k in obs if k not in OBSERVATION_KEYS]
@@ -127,7 +130,8 @@ def make_config(config: Optional[EnvConfig] = None, **overrides: Any) -> EnvConf
     line naming the option) for a bad value, including one already in ``config``.
     """
     if config is not None and not isinstance(config, EnvConfig):
-        raise TypeError(f"config: expected an EnvConfig or None, got {type(config).__name__}")
+        raise TypeError(f"{OPTIONS_SOURCE}: config: expected an EnvConfig or None, got "
+                        f"{type(config).__name__}")
     base = config if config is not None else EnvConfig()
     names = {f.name for f in dataclasses.fields(EnvConfig)}
     unknown = sorted(set(overrides) - names)
@@ -137,15 +141,15 @@ def make_config(config: Optional[EnvConfig] = None, **overrides: Any) -> EnvConf
     if not isinstance(scenario, (str, Path, ScenarioConfig)):
         raise TypeError(f"{OPTIONS_SOURCE}: scenario: expected a scenario name, a .toml path or "
                         f"a ScenarioConfig, got {scenario!r}")
-    table = _table(base, skip=("scenario",))
-    table["rewards"] = _table(base.rewards)
-    rewards = overrides.pop("rewards", None)
-    if isinstance(rewards, RewardConfig):
-        table["rewards"] = _table(rewards)
-    elif isinstance(rewards, Mapping):
-        table["rewards"].update({k: _plain(v) for k, v in rewards.items()})
-    elif rewards is not None:
-        raise TypeError(f"{OPTIONS_SOURCE}: rewards: expected a dict of reward options or a "
-                        f"RewardConfig, got {rewards!r}")
+    table = _table(base, skip=("scenario", "rewards"))
+    table["rewards"] = {}
+    for rewards in (base.rewards, overrides.pop("rewards", None)):  # the overrides' on top
+        if isinstance(rewards, RewardConfig):
+            table["rewards"] = _table(rewards)
+        elif isinstance(rewards, Mapping):
+            table["rewards"].update({k: _plain(v) for k, v in rewards.items()})
+        elif rewards is not None:
+            raise TypeError(f"{OPTIONS_SOURCE}: rewards: expected a dict of reward options or a "
+                            f"RewardConfig, got {rewards!r}")
     table.update({k: _plain(v) for k, v in overrides.items()})
     return parse_dataclass(EnvConfig, table, "", OPTIONS_SOURCE, fixed={"scenario": scenario})

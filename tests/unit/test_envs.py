@@ -265,6 +265,12 @@ def test_every_environment_validates_its_options(dm_env):
         QoloCore(EnvConfig(max_obstacles=2.5))
     with pytest.raises(ValueError, match="rewards.w_lost"):
         _gym(rewards=RewardConfig(w_lost=float("nan")))
+    with pytest.raises(ValueError, match="rewards.w_band: expected a finite number"):
+        QoloCore(EnvConfig(rewards={"w_band": float("inf")}))  # type: ignore[arg-type]
+    with pytest.raises(TypeError, match="observations: expected a list"):
+        EnvConfig(observations=None)  # type: ignore[arg-type]
+    with pytest.raises(TypeError, match="config: expected an EnvConfig"):
+        make_config({"crowd_count": 3})  # type: ignore[arg-type]
 
 
 def test_options_accept_numpy_scalars_and_merge_rewards():
