@@ -56,6 +56,7 @@ from experiments.envs.options import (
     ACTION_MODES,
     ACTION_SPACES,
     OBSERVATION_KEYS,
+    OPTIONS_SOURCE,
     EnvConfig,
     make_config,
 )
@@ -99,7 +100,8 @@ def load_env_scenario(config: EnvConfig) -> ScenarioConfig:
     over: Dict[str, Any] = {}
     if config.crowd_count is not None:
         if sc.crowd is None:
-            raise ValueError(f"crowd_count: scenario {sc.name!r} has no [crowd] table")
+            raise ValueError(f"{OPTIONS_SOURCE}: crowd_count: scenario {sc.name!r} has no [crowd] "
+                             "table to resize")
         over["crowd.count"] = int(config.crowd_count)
     if config.max_episode_s is not None:
         over["duration_s"] = float(config.max_episode_s)

@@ -266,11 +266,13 @@ def test_every_environment_validates_its_options(dm_env):
     with pytest.raises(ValueError, match="rewards.w_lost"):
         _gym(rewards=RewardConfig(w_lost=float("nan")))
     with pytest.raises(ValueError, match="rewards.w_band: expected a finite number"):
-        QoloCore(EnvConfig(rewards={"w_band": float("inf")}))  # type: ignore[arg-type]
+        QoloCore(EnvConfig(rewards={"w_band": float("inf")}))
     with pytest.raises(TypeError, match="observations: expected a list"):
-        EnvConfig(observations=None)  # type: ignore[arg-type]
+        EnvConfig(observations=None)
+    with pytest.raises(ValueError, match="^environment options: crowd_count: scenario "):
+        _gym(scenario="thesis_ch6_static_ellipses", crowd_count=3)
     with pytest.raises(TypeError, match="config: expected an EnvConfig"):
-        make_config({"crowd_count": 3})  # type: ignore[arg-type]
+        make_config({"crowd_count": 3})
 
 
 def test_options_accept_numpy_scalars_and_merge_rewards():
