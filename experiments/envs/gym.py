@@ -33,6 +33,7 @@ from gymnasium.envs.registration import EnvSpec
 
 from experiments.envs import ENV_ID
 from experiments.envs.core import ArraySpec, EnvConfig, QoloCore, make_config
+from experiments.envs.options import OPTIONS_SOURCE
 
 __all__ = ["QoloGymEnv", "make_config"]
 
@@ -50,7 +51,8 @@ class QoloGymEnv(gymnasium.Env):
     def __init__(self, config: Optional[EnvConfig] = None, render_mode: Optional[str] = None,
                  **overrides: Any) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode: must be None or one of {self.metadata['render_modes']}")
+            raise ValueError(f"{OPTIONS_SOURCE}: render_mode: expected None or one of "
+                             f"{', '.join(self.metadata['render_modes'])}, got {render_mode!r}")
         self.core = QoloCore(make_config(config, **overrides))
         self.config = self.core.config
         self.render_mode = render_mode
@@ -58,7 +60,7 @@ class QoloGymEnv(gymnasium.Env):
         kwargs: Dict[str, Any] = {"config": self.config}
         if render_mode is not None:
             kwargs["render_mode"] = render_mode
-        self._spec: Optional[EnvSpec] = EnvSpec(
+        self._spec = EnvSpec(
             id=ENV_ID, entry_point=f"{__name__}:{type(self).__name__}", kwargs=kwargs)
         self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.core.dt_s))}
         self.observation_space = spaces.Dict(

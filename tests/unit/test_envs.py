@@ -269,6 +269,8 @@ def test_every_environment_validates_its_options(dm_env):
         QoloCore(EnvConfig(rewards={"w_band": float("inf")}))
     with pytest.raises(TypeError, match="observations: expected a list"):
         EnvConfig(observations=None)
+    with pytest.raises(ValueError, match="^environment options: render_mode: expected None or "):
+        _gym(render_mode="human")
     with pytest.raises(ValueError, match="^environment options: crowd_count: scenario "):
         _gym(scenario="thesis_ch6_static_ellipses", crowd_count=3)
     with pytest.raises(TypeError, match="config: expected an EnvConfig"):
