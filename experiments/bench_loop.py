@@ -202,17 +202,18 @@ def bench_env_throughput(cfg: BenchConfig, rates: Dict[str, Any], skipped: Dict[
     variants = {
         "ground_truth": EnvConfig(scenario=cfg.scenario, crowd_count=cfg.crowd_people - 1,
                                   observations=("lidar", "twist", "target", "obstacles"),
-                                  target_source="ground_truth", obstacle_source="ground_truth"),
+                                  target_source="ground_truth", obstacle_source="ground_truth",
+                                  action_space="raw"),
         "full": EnvConfig(scenario=cfg.scenario, crowd_count=cfg.crowd_people - 1, run_pipeline=True,
                           observations=("lidar", "twist", "target", "obstacles", "ds_velocity",
-                                        "pipeline_command")),
+                                        "pipeline_command"), action_space="raw"),
     }
     steps = max(20, int(round(cfg.closed_loop_s * 20)))
     for tag, ec in variants.items():
         env = QoloGymEnv(ec)
         try:
             env.reset(seed=cfg.seed)
-            action = np.array([0.3, 0.0])
+            action = np.array([0.3, 0.0])  # raw: 0.3 m/s forward, as in earlier bench runs
             for _ in range(cfg.warmup):
                 env.step(action)
             n = 0
