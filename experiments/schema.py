@@ -6,6 +6,7 @@ field's ``metadata`` may add:
 
 - ``"range"``: an interval such as ``"(0, 100]"`` or ``"[1, 1e4]"`` for a number (or for every
   number of a list of numbers); a number without one must lie in :data:`DEFAULT_RANGE`;
+  ``"range_reason"`` says why, when the bound is not obvious (it ends the error message);
 - ``"choices"``: the allowed strings;
 - ``"pattern"``: a regular expression a string must match as a whole, with ``"pattern_doc"``
   saying in words what it allows (e.g. ``sim.constants.SAFE_NAME``: a file-name component);
@@ -197,8 +198,9 @@ def _check_metadata(f: dataclasses.Field, value: Any, key: str, source: str) -> 
     if spec is not None:
         for x in _numbers(value):
             if not check_range(x, spec):
+                why = f.metadata.get("range_reason")
                 raise ScenarioError(f"{source}: {key}: expected a value {describe_range(spec)}, "
-                                    f"got {value!r}")
+                                    f"got {value!r}" + (f" ({why})" if why else ""))
     choices = f.metadata.get("choices")
     if choices is not None and value is not None and value not in choices:
         raise ScenarioError(f"{source}: {key}: expected one of {', '.join(map(str, choices))}, "
