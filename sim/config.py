@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 from typing import Optional, Tuple
 
 from pipeline.types import CONTROL_PERIOD_S, WORLD_BOUND_M, WORLD_RANGE, RobotLimits
-from sim.constants import NAME_OR_EMPTY, SAFE_NAME_RULE
+from sim.constants import MIN_OBSTACLE_HEIGHT_M, NAME_OR_EMPTY, SAFE_NAME_RULE
 from sim.crowd.spawn import CrowdSpec
 from sim.pedestrians import PedestrianSpec
 
@@ -231,6 +231,10 @@ class RobotSpec:
 
 
 OBSTACLE_SHAPES = ("circle", "ellipse", "box", "wall")
+#: Why an obstacle must be at least ``MIN_OBSTACLE_HEIGHT_M`` high (sim/constants.py).
+LOW_OBSTACLE_REASON = (
+    "Qolo's castors and wheels roll over a lower floor feature, which the simulation does not model"
+)
 
 
 @dataclass(frozen=True)
@@ -241,7 +245,8 @@ class ObstacleSpec:
     - ``ellipse``: ``center``, ``semi_axes`` (a, b), ``angle_rad`` (thesis ch. 6 uses these).
     - ``box``: ``center``, ``half_extents`` (hx, hy), ``angle_rad``.
     - ``wall``: segment ``start`` → ``end`` with ``thickness_m``.
-    ``height_m`` is the vertical extent from the floor (LIDARs are at 0.36–0.47 m).
+    ``height_m`` is the vertical extent from the floor, at least 0.02 m as Qolo rolls over lower
+    things (the LIDARs at 0.36–0.47 m see only taller ones).
     """
 
     shape: str = field(default="circle", metadata={"choices": OBSTACLE_SHAPES})
@@ -255,7 +260,13 @@ class ObstacleSpec:
     start: Tuple[float, float] = field(default=(0.0, 0.0), metadata={"range": WORLD_RANGE})
     end: Tuple[float, float] = field(default=(1.0, 0.0), metadata={"range": WORLD_RANGE})
     thickness_m: float = field(default=0.1, metadata={"range": "[0.001, 100]"})
-    height_m: float = field(default=1.0, metadata={"range": "[0.01, 100]"})
+    height_m: float = field(
+        default=1.0,
+        metadata={
+            "range": f"[{MIN_OBSTACLE_HEIGHT_M:g}, 100]",
+            "range_reason": LOW_OBSTACLE_REASON,
+        },
+    )
     name: str = field(
         default="", metadata={"pattern": NAME_OR_EMPTY, "pattern_doc": "empty or " + SAFE_NAME_RULE}
     )
@@ -278,6 +289,11 @@ class ObstacleSpec:
             raise ValueError(
                 f"{label}: sizes must be finite, in [0.001, {WORLD_BOUND_M:g}] m, got {sizes}"
             )
+        _check(
+            self.height_m >= MIN_OBSTACLE_HEIGHT_M,
+            "obstacles.height_m",
+            f"at least {MIN_OBSTACLE_HEIGHT_M:g} m ({LOW_OBSTACLE_REASON})",
+        )
         coords = (*self.center, *self.start, *self.end)
         if not all(abs(x) <= WORLD_BOUND_M for x in coords):
             raise ValueError(

@@ -28,6 +28,8 @@ RIGHT_WHEEL_JOINT = "right_wheel"
 LEFT_ACTUATOR = "left_wheel"
 RIGHT_ACTUATOR = "right_wheel"
 FOOTPRINT_GEOM = "footprint"
+#: The low body (assets/qolo.xml): the footprint's outline below the capsule, static obstacles only.
+LOW_BODY_GEOMS = ("low_body_front", "low_body_middle", "low_body_rear")
 FRONT_LIDAR_SITE = "front_lidar"
 REAR_LIDAR_SITE = "rear_lidar"
 LIDAR_SITES = (FRONT_LIDAR_SITE, REAR_LIDAR_SITE)
@@ -42,6 +44,15 @@ FOOTPRINT_FRONT_X_M = QOLO_FOOTPRINT.front_x_m  # one definition: pipeline.types
 FOOTPRINT_REAR_X_M = QOLO_FOOTPRINT.rear_x_m
 FOOTPRINT_RADIUS_M = QOLO_FOOTPRINT.radius_m
 FOOTPRINT_Z_M = 0.55
+# The low body: the footprint's outline shrunk by LOW_BODY_INSET_M (so the capsule touches a tall
+# obstacle first), from LOW_BODY_BOTTOM_Z_M up to the capsule axis FOOTPRINT_Z_M.
+LOW_BODY_INSET_M = 0.01
+LOW_BODY_BOTTOM_Z_M = 0.01
+#: Obstacles lower than this are refused (sim/config.py): Qolo rolls over such a floor feature
+#: (a castor of radius 0.04 m meets a step of half its radius at 60° from the vertical, a driven
+#: wheel of radius 0.152 m at 30°), which the simulation has no model for.  The low body's bottom
+#: is 1 cm below it, so an obstacle of this height still overlaps it when the robot pitches.
+MIN_OBSTACLE_HEIGHT_M = 0.02
 
 # Collision bits (see the header of assets/qolo.xml).
 PEDESTRIAN_CONTYPE = 4

@@ -309,12 +309,21 @@ class World:
             self._geom_ped[m.geom(f"pedestrian_{i:03d}").id] = i
         for i, ob in enumerate(spec.obstacles):
             self._geom_obs[m.geom(obstacle_geom_name(i, ob)).id] = i
-        self._robot_geom = np.zeros(m.ngeom, dtype=bool)
-        self._robot_geom[m.geom(C.FOOTPRINT_GEOM).id] = True
+        # Robot geoms that touch the world apart from the floor: the footprint capsule and the low
+        # body under it (wheels and castors touch only the floor; the low body encloses them).
         self._footprint_id = m.geom(C.FOOTPRINT_GEOM).id
+        self._low_body_ids = tuple(m.geom(g).id for g in C.LOW_BODY_GEOMS)
+        self._robot_geom = np.zeros(m.ngeom, dtype=bool)
+        self._robot_geom[[self._footprint_id, *self._low_body_ids]] = True
         self._obstacle_geom_ids = np.array(
             [m.geom(obstacle_geom_name(i, ob)).id for i, ob in enumerate(spec.obstacles)],
             dtype=np.int64,
+        )
+        # An obstacle at least as high as the capsule axis meets the capsule's full outline, which
+        # is nearer than the low body's (1 cm inside it): only lower ones need the low body's
+        # distance too.
+        self._obstacle_is_low = np.array(
+            [ob.height_m < C.FOOTPRINT_Z_M for ob in spec.obstacles], dtype=bool
         )
         self._walls, self._circles = _static_map(spec.obstacles)
         self._force = np.zeros(6)
@@ -548,7 +557,8 @@ class World:
         return Contacts(np.unique(peds[peds >= 0]), np.unique(obs[obs >= 0]), fmax)
 
     def obstacle_clearance(self) -> float:
-        """Surface distance (m) from the robot footprint to the nearest static obstacle.
+        """Surface distance (m) from the robot (footprint capsule and, for obstacles lower than the
+        capsule axis, the low body under it) to the nearest static obstacle; < 0 in contact.
 
         ``mj_geomDistance`` returns its ``distmax`` argument for pairs farther apart than that;
         each pair's ``distmax`` is the gap between the geoms' centres plus both bounding radii
@@ -557,12 +567,14 @@ class World:
         """
         best = np.inf
         fromto = np.zeros(6)
-        m, d, fp = self.model, self.data, self._footprint_id
-        for gid in self._obstacle_geom_ids:
-            gap = float(np.linalg.norm(d.geom_xpos[gid] - d.geom_xpos[fp]))
-            distmax = gap + float(m.geom_rbound[gid] + m.geom_rbound[fp]) + 1.0
-            dist = mujoco.mj_geomDistance(m, d, fp, int(gid), distmax, fromto)
-            best = min(best, float(dist))
+        m, d = self.model, self.data
+        everything = (self._footprint_id, *self._low_body_ids)
+        for gid, low in zip(self._obstacle_geom_ids, self._obstacle_is_low):
+            for rid in everything if low else everything[:1]:
+                gap = float(np.linalg.norm(d.geom_xpos[gid] - d.geom_xpos[rid]))
+                distmax = gap + float(m.geom_rbound[gid] + m.geom_rbound[rid]) + 1.0
+                dist = mujoco.mj_geomDistance(m, d, rid, int(gid), distmax, fromto)
+                best = min(best, float(dist))
         return best
 
 

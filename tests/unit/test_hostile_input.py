@@ -44,7 +44,7 @@ def _files(folder: Path):
      ("obstacles[0].start", "[-10000, 10000]")),
     ("shape = 'circle'\ncenter = [1e5, 0.0]", ("obstacles[0].center", "[-10000, 10000]")),
     ("shape = 'ellipse'\nsemi_axes = [1e300, 1.0]", ("obstacles[0].semi_axes", "[0.001, 1000]")),
-    ("shape = 'ellipse'\nheight_m = 1e-300", ("obstacles[0].height_m", "[0.01, 100]")),
+    ("shape = 'ellipse'\nheight_m = 1e-300", ("obstacles[0].height_m", "[0.02, 100]")),
     ("shape = 'box'\nhalf_extents = [0.0, 1.0]", ("obstacles[0].half_extents", "[0.001, 1000]")),
     ("shape = 'wall'\nstart = [1.0, 1.0]\nend = [1.0, 1.0000001]", ("obstacles[0].end", "1 mm")),
 ])
