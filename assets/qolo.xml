@@ -11,14 +11,14 @@
   Collision bits (contype / conaffinity):
     floor 1/1; wheels and castors 1/1 (floor only);
     footprint 2/12 (pedestrians and static obstacles);
-    low body 0/8 (static obstacles only);
-    pedestrians 4/2 and static obstacles 8/2 are added by sim/world.py.
+    low body 0/16 (static obstacles lower than the capsule axis only);
+    pedestrians 4/2, static obstacles 8/2 and low ones 24/2 are added by sim/world.py.
   The footprint capsule's lowest point is 0.15 m above the floor and its reach shrinks below its
   axis (z 0.55 m), so a low obstacle would pass under it.  The low body fills that space: the
-  footprint's outline, 1 cm inside it, from 1 cm above the floor up to the capsule axis, enclosing
-  the wheels, castors and base.  Being 1 cm inside, it never touches a tall obstacle before the
-  capsule does; it touches neither the floor nor pedestrians.  Obstacles lower than 2 cm are
-  refused by sim/config.py (Qolo rolls over them).
+  footprint's outline from 1 cm above the floor up to the capsule axis, enclosing the wheels,
+  castors and base.  It touches only obstacles lower than the capsule axis; a taller one meets the
+  capsule's full outline, alone as before, and the floor and pedestrians never touch it.
+  Obstacles lower than 2 cm are refused by sim/config.py (Qolo rolls over them).
   Geom groups: 1 = robot visual, 3 = robot collision. LIDAR rays see group 0 only,
   so the robot never sees itself.
 -->
@@ -46,8 +46,8 @@
                 friction="0 0 0" mass="0.5"/>
         </default>
         <default class="low_body">
-          <!-- The footprint's outline below the capsule axis, against static obstacles only. -->
-          <geom contype="0" conaffinity="8" condim="3" density="0" friction="0.6 0.005 0.0001"
+          <!-- The footprint's outline below the capsule axis, against low obstacles only. -->
+          <geom contype="0" conaffinity="16" condim="3" density="0" friction="0.6 0.005 0.0001"
                 rgba="0.2 0.6 1 0.15"/>
         </default>
         <default class="footprint">
@@ -99,13 +99,13 @@
 
       <!-- Collision footprint for people and obstacles (centre-line from x +0.05 to x −0.50). -->
       <geom name="footprint" class="footprint" fromto="0.05 0 0.55 -0.50 0 0.55"/>
-      <!-- Low body: a stadium prism (two half-discs and a box) of radius 0.39 m around the same
-           centre-line, z 0.01 to 0.55 m (sim/constants.py LOW_BODY_*). -->
-      <geom name="low_body_front" class="low_body" type="cylinder" size="0.39 0.27"
+      <!-- Low body: a stadium prism (two discs and a box) of the footprint's radius around the
+           same centre-line, z 0.01 to 0.55 m (sim/constants.py LOW_BODY_BOTTOM_Z_M). -->
+      <geom name="low_body_front" class="low_body" type="cylinder" size="0.40 0.27"
             pos="0.05 0 0.28"/>
-      <geom name="low_body_middle" class="low_body" type="box" size="0.275 0.39 0.27"
+      <geom name="low_body_middle" class="low_body" type="box" size="0.275 0.40 0.27"
             pos="-0.225 0 0.28"/>
-      <geom name="low_body_rear" class="low_body" type="cylinder" size="0.39 0.27"
+      <geom name="low_body_rear" class="low_body" type="cylinder" size="0.40 0.27"
             pos="-0.50 0 0.28"/>
 
       <!-- Frictionless rear castors. -->

@@ -44,9 +44,8 @@ FOOTPRINT_FRONT_X_M = QOLO_FOOTPRINT.front_x_m  # one definition: pipeline.types
 FOOTPRINT_REAR_X_M = QOLO_FOOTPRINT.rear_x_m
 FOOTPRINT_RADIUS_M = QOLO_FOOTPRINT.radius_m
 FOOTPRINT_Z_M = 0.55
-# The low body: the footprint's outline shrunk by LOW_BODY_INSET_M (so the capsule touches a tall
-# obstacle first), from LOW_BODY_BOTTOM_Z_M up to the capsule axis FOOTPRINT_Z_M.
-LOW_BODY_INSET_M = 0.01
+# The low body: the footprint's outline from LOW_BODY_BOTTOM_Z_M up to the capsule axis
+# FOOTPRINT_Z_M; obstacles lower than the axis touch it (LOW_OBSTACLE_CONTYPE).
 LOW_BODY_BOTTOM_Z_M = 0.01
 #: Obstacles lower than this are refused (sim/config.py): Qolo rolls over such a floor feature
 #: (a castor of radius 0.04 m meets a step of half its radius at 60° from the vertical, a driven
@@ -60,6 +59,9 @@ PEDESTRIAN_CONAFFINITY = 2
 PEDESTRIAN_SOLREF_TIMECONST_S = 0.2  # soft contact with kinematic pedestrians (see sim/world.py)
 OBSTACLE_CONTYPE = 8
 OBSTACLE_CONAFFINITY = 2
+# Added to the contype of an obstacle lower than FOOTPRINT_Z_M: the low body's conaffinity, so
+# that taller obstacles meet the footprint capsule alone.
+LOW_OBSTACLE_CONTYPE = 16
 
 # Geom group seen by the LIDAR rays (robot geoms are in groups 1 and 3, the floor in group 2).
 LIDAR_VISIBLE_GROUP = 0

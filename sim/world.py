@@ -115,7 +115,10 @@ def _add_obstacle(spec: mujoco.MjSpec, i: int, ob: ObstacleSpec) -> None:
     name = obstacle_geom_name(i, ob)
     g = wb.add_geom()
     g.name = name
-    g.contype = C.OBSTACLE_CONTYPE
+    # Lower than the capsule axis, the capsule's reach shrinks: such an obstacle also meets the
+    # low body (assets/qolo.xml).
+    low = ob.height_m < C.FOOTPRINT_Z_M
+    g.contype = C.OBSTACLE_CONTYPE | (C.LOW_OBSTACLE_CONTYPE if low else 0)
     g.conaffinity = C.OBSTACLE_CONAFFINITY
     g.group = C.LIDAR_VISIBLE_GROUP
     g.material = "obstacle"
@@ -319,12 +322,10 @@ class World:
             [m.geom(obstacle_geom_name(i, ob)).id for i, ob in enumerate(spec.obstacles)],
             dtype=np.int64,
         )
-        # An obstacle at least as high as the capsule axis meets the capsule's full outline, which
-        # is nearer than the low body's (1 cm inside it): only lower ones need the low body's
-        # distance too.
-        self._obstacle_is_low = np.array(
-            [ob.height_m < C.FOOTPRINT_Z_M for ob in spec.obstacles], dtype=bool
-        )
+        # The obstacles the low body meets (_add_obstacle: those lower than the capsule axis).
+        self._obstacle_is_low = (
+            m.geom_contype[self._obstacle_geom_ids] & C.LOW_OBSTACLE_CONTYPE
+        ) != 0
         self._walls, self._circles = _static_map(spec.obstacles)
         self._force = np.zeros(6)
         self.reset()

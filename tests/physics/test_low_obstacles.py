@@ -78,32 +78,36 @@ def _world(**kwargs) -> World:
     return World(WorldSpec(**kwargs), np.random.default_rng(0))
 
 
-def test_the_low_body_touches_static_obstacles_only_and_encloses_the_low_parts():
+def test_the_low_body_touches_low_static_obstacles_only_and_encloses_the_low_parts():
     w = _world(
         pedestrians=(PedestrianSpec(start=(2.0, 2.0)),),
-        obstacles=(ObstacleSpec(shape="box", center=(3.0, 0.0), height_m=0.05),),
+        obstacles=(
+            ObstacleSpec(shape="box", center=(3.0, 0.0), height_m=0.05),
+            ObstacleSpec(shape="box", center=(-3.0, 0.0), height_m=C.FOOTPRINT_Z_M),
+        ),
     )
     m = w.model
     low = [m.geom(g).id for g in C.LOW_BODY_GEOMS]
-    obstacle = m.geom("obstacle_000").id
+    low_box, tall_box = m.geom("obstacle_000").id, m.geom("obstacle_001").id
     others = [m.geom(g).id for g in (C.FLOOR_GEOM, "pedestrian_000", "left_wheel", "left_castor")]
     for g in low:
-        assert _collides(m, g, obstacle)
-        assert not any(_collides(m, g, o) for o in others)
+        assert _collides(m, g, low_box)
+        assert not any(_collides(m, g, o) for o in [tall_box, *others])
         assert m.geom_group[g] == 3  # collision group: not drawn, not seen by the LIDAR
-    # The same outline as the footprint, 1 cm inside, from 1 cm above the floor to the capsule
-    # axis: every part lower than the capsule (wheels 0.03 m wide, castors) is inside it.
+    fp = m.geom(C.FOOTPRINT_GEOM).id
+    assert _collides(m, fp, low_box) and _collides(m, fp, tall_box)
+    # The footprint's outline from 1 cm above the floor to the capsule axis: every part lower
+    # than the capsule (wheels, castors, base) is inside it.
     front, middle, rear = (m.geom(g) for g in C.LOW_BODY_GEOMS)
-    r = QOLO_FOOTPRINT.radius_m - C.LOW_BODY_INSET_M
+    r = QOLO_FOOTPRINT.radius_m
     assert front.size[0] == pytest.approx(r) and rear.size[0] == pytest.approx(r)
     assert front.pos[0] == pytest.approx(QOLO_FOOTPRINT.front_x_m)
     assert rear.pos[0] == pytest.approx(QOLO_FOOTPRINT.rear_x_m)
     assert middle.size[1] == pytest.approx(r)
     assert middle.size[0] * 2 == pytest.approx(QOLO_FOOTPRINT.front_x_m - QOLO_FOOTPRINT.rear_x_m)
-    for g in (front, middle, rear):
-        z = g.pos[2]
-        assert z - g.size[-1 if g is middle else 1] == pytest.approx(C.LOW_BODY_BOTTOM_Z_M)
-        assert z + g.size[-1 if g is middle else 1] == pytest.approx(C.FOOTPRINT_Z_M)
+    for g, half_z in ((front, front.size[1]), (middle, middle.size[2]), (rear, rear.size[1])):
+        assert g.pos[2] - half_z == pytest.approx(C.LOW_BODY_BOTTOM_Z_M)
+        assert g.pos[2] + half_z == pytest.approx(C.FOOTPRINT_Z_M)
     assert C.LOW_BODY_BOTTOM_Z_M < C.MIN_OBSTACLE_HEIGHT_M
     # Adding it leaves Qolo's mass where it was.
     assert m.body_subtreemass[m.body(C.BASE_BODY).id] == pytest.approx(53.0, abs=1.0)
@@ -122,7 +126,7 @@ def test_driving_on_the_floor_and_into_a_pedestrian_never_uses_the_low_body():
     assert met
 
 
-def test_a_tall_obstacle_is_met_by_the_footprint_capsule_first():
+def test_a_tall_obstacle_is_met_by_the_footprint_capsule_alone():
     w = _world(obstacles=(ObstacleSpec(shape="box", center=(1.5, 0.0), half_extents=(0.1, 1.0)),))
     fp = w.model.geom(C.FOOTPRINT_GEOM).id
     box = w.model.geom("obstacle_000").id
