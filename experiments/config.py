@@ -116,6 +116,15 @@ class MetricsConfig:
     min_seen_share: float = field(default=0.5, metadata={
         "range": "[0, 1]", "doc": "following success needs the target present, and reported "
                                   "visible by perception, on at least this share of the steps"})
+    min_band_share: float = field(default=0.2, metadata={
+        "range": "[0, 1]", "doc": "following success needs the following error within band_m on "
+                                  "at least this share of the steps (target.band_share)"})
+    max_fallback_share: float = field(default=0.5, metadata={
+        "range": "[0, 1)", "doc": "success needs at most this share of fallback or brake commands "
+                                  "(control.fallback_share): the controller's own commands drove"})
+    min_path_m: float = field(default=0.05, metadata={
+        "range": "[0, 10]", "doc": "success needs the robot to travel at least this far (m) when "
+                                   "standing at its start would not have done the task"})
 
     def __post_init__(self) -> None:
         if self.follow_side not in ("left", "right", "behind"):

@@ -18,13 +18,26 @@ Definitions (frames and formulas; the README's metrics table repeats them):
   ``follow_offset_m`` to its ``follow_side`` (perpendicular to its velocity); time in band = time
   with error ≤ ``band_m``; lost frames = steps where perception reports the target not visible.
 - ``discomfort_frequency``: share of steps with a pedestrian surface distance < ``discomfort_m``.
-- ``success`` is true only for something that happened: no collision, and per task
-  - goal: the robot centre came within ``tolerance_m`` (finite) of a finite goal at a step after
-    the first (a robot that starts within tolerance has achieved nothing);
-  - following: the target was present on at least ``min_seen_share`` of the steps
-    (``target.present_ratio``), perception reported it visible on at least that share
-    (``target.visibility_ratio``, when the policy reports visibility) and the p95 following error
-    is within 3·``band_m`` + ``follow_offset_m``.
+- ``target.band_share``: share of the run's steps with the following error ≤ ``band_m``
+  (``time_in_band_s`` / ``sim_time_s``); ``control.fallback_share``: share of the steps whose
+  executed command was not the controller's own (status ``fallback`` or ``brake``, the steps
+  counted in ``solver_failures``).
+- ``success`` is true only for something that happened, and because of the robot:
+  - no collision;
+  - the controller's own commands drove: ``control.fallback_share`` ≤ ``max_fallback_share``
+    (a run braking or falling back on every step is never a success);
+  - the robot moved when the task needed it: ``motion.path_length_m`` ≥ ``min_path_m`` unless a
+    robot standing at its start would have achieved it (a goal always needs motion; following
+    needs it when a robot left at its start would have been out of the band at a step with the
+    target present);
+  - and per task
+    - goal: the robot centre came within ``tolerance_m`` (finite) of a finite goal at a step after
+      the first (a robot that starts within tolerance has achieved nothing);
+    - following: the target was present on at least ``min_seen_share`` of the steps
+      (``target.present_ratio``), perception reported it visible on at least that share
+      (``target.visibility_ratio``, when the policy reports visibility), the robot was in the
+      following band on at least ``min_band_share`` of the steps (``target.band_share``) and the
+      p95 following error is within 3·``band_m`` + ``follow_offset_m``.
   A scenario with a target whose target never exists, or with neither task, is not a success.
 - Compute: wall-clock ms per stage (median / p99 / max); deadline misses = steps over 50 ms.
 """
@@ -91,7 +104,8 @@ class StepMeasures:
     active target); ``new_contacts_pedestrians`` / ``new_contacts_obstacles``: contact events (not in
     contact at the previous step), ``new_contacts_pedestrians_at_fault`` those of them the robot
     drove into (``experiments.social_metrics.at_fault``); ``goal_distance_m``: robot centre to
-    the goal (None without one);
+    the goal (None without one); ``still_follow_error_m``: the following error of a robot that had
+    stayed at its first measured position (NaN without an active target: does the task need motion);
     ``density_2_5m`` / ``density_5m``: people per m² whose centre is within 2.5 / 5 m (None when
     nobody is present).
     """
@@ -107,6 +121,7 @@ class StepMeasures:
     density_2_5m: Optional[float]
     density_5m: Optional[float]
     new_contacts_pedestrians_at_fault: int = 0
+    still_follow_error_m: float = float("nan")
 
     @property
     def new_contacts(self) -> int:
@@ -124,6 +139,7 @@ class StepMeter:
     def reset(self) -> None:
         self._prev_contacts: frozenset = frozenset()
         self._last_dir = np.array([1.0, 0.0])
+        self._start_xy: Optional[np.ndarray] = None
 
     def measure(self, pose_true: np.ndarray, ped_positions: np.ndarray, ped_radii: np.ndarray,
                 ped_active: np.ndarray, target_index: int, target_velocity: Optional[np.ndarray],
@@ -132,6 +148,8 @@ class StepMeter:
         """``robot_twist`` (v, ω) true: judges who is at fault in new pedestrian contacts (None:
         the robot is taken as still, never at fault)."""
         pose = np.asarray(pose_true, dtype=float)
+        if self._start_xy is None:
+            self._start_xy = pose[:2].copy()
         act = np.asarray(ped_active, bool)
         # Surface distance of every present pedestrian, once; target / others / per-pedestrian
         # minima are all read from it.
@@ -159,7 +177,7 @@ class StepMeter:
         if new_peds.size and robot_twist is not None:
             fault = int(at_fault(pose, np.asarray(robot_twist, float), ped_positions[new_peds],
                                  self.config.at_fault_speed_mps).sum())
-        err = float("nan")
+        err = still = float("nan")
         if target_index >= 0 and target_velocity is not None and act[target_index]:
             tv = np.asarray(target_velocity, float)
             sp = float(np.hypot(*tv))
@@ -167,6 +185,7 @@ class StepMeter:
                 self._last_dir = tv / sp
             fp = follow_point(ped_positions[target_index], tv, self.config, self._last_dir)
             err = float(np.linalg.norm(pose[:2] - fp))
+            still = float(np.linalg.norm(self._start_xy - fp))
         goal_d = None if self.goal is None else float(np.linalg.norm(pose[:2] - self.goal))
         return StepMeasures(
             surface_m=surf, clearance_pedestrians_m=clear, clearance_target_m=target_clear,
@@ -174,7 +193,7 @@ class StepMeter:
             new_contacts_pedestrians=int(new_peds.size),
             new_contacts_pedestrians_at_fault=fault,
             new_contacts_obstacles=sum(1 for k, _ in new if k == "o"),
-            goal_distance_m=goal_d, density_2_5m=d25, density_5m=d5,
+            goal_distance_m=goal_d, density_2_5m=d25, density_5m=d5, still_follow_error_m=still,
         )
 
 
@@ -213,6 +232,7 @@ class MetricsRecorder:
     density_25: List[float] = field(default_factory=list)
     density_5: List[float] = field(default_factory=list)
     target_dist_cost: float = 0.0
+    still_out_steps: int = 0  # steps a robot standing at its start would have been out of the band
     detection: Dict[str, Any] = field(default_factory=dict)
     extra: Dict[str, Any] = field(default_factory=dict)
 
@@ -259,6 +279,7 @@ class MetricsRecorder:
         if np.isfinite(m.follow_error_m):
             self.follow_err.append(m.follow_error_m)
             self.target_dist_cost += m.follow_error_m
+        self.still_out_steps += int(m.still_follow_error_m > self.config.band_m)
         if target_visible is not None:
             self.target_visible.append(bool(target_visible))
         if self.goal_time is None and m.goal_distance_m is not None:
@@ -288,20 +309,31 @@ class MetricsRecorder:
         out["path_irregularity_rad"] = path_irregularity(pose, self.goal, self.goal_tolerance_m)
         return out
 
-    def _success(self, fe: np.ndarray, steps: int, visibility: Optional[float]) -> bool:
-        """The module docstring's ``success``: no collision and the scenario's task achieved."""
+    def _success(self, fe: np.ndarray, steps: int, visibility: Optional[float], path_m: float,
+                 fallback_share: float) -> bool:
+        """The module docstring's ``success``: no collision, the scenario's task achieved, by the
+        controller's own commands and, when the task needed it, by the robot's own travel."""
+        if steps == 0 or self.collisions:
+            return False
+        cfg = self.config
         tasks = []
+        needs_motion = False
         if self.goal is not None:
             tasks.append(bool(
                 self.goal_time is not None and self.goal_time > 0.0
                 and np.all(np.isfinite(self.goal)) and np.isfinite(self.goal_tolerance_m)))
+            needs_motion = True  # reached after the start: it began outside the tolerance
         if self.has_target:
-            share = self.config.min_seen_share
-            present = fe.size > 0 and fe.size / steps >= share
-            seen = visibility is None or visibility >= share
-            bound = 3.0 * self.config.band_m + self.config.follow_offset_m
-            tasks.append(bool(present and seen and float(np.percentile(fe, 95)) <= bound))
-        return bool(tasks and all(tasks) and self.collisions == 0 and steps > 0)
+            present = fe.size > 0 and fe.size / steps >= cfg.min_seen_share
+            seen = visibility is None or visibility >= cfg.min_seen_share
+            bound = 3.0 * cfg.band_m + cfg.follow_offset_m
+            in_band = fe.size > 0 and float((fe <= cfg.band_m).sum()) / steps >= cfg.min_band_share
+            tasks.append(bool(present and seen and in_band
+                              and float(np.percentile(fe, 95)) <= bound))
+            needs_motion |= self.still_out_steps > 0
+        own = fallback_share <= cfg.max_fallback_share
+        moved = path_m >= cfg.min_path_m or not needs_motion
+        return bool(tasks and all(tasks) and own and moved)
 
     def summary(self, scenario: str, seed: int, realtime_factor: float, wall_s: float) -> Dict[str, Any]:
         pose = np.asarray(self.pose).reshape(-1, 3)
@@ -316,6 +348,9 @@ class MetricsRecorder:
             dist_cost = float(self.target_dist_cost)
         fe = np.asarray(self.follow_err, float)
         steps = len(self.t)
+        in_band = int((fe <= self.config.band_m).sum())
+        # one definition of "not the controller's own command": the steps counted as solver failures
+        fallback_share = float(self.solver_failures / steps) if steps else 0.0
         min_ped = float(np.min(self.ped_clear)) if self.ped_clear else float("inf")
         min_obs = float(np.min(self.obs_clear)) if self.obs_clear else float("inf")
         step_ms = self.timings["step"]
@@ -323,13 +358,14 @@ class MetricsRecorder:
             "mean_error_m": float(fe.mean()) if fe.size else None,
             "p95_error_m": float(np.percentile(fe, 95)) if fe.size else None,
             "lost_frames": int(sum(1 for v in self.target_visible if not v)),
-            "time_in_band_s": float((fe <= self.config.band_m).sum() * dt) if fe.size else 0.0,
+            "time_in_band_s": float(in_band * dt),
+            "band_share": float(in_band / steps) if steps else 0.0,
             "visibility_ratio": (
                 float(np.mean(self.target_visible)) if self.target_visible else None
             ),
         }
         target["present_ratio"] = float(fe.size / steps) if steps else 0.0
-        success = self._success(fe, steps, target["visibility_ratio"])
+        success = self._success(fe, steps, target["visibility_ratio"], path, fallback_share)
         finite = lambda x: None if not np.isfinite(x) else float(x)  # noqa: E731
         out: Dict[str, Any] = {
             "scenario": scenario,
@@ -372,6 +408,7 @@ class MetricsRecorder:
             "wall_time_s": float(wall_s),
             "solver_failures": int(self.solver_failures),
             "command_status": {s: self.status.count(s) for s in sorted(set(self.status))},
+            "control": {"fallback_share": fallback_share},
             "detection": dict(self.detection),
             "social": self.social_summary(pose),
         }
