@@ -116,6 +116,9 @@ class MetricsConfig:
     min_seen_share: float = field(default=0.5, metadata={
         "range": "[0, 1]", "doc": "following success needs the target present, and reported "
                                   "visible by perception, on at least this share of the steps"})
+    # 0.2: the shipped following scenarios that keep up with their target spend 0.21 (ch. 8
+    # Test 2, seed 2, catching up late) to 0.82 (ch. 6) of their steps in the band; robots that
+    # trail it (the DS capped at its top speed, or slowed by faults) 0 to 0.15.
     min_band_share: float = field(default=0.2, metadata={
         "range": "[0, 1]", "doc": "following success needs the following error within band_m on "
                                   "at least this share of the steps (target.band_share)"})
