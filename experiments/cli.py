@@ -61,11 +61,11 @@ def _load(args: argparse.Namespace):
 
 
 def cmd_run(args: argparse.Namespace, demo: bool = False) -> int:
-    from experiments.runner import run_episode
+    from experiments.runner import run_episode, run_folder
 
     scenario = _load(args)
     seed = scenario.seed
-    out = Path(args.out) / scenario.name / str(seed) if args.out else None
+    out = run_folder(Path(args.out or "runs"), scenario)  # overrides: a folder of their own
     res = run_episode(scenario, seed=seed, out_dir=out, video=args.video, rerun=args.rerun,
                       progress=not args.quiet)
     m = res.metrics
@@ -178,7 +178,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="render video.mp4 (EGL)")
         sp.add_argument("--rerun", action=argparse.BooleanOptionalAction, default=True,
                         help="write recording.rrd")
-        sp.add_argument("--out", default=None, help="output root (default: runs/)")
+        sp.add_argument("--out", default=None,
+                        help="output root (default: runs/): the run goes to OUT/<scenario>/<seed>, "
+                             "or OUT/<scenario>/<seed>-<hash> when --set changes the scenario")
         sp.add_argument("--quiet", action="store_true", help="no progress bar or summary")
         add_set(sp)
 

@@ -8,26 +8,39 @@ resolved configuration: ``qolo run out_dir/config.toml`` reproduces the run), ``
 recording and the video are episode hooks.  The folder is built in a scratch sibling under the
 folder's lock and replaced as a whole when the run is complete (``experiments.io.atomic_dir``):
 it always holds one complete run (never a mix of two, never a file left from an earlier one), and
-a concurrent writer of the same folder is refused (``experiments.io.FolderBusyError``).
+a concurrent writer of the same folder is refused (``experiments.io.FolderBusyError``).  The
+``figures/`` that ``qolo figures`` made in the folder are drawn again from the new run.
+
+``run_folder`` names a run's folder: ``<root>/<scenario>/<seed>`` for the scenario as shipped,
+``<root>/<scenario>/<seed>-<8 hex>`` when overrides change it (the hash of the effective
+override set), so a run never replaces a run of another configuration.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
 import logging
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from experiments.config import ScenarioConfig, to_toml
+from experiments.config import ScenarioConfig, list_scenarios, load_scenario, to_toml
 from experiments.episode import Episode, Hook, StepRecord
 from experiments.io import atomic_dir, atomic_savez, atomic_write_json, atomic_write_text
+from experiments.schema import ScenarioError, to_table
 from experiments.video import frame_state
 
-__all__ = ["run_episode", "EpisodeResult", "TrajectoryHook"]
+__all__ = ["run_episode", "EpisodeResult", "TrajectoryHook", "run_folder", "override_set",
+           "FIGURES_DIR"]
+
+FIGURES_DIR = "figures"  # what `qolo figures RUN` writes into a run folder
+_TAG = re.compile(r"[0-9a-f]{8}")
 
 log = logging.getLogger(__name__)
 
@@ -84,6 +97,59 @@ class _FrameHook(Hook):
             self.composer.step(ep.world.data, shown)
 
 
+def _flat(table: Dict[str, Any], prefix: str = "") -> Dict[str, Any]:
+    out: Dict[str, Any] = {}
+    for k, v in table.items():
+        if isinstance(v, dict):
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def _run_config_tag(scenario: ScenarioConfig) -> Optional[str]:
+    """When ``scenario`` was read from a run folder's ``config.toml`` (``<name>/<leaf>/config.toml``),
+    that folder's override tag ("" for a plain ``<seed>`` folder); None otherwise."""
+    src = Path(scenario.source)
+    if src.name != "config.toml" or src.parent.parent.name != scenario.name:
+        return None
+    seed, _, tag = src.parent.name.partition("-")
+    return tag if seed.isdigit() and (not tag or _TAG.fullmatch(tag)) else None
+
+
+def override_set(scenario: ScenarioConfig, base: Optional[ScenarioConfig] = None) -> Dict[str, Any]:
+    """The dotted keys whose resolved values differ between ``scenario`` and ``base`` (the seed
+    aside), with ``scenario``'s values.  ``base`` defaults to the shipped scenario of the same
+    name or, when none is shipped, to ``scenario``'s source file as written."""
+    if base is None:
+        shipped = list_scenarios().get(scenario.name)
+        try:
+            base = load_scenario(shipped if shipped is not None else Path(scenario.source))
+        except (ScenarioError, OSError):
+            return {}  # built in memory: nothing to compare with
+    a = _flat(to_table(dataclasses.replace(base, seed=0)))
+    b = _flat(to_table(dataclasses.replace(scenario, seed=0)))
+    return {k: b.get(k) for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)}
+
+
+def run_folder(root: Path, scenario: ScenarioConfig) -> Path:
+    """``root/<name>/<seed>`` for the scenario as written, ``root/<name>/<seed>-<tag>`` when
+    overrides change it; ``tag`` is the first 8 hex digits of the SHA-256 of the override set
+    (``override_set``, against the shipped scenario of that name when there is one).  A run
+    replayed from a run folder's ``config.toml`` of an unshipped scenario keeps that folder's tag
+    (its file already has the overrides in), so it never lands in the plain run's folder."""
+    shipped = scenario.name in list_scenarios()
+    inherited = None if shipped else _run_config_tag(scenario)
+    diff = override_set(scenario)
+    leaf = str(scenario.seed)
+    if diff or inherited:
+        doc = json.dumps([inherited or "", diff] if inherited else diff, sort_keys=True,
+                         separators=(",", ":"), default=str)
+        tag = hashlib.sha256(doc.encode("utf-8")).hexdigest()[:8] if diff else inherited
+        leaf += f"-{tag}"
+    return Path(root) / scenario.name / leaf
+
+
 def _progress(total: int, enabled: bool, desc: str):
     if not enabled:
         return None
@@ -115,6 +181,8 @@ def run_episode(
     with atomic_dir(out_dir) as scratch:  # locked; the folder is replaced as a whole at the end
         summary, video_name, video_error = _write_run(ep, scenario, seed, scratch, out_dir,
                                                       trajectory, video, rerun, progress)
+        if (out_dir / FIGURES_DIR).is_dir():  # figures of the run this one replaces: redrawn
+            _redraw_figures(scratch)
     return EpisodeResult(out_dir, summary, out_dir / video_name if video_name else None,
                          out_dir / "recording.rrd" if rerun else None, video_error)
 
@@ -167,6 +235,17 @@ def _write_run(ep: Episode, scenario: ScenarioConfig, seed: int, scratch: Path, 
                   f"(from {scenario.source}); `qolo run {out_dir / 'config.toml'}` reproduces it"))
     atomic_write_json(scratch / "metrics.json", summary)
     return summary, video_name, video_error
+
+
+def _redraw_figures(run_dir: Path) -> None:
+    """``qolo figures``' run figures of the run in ``run_dir``, into its ``figures/`` (drawn from
+    this run, never copied: figures of the run replaced would show another run)."""
+    from experiments.figures import plot_run
+
+    try:
+        plot_run(run_dir, run_dir / FIGURES_DIR)
+    except Exception as exc:  # noqa: BLE001 - a figure never fails the run; said in the log
+        log.warning("%s: figures not redrawn (%s); `qolo figures` draws them", run_dir, exc)
 
 
 def _padded(per_step: list) -> np.ndarray:

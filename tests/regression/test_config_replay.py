@@ -20,6 +20,14 @@ from sim.config import TABLE_6_1, PhysicsConfig
 WALL_CLOCK = ("compute", "realtime_factor", "wall_time_s")
 
 
+def _only_run(scenario_dir):
+    """The one run folder under ``scenario_dir`` (a run with --set overrides is in
+    ``<seed>-<hash>``: experiments.runner.run_folder)."""
+    runs = sorted(p for p in scenario_dir.iterdir() if not p.name.startswith("."))
+    assert len(runs) == 1, runs
+    return runs[0]
+
+
 def _metrics(run_dir):
     m = json.loads((run_dir / "metrics.json").read_text())
     return {k: v for k, v in m.items() if k not in WALL_CLOCK}
@@ -30,12 +38,13 @@ def test_run_is_reproduced_from_its_own_config_toml(tmp_path, capsys):
     assert main(["run", "demo_crowd_follow", "--seed", "3", "--out", str(tmp_path / "a"),
                  "--set", "duration_s=2.0", "--set", "pipeline.deadline_ms=10000",
                  "--set", "sim.noise.input_frac=0.05", *common]) == 0
-    first = tmp_path / "a" / "demo_crowd_follow" / "3"
+    first = _only_run(tmp_path / "a" / "demo_crowd_follow")
+    assert first.name.startswith("3-")  # overrides: not the plain run's folder
     cfg = tomllib.loads((first / "config.toml").read_text())
     assert cfg["seed"] == 3 and cfg["duration_s"] == 2.0 and cfg["sim"]["noise"]["input_frac"] == 0.05
     assert not (first / "scenario.json").exists()
     assert main(["run", str(first / "config.toml"), "--out", str(tmp_path / "b"), *common]) == 0
-    second = tmp_path / "b" / "demo_crowd_follow" / "3"
+    second = tmp_path / "b" / "demo_crowd_follow" / first.name  # the replay finds its folder
     assert _metrics(second) == _metrics(first)
     assert (second / "config.toml").read_text().split("\n", 2)[2] == \
         (first / "config.toml").read_text().split("\n", 2)[2]  # same tree (header names the source)
@@ -54,7 +63,7 @@ def test_robot_speed_limit_binds_every_command(tmp_path, capsys, controller):
                  "--no-rerun", "--set", "duration_s=4.0", "--set", "robot.v_max_mps=0.4",
                  "--set", "pipeline.planning.max_speed_mps=1.0", *controller]) == 0
     capsys.readouterr()
-    d = np.load(tmp_path / "thesis_ch6_static_ellipses" / "0" / "trajectory.npz")
+    d = np.load(_only_run(tmp_path / "thesis_ch6_static_ellipses") / "trajectory.npz")
     v = d["command"][:, 0]
     assert np.all(np.isfinite(v))
     assert v.max() <= 0.4 + 1e-9, v.max()
@@ -68,7 +77,7 @@ def test_rate_limit_key_switches_the_acceleration_limits_in_closed_loop(tmp_path
     assert main(["run", "thesis_ch8_sim_target_test1", "--out", str(tmp_path), "--quiet",
                  "--no-rerun", "--set", "duration_s=3.0", "--set", f"robot.rate_limit={flag}"]) == 0
     capsys.readouterr()
-    d = np.load(tmp_path / "thesis_ch8_sim_target_test1" / "0" / "trajectory.npz")
+    d = np.load(_only_run(tmp_path / "thesis_ch8_sim_target_test1") / "trajectory.npz")
     cmd = d["command"]
     assert np.all(np.isfinite(cmd)) and np.all(np.abs(cmd[:, 0]) <= TABLE_6_1.v_max_mps + 1e-9)
     accel = np.abs(np.diff(cmd, axis=0)).max(axis=0) / PhysicsConfig().control_dt_s

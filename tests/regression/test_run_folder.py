@@ -4,9 +4,11 @@ time, nothing left from an earlier run or a writer that died."""
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 import textwrap
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -152,3 +154,46 @@ def test_lock_is_exclusive_and_leaves_no_file(tmp_path):
     with FolderLock(target):
         pass
     assert _hidden(tmp_path) == []
+
+
+def _leaves(out: Path) -> list:
+    return sorted(p.name for p in (out / "folder_probe").iterdir())
+
+
+def test_a_run_with_overrides_never_replaces_the_plain_run(scenario, tmp_path):
+    out = tmp_path / "out"
+    assert main(["run", str(scenario), "--out", str(out), "--quiet", "--no-rerun"]) == 0
+    plain = _snapshot(out / "folder_probe" / "0")
+    assert main(["run", str(scenario), "--out", str(out), "--quiet", "--no-rerun",
+                 "--set", "duration_s=0.3"]) == 0
+    leaves = _leaves(out)
+    assert len(leaves) == 2 and leaves[0] == "0" and re.fullmatch(r"0-[0-9a-f]{8}", leaves[1]), leaves
+    assert _snapshot(out / "folder_probe" / "0") == plain
+    tagged = out / "folder_probe" / leaves[1]
+    assert tomllib.loads((tagged / "config.toml").read_text())["duration_s"] == 0.3
+    # The same override set spelt otherwise is the same configuration: the same folder.
+    assert main(["run", str(scenario), "--out", str(out), "--quiet", "--no-rerun",
+                 "--set", "duration_s=0.30"]) == 0
+    assert _leaves(out) == leaves
+    # An override that restates the file's value changes nothing: the plain run's folder.
+    assert main(["run", str(scenario), "--out", str(out), "--quiet", "--no-rerun",
+                 "--set", "duration_s=0.5"]) == 0
+    assert _leaves(out) == leaves
+    # Replayed from its own config.toml, the run of the overrides finds its folder again.
+    assert main(["run", str(tagged / "config.toml"), "--out", str(out), "--quiet", "--no-rerun"]) == 0
+    assert _leaves(out) == leaves
+    assert tomllib.loads((out / "folder_probe" / "0" / "config.toml").read_text())["duration_s"] == 0.5
+
+
+def test_figures_of_a_run_are_redrawn_when_the_run_is_repeated(scenario, tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["run", str(scenario), "--out", str(out), "--quiet", "--no-rerun"]) == 0
+    run = out / "folder_probe" / "0"
+    assert main(["figures", str(run)]) == 0
+    made = sorted(p.name for p in (run / "figures").iterdir())
+    assert "run_scene.png" in made
+    (run / "figures" / "run_scene.png").write_bytes(b"figure of the earlier run")
+    assert main(["run", str(scenario), "--out", str(out), "--quiet", "--no-rerun"]) == 0
+    assert sorted(p.name for p in (run / "figures").iterdir()) == made
+    assert (run / "figures" / "run_scene.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"  # drawn anew
+    capsys.readouterr()
