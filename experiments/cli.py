@@ -144,17 +144,38 @@ def cmd_soak(args: argparse.Namespace) -> int:
 
 
 def _positive(text: str) -> float:
-    value = float(text)
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
     if not value > 0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}")
     return value
 
 
 def _count(text: str) -> int:
-    value = int(text)
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
     if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
     return value
+
+
+def _steps(text: str) -> int:
+    value = _count(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    return value
+
+
+def _out_file(text: str) -> str:
+    """A file to write at the end of a long command: refused at once when it cannot be one."""
+    if not text.strip() or Path(text).is_dir():
+        raise argparse.ArgumentTypeError(f"expected a file path, got {text!r}"
+                                         + (" (a directory)" if text.strip() else ""))
+    return text
 
 
 def cmd_view(args: argparse.Namespace) -> int:
@@ -167,8 +188,16 @@ def cmd_view(args: argparse.Namespace) -> int:
     return 0
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with the bad-input contract: one line on stderr (no usage block), exit 2.
+    Sub-command parsers are of this class too (``add_subparsers`` uses the parent's class)."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {_one_line(message)} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="qolo", description="Qolo crowd-following testbed")
+    p = _Parser(prog="qolo", description="Qolo crowd-following testbed")
     p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = p.add_subparsers(dest="command", required=True)
 
@@ -208,7 +237,8 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--out", default=None, help="output folder (default: runs/sweeps/<name>)")
     sw.add_argument("--backend", choices=("local", "ray"), default="local")
     sw.add_argument("--address", default=None, help="Ray cluster address (backend ray)")
-    sw.add_argument("--workers", type=int, default=None, help="local workers (default: cores)")
+    sw.add_argument("--workers", type=_count, default=None,
+                    help="local workers (default: cores; 0 runs the cells in this process)")
     sw.add_argument("--quiet", action="store_true")
     rg = sub.add_parser("regress", help="regression gates: a suite of scenarios x seeds vs a baseline")
     rg.add_argument("suite", nargs="?", default="default",
@@ -216,18 +246,18 @@ def build_parser() -> argparse.ArgumentParser:
     rg.add_argument("--baseline", default=None, help="baseline JSON (default: the suite's own)")
     rg.add_argument("--update", action="store_true", help="rewrite the baseline from this run")
     rg.add_argument("--out", default=None, help="output folder (default: runs/regress/<suite>)")
-    rg.add_argument("--workers", type=int, default=None, help="local workers (default: cores)")
+    rg.add_argument("--workers", type=_count, default=None, help="local workers (default: cores)")
     rg.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a dotted key in every case (repeatable), e.g. to gate a change")
     rg.add_argument("--quiet", action="store_true")
     b = sub.add_parser("bench", help="time every stage and the full step against thesis baselines")
     b.add_argument("--quick", action="store_true", help="fewer repeats (< 2 minutes)")
-    b.add_argument("--json", default=None, help="write the results as JSON to this file")
-    b.add_argument("--markdown", default=None, help="write a Markdown table to this file")
+    b.add_argument("--json", type=_out_file, default=None, help="write the results as JSON to this file")
+    b.add_argument("--markdown", type=_out_file, default=None, help="write a Markdown table to this file")
     so = sub.add_parser("soak", help="long run in a dense crowd with every fault injector on")
-    so.add_argument("--steps", type=int, default=10000)
-    so.add_argument("--seed", type=int, default=0)
-    so.add_argument("--out", default=None)
+    so.add_argument("--steps", type=_steps, default=10000, help="control steps (>= 1)")
+    so.add_argument("--seed", type=_count, default=0, help="episode seed (>= 0)")
+    so.add_argument("--out", default=None, help="output root (default: runs/): OUT/soak/<seed>")
     vw = sub.add_parser("view", help="the closed loop in an interactive viewer (Space pauses, "
                                      "Right steps)")
     vw.add_argument("scenario", help="a name from `qolo scenarios` or a path to a .toml file")

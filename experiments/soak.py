@@ -88,12 +88,15 @@ def run_soak(steps: int = 10000, seed: int = 0, out_dir: Optional[Path] = None,
              progress: bool = False) -> Dict[str, Any]:
     """Run the soak and return its report (see the module docstring)."""
     from experiments.config import load_scenario, resolve_scenario
+    from experiments.io import FolderBusyError
     from experiments.runner import run_episode
     from experiments.schema import ScenarioError
     from experiments.wiring import build_policy
 
     if steps < 1:
         raise ScenarioError(f"soak: --steps: expected an integer >= 1, got {steps}")
+    if seed < 0:  # the key `seed`'s range: bad input, before anything is written
+        raise ScenarioError(f"soak: --seed: expected an integer >= 0, got {seed}")
     base = load_scenario(resolve_scenario(SOAK_SCENARIO))
     dt = base.sim.physics.control_dt_s
     scenario = dataclasses.replace(base, duration_s=steps * dt)
@@ -108,6 +111,8 @@ def run_soak(steps: int = 10000, seed: int = 0, out_dir: Optional[Path] = None,
         res = run_episode(scenario, seed=seed, out_dir=out_dir, video=False, rerun=False,
                           progress=progress, policy=policy, hooks=[monitor])
         metrics = res.metrics
+    except (ScenarioError, FolderBusyError):
+        raise  # bad input or a folder another process writes: exit 2, no report
     except Exception as exc:  # noqa: BLE001 - the soak reports whatever escaped the loop
         exceptions.append(f"{type(exc).__name__}: {exc}")
         log.error("soak: exception escaped the loop:\n%s", traceback.format_exc())
