@@ -16,6 +16,9 @@ STAMP   = $(VENV)/.installed
 PYTEST_ARGS ?=
 UPGRADE ?=
 LATEST  = .venv-latest
+# mediapy.read_video finds the locked imageio-ffmpeg's ffmpeg (experiments/media.py expose_ffmpeg)
+FFMPEG  = $(VENV)/.ffmpeg
+EXPOSE  = -c 'from experiments.media import expose_ffmpeg; expose_ffmpeg()'
 
 export MUJOCO_GL ?= egl
 
@@ -40,15 +43,19 @@ $(STAMP): $(LOCK) pyproject.toml | $(UV)
 	$(UV) pip install --quiet --python $(BIN)/python --no-deps --no-build-isolation -e .
 	touch $(STAMP)
 
-install: $(STAMP)
+$(FFMPEG): $(STAMP)
+	$(BIN)/python $(EXPOSE)
+	touch $(FFMPEG)
 
-demo: $(STAMP)
+install: $(STAMP) $(FFMPEG)
+
+demo: $(STAMP) $(FFMPEG)
 	$(BIN)/qolo demo
 
 # Lint, format and type checks of pipeline/ and sim/ (configured in pyproject.toml).
 CHECKED = pipeline sim crowd_models
 
-check: $(STAMP)
+check: $(STAMP) $(FFMPEG)
 	$(BIN)/ruff check $(CHECKED)
 	$(BIN)/ruff format --check $(CHECKED)
 	$(BIN)/mypy
@@ -71,6 +78,7 @@ test-latest:
 	$(PYTHON) -m venv $(LATEST)
 	$(LATEST)/bin/python -m pip install --quiet --disable-pip-version-check uv
 	$(LATEST)/bin/uv pip install --quiet --python $(LATEST)/bin/python --upgrade -e ".[dev]"
+	$(LATEST)/bin/python $(EXPOSE)
 	$(LATEST)/bin/uv pip list --python $(LATEST)/bin/python
 	$(LATEST)/bin/python -m pytest -n 2 -q $(PYTEST_ARGS)
 

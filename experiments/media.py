@@ -1,14 +1,26 @@
-"""Video files: mediapy over the ffmpeg that the locked imageio-ffmpeg wheel ships, streamed."""
+"""Video files: mediapy over the ffmpeg that the locked imageio-ffmpeg wheel ships, streamed.
+
+``expose_ffmpeg()`` (run by ``make install``) lets a plain ``mediapy.read_video`` find that
+ffmpeg too, on a machine with no system ffmpeg: it links it as ``<venv>/bin/ffmpeg`` and adds
+a ``.pth`` file that appends ``<venv>/bin`` to ``PATH`` at start-up (a system ffmpeg, when there
+is one, still comes first).  Configuring mediapy when this module is imported would not do: a
+user's script that reads a video imports mediapy alone, and importing mediapy here costs every
+run the import of matplotlib.pyplot.
+"""
 
 from __future__ import annotations
 
 import os
+import sys
+import sysconfig
 from pathlib import Path
 from typing import Iterable, Optional, Tuple
 
 import numpy as np
 
-__all__ = ["ffmpeg_exe", "read_video", "write_video", "VideoStream"]
+__all__ = ["ffmpeg_exe", "read_video", "write_video", "VideoStream", "expose_ffmpeg", "PTH_NAME"]
+
+PTH_NAME = "qolo_ffmpeg.pth"
 
 
 def ffmpeg_exe() -> str:
@@ -17,6 +29,26 @@ def ffmpeg_exe() -> str:
     import imageio_ffmpeg
 
     return imageio_ffmpeg.get_ffmpeg_exe()
+
+
+def expose_ffmpeg(bin_dir: Optional[Path] = None, site_dir: Optional[Path] = None) -> Path:
+    """Link ``ffmpeg_exe()`` as ``bin_dir/ffmpeg`` (default: this interpreter's ``bin``) and write
+    ``site_dir/qolo_ffmpeg.pth`` (default: its site-packages) appending ``bin_dir`` to ``PATH``
+    in every interpreter of the environment; returns the link."""
+    bin_dir = Path(bin_dir) if bin_dir is not None else Path(sys.executable).parent
+    site_dir = Path(site_dir) if site_dir is not None else Path(sysconfig.get_paths()["purelib"])
+    link = bin_dir / "ffmpeg"
+    tmp = bin_dir / ".ffmpeg.tmp"
+    tmp.unlink(missing_ok=True)
+    tmp.symlink_to(ffmpeg_exe())
+    os.replace(tmp, link)
+    # One line, run by the site module at start-up (a .pth line that begins with "import").
+    line = ("import os; os.environ['PATH'] = os.pathsep.join(dict.fromkeys("
+            f"[p for p in os.environ.get('PATH', '').split(os.pathsep) if p] + [{str(bin_dir)!r}]))\n")
+    from experiments.io import atomic_write_text
+
+    atomic_write_text(site_dir / PTH_NAME, line)
+    return link
 
 
 def _mediapy():
@@ -75,7 +107,7 @@ class VideoStream:
             finally:
                 self._tmp.unlink(missing_ok=True)
 
-    def __enter__(self) -> "VideoStream":
+    def __enter__(self) -> VideoStream:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
