@@ -229,8 +229,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="print the configuration reference (every key, type, default, range) as Markdown")
     add_set(c)
     sub.add_parser("scenarios", help="list shipped scenarios")
-    f = sub.add_parser("figures", help="thesis-style figures of a run (or of the DS/controllers)")
-    f.add_argument("run", nargs="?", default=None, help="a run directory (runs/<scenario>/<seed>)")
+    f = sub.add_parser("figures", help="thesis-style figures of a run or a sweep (or, with no "
+                                       "folder, of the DS: chapter 5)")
+    f.add_argument("run", nargs="?", default=None,
+                   help="a run folder (runs/<scenario>/<seed>, a sweep's cells/<cell>, a soak), "
+                        "a sweep folder (runs/sweeps/<name>) or a regress folder")
     f.add_argument("--out", default=None, help="output folder (default: RUN/figures or figures/)")
     sw = sub.add_parser("sweep", help="seeds x scenarios x parameters, resumable, aggregated")
     sw.add_argument("spec", help="a sweep file (.toml) or a name from experiments/sweeps/")

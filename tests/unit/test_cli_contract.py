@@ -3,7 +3,9 @@ what was wrong, and nothing written (run in a fresh working directory, as a user
 
 from __future__ import annotations
 
+import argparse
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -60,3 +62,35 @@ def test_soak_refuses_a_negative_seed_before_writing_a_report(tmp_path):
     with pytest.raises(ScenarioError, match="--seed"):
         run_soak(steps=5, seed=-3, out_dir=tmp_path / "soak")
     assert not (tmp_path / "soak").exists()
+
+
+_COMMAND = re.compile(r"qolo\s+([a-z]+)([^`|#\n]*)")
+
+
+def _unknown_options(text: str) -> list:
+    """``qolo <command> ... --option`` mentions in ``text`` whose option that command lacks."""
+    from experiments.cli import build_parser
+
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    bad = []
+    for m in _COMMAND.finditer(text):
+        parser = sub.choices.get(m.group(1))
+        if parser is None:
+            continue
+        for opt in re.findall(r"(?<![\w-])(--[a-z][a-z-]*)", m.group(2)):
+            if opt not in parser._option_string_actions:
+                bad.append(f"qolo {m.group(1)} {opt}")
+    return bad
+
+
+def test_the_option_check_finds_an_option_a_command_lacks():
+    assert _unknown_options("Fig. 6.16: qolo figures --sweep DIR, `qolo run X --seed 3`") == \
+        ["qolo figures --sweep"]
+
+
+def test_readme_docs_and_shipped_files_name_only_options_that_exist():
+    files = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md")),
+             *sorted((ROOT / "experiments").rglob("*.toml")), *sorted((ROOT / "experiments").glob("*.py"))]
+    bad = [f"{f.relative_to(ROOT)}: {b}" for f in files
+           for b in _unknown_options(f.read_text(encoding="utf-8"))]
+    assert bad == []
