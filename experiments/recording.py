@@ -5,12 +5,14 @@ default blueprint of ``experiments.blueprint``; timeline ``sim_time`` (simulated
 
 - static (logged once): ``world`` view coordinates (z up), ``world/static/obstacles`` (extruded
   outlines), ``world/static/discs``, ``world/robot/body`` (footprint capsule and chassis, in the
-  robot frame), ``map/static/walls``, ``map/static/discs``;
+  robot frame), ``map/world`` (the y mirror that puts north up in rerun's 2-D view:
+  ``experiments.blueprint``), ``map/world/static/walls``, ``map/world/static/discs``, and each time
+  series' colour and name (``SERIES_COLORS``: distinct within a panel);
 - per control step, buffered and sent with ``send_columns`` (one chunk per entity per flush):
   ``world/robot`` (transform), ``world/pedestrians`` (capsules), ``world/scan``, ``world/horizon``;
-  ``map/robot`` (footprint), ``map/robot/heading``, ``map/pedestrians``, ``map/scan``,
-  ``map/obstacles`` (planner's obstacles, enlarged radii), ``map/tracks`` (ids), ``map/target_estimate``,
-  ``map/following_point``, ``map/horizon``, ``map/ds_field``; ``commands/{v,omega}``,
+  under ``map/world/``: ``robot`` (footprint), ``robot/heading``, ``pedestrians``, ``scan``,
+  ``obstacles`` (planner's obstacles, enlarged radii), ``tracks`` (ids), ``target_estimate``,
+  ``following_point``, ``horizon``, ``ds_field``; ``commands/{v,omega}``,
   ``errors/{following_m,min_clearance_m}``, ``timing/<stage>_ms``; ``events`` (status changes).
 """
 
@@ -23,11 +25,16 @@ from typing import Any, Dict, List, Optional, Sequence
 import numpy as np
 import rerun as rr
 
-from experiments.blueprint import default_blueprint
+from experiments.blueprint import MAP_FLIP, MAP_WORLD, default_blueprint
 from experiments.map_view import COLORS, FrameState, footprint_outline, static_outlines
 from sim import constants as C
 
-__all__ = ["Recorder", "FLUSH_EVERY_STEPS"]
+__all__ = ["Recorder", "FLUSH_EVERY_STEPS", "SERIES_COLORS"]
+
+#: Colours of the series of one time-series panel, in the order the series first appear
+#: (matplotlib's tab10: far apart, so two series of a panel are never two near-identical hues).
+SERIES_COLORS = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
+                 (140, 86, 75), (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207))
 
 FLUSH_EVERY_STEPS = 1200  # buffered rows per entity before a send (60 s of simulated time at 20 Hz)
 _SCAN_Z, _HORIZON_Z = 0.40, 0.05
@@ -76,16 +83,32 @@ class Recorder:
     """Logs one episode to an .rrd file (``log_scene`` once, ``log_step`` per control step)."""
 
     def __init__(self, path: Path, name: str, recording_id: str,
-                 flush_every_steps: int = FLUSH_EVERY_STEPS) -> None:
+                 flush_every_steps: int = FLUSH_EVERY_STEPS,
+                 start_pose: Optional[Sequence[float]] = None) -> None:
+        """``start_pose`` (x, y, θ): where the 3-D view's camera opens (on Qolo)."""
         self.path = Path(path)
         self.rec = rr.RecordingStream(application_id=f"qolo_{name}", recording_id=recording_id)
-        self.rec.save(str(self.path), default_blueprint=default_blueprint())
+        self.rec.save(str(self.path), default_blueprint=default_blueprint(start_pose))
         self.rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        self.rec.log(MAP_WORLD, rr.Transform3D(scale=list(MAP_FLIP)), static=True)
+        self._series: Dict[str, int] = {}  # panel -> series styled so far
         self.flush_every = int(flush_every_steps)
         self._rows = 0
         self._cols: Dict[str, _Column] = {}
         self._last_status: Dict[str, str] = {}
         self._ped_heights: Optional[np.ndarray] = None  # None: 1.7 m, the crowd's height
+
+    def _scalar(self, entity: str, t_s: float, value: float) -> None:
+        """One sample of a time series; its first gives the series the next colour of its panel."""
+        col = self._cols.get(entity)
+        if col is None:
+            panel, _, label = entity.partition("/")
+            k = self._series.get(panel, 0)
+            self._series[panel] = k + 1
+            self.rec.log(entity, rr.SeriesLines(colors=[SERIES_COLORS[k % len(SERIES_COLORS)]],
+                                                names=[label]), static=True)
+            col = self._col(entity, rr.Scalars)
+        col.add(t_s, 1, scalars=[value])
 
     def _col(self, entity: str, archetype: Any, lists: Sequence[str] = ()) -> _Column:
         col = self._cols.get(entity)
@@ -115,26 +138,26 @@ class Recorder:
             rec.log("world/static/obstacles", rr.Mesh3D(vertex_positions=np.asarray(verts),
                                                         triangle_indices=np.asarray(tris),
                                                         albedo_factor=[*grey.tolist(), 255]), static=True)
-            rec.log("map/static/walls", rr.LineStrips2D(segs2d, colors=grey, radii=0.03), static=True)
+            rec.log("map/world/static/walls", rr.LineStrips2D(segs2d, colors=grey, radii=0.03), static=True)
         if discs:
             d = np.asarray(discs)
             rec.log("world/static/discs", rr.Cylinders3D(
                 lengths=disc_h, radii=d[:, 2], centers=np.column_stack([d[:, :2], np.asarray(disc_h) / 2]),
                 colors=grey, fill_mode="solid"), static=True)
-            rec.log("map/static/discs", rr.Points2D(d[:, :2], radii=d[:, 2], colors=grey), static=True)
+            rec.log("map/world/static/discs", rr.Points2D(d[:, :2], radii=d[:, 2], colors=grey), static=True)
         # Constant styling, once as static components (the per-step columns carry geometry only).
         styles = {
-            "map/robot": rr.LineStrips2D.from_fields(colors=_rgb("robot"), radii=0.03),
-            "map/robot/heading": rr.Arrows2D.from_fields(colors=_rgb("robot")),
-            "map/scan": rr.Points2D.from_fields(colors=_rgb("scan"), radii=0.03),
+            "map/world/robot": rr.LineStrips2D.from_fields(colors=_rgb("robot"), radii=0.03),
+            "map/world/robot/heading": rr.Arrows2D.from_fields(colors=_rgb("robot")),
+            "map/world/scan": rr.Points2D.from_fields(colors=_rgb("scan"), radii=0.03),
             "world/scan": rr.Points3D.from_fields(colors=_rgb("scan"), radii=0.03),
-            "map/obstacles": rr.Points2D.from_fields(colors=[[*COLORS["enlarged"], 110]]),
-            "map/tracks": rr.Points2D.from_fields(colors=[[*COLORS["track"], 160]]),
-            "map/target_estimate": rr.Points2D.from_fields(colors=_rgb("target_estimate"), radii=0.12),
-            "map/following_point": rr.Points2D.from_fields(colors=_rgb("following_point"), radii=0.12),
-            "map/horizon": rr.LineStrips2D.from_fields(colors=_rgb("horizon"), radii=0.04),
+            "map/world/obstacles": rr.Points2D.from_fields(colors=[[*COLORS["enlarged"], 110]]),
+            "map/world/tracks": rr.Points2D.from_fields(colors=[[*COLORS["track"], 160]]),
+            "map/world/target_estimate": rr.Points2D.from_fields(colors=_rgb("target_estimate"), radii=0.12),
+            "map/world/following_point": rr.Points2D.from_fields(colors=_rgb("following_point"), radii=0.12),
+            "map/world/horizon": rr.LineStrips2D.from_fields(colors=_rgb("horizon"), radii=0.04),
             "world/horizon": rr.LineStrips3D.from_fields(colors=_rgb("horizon"), radii=0.04),
-            "map/ds_field": rr.Arrows2D.from_fields(colors=_rgb("field")),
+            "map/world/ds_field": rr.Arrows2D.from_fields(colors=_rgb("field")),
         }
         for entity, style in styles.items():
             rec.log(entity, style, static=True)
@@ -172,47 +195,47 @@ class Recorder:
         scan = _finite(state.scan_points, 2)
         self._col("world/scan", rr.Points3D).add(
             t, len(scan), positions=np.column_stack([scan, np.full(len(scan), _SCAN_Z)]))
-        self._col("map/scan", rr.Points2D).add(t, len(scan), positions=scan)
+        self._col("map/world/scan", rr.Points2D).add(t, len(scan), positions=scan)
         hz = _finite(None if state.horizon is None else np.asarray(state.horizon, float)[:, :2], 2)
         strip3 = [np.column_stack([hz, np.full(len(hz), _HORIZON_Z)])] if len(hz) > 1 else []
         self._col("world/horizon", rr.LineStrips3D, lists=("strips",)).add(t, len(strip3), strips=strip3)
-        self._col("map/horizon", rr.LineStrips2D, lists=("strips",)).add(
+        self._col("map/world/horizon", rr.LineStrips2D, lists=("strips",)).add(
             t, len(strip3), strips=[hz] if len(hz) > 1 else [])
         # 2-D map
-        self._col("map/robot", rr.LineStrips2D, lists=("strips",)).add(t, 1, strips=[footprint_outline(pose)])
-        self._col("map/robot/heading", rr.Arrows2D).add(
+        self._col("map/world/robot", rr.LineStrips2D, lists=("strips",)).add(t, 1, strips=[footprint_outline(pose)])
+        self._col("map/world/robot/heading", rr.Arrows2D).add(
             t, 1, origins=[pose[:2]], vectors=[[0.6 * c, 0.6 * s]])
-        self._col("map/pedestrians", rr.Points2D).add(
+        self._col("map/world/pedestrians", rr.Points2D).add(
             t, int(act.sum()), positions=peds[act], radii=radii, colors=colors[act])
         enl = _finite(state.enlarged, 3)
-        self._col("map/obstacles", rr.Points2D).add(t, len(enl), positions=enl[:, :2], radii=enl[:, 2])
+        self._col("map/world/obstacles", rr.Points2D).add(t, len(enl), positions=enl[:, :2], radii=enl[:, 2])
         if state.track_centers is not None and state.track_ids is not None:
             ok = np.all(np.isfinite(np.asarray(state.track_centers, float)), axis=1)
-            self._col("map/tracks", rr.Points2D, lists=("labels",)).add(
+            self._col("map/world/tracks", rr.Points2D, lists=("labels",)).add(
                 t, int(ok.sum()), positions=np.asarray(state.track_centers, float)[ok],
                 radii=np.asarray(state.track_radii, float)[ok],
                 labels=[str(int(i)) for i in np.asarray(state.track_ids)[ok]])
         else:
-            self._col("map/tracks", rr.Points2D, lists=("labels",)).add(
+            self._col("map/world/tracks", rr.Points2D, lists=("labels",)).add(
                 t, 0, positions=np.zeros((0, 2)), radii=np.zeros(0), labels=[])
-        for entity, p in (("map/target_estimate", state.target_estimate),
-                          ("map/following_point", state.following_point)):
+        for entity, p in (("map/world/target_estimate", state.target_estimate),
+                          ("map/world/following_point", state.following_point)):
             q = _finite(p, 2)
             self._col(entity, rr.Points2D).add(t, len(q), positions=q)
         if state.field_points is not None and state.field_vectors is not None:
             fp, fv = np.asarray(state.field_points, float), np.asarray(state.field_vectors, float)
             n = np.linalg.norm(fv, axis=1, keepdims=True)
-            self._col("map/ds_field", rr.Arrows2D).add(
+            self._col("map/world/ds_field", rr.Arrows2D).add(
                 t, len(fp), origins=fp, vectors=0.25 * fv / np.maximum(n, 1e-9))
         # time series
-        self._col("commands/v", rr.Scalars).add(t, 1, scalars=[state.command[0]])
-        self._col("commands/omega", rr.Scalars).add(t, 1, scalars=[state.command[1]])
+        self._scalar("commands/v", t, state.command[0])
+        self._scalar("commands/omega", t, state.command[1])
         if state.following_error_m is not None:
-            self._col("errors/following_m", rr.Scalars).add(t, 1, scalars=[state.following_error_m])
+            self._scalar("errors/following_m", t, state.following_error_m)
         if state.min_clearance_m is not None:
-            self._col("errors/min_clearance_m", rr.Scalars).add(t, 1, scalars=[state.min_clearance_m])
+            self._scalar("errors/min_clearance_m", t, state.min_clearance_m)
         for k, v in timings.items():
-            self._col(f"timing/{k}_ms", rr.Scalars).add(t, 1, scalars=[float(v)])
+            self._scalar(f"timing/{k}_ms", t, float(v))
         # events: status changes only
         for key, value in (("command", state.command_status), ("perception", state.perception_status)):
             if self._last_status.get(key, "ok") != value:

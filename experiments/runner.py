@@ -197,7 +197,8 @@ def _write_run(ep: Episode, scenario: ScenarioConfig, seed: int, scratch: Path, 
     if rerun:
         from experiments.recording import Recorder
 
-        recorder = Recorder(scratch / ".recording.rrd.tmp", scenario.name, f"{scenario.name}-{seed}")
+        recorder = Recorder(scratch / ".recording.rrd.tmp", scenario.name, f"{scenario.name}-{seed}",
+                            start_pose=scenario.robot.start)
         recorder.log_scene(world.spec.obstacles)
     composer, video_error = None, None
     if video:
