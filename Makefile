@@ -7,6 +7,7 @@
 #   make lock         re-resolve requirements.lock after a change to pyproject.toml (pins kept;
 #                     UPGRADE=1 moves every package to the newest version the ranges allow)
 #   make test-latest  the suite against the newest resolvable versions, in .venv-latest (canary)
+#   make docs-images  the README's demo pictures in docs/ from the deterministic demo
 PYTHON ?= python3
 VENV   ?= .venv
 BIN     = $(VENV)/bin
@@ -27,7 +28,7 @@ UV_PIN = $(shell sed -n 's/^uv==\([^ ]*\).*/\1/p' $(LOCK))
 COMPILE = pip compile pyproject.toml --extra dev --universal --python-version 3.11 \
           --generate-hashes --no-emit-package qolo-testbed --custom-compile-command "make lock"
 
-.PHONY: demo test check fmt bench install lock test-latest clean
+.PHONY: demo test check fmt bench install lock test-latest clean docs-images
 
 $(BIN)/python:
 	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "Python >= 3.11 is required (set PYTHON=...)")'
@@ -69,6 +70,9 @@ test: check
 
 bench: $(STAMP)
 	$(BIN)/qolo bench
+
+docs-images: $(STAMP) $(FFMPEG)
+	$(BIN)/python -m experiments.docs_images
 
 lock: | $(UV)
 	$(UV) $(COMPILE) $(if $(UPGRADE),--upgrade) -o $(LOCK)

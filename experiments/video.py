@@ -116,15 +116,24 @@ class VideoComposer:
         end = math.ceil((t_s + self.dt_s) * fps - 1e-6)  # samples j/fps < t + dt
         return max(0, end - self._next)
 
-    def step(self, data: Any, state: FrameState) -> None:
+    def track(self, state: FrameState) -> None:
+        """Keep ``state``'s position for the trail and its DS field (computed every few steps:
+        the map shows the latest); once per control step, whether a frame is due or not."""
         self._trail.append(np.asarray(state.pose[:2], float))
         if state.field_points is not None and state.field_vectors is not None:
             self._field = (state.field_points, state.field_vectors)
+
+    def shown(self, state: FrameState) -> FrameState:
+        """``state`` as a frame shows it: with the trail and the latest DS field."""
+        return dataclasses.replace(state, trail=np.asarray(self._trail), field_points=self._field[0],
+                                   field_vectors=self._field[1])
+
+    def step(self, data: Any, state: FrameState) -> None:
+        self.track(state)
         n = self._due(state.t_s)
         if n == 0:
             return
-        state = dataclasses.replace(state, trail=np.asarray(self._trail), field_points=self._field[0],
-                                    field_vectors=self._field[1])
+        state = self.shown(state)
         self._wait()  # the scene is reused: the previous frame must be drawn first
         self._prepare(data, state)
         drawn = self._pool.submit(self._draw3d) if self.renderer is not None else None
