@@ -178,6 +178,14 @@ def _out_file(text: str) -> str:
     return text
 
 
+def _out_dir(text: str) -> str:
+    """An output folder: refused at once when it names an existing file."""
+    if not text.strip() or (Path(text).exists() and not Path(text).is_dir()):
+        raise argparse.ArgumentTypeError(f"expected a folder, got {text!r}"
+                                         + (" (a file)" if text.strip() else ""))
+    return text
+
+
 def cmd_view(args: argparse.Namespace) -> int:
     from experiments.viewer import ViewerOptions, run_viewer
 
@@ -207,7 +215,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="render video.mp4 (EGL)")
         sp.add_argument("--rerun", action=argparse.BooleanOptionalAction, default=True,
                         help="write recording.rrd")
-        sp.add_argument("--out", default=None,
+        sp.add_argument("--out", type=_out_dir, default=None,
                         help="output root (default: runs/): the run goes to OUT/<scenario>/<seed>, "
                              "or OUT/<scenario>/<seed>-<hash> when --set changes the scenario")
         sp.add_argument("--quiet", action="store_true", help="no progress bar or summary")
@@ -234,10 +242,10 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("run", nargs="?", default=None,
                    help="a run folder (runs/<scenario>/<seed>, a sweep's cells/<cell>, a soak), "
                         "a sweep folder (runs/sweeps/<name>) or a regress folder")
-    f.add_argument("--out", default=None, help="output folder (default: RUN/figures or figures/)")
+    f.add_argument("--out", type=_out_dir, default=None, help="output folder (default: RUN/figures or figures/)")
     sw = sub.add_parser("sweep", help="seeds x scenarios x parameters, resumable, aggregated")
     sw.add_argument("spec", help="a sweep file (.toml) or a name from experiments/sweeps/")
-    sw.add_argument("--out", default=None, help="output folder (default: runs/sweeps/<name>)")
+    sw.add_argument("--out", type=_out_dir, default=None, help="output folder (default: runs/sweeps/<name>)")
     sw.add_argument("--backend", choices=("local", "ray"), default="local")
     sw.add_argument("--address", default=None, help="Ray cluster address (backend ray)")
     sw.add_argument("--workers", type=_count, default=None,
@@ -248,7 +256,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="a suite file (.toml) or a name from experiments/suites/ (default: default)")
     rg.add_argument("--baseline", default=None, help="baseline JSON (default: the suite's own)")
     rg.add_argument("--update", action="store_true", help="rewrite the baseline from this run")
-    rg.add_argument("--out", default=None, help="output folder (default: runs/regress/<suite>)")
+    rg.add_argument("--out", type=_out_dir, default=None, help="output folder (default: runs/regress/<suite>)")
     rg.add_argument("--workers", type=_count, default=None, help="local workers (default: cores)")
     rg.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a dotted key in every case (repeatable), e.g. to gate a change")
@@ -260,7 +268,7 @@ def build_parser() -> argparse.ArgumentParser:
     so = sub.add_parser("soak", help="long run in a dense crowd with every fault injector on")
     so.add_argument("--steps", type=_steps, default=10000, help="control steps (>= 1)")
     so.add_argument("--seed", type=_count, default=0, help="episode seed (>= 0)")
-    so.add_argument("--out", default=None, help="output root (default: runs/): OUT/soak/<seed>")
+    so.add_argument("--out", type=_out_dir, default=None, help="output root (default: runs/): OUT/soak/<seed>")
     vw = sub.add_parser("view", help="the closed loop in an interactive viewer (Space pauses, "
                                      "Right steps)")
     vw.add_argument("scenario", help="a name from `qolo scenarios` or a path to a .toml file")

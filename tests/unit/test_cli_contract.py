@@ -32,6 +32,9 @@ BAD = [
     (["soak", "--steps", "0"], "--steps"),
     (["soak", "--steps", "many"], "--steps"),
     (["view", "demo_crowd_follow", "--speed", "0"], "--speed"),
+    (["run", "demo_crowd_follow", "--out", "a_file"], "--out"),
+    (["figures", "--out", "a_file"], "--out"),
+    (["sweep", "baselines", "--out", "a_file"], "--out"),
     (["nonsense"], "nonsense"),
 ]
 
@@ -43,6 +46,7 @@ def _tree(folder: Path) -> list:
 @pytest.mark.parametrize("argv,needle", BAD, ids=[" ".join(a) for a, _ in BAD])
 def test_bad_argument_exits_2_with_one_line_and_writes_nothing(tmp_path, argv, needle):
     (tmp_path / "empty").mkdir()  # an existing folder that is neither a run nor a sweep
+    (tmp_path / "a_file").write_text("not a folder", encoding="utf-8")
     before = _tree(tmp_path)
     env = {**os.environ, "PYTHONPATH": str(ROOT), "MUJOCO_GL": "egl"}
     r = subprocess.run([sys.executable, "-m", "experiments.cli", *argv], cwd=tmp_path, env=env,
