@@ -242,7 +242,8 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("run", nargs="?", default=None,
                    help="a run folder (runs/<scenario>/<seed>, a sweep's cells/<cell>, a soak), "
                         "a sweep folder (runs/sweeps/<name>) or a regress folder")
-    f.add_argument("--out", type=_out_dir, default=None, help="output folder (default: RUN/figures or figures/)")
+    f.add_argument("--out", type=_out_dir, default=None,
+                   help="output folder (default: RUN/figures or figures/)")
     sw = sub.add_parser("sweep", help="seeds x scenarios x parameters, resumable, aggregated")
     sw.add_argument("spec", help="a sweep file (.toml) or a name from experiments/sweeps/")
     sw.add_argument("--out", type=_out_dir, default=None, help="output folder (default: runs/sweeps/<name>)")
@@ -256,19 +257,23 @@ def build_parser() -> argparse.ArgumentParser:
                     help="a suite file (.toml) or a name from experiments/suites/ (default: default)")
     rg.add_argument("--baseline", default=None, help="baseline JSON (default: the suite's own)")
     rg.add_argument("--update", action="store_true", help="rewrite the baseline from this run")
-    rg.add_argument("--out", type=_out_dir, default=None, help="output folder (default: runs/regress/<suite>)")
+    rg.add_argument("--out", type=_out_dir, default=None,
+                    help="output folder (default: runs/regress/<suite>)")
     rg.add_argument("--workers", type=_count, default=None, help="local workers (default: cores)")
     rg.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a dotted key in every case (repeatable), e.g. to gate a change")
     rg.add_argument("--quiet", action="store_true")
     b = sub.add_parser("bench", help="time every stage and the full step against thesis baselines")
     b.add_argument("--quick", action="store_true", help="fewer repeats (< 2 minutes)")
-    b.add_argument("--json", type=_out_file, default=None, help="write the results as JSON to this file")
-    b.add_argument("--markdown", type=_out_file, default=None, help="write a Markdown table to this file")
+    b.add_argument("--json", type=_out_file, default=None,
+                   help="write the results as JSON to this file")
+    b.add_argument("--markdown", type=_out_file, default=None,
+                   help="write a Markdown table to this file")
     so = sub.add_parser("soak", help="long run in a dense crowd with every fault injector on")
     so.add_argument("--steps", type=_steps, default=10000, help="control steps (>= 1)")
     so.add_argument("--seed", type=_count, default=0, help="episode seed (>= 0)")
-    so.add_argument("--out", type=_out_dir, default=None, help="output root (default: runs/): OUT/soak/<seed>")
+    so.add_argument("--out", type=_out_dir, default=None,
+                    help="output root (default: runs/): OUT/soak/<seed>")
     vw = sub.add_parser("view", help="the closed loop in an interactive viewer (Space pauses, "
                                      "Right steps)")
     vw.add_argument("scenario", help="a name from `qolo scenarios` or a path to a .toml file")
