@@ -8,6 +8,7 @@
 #                     UPGRADE=1 moves every package to the newest version the ranges allow)
 #   make test-latest  the suite against the newest resolvable versions, in .venv-latest (canary)
 #   make docs-images  the README's demo pictures in docs/ from the deterministic demo
+#                     (BASELINES=runs/sweeps/baselines: also the baselines sweep's summary figure)
 PYTHON ?= python3
 VENV   ?= .venv
 BIN     = $(VENV)/bin
@@ -71,8 +72,10 @@ test: check
 bench: $(STAMP)
 	$(BIN)/qolo bench
 
+# BASELINES=runs/sweeps/baselines also redraws docs/baselines_summary.png from that finished sweep
+BASELINES ?=
 docs-images: $(STAMP) $(FFMPEG)
-	$(BIN)/python -m experiments.docs_images
+	$(BIN)/python -m experiments.docs_images $(if $(BASELINES),--baselines $(BASELINES))
 
 lock: | $(UV)
 	$(UV) $(COMPILE) $(if $(UPGRADE),--upgrade) -o $(LOCK)

@@ -148,12 +148,41 @@ def make_docs_images(out_dir: Path = DOCS_DIR,
     return doc
 
 
+BASELINES_PICTURE = "baselines_summary.png"
+
+
+def baselines_picture(sweep_dir: Path, out_dir: Path = DOCS_DIR) -> Path:
+    """``docs/baselines_summary.png``: the summary figure of a finished ``qolo sweep baselines``
+    folder (``experiments.figures.plot_sweep``; the sweep itself takes minutes, so it is given)."""
+    import shutil
+    import tempfile
+
+    from experiments.figures import plot_sweep
+
+    with tempfile.TemporaryDirectory() as tmp:
+        drawn = plot_sweep(Path(sweep_dir), Path(tmp))
+        with atomic_path(Path(out_dir) / BASELINES_PICTURE) as tmp_path:
+            shutil.copyfile(drawn, tmp_path)
+    return Path(out_dir) / BASELINES_PICTURE
+
+
 def main(argv: Optional[List[str]] = None) -> int:
     p = argparse.ArgumentParser(prog="python -m experiments.docs_images",
                                 description="the README's demo pictures, from the deterministic demo")
     p.add_argument("--out", default=str(DOCS_DIR), help="output folder (default: docs/)")
+    p.add_argument("--baselines", default=None, metavar="SWEEP_DIR",
+                   help="also draw baselines_summary.png from this finished `qolo sweep baselines` "
+                        "folder (e.g. runs/sweeps/baselines)")
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    if args.baselines is not None:  # checked first: a bad folder is refused before the demo runs
+        from experiments.schema import ScenarioError
+
+        try:
+            print(baselines_picture(Path(args.baselines), Path(args.out)))
+        except ScenarioError as exc:
+            print(f"{p.prog}: error: {exc}", file=sys.stderr)
+            return 2
     doc = make_docs_images(Path(args.out))
     for name, rec in doc["pictures"].items():
         v, w = rec["command"]

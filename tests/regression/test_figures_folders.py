@@ -112,3 +112,14 @@ def test_partial_run_folders_are_refused_in_one_line(sweep_dir, tmp_path, capsys
     err = _one_error(capsys)
     assert "a folder of 1 runs or sweeps (1)" in err and "give one of them" in err, err
     assert not list(tmp_path.rglob("figures"))
+
+
+def test_docs_baselines_picture_is_the_summary_of_a_given_sweep(sweep_dir, tmp_path):
+    from experiments.docs_images import BASELINES_PICTURE, baselines_picture
+    from experiments.schema import ScenarioError
+
+    assert baselines_picture(sweep_dir, tmp_path) == tmp_path / BASELINES_PICTURE
+    assert (tmp_path / BASELINES_PICTURE).read_bytes()[:4] == b"\x89PNG"
+    with pytest.raises(ScenarioError, match="groups.csv"):
+        baselines_picture(tmp_path, tmp_path / "other")  # not a sweep: refused, nothing written
+    assert not (tmp_path / "other").exists()
