@@ -7,6 +7,8 @@
 #   make lock         re-resolve requirements.lock after a change to pyproject.toml (pins kept;
 #                     UPGRADE=1 moves every package to the newest version the ranges allow)
 #   make test-latest  the suite against the newest resolvable versions, in .venv-latest (canary)
+#   make docs-images  the README's demo pictures in docs/ from the deterministic demo
+#                     (BASELINES=runs/sweeps/baselines: also the baselines sweep's summary figure)
 PYTHON ?= python3
 VENV   ?= .venv
 BIN     = $(VENV)/bin
@@ -16,6 +18,9 @@ STAMP   = $(VENV)/.installed
 PYTEST_ARGS ?=
 UPGRADE ?=
 LATEST  = .venv-latest
+# mediapy.read_video finds the locked imageio-ffmpeg's ffmpeg (experiments/media.py expose_ffmpeg)
+FFMPEG  = $(VENV)/.ffmpeg
+EXPOSE  = -c 'from experiments.media import expose_ffmpeg; expose_ffmpeg()'
 
 export MUJOCO_GL ?= egl
 
@@ -24,7 +29,7 @@ UV_PIN = $(shell sed -n 's/^uv==\([^ ]*\).*/\1/p' $(LOCK))
 COMPILE = pip compile pyproject.toml --extra dev --universal --python-version 3.11 \
           --generate-hashes --no-emit-package qolo-testbed --custom-compile-command "make lock"
 
-.PHONY: demo test check fmt bench install lock test-latest clean
+.PHONY: demo test check fmt bench install lock test-latest clean docs-images
 
 $(BIN)/python:
 	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "Python >= 3.11 is required (set PYTHON=...)")'
@@ -40,15 +45,19 @@ $(STAMP): $(LOCK) pyproject.toml | $(UV)
 	$(UV) pip install --quiet --python $(BIN)/python --no-deps --no-build-isolation -e .
 	touch $(STAMP)
 
-install: $(STAMP)
+$(FFMPEG): $(STAMP)
+	$(BIN)/python $(EXPOSE)
+	touch $(FFMPEG)
 
-demo: $(STAMP)
+install: $(STAMP) $(FFMPEG)
+
+demo: $(STAMP) $(FFMPEG)
 	$(BIN)/qolo demo
 
 # Lint, format and type checks of pipeline/ and sim/ (configured in pyproject.toml).
 CHECKED = pipeline sim crowd_models
 
-check: $(STAMP)
+check: $(STAMP) $(FFMPEG)
 	$(BIN)/ruff check $(CHECKED)
 	$(BIN)/ruff format --check $(CHECKED)
 	$(BIN)/mypy
@@ -63,6 +72,11 @@ test: check
 bench: $(STAMP)
 	$(BIN)/qolo bench
 
+# BASELINES=runs/sweeps/baselines also redraws docs/baselines_summary.png from that finished sweep
+BASELINES ?=
+docs-images: $(STAMP) $(FFMPEG)
+	$(BIN)/python -m experiments.docs_images $(if $(BASELINES),--baselines $(BASELINES))
+
 lock: | $(UV)
 	$(UV) $(COMPILE) $(if $(UPGRADE),--upgrade) -o $(LOCK)
 
@@ -71,6 +85,7 @@ test-latest:
 	$(PYTHON) -m venv $(LATEST)
 	$(LATEST)/bin/python -m pip install --quiet --disable-pip-version-check uv
 	$(LATEST)/bin/uv pip install --quiet --python $(LATEST)/bin/python --upgrade -e ".[dev]"
+	$(LATEST)/bin/python $(EXPOSE)
 	$(LATEST)/bin/uv pip list --python $(LATEST)/bin/python
 	$(LATEST)/bin/python -m pytest -n 2 -q $(PYTEST_ARGS)
 

@@ -61,11 +61,11 @@ def _load(args: argparse.Namespace):
 
 
 def cmd_run(args: argparse.Namespace, demo: bool = False) -> int:
-    from experiments.runner import run_episode
+    from experiments.runner import run_episode, run_folder
 
     scenario = _load(args)
     seed = scenario.seed
-    out = Path(args.out) / scenario.name / str(seed) if args.out else None
+    out = run_folder(Path(args.out or "runs"), scenario)  # overrides: a folder of their own
     res = run_episode(scenario, seed=seed, out_dir=out, video=args.video, rerun=args.rerun,
                       progress=not args.quiet)
     m = res.metrics
@@ -144,17 +144,46 @@ def cmd_soak(args: argparse.Namespace) -> int:
 
 
 def _positive(text: str) -> float:
-    value = float(text)
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
     if not value > 0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}")
     return value
 
 
 def _count(text: str) -> int:
-    value = int(text)
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
     if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
     return value
+
+
+def _steps(text: str) -> int:
+    value = _count(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    return value
+
+
+def _out_file(text: str) -> str:
+    """A file to write at the end of a long command: refused at once when it cannot be one."""
+    if not text.strip() or Path(text).is_dir():
+        raise argparse.ArgumentTypeError(f"expected a file path, got {text!r}"
+                                         + (" (a directory)" if text.strip() else ""))
+    return text
+
+
+def _out_dir(text: str) -> str:
+    """An output folder: refused at once when it names an existing file."""
+    if not text.strip() or (Path(text).exists() and not Path(text).is_dir()):
+        raise argparse.ArgumentTypeError(f"expected a folder, got {text!r}"
+                                         + (" (a file)" if text.strip() else ""))
+    return text
 
 
 def cmd_view(args: argparse.Namespace) -> int:
@@ -167,8 +196,16 @@ def cmd_view(args: argparse.Namespace) -> int:
     return 0
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with the bad-input contract: one line on stderr (no usage block), exit 2.
+    Sub-command parsers are of this class too (``add_subparsers`` uses the parent's class)."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {_one_line(message)} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="qolo", description="Qolo crowd-following testbed")
+    p = _Parser(prog="qolo", description="Qolo crowd-following testbed")
     p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = p.add_subparsers(dest="command", required=True)
 
@@ -178,7 +215,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="render video.mp4 (EGL)")
         sp.add_argument("--rerun", action=argparse.BooleanOptionalAction, default=True,
                         help="write recording.rrd")
-        sp.add_argument("--out", default=None, help="output root (default: runs/)")
+        sp.add_argument("--out", type=_out_dir, default=None,
+                        help="output root (default: runs/): the run goes to OUT/<scenario>/<seed>, "
+                             "or OUT/<scenario>/<seed>-<hash> when --set changes the scenario")
         sp.add_argument("--quiet", action="store_true", help="no progress bar or summary")
         add_set(sp)
 
@@ -198,34 +237,43 @@ def build_parser() -> argparse.ArgumentParser:
                    help="print the configuration reference (every key, type, default, range) as Markdown")
     add_set(c)
     sub.add_parser("scenarios", help="list shipped scenarios")
-    f = sub.add_parser("figures", help="thesis-style figures of a run (or of the DS/controllers)")
-    f.add_argument("run", nargs="?", default=None, help="a run directory (runs/<scenario>/<seed>)")
-    f.add_argument("--out", default=None, help="output folder (default: RUN/figures or figures/)")
+    f = sub.add_parser("figures", help="thesis-style figures of a run or a sweep (or, with no "
+                                       "folder, of the DS: chapter 5)")
+    f.add_argument("run", nargs="?", default=None,
+                   help="a run folder (runs/<scenario>/<seed>, a sweep's cells/<cell>, a soak), "
+                        "a sweep folder (runs/sweeps/<name>) or a regress folder")
+    f.add_argument("--out", type=_out_dir, default=None,
+                   help="output folder (default: RUN/figures or figures/)")
     sw = sub.add_parser("sweep", help="seeds x scenarios x parameters, resumable, aggregated")
     sw.add_argument("spec", help="a sweep file (.toml) or a name from experiments/sweeps/")
-    sw.add_argument("--out", default=None, help="output folder (default: runs/sweeps/<name>)")
+    sw.add_argument("--out", type=_out_dir, default=None, help="output folder (default: runs/sweeps/<name>)")
     sw.add_argument("--backend", choices=("local", "ray"), default="local")
     sw.add_argument("--address", default=None, help="Ray cluster address (backend ray)")
-    sw.add_argument("--workers", type=int, default=None, help="local workers (default: cores)")
+    sw.add_argument("--workers", type=_count, default=None,
+                    help="local workers (default: cores; 0 runs the cells in this process)")
     sw.add_argument("--quiet", action="store_true")
     rg = sub.add_parser("regress", help="regression gates: a suite of scenarios x seeds vs a baseline")
     rg.add_argument("suite", nargs="?", default="default",
                     help="a suite file (.toml) or a name from experiments/suites/ (default: default)")
     rg.add_argument("--baseline", default=None, help="baseline JSON (default: the suite's own)")
     rg.add_argument("--update", action="store_true", help="rewrite the baseline from this run")
-    rg.add_argument("--out", default=None, help="output folder (default: runs/regress/<suite>)")
-    rg.add_argument("--workers", type=int, default=None, help="local workers (default: cores)")
+    rg.add_argument("--out", type=_out_dir, default=None,
+                    help="output folder (default: runs/regress/<suite>)")
+    rg.add_argument("--workers", type=_count, default=None, help="local workers (default: cores)")
     rg.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a dotted key in every case (repeatable), e.g. to gate a change")
     rg.add_argument("--quiet", action="store_true")
     b = sub.add_parser("bench", help="time every stage and the full step against thesis baselines")
     b.add_argument("--quick", action="store_true", help="fewer repeats (< 2 minutes)")
-    b.add_argument("--json", default=None, help="write the results as JSON to this file")
-    b.add_argument("--markdown", default=None, help="write a Markdown table to this file")
+    b.add_argument("--json", type=_out_file, default=None,
+                   help="write the results as JSON to this file")
+    b.add_argument("--markdown", type=_out_file, default=None,
+                   help="write a Markdown table to this file")
     so = sub.add_parser("soak", help="long run in a dense crowd with every fault injector on")
-    so.add_argument("--steps", type=int, default=10000)
-    so.add_argument("--seed", type=int, default=0)
-    so.add_argument("--out", default=None)
+    so.add_argument("--steps", type=_steps, default=10000, help="control steps (>= 1)")
+    so.add_argument("--seed", type=_count, default=0, help="episode seed (>= 0)")
+    so.add_argument("--out", type=_out_dir, default=None,
+                    help="output root (default: runs/): OUT/soak/<seed>")
     vw = sub.add_parser("view", help="the closed loop in an interactive viewer (Space pauses, "
                                      "Right steps)")
     vw.add_argument("scenario", help="a name from `qolo scenarios` or a path to a .toml file")
