@@ -1,7 +1,7 @@
 """The ``qolo`` command line: run, demo, config, scenarios, figures, sweep, regress, bench, soak, view.
 
-Exit codes: 0 success, 2 bad input (scenario/config) or an output folder another process is
-writing, 1 anything else.
+Exit codes: 0 success, 2 bad input (scenario/config), an output folder another process is
+writing or a link where an output belongs, 1 anything else.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import logging  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import List, Optional  # noqa: E402
 
-from experiments.io import FolderBusyError  # noqa: E402
+from experiments.io import FolderBusyError, UnsafeOutputError  # noqa: E402
 from experiments.schema import ScenarioError  # noqa: E402
 
 log = logging.getLogger("qolo")
@@ -273,7 +273,7 @@ def main(argv: Optional[List[str]] = None) -> int:
             return cmd_soak(args)
         if args.command == "view":
             return cmd_view(args)
-    except (ScenarioError, FolderBusyError) as exc:
+    except (ScenarioError, FolderBusyError, UnsafeOutputError) as exc:
         print(f"qolo: error: {_one_line(str(exc))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -12,6 +12,12 @@ JSON is written strict (RFC 8259, what every reader accepts): ``dumps_json`` map
 number (NaN, ±inf, numpy's too) to ``null`` and refuses anything else JSON cannot hold
 (``allow_nan=False``), so ``metrics.json`` and every other JSON file of a run reads back with
 strict parsers; ``null`` means "not measured / not finite" as it does in the metrics.
+
+Nothing is written through a link: a lock is opened ``O_NOFOLLOW`` (and must be a regular file
+with one name), a scratch file is created ``O_EXCL | O_NOFOLLOW`` and checked to be that same
+file before it is renamed, and a folder to be replaced must not be a symbolic link.  A link
+planted where one of them belongs is refused (:class:`UnsafeOutputError`, exit 2) and left as it
+is; only the last component is checked, so ``runs/`` itself may be a link to another disk.
 """
 
 from __future__ import annotations
@@ -26,6 +32,7 @@ import math
 import os
 import re
 import shutil
+import stat
 import time
 from pathlib import Path
 from typing import Any, Callable, Iterator, Optional
@@ -34,7 +41,37 @@ import numpy as np
 
 __all__ = ["atomic_path", "atomic_write_text", "atomic_savez", "atomic_write_json", "dumps_json",
            "strict_json", "atomic_dir", "replace_dir", "FolderLock", "FolderBusyError",
-           "clean_scratch"]
+           "UnsafeOutputError", "clean_scratch"]
+
+
+class UnsafeOutputError(RuntimeError):
+    """A link (or another file than expected) is where a lock, a scratch file or an output
+    folder belongs: writing there would write into whatever it points to."""
+
+
+def _refuse(path: Path, what: str, why: str = "is a symbolic link") -> UnsafeOutputError:
+    return UnsafeOutputError(f"{path}: {why} where {what} belongs; qolo does not write through "
+                             "links (remove it, or choose another --out)")
+
+
+def _create_scratch(tmp: Path) -> int:
+    """Create ``tmp`` as a new empty regular file (never through a link); its inode number.
+
+    A regular file left by a writer that died is replaced; a link is refused."""
+    for _ in range(2):
+        try:
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | os.O_CLOEXEC,
+                         0o644)
+        except FileExistsError:
+            if not stat.S_ISREG(os.lstat(tmp).st_mode):
+                raise _refuse(tmp, "a scratch file", "is a link or not a regular file") from None
+            tmp.unlink()  # a dead writer's leftover (same name, regular file)
+            continue
+        try:
+            return os.fstat(fd).st_ino
+        finally:
+            os.close(fd)
+    raise _refuse(tmp, "a scratch file", "keeps reappearing")
 
 
 @contextlib.contextmanager
@@ -43,12 +80,17 @@ def atomic_path(path: Path) -> Iterator[Path]:
     the block completes, removed when it raises."""
     path = Path(path)
     tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
+    ino = _create_scratch(tmp)  # the caller's open(tmp, "w") then truncates this very file
     try:
         yield tmp
-        os.replace(tmp, path)
+        st = os.lstat(tmp)
+        if not stat.S_ISREG(st.st_mode) or st.st_ino != ino:  # swapped for a link meanwhile
+            raise _refuse(tmp, "a scratch file", "was replaced while being written")
+        os.replace(tmp, path)  # renames onto ``path`` itself: a link there is replaced, not followed
     finally:
-        if tmp.exists():
-            tmp.unlink()
+        with contextlib.suppress(FileNotFoundError):
+            if os.lstat(tmp).st_ino == ino:
+                tmp.unlink()
 
 
 def atomic_write_text(path: Path, text: str) -> None:
@@ -112,10 +154,20 @@ class FolderLock:
         self.path = self.target.with_name(f".{self.target.name}.lock")
         self._fd: Optional[int] = None
 
-    def acquire(self) -> "FolderLock":
+    def acquire(self) -> FolderLock:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         while True:
-            fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+            try:
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC,
+                             0o644)
+            except OSError as exc:
+                if exc.errno in (errno.ELOOP, errno.EISDIR, errno.ENXIO):
+                    raise _refuse(self.path, "a lock", "is a link or not a regular file") from None
+                raise
+            st = os.fstat(fd)
+            if not stat.S_ISREG(st.st_mode) or st.st_nlink > 1:  # a FIFO, a device, a hard link
+                os.close(fd)
+                raise _refuse(self.path, "a lock", "is not a regular file of its own")
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
@@ -143,14 +195,14 @@ class FolderLock:
         os.close(self._fd)
         self._fd = None
 
-    def __enter__(self) -> "FolderLock":
+    def __enter__(self) -> FolderLock:
         return self.acquire()
 
     def __exit__(self, *exc: Any) -> None:
         self.release()
 
 
-def _scratch_pattern(target: Path) -> "re.Pattern[str]":
+def _scratch_pattern(target: Path) -> re.Pattern[str]:
     return re.compile(rf"\.{re.escape(target.name)}\.(?:new|old)-\d+-\d+")
 
 
@@ -167,7 +219,10 @@ def clean_scratch(target: Path) -> None:
         return
     for p in target.parent.iterdir():
         if pattern.fullmatch(p.name):
-            shutil.rmtree(p, ignore_errors=True)
+            if p.is_symlink():  # rmtree refuses links; remove the link, never its target
+                p.unlink()
+            else:
+                shutil.rmtree(p, ignore_errors=True)
 
 
 _AT_FDCWD = -100
@@ -197,6 +252,8 @@ def replace_dir(new: Path, final: Path) -> None:
     first (``final`` is briefly absent, never a mix of two runs).
     """
     new, final = Path(new), Path(final)
+    if final.is_symlink():  # an exchange would leave the link beside, rmtree would not remove it
+        raise _refuse(final, "an output folder")
     if final.exists() and _exchange(new, final):
         shutil.rmtree(new, ignore_errors=True)  # ``new`` now names the previous folder
         return
@@ -216,6 +273,8 @@ def atomic_dir(final: Path) -> Iterator[Path]:
     scratch folder removed.  Raises :class:`FolderBusyError` if another writer holds the lock."""
     final = Path(final)
     with FolderLock(final):
+        if final.is_symlink():  # refused before anything is built
+            raise _refuse(final, "an output folder")
         clean_scratch(final)
         scratch = _scratch_name(final, "new")
         scratch.mkdir()
