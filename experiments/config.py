@@ -25,6 +25,7 @@ from experiments.faults import FaultsConfig
 from experiments.schema import (
     ScenarioError,
     apply_override,
+    check_document,
     dumps_toml,
     parse_dataclass,
     read_toml,
@@ -45,7 +46,7 @@ from sim.config import (
 )
 from sim.constants import SAFE_NAME, SAFE_NAME_RULE
 from sim.crowd.replay import dataset_path, load_trajectories
-from sim.crowd.spawn import CrowdSpec
+from sim.crowd.spawn import MAX_CROWD_PEOPLE, CrowdSpec, crowd_count
 from sim.pedestrians import PedestrianSpec
 from sim.people_detector import PeopleDetectorConfig
 
@@ -201,8 +202,22 @@ class ScenarioConfig:
 _CONTROLLER_FAULTS = ("solver", "deadline_overrun")
 
 
+def _check_people(n_explicit: int, n_crowd: int, source: str) -> None:
+    """At most :data:`sim.crowd.spawn.MAX_CROWD_PEOPLE` people in one world: each is a MuJoCo
+    body, and a few thousand exhaust MuJoCo's arena (``mj_stackAlloc: out of memory``)."""
+    if n_explicit + n_crowd > MAX_CROWD_PEOPLE:
+        crowd = f" and {n_crowd} of [crowd]" if n_crowd else ""
+        raise ScenarioError(f"{source}: pedestrians: {n_explicit} people ([target] and "
+                            f"[[pedestrians]]){crowd}; at most {MAX_CROWD_PEOPLE} in one world")
+
+
 def _check_scenario(sc: ScenarioConfig, source: str) -> None:
     """Checks across tables (each table validated itself already)."""
+    n_crowd = 0
+    if sc.crowd is not None:
+        n_crowd = (crowd_count(sc.crowd) if sc.crowd.model != "replay"
+                   else sc.crowd.max_pedestrians or 0)
+    _check_people(len(sc.pedestrians) + (sc.target is not None), n_crowd, source)
     if sc.goal is None and sc.target is None:
         raise ScenarioError(f"{source}: goal: a scenario needs a [goal] or a [target] table")
     marked = [i for i, p in enumerate(sc.pedestrians) if p.is_target]
@@ -240,8 +255,12 @@ def parse_scenario(data: Dict[str, Any], source: str) -> ScenarioConfig:
     """Validate a parsed TOML document and build the whole scenario tree."""
     if not isinstance(data, dict):
         raise ScenarioError(f"{source}: expected a TOML document")
+    check_document(data, source)  # bounded depth and key length, whoever built the document
     data = dict(data)
     data.setdefault("name", Path(source).stem)
+    peds = data.get("pedestrians")
+    if isinstance(peds, list):  # before converting thousands of tables
+        _check_people(len(peds), 0, source)
     sc = parse_dataclass(ScenarioConfig, data, "", source, {"source": source})
     _check_scenario(sc, source)
     return sc

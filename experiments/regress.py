@@ -50,7 +50,13 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 import numpy as np
 from scipy import stats
 
-from experiments.schema import ScenarioError, read_toml, resolve_named_file, shipped_files
+from experiments.schema import (
+    ScenarioError,
+    read_json,
+    read_toml,
+    resolve_named_file,
+    shipped_files,
+)
 
 __all__ = [
     "ALPHA",
@@ -340,7 +346,7 @@ def read_baseline(path: Path) -> Dict[str, Dict[str, Dict[int, Optional[float]]]
     if not p.is_file():
         raise ScenarioError(f"{p}: no baseline file (create it deliberately with --update)")
     try:
-        doc = json.loads(p.read_text(encoding="utf-8"))
+        doc = read_json(p, "baseline")  # bounded size and depth
         return {c: {m: {int(s): (None if v is None else float(v)) for s, v in per.items()}
                     for m, per in metrics.items()} for c, metrics in doc["cases"].items()}
     except (ValueError, KeyError, TypeError, AttributeError) as exc:

@@ -34,11 +34,36 @@ from typing import Any, Dict, List, Mapping, Optional, Tuple, Union
 
 __all__ = ["ScenarioError", "CustomTable", "parse_dataclass", "type_name", "shipped_files",
            "resolve_named_file", "read_toml", "to_table", "dumps_toml", "apply_override",
-           "parse_assignment", "reference_rows", "check_range", "DEFAULT_RANGE"]
+           "parse_assignment", "reference_rows", "check_range", "DEFAULT_RANGE", "check_document",
+           "read_text_bounded", "read_json", "MAX_FILE_BYTES", "MAX_DEPTH", "MAX_KEY_CHARS"]
+
+
+#: Bounds of what a configuration file may hold, so that reading and checking it takes bounded
+#: time and memory and every error stays one readable line.
+MAX_FILE_BYTES = 1 << 20
+MAX_DEPTH = 32  # tables and lists nested in each other
+MAX_KEY_CHARS = 128
+MAX_MESSAGE_CHARS = 1000
+#: The largest integer accepted anywhere (int64): a float field converts it exactly enough, an
+#: int field (a seed, a count) never overflows numpy or a file name.
+MAX_INT = 2**63 - 1
+
+
+def _clip(text: str, limit: int) -> str:
+    """``text`` cut to ``limit`` characters, its start kept and the full length said."""
+    if len(text) <= limit:
+        return text
+    return f"{text[:limit]}... ({len(text)} characters)"
 
 
 class ScenarioError(ValueError):
-    """A scenario/config file is malformed; the message names file, key and expectation."""
+    """A scenario/config file is malformed; the message names file, key and expectation.
+
+    The message is cut to :data:`MAX_MESSAGE_CHARS` (its start, with the file and the key, kept):
+    a huge key or value in the file does not make a huge error line."""
+
+    def __init__(self, message: str = "", *args: Any) -> None:
+        super().__init__(_clip(str(message), MAX_MESSAGE_CHARS), *args)
 
 
 class CustomTable:
@@ -48,7 +73,7 @@ class CustomTable:
     """
 
     @classmethod
-    def from_toml(cls, value: Any, where: str, source: str) -> "CustomTable":
+    def from_toml(cls, value: Any, where: str, source: str) -> CustomTable:
         raise NotImplementedError
 
     def to_toml(self) -> Any:
@@ -113,7 +138,7 @@ def describe_range(spec: str) -> str:
 def _convert(value: Any, tp: Any, key: str, source: str) -> Any:
     origin = typing.get_origin(tp)
     args = typing.get_args(tp)
-    bad = ScenarioError(f"{source}: {key}: expected {type_name(tp)}, got {value!r}")
+    bad = ScenarioError(f"{source}: {key}: expected {type_name(tp)}, got {_clip(repr(value), 200)}")
     if tp is Any:
         return value
     if origin in (Union, types.UnionType):
@@ -134,6 +159,10 @@ def _convert(value: Any, tp: Any, key: str, source: str) -> Any:
         if not isinstance(value, bool):
             raise bad
         return value
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) > MAX_INT:
+        # named by its size: its digits may be more than str() converts (and than a line holds)
+        raise ScenarioError(f"{source}: {key}: expected a value in [-2^63+1, 2^63-1], got an "
+                            f"integer of {value.bit_length()} bits")
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise bad
@@ -198,15 +227,15 @@ def _check_metadata(f: dataclasses.Field, value: Any, key: str, source: str) -> 
         for x in _numbers(value):
             if not check_range(x, spec):
                 raise ScenarioError(f"{source}: {key}: expected a value {describe_range(spec)}, "
-                                    f"got {value!r}")
+                                    f"got {_clip(repr(value), 200)}")
     choices = f.metadata.get("choices")
     if choices is not None and value is not None and value not in choices:
         raise ScenarioError(f"{source}: {key}: expected one of {', '.join(map(str, choices))}, "
-                            f"got {value!r}")
+                            f"got {_clip(repr(value), 200)}")
     pattern = f.metadata.get("pattern")
     if pattern is not None and isinstance(value, str) and not re.fullmatch(pattern, value):
         rule = f.metadata.get("pattern_doc", f"a string matching {pattern}")
-        raise ScenarioError(f"{source}: {key}: expected {rule}, got {value!r}")
+        raise ScenarioError(f"{source}: {key}: expected {rule}, got {_clip(repr(value), 200)}")
 
 
 _LEADING_KEY = re.compile(r"^([A-Za-z_][\w.]*(?:\[\d+\])?)(?:\s*:\s*|\s+(?=must\b))(.*)$", re.DOTALL)
@@ -242,7 +271,7 @@ def parse_dataclass(cls: type, table: Mapping[str, Any], where: str, source: str
     ``fixed`` are constructor arguments that do not come from the file (internal fields).
     """
     if not isinstance(table, Mapping):
-        raise ScenarioError(f"{source}: {where}: expected a table, got {table!r}")
+        raise ScenarioError(f"{source}: {where}: expected a table, got {_clip(repr(table), 200)}")
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls)}
     names = [f.name for f in _settable(cls)]
@@ -401,6 +430,16 @@ def parse_assignment(text: str, where: str = "--set") -> Tuple[str, Any]:
         value = tomllib.loads(f"v = {raw}")["v"]
     except tomllib.TOMLDecodeError:
         value = raw
+    except ValueError as exc:  # an integer of more digits than Python converts
+        raise ScenarioError(f"{where}: {_clip(key, 200)}: {exc}") from None
+    except RecursionError:
+        raise ScenarioError(f"{where}: {key}: the value is nested deeper than {MAX_DEPTH} "
+                            "levels") from None
+    long = next((p for p in key.split(".") if len(p) > MAX_KEY_CHARS), None)
+    if long is not None:
+        raise ScenarioError(f"{where}: {long[:40]}...: key of {len(long)} characters; at most "
+                            f"{MAX_KEY_CHARS}")
+    check_document(value, f"{where}: {_clip(key, 200)}")
     return key, value
 
 
@@ -505,14 +544,71 @@ def resolve_named_file(name_or_path: str, directory: Path, kind: str, hint: str 
     )
 
 
-def read_toml(path: Path, kind: str) -> dict:
-    """Parse a TOML file; a missing, malformed or non-UTF-8 file is a ``ScenarioError``."""
+def check_document(doc: Any, source: str) -> None:
+    """``ScenarioError`` when a parsed document nests deeper than :data:`MAX_DEPTH` or has a key
+    longer than :data:`MAX_KEY_CHARS` (iterative: any depth is checked without recursion)."""
+    stack: List[Tuple[Any, str, int]] = [(doc, "", 0)]
+    while stack:
+        node, where, depth = stack.pop()
+        if depth > MAX_DEPTH:
+            raise ScenarioError(f"{source}: {_clip(where, 200)}: nested deeper than {MAX_DEPTH} "
+                                "levels")
+        if isinstance(node, Mapping):
+            for k, v in node.items():
+                k = str(k)
+                if len(k) > MAX_KEY_CHARS:
+                    raise ScenarioError(f"{source}: {where + '.' if where else ''}{k[:40]}...: key "
+                                        f"of {len(k)} characters; at most {MAX_KEY_CHARS}")
+                stack.append((v, f"{where}.{k}" if where else k, depth + 1))
+        elif isinstance(node, (list, tuple)):
+            stack.extend((v, f"{where}[{i}]", depth + 1) for i, v in enumerate(node))
+
+
+def read_text_bounded(path: Path, kind: str) -> str:
+    """The UTF-8 text of a configuration file of at most :data:`MAX_FILE_BYTES` (only that much
+    and one byte more is read); a missing, larger or non-UTF-8 file is a ``ScenarioError``."""
     path = Path(path)
     if not path.is_file():
         raise ScenarioError(f"{path}: no such {kind} file")
     try:
-        return tomllib.loads(path.read_text(encoding="utf-8"))
+        with open(path, "rb") as fh:
+            raw = fh.read(MAX_FILE_BYTES + 1)
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read this {kind} file: {exc.strerror}") from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise ScenarioError(f"{path}: {kind} file larger than {MAX_FILE_BYTES / 2**20:g} MiB; "
+                            "a configuration file is at most that")
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise ScenarioError(f"{path}: not a UTF-8 text file") from None
+
+
+def read_toml(path: Path, kind: str) -> dict:
+    """Parse a TOML file; a missing, malformed, non-UTF-8, oversized or too deeply nested file is
+    a ``ScenarioError``."""
+    path = Path(path)
+    text = read_text_bounded(path, kind)
+    try:
+        doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path}: malformed TOML: {exc}") from exc
-    except UnicodeDecodeError as exc:
-        raise ScenarioError(f"{path}: not a UTF-8 text file") from exc
+    except ValueError as exc:  # an integer of more digits than Python converts
+        raise ScenarioError(f"{path}: malformed TOML: {exc}") from None
+    except RecursionError:
+        raise ScenarioError(f"{path}: nested deeper than {MAX_DEPTH} levels") from None
+    check_document(doc, str(path))
+    return doc
+
+
+def read_json(path: Path, kind: str) -> Any:
+    """Parse a JSON file with the bounds of :func:`read_toml`; ``ValueError`` (or
+    ``ScenarioError``) when it is malformed."""
+    path = Path(path)
+    text = read_text_bounded(path, kind)
+    try:
+        doc = json.loads(text)
+    except RecursionError:
+        raise ScenarioError(f"{path}: nested deeper than {MAX_DEPTH} levels") from None
+    check_document(doc, str(path))
+    return doc
