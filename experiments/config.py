@@ -34,7 +34,7 @@ from experiments.schema import (
     to_table,
 )
 from pipeline.stack import StackConfig
-from pipeline.types import WORLD_RANGE
+from pipeline.types import QOLO_FOOTPRINT, WORLD_RANGE
 from sim.config import (
     LidarConfig,
     NoiseConfig,
@@ -211,6 +211,37 @@ def _check_people(n_explicit: int, n_crowd: int, source: str) -> None:
                             f"[[pedestrians]]){crowd}; at most {MAX_CROWD_PEOPLE} in one world")
 
 
+def _check_start(sc: ScenarioConfig, source: str) -> None:
+    """The robot's footprint at ``robot.start`` overlaps no obstacle and no colliding person
+    (unless ``robot.allow_start_in_contact``): MuJoCo would resolve the overlap in its first
+    step with a contact force of kilonewtons and eject the robot metres away."""
+    if sc.robot.allow_start_in_contact:
+        return
+    from sim.obstacle_geometry import capsule_overlap, corridor_wall_specs
+
+    segment = QOLO_FOOTPRINT.segment(sc.robot.start)
+    radius = QOLO_FOOTPRINT.radius_m
+    bodies = [(f"obstacles[{i}]", ob) for i, ob in enumerate(sc.obstacles)]
+    bodies += [(f"crowd corridor wall {i}", ob)
+               for i, ob in enumerate(corridor_wall_specs(sc.crowd))]
+    people = [(f"pedestrians[{i}]", p) for i, p in enumerate(sc.pedestrians)]
+    if sc.target is not None:
+        people.insert(0, ("target", sc.target))
+    for label, p in people:
+        if p.collides:  # a contact-free body overlaps nothing
+            bodies.append((label, ObstacleSpec(shape="circle", center=p.start,
+                                               radius_m=p.radius_m, name=p.name)))
+    for label, ob in bodies:
+        depth = capsule_overlap(segment, radius, ob)
+        if depth > 0.0:
+            name = f" {ob.name!r}" if ob.name else ""
+            kind = "a person" if label.startswith(("pedestrians", "target")) else ob.shape
+            raise ScenarioError(
+                f"{source}: robot.start: the robot's footprint at {tuple(sc.robot.start)} is inside "
+                f"{label}{name} ({kind}, {depth:.3f} m deep); move one of them, or set "
+                "robot.allow_start_in_contact = true to start in contact on purpose")
+
+
 def _check_scenario(sc: ScenarioConfig, source: str) -> None:
     """Checks across tables (each table validated itself already)."""
     n_crowd = 0
@@ -249,6 +280,7 @@ def _check_scenario(sc: ScenarioConfig, source: str) -> None:
         if bad:
             raise ScenarioError(f"{source}: faults.{bad[0]}: needs an MPC or feedback controller "
                                 "(pipeline.control.controller = 'go_to_goal' has no fault-injection hooks)")
+    _check_start(sc, source)
 
 
 def parse_scenario(data: Dict[str, Any], source: str) -> ScenarioConfig:

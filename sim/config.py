@@ -202,6 +202,13 @@ class RobotSpec:
             "doc": "acceleration limits on (false: speed limits only, drive and controllers)"
         },
     )
+    allow_start_in_contact: bool = field(
+        default=False,
+        metadata={
+            "doc": "start overlapping an obstacle or a person on purpose (a fault scenario); "
+            "otherwise such a start is refused at load time"
+        },
+    )
 
     def __post_init__(self) -> None:
         _check(

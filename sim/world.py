@@ -22,6 +22,8 @@ from pipeline.types import RobotState, Scan
 from sim import constants as C
 from sim.config import ObstacleSpec, WorldSpec
 from sim.lidar import Lidar, add_rangefinder_ring
+from sim.obstacle_geometry import corridor_wall_specs
+from sim.obstacle_geometry import static_map as _static_map
 from sim.pedestrians import CrowdContext, MotionModel, PedestrianSpec, build_scripted_models
 from sim.robot import DiffDrive, footprint_segment
 
@@ -239,20 +241,8 @@ class World:
     """One seeded simulated episode."""
 
     def __init__(self, spec: WorldSpec, rng: np.random.Generator) -> None:
-        if spec.crowd is not None and spec.crowd.layout == "corridor":
-            from sim.crowd import corridor_walls
-
-            walls = tuple(
-                ObstacleSpec(
-                    shape="wall",
-                    start=tuple(w[0]),
-                    end=tuple(w[1]),
-                    thickness_m=0.1,
-                    height_m=1.5,
-                    name=f"corridor_wall_{i}",
-                )
-                for i, w in enumerate(corridor_walls(spec.crowd))
-            )
+        walls = corridor_wall_specs(spec.crowd)
+        if walls:
             spec = dataclasses.replace(spec, obstacles=tuple(spec.obstacles) + walls)
         self.spec = spec
         self.rng = rng
@@ -564,30 +554,3 @@ class World:
             dist = mujoco.mj_geomDistance(m, d, fp, int(gid), distmax, fromto)
             best = min(best, float(dist))
         return best
-
-
-def _static_map(obstacles: Sequence[ObstacleSpec]) -> Tuple[np.ndarray, np.ndarray]:
-    """Static obstacles as boundary segments (W, 2, 2) and discs (C, 3) for the crowd models."""
-    segs: List[np.ndarray] = []
-    circles: List[Tuple[float, float, float]] = []
-    for ob in obstacles:
-        if ob.shape == "circle":
-            circles.append((ob.center[0], ob.center[1], ob.radius_m))
-            continue
-        if ob.shape == "wall":
-            p0, p1 = np.asarray(ob.start, float), np.asarray(ob.end, float)
-            d = (p1 - p0) / np.linalg.norm(p1 - p0)
-            nrm = np.array([-d[1], d[0]]) * ob.thickness_m / 2
-            poly = np.array([p0 + nrm, p1 + nrm, p1 - nrm, p0 - nrm])
-        else:
-            if ob.shape == "box":
-                hx, hy = ob.half_extents
-                local = np.array([[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]])
-            else:  # ellipse: 32-gon
-                t = 2 * np.pi * np.arange(32) / 32
-                local = np.stack([ob.semi_axes[0] * np.cos(t), ob.semi_axes[1] * np.sin(t)], 1)
-            c, s = np.cos(ob.angle_rad), np.sin(ob.angle_rad)
-            poly = local @ np.array([[c, s], [-s, c]]) + np.asarray(ob.center, float)
-        segs.extend(np.stack([poly, np.roll(poly, -1, axis=0)], axis=1))
-    walls = np.asarray(segs, float).reshape(-1, 2, 2)
-    return walls, np.asarray(circles, float).reshape(-1, 3)
