@@ -176,6 +176,9 @@ def _convert(value: Any, tp: Any, key: str, source: str) -> Any:
     if tp is str:
         if not isinstance(value, str):
             raise bad
+        if _SURROGATE.search(value):  # from a command line that was not UTF-8: unwritable
+            raise ScenarioError(f"{source}: {key}: expected UTF-8 text, got "
+                                f"{_clip(ascii(value), 200)}")
         return value
     if origin in (tuple, Tuple):
         if not isinstance(value, (list, tuple)):
@@ -381,9 +384,24 @@ def _emit(table: Mapping[str, Any], path: List[str], lines: List[str]) -> None:
                 _emit(item, p, lines)
 
 
+#: What a TOML comment may not hold raw (control characters but tab, DEL), what would break its
+#: line for a reader splitting lines as Python does, and lone surrogates (not UTF-8 encodable).
+_UNSAFE_IN_COMMENT = re.compile("[\x00-\x08\x0a-\x1f\x7f-\x9f\u2028\u2029\ud800-\udfff]")
+_SURROGATE = re.compile("[\ud800-\udfff]")
+
+
+def _comment(line: str) -> str:
+    """``line`` as the text of a TOML comment: every character a comment may not hold escaped
+    (``\\x01``, ``\\u2028``), so a path quoted in a run's header never breaks its replay."""
+    return _UNSAFE_IN_COMMENT.sub(
+        lambda m: f"\\x{ord(m.group()):02x}" if ord(m.group()) < 0x100
+        else f"\\u{ord(m.group()):04x}", line)
+
+
 def dumps_toml(table: Mapping[str, Any], header: str = "") -> str:
-    """A TOML document of ``table`` (nested dicts, lists, scalars; tables after their scalars)."""
-    lines: List[str] = [f"# {h}" for h in header.splitlines()] if header else []
+    """A TOML document of ``table`` (nested dicts, lists, scalars; tables after their scalars);
+    ``header``'s lines (split at newlines only) become comments, escaped by :func:`_comment`."""
+    lines: List[str] = [f"# {_comment(h)}" for h in header.split("\n")] if header else []
     _emit(table, [], lines)
     return "\n".join(lines).lstrip("\n") + "\n"
 

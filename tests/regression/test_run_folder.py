@@ -152,3 +152,36 @@ def test_lock_is_exclusive_and_leaves_no_file(tmp_path):
     with FolderLock(target):
         pass
     assert _hidden(tmp_path) == []
+
+
+@pytest.mark.parametrize("odd", ["\x01", "\x7f", "\r", "\u2028", "\x1b[2J", "\udcff"])
+def test_a_run_with_control_characters_in_its_paths_replays(tmp_path, odd):
+    # The output root and the scenario's folder are quoted in config.toml's header comments:
+    # escaped there, the file stays valid TOML and `qolo run <run>/config.toml` reproduces it.
+    src = tmp_path / f"in{odd}put"
+    src.mkdir()
+    (src / "folder_probe.toml").write_text(SCENARIO, encoding="utf-8")
+    out = tmp_path / f"out{odd}"
+    assert main(["run", str(src / "folder_probe.toml"), "--out", str(out), "--quiet",
+                 "--no-rerun"]) == 0
+    config = out / "folder_probe" / "0" / "config.toml"
+    text = config.read_text(encoding="utf-8")
+    assert odd not in text and "qolo run" in text
+    again = tmp_path / "again"
+    assert main(["run", str(config), "--out", str(again), "--quiet", "--no-rerun"]) == 0
+    import numpy as np
+
+    with np.load(out / "folder_probe" / "0" / "trajectory.npz") as a, \
+            np.load(again / "folder_probe" / "0" / "trajectory.npz") as b:
+        assert sorted(a.files) == sorted(b.files)
+        for k in ("pose", "twist", "command", "peds"):  # the replay is the same run
+            np.testing.assert_array_equal(a[k], b[k])
+
+
+def test_a_surrogate_in_a_set_string_is_refused_before_the_run(scenario, tmp_path, capsys):
+    # A command line that is not UTF-8 would make config.toml unwritable at the end of the run.
+    code = main(["run", str(scenario), "--out", str(tmp_path / "out"), "--quiet", "--no-rerun",
+                 "--set", "description=caf\udce9"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "description" in err and "UTF-8" in err, err
+    assert not (tmp_path / "out").exists()
