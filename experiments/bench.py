@@ -69,7 +69,7 @@ from experiments.bench_stages import (
     profile_full_step,
 )
 from experiments.bench_timing import BenchConfig, blas_threads, environment, measure
-from experiments.io import dumps_json
+from experiments.io import atomic_write_text, dumps_json
 from pipeline.planning.baseline import ThesisPlanner
 
 __all__ = [
@@ -173,11 +173,11 @@ def run_bench_cli(args) -> int:
     if getattr(args, "json", None):
         p = Path(args.json)
         p.parent.mkdir(parents=True, exist_ok=True)
-        p.write_text(text + "\n", encoding="utf-8")
+        atomic_write_text(p, text + "\n")  # never through a link
     if getattr(args, "markdown", None):
         p = Path(args.markdown)
         p.parent.mkdir(parents=True, exist_ok=True)
-        p.write_text(to_markdown(doc), encoding="utf-8")
+        atomic_write_text(p, to_markdown(doc))
     print(format_table(doc))
     bad = check_finite(doc)
     if bad:

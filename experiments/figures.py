@@ -16,6 +16,7 @@ from typing import List, Optional
 
 import numpy as np
 
+from experiments.io import atomic_savefig
 from experiments.schema import ScenarioError
 from experiments.thesis_figures import (
     is_gain_grid_sweep,
@@ -89,7 +90,7 @@ def plot_run(run_dir: Path, out_dir: Path) -> List[Path]:
     ax.legend(loc="best", fontsize=8)
     p = out_dir / "run_scene.png"
     fig.tight_layout()
-    fig.savefig(p, dpi=110)
+    atomic_savefig(fig, p, dpi=110)
     plt.close(fig)
     paths.append(p)
 
@@ -105,7 +106,7 @@ def plot_run(run_dir: Path, out_dir: Path) -> List[Path]:
         ax.legend(fontsize=8, ncol=5)
         p = out_dir / "run_stage_times.png"
         fig.tight_layout()
-        fig.savefig(p, dpi=110)
+        atomic_savefig(fig, p, dpi=110)
         plt.close(fig)
         paths.append(p)
     paths += write_run_thesis_figures({k: d[k] for k in d.files}, out_dir, name)

@@ -39,7 +39,7 @@ from typing import Any, Callable, Iterator, Optional
 
 import numpy as np
 
-__all__ = ["atomic_path", "atomic_write_text", "atomic_savez", "atomic_write_json", "dumps_json",
+__all__ = ["atomic_path", "atomic_write_text", "atomic_savefig", "atomic_savez", "atomic_write_json", "dumps_json",
            "strict_json", "atomic_dir", "replace_dir", "FolderLock", "FolderBusyError",
            "UnsafeOutputError", "clean_scratch"]
 
@@ -97,6 +97,13 @@ def atomic_write_text(path: Path, text: str) -> None:
     """``path.write_text(text)`` (UTF-8), atomically."""
     with atomic_path(path) as tmp:
         tmp.write_text(text, encoding="utf-8")
+
+
+def atomic_savefig(fig: Any, path: Path, **kwargs: Any) -> None:
+    """``fig.savefig(path, **kwargs)`` (a matplotlib figure; the format from the suffix),
+    atomically."""
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, **kwargs)
 
 
 def atomic_savez(path: Path, **arrays: Any) -> None:

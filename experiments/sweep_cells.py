@@ -20,7 +20,6 @@ import re
 import shutil
 import socket
 import time
-import tomllib
 import traceback
 from pathlib import Path
 from typing import Any, Dict, List, Mapping, Optional, Sequence
@@ -32,6 +31,7 @@ from experiments.schema import (
     ScenarioError,
     apply_override,
     parse_dataclass,
+    read_toml,
 )
 from experiments.sweep_spec import Cell, SweepSpec, canonical, import_callable
 
@@ -103,8 +103,8 @@ def expand_cells(spec: SweepSpec) -> List[Cell]:
         return _unique(cells, spec)
     for spath in spec.scenarios:
         try:
-            base = tomllib.loads(Path(spath).read_text(encoding="utf-8"))
-        except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+            base = read_toml(Path(spath), "scenario")  # bounded size and depth
+        except ScenarioError as exc:
             raise ScenarioError(f"{spec.source}: scenarios: {spath}: cannot read scenario: {exc}") from exc
         for p in variants:
             doc = copy.deepcopy(base)

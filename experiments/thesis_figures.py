@@ -17,6 +17,7 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence
 
 import numpy as np
 
+from experiments.io import atomic_savefig
 from experiments.schema import ScenarioError
 from pipeline.types import wrap_angle
 from sim.constants import FOOTPRINT_RADIUS_M
@@ -274,8 +275,5 @@ def write_run_thesis_figures(traj: Mapping[str, np.ndarray], out_dir: Path, name
 
 
 def _save(fig: Any, path: Path) -> None:
-    plt = _plt()
-    tmp = path.with_name(f".{path.stem}.tmp.png")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    tmp.replace(path)
+    atomic_savefig(fig, path, dpi=110)  # never through a link
+    _plt().close(fig)
