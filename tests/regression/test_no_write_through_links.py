@@ -135,3 +135,11 @@ def test_an_output_that_is_a_link_is_replaced_by_a_file_not_written_through(tmp_
     atomic_write_text(tmp_path / "metrics.json", "{}\n")
     assert not (tmp_path / "metrics.json").is_symlink()
     assert victim.read_text() == "precious\n"
+
+
+@pytest.mark.parametrize("plant", [os.mkfifo, os.mkdir])
+def test_a_lock_that_is_not_a_regular_file_is_refused(tmp_path, plant):
+    plant(tmp_path / ".run.lock")
+    with pytest.raises(UnsafeOutputError, match=r"\.run\.lock: is (a link or )?not a regular"):
+        FolderLock(tmp_path / "run").acquire()
+    assert not (tmp_path / "run").exists()
