@@ -2,7 +2,7 @@
 the dataclasses of the ``ScenarioConfig`` tree and kept in README.md between two markers.
 
 ``qolo config --reference`` prints it; :func:`update_readme` rewrites the README's section (a test
-keeps the two in sync).  Meanings come from a field's ``metadata["doc"]`` when it has one.
+keeps the two in sync).  Everything comes from the fields' metadata (:func:`experiments.schema.reference_rows`).
 """
 
 from __future__ import annotations
@@ -19,7 +19,8 @@ END = "<!-- config-reference:end -->"
 
 
 def _cell(text: str) -> str:
-    return text.lstrip("- ").replace("``", "`").replace("|", "\\|").replace("\n", " ")
+    """``text`` as one Markdown table cell, unchanged but for the pipe and line breaks."""
+    return text.replace("|", "\\|").replace("\n", " ")
 
 
 def reference_markdown() -> str:

@@ -16,7 +16,10 @@ Non-finite numbers (``nan``, ``inf``) are rejected everywhere.  Errors are ``Sce
 whose one-line message names the file, the dotted key and what was expected (the CLI exits 2).
 ``to_table`` and ``dumps_toml`` write a tree back (every default filled in), ``apply_override``
 sets a dotted key in a parsed document (``--set`` and sweep grids), and ``reference_rows`` lists
-every key with its type, default, range and meaning (the README's configuration reference).
+every key with its type, default, range and meaning (the README's configuration reference), all
+from the fields' metadata: ``"doc"`` (the meaning, with its unit), and ``"used_when"``: a
+``(sibling field, values)`` pair for a field or table read only when a sibling selects it (e.g.
+the parameters of one detector), which ``inert_reason`` reports.
 """
 
 from __future__ import annotations
@@ -34,7 +37,8 @@ from typing import Any, Dict, List, Mapping, Optional, Tuple, Union
 
 __all__ = ["ScenarioError", "CustomTable", "parse_dataclass", "type_name", "shipped_files",
            "resolve_named_file", "read_toml", "to_table", "dumps_toml", "apply_override",
-           "parse_assignment", "reference_rows", "check_range", "DEFAULT_RANGE"]
+           "parse_assignment", "reference_rows", "field_doc", "inert_reason", "check_range",
+           "DEFAULT_RANGE"]
 
 
 class ScenarioError(ValueError):
@@ -428,44 +432,56 @@ def _inner_dataclass(tp: Any) -> Optional[type]:
     return None
 
 
-_FIELD_COMMENT = re.compile(r"^\s+(\w+)\s*:[^#]*#\s*(.+?)\s*$")
+def field_doc(f: dataclasses.Field) -> str:
+    """A field's meaning for the reference: its ``metadata["doc"]``, with "(inert when ...)" when
+    ``metadata["used_when"]`` limits where it is read (see :func:`inert_reason`)."""
+    return str(f.metadata.get("doc", "")) + _when_note(f)
 
 
-def _field_comments(cls: type) -> Dict[str, str]:
-    """``name: type = default  # meaning`` comments of a dataclass's source (meanings for fields
-    without ``metadata["doc"]``)."""
-    import inspect
+def _when_note(f: dataclasses.Field) -> str:
+    when = f.metadata.get("used_when")
+    if not when:
+        return ""
+    name, values = when
+    return f" (read only with {name} = {' or '.join(map(str, values))})"
 
-    try:
-        src = inspect.getsource(cls)
-    except (OSError, TypeError):
-        return {}
-    out: Dict[str, str] = {}
-    for line in src.splitlines():
-        m = _FIELD_COMMENT.match(line)
-        if m and not m.group(2).startswith(("noqa", "type:")):
-            out.setdefault(m.group(1), m.group(2))
-    # then the first sentence of the class docstring that names the field (``name``)
-    doc = " ".join((cls.__doc__ or "").split())
-    for sentence in re.split(r"(?<=[.;])\s+|\s+-\s+", doc):
-        for name in re.findall(r"``(\w+)``", sentence):
-            text = sentence if len(sentence) <= 160 else sentence[:157] + "..."
-            out.setdefault(name, text)
-    return out
+
+def inert_reason(f: dataclasses.Field, parent: Any) -> Optional[str]:
+    """Why field ``f`` of the table ``parent`` is not read in this configuration, or ``None``.
+
+    ``metadata["used_when"] = (sibling, values)``: the field (or the whole sub-table) is read only
+    when the sibling field ``sibling`` of the same table holds one of ``values`` (e.g. the
+    parameters of a non-selected detector, controller, motion model or obstacle shape).
+    """
+    when = f.metadata.get("used_when")
+    if not when:
+        return None
+    name, values = when
+    current = getattr(parent, name)
+    if current in values:
+        return None
+    return f"{name} = {current!r}, read only with {name} in {list(values)!r}"
 
 
 def reference_rows(cls: type, prefix: str = "") -> List[Dict[str, str]]:
-    """One row per settable leaf key of ``cls``: key, type, default, range, meaning."""
+    """One row per settable leaf key of ``cls``: key, type, default, range, meaning.
+
+    Everything comes from the fields' metadata (``doc``, ``range``, ``choices``, ``pattern_doc``,
+    ``used_when``) and defaults; the default is written as TOML would write it.
+    """
     rows: List[Dict[str, str]] = []
     hints = typing.get_type_hints(cls)
-    comments = _field_comments(cls)
     for f in _settable(cls):
         key = f"{prefix}{f.name}"
         tp = hints[f.name]
         sub = _inner_dataclass(tp)
         if sub is not None:
             is_array = typing.get_origin(tp) in (tuple, Tuple)
-            rows.extend(reference_rows(sub, f"{key}[]." if is_array else f"{key}."))
+            inner = reference_rows(sub, f"{key}[]." if is_array else f"{key}.")
+            suffix = _when_note(f)
+            for r in inner:  # a table read only under a condition: each of its keys says so
+                r["meaning"] += suffix
+            rows.extend(inner)
             continue
         default = _doc_default(f)
         rng = f.metadata.get("range") or (DEFAULT_RANGE if _is_numeric(tp) else "") or (
@@ -474,9 +490,9 @@ def reference_rows(cls: type, prefix: str = "") -> List[Dict[str, str]]:
         if isinstance(tp, type) and issubclass(tp, CustomTable):
             shown = "{}"
         else:
-            shown = "—" if default is None else _scalar(_plain(default))
+            shown = "none" if default is None else _scalar(_plain(default))
         rows.append({"key": key, "type": type_name(tp), "default": shown, "range": rng,
-                     "meaning": f.metadata.get("doc", comments.get(f.name, ""))})
+                     "meaning": field_doc(f)})
     return rows
 
 

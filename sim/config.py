@@ -36,19 +36,41 @@ def _check(cond: bool, key: str, allowed: str) -> None:
 class PhysicsConfig:
     """Physics stepping. ``implicitfast`` at 2 ms: Euler/RK4 blow up with stiff wheel servos."""
 
-    timestep_s: float = field(default=0.002, metadata={"range": "[0.0001, 0.02]"})
+    timestep_s: float = field(
+        default=0.002,
+        metadata={
+            "doc": "MuJoCo physics time step (s); 2 ms keeps the stiff wheel servos stable",
+            "range": "[0.0001, 0.02]",
+        },
+    )
     integrator: str = field(
-        default="implicitfast", metadata={"choices": ("implicitfast", "implicit", "Euler", "RK4")}
+        default="implicitfast",
+        metadata={
+            "doc": "MuJoCo integrator; Euler and RK4 diverge with the stiff wheel servos at 2 ms",
+            "choices": ("implicitfast", "implicit", "Euler", "RK4"),
+        },
     )
     drive_dt_s: float = field(
-        default=0.01, metadata={"range": "(0, 1]"}
-    )  # the wheel-command rate limiter runs at 100 Hz
+        default=0.01,
+        metadata={
+            "doc": "period of the wheel-command rate limiter (s; 0.01 = 100 Hz)",
+            "range": "(0, 1]",
+        },
+    )
     crowd_dt_s: float = field(
-        default=0.05, metadata={"range": "(0, 1]"}
-    )  # crowd models step at 20 Hz; bodies are interpolated at 100 Hz
+        default=0.05,
+        metadata={
+            "doc": "period of the crowd model's steps; bodies are interpolated in between (s)",
+            "range": "(0, 1]",
+        },
+    )
     control_dt_s: float = field(
-        default=CONTROL_PERIOD_S, metadata={"range": "(0, 1]"}
-    )  # 20 Hz (thesis Table 6.2)
+        default=CONTROL_PERIOD_S,
+        metadata={
+            "doc": "control period: the stack runs every this much simulated time (s; 0.05 = 20 Hz, thesis Table 6.2); also the controllers' step",
+            "range": "(0, 1]",
+        },
+    )
 
     def __post_init__(self) -> None:
         _check(1e-4 <= self.timestep_s <= 0.02, "sim.physics.timestep_s", "in [0.0001, 0.02] s")
@@ -100,14 +122,53 @@ class LidarConfig:
     ``range_noise_std_m`` is Gaussian range noise, ``dropout_prob`` the chance a beam returns nothing.
     """
 
-    beams: int = field(default=360, metadata={"range": "[1, 8192]"})
-    fov_rad: float = field(default=6.283185307179586, metadata={"range": "(0, 6.283185307179587]"})
-    max_range_m: float = field(default=6.0, metadata={"range": "(0, 100]"})
-    backend: str = field(default="multiray", metadata={"choices": ("multiray", "rangefinder")})
-    range_noise_std_m: float = field(default=0.01, metadata={"range": "[0, 10]"})
-    dropout_prob: float = field(default=0.0, metadata={"range": "[0, 1]"})
-    enabled: Tuple[str, ...] = ("front", "rear")
-    sensor_interval_s: float = field(default=0.05, metadata={"range": "(0, 10]"})
+    beams: int = field(
+        default=360,
+        metadata={"doc": "beams per LIDAR over its field of view", "range": "[1, 8192]"},
+    )
+    fov_rad: float = field(
+        default=6.283185307179586,
+        metadata={
+            "doc": "field of view of each LIDAR, centred on its forward axis (rad)",
+            "range": "(0, 6.283185307179587]",
+        },
+    )
+    max_range_m: float = field(
+        default=6.0,
+        metadata={"doc": "returns beyond this are no return (inf) (m)", "range": "(0, 100]"},
+    )
+    backend: str = field(
+        default="multiray",
+        metadata={
+            "doc": "ray casting: multiray (one mj_multiRay call per sensor at the control rate) or rangefinder (MuJoCo rangefinder sensors)",
+            "choices": ("multiray", "rangefinder"),
+        },
+    )
+    range_noise_std_m: float = field(
+        default=0.01,
+        metadata={
+            "doc": "standard deviation of the Gaussian noise added to every range (m)",
+            "range": "[0, 10]",
+        },
+    )
+    dropout_prob: float = field(
+        default=0.0,
+        metadata={
+            "doc": "probability that a beam returns nothing (inf), per beam and scan",
+            "range": "[0, 1]",
+        },
+    )
+    enabled: Tuple[str, ...] = field(
+        default=("front", "rear"),
+        metadata={"doc": "LIDARs mounted and scanned: any of front, rear"},
+    )
+    sensor_interval_s: float = field(
+        default=0.05,
+        metadata={
+            "doc": "rangefinder backend: period at which the sensors are evaluated (s)",
+            "range": "(0, 10]",
+        },
+    )
 
     def __post_init__(self) -> None:
         _check(1 <= self.beams <= 8192, "sim.lidar.beams", "an integer in [1, 8192]")
@@ -140,11 +201,27 @@ class NoiseConfig:
     """Noise of thesis ch. 6: input noise uniform ±``input_frac`` of the limits on every command,
     pose-estimate noise N(0, σ) on (x, y, θ).  Off by default; scenarios opt in."""
 
-    input_frac: float = field(default=0.0, metadata={"range": "[0, 1]"})
-    pose_std: Tuple[float, float, float] = field(
-        default=(0.0, 0.0, 0.0), metadata={"range": "[0, 10]"}
+    input_frac: float = field(
+        default=0.0,
+        metadata={
+            "doc": "command noise: uniform ±input_frac × the speed limits added to every (v, ω) command (fraction, thesis ch. 6)",
+            "range": "[0, 1]",
+        },
     )
-    twist_std: Tuple[float, float] = field(default=(0.0, 0.0), metadata={"range": "[0, 10]"})
+    pose_std: Tuple[float, float, float] = field(
+        default=(0.0, 0.0, 0.0),
+        metadata={
+            "doc": "standard deviation of the Gaussian noise on the pose estimate x, y (m), θ (rad)",
+            "range": "[0, 10]",
+        },
+    )
+    twist_std: Tuple[float, float] = field(
+        default=(0.0, 0.0),
+        metadata={
+            "doc": "standard deviation of the Gaussian noise on the measured v (m/s) and ω (rad/s)",
+            "range": "[0, 10]",
+        },
+    )
 
     def __post_init__(self) -> None:
         _check(0 <= self.input_frac <= 1, "sim.noise.input_frac", "in [0, 1]")
@@ -177,7 +254,8 @@ class RobotSpec:
         metadata={"range": WORLD_RANGE, "doc": "start pose x, y (m), θ (rad)"},
     )
     mass_kg: float = field(
-        default=53.0, metadata={"range": "[20, 300]", "doc": "53 empty, 120 with a user (kg)"}
+        default=53.0,
+        metadata={"range": "[20, 300]", "doc": "robot mass: 53 kg empty, 120 kg with a user (kg)"},
     )
     v_max_mps: float = _lim(TABLE_6_1.v_max_mps, "(0, 10]", "forward speed limit (m/s)")
     v_min_mps: float = _lim(TABLE_6_1.v_min_mps, "[-10, 0]", "backward speed limit (m/s, <= 0)")
@@ -244,20 +322,76 @@ class ObstacleSpec:
     ``height_m`` is the vertical extent from the floor (LIDARs are at 0.36–0.47 m).
     """
 
-    shape: str = field(default="circle", metadata={"choices": OBSTACLE_SHAPES})
-    center: Tuple[float, float] = field(default=(0.0, 0.0), metadata={"range": WORLD_RANGE})
-    radius_m: float = field(default=0.3, metadata={"range": "[0.001, 1000]"})
-    semi_axes: Tuple[float, float] = field(default=(0.3, 0.3), metadata={"range": "[0.001, 1000]"})
-    half_extents: Tuple[float, float] = field(
-        default=(0.5, 0.5), metadata={"range": "[0.001, 1000]"}
+    shape: str = field(
+        default="circle",
+        metadata={
+            "doc": "obstacle geometry: circle, ellipse, box or wall",
+            "choices": OBSTACLE_SHAPES,
+        },
     )
-    angle_rad: float = field(default=0.0, metadata={"range": "[-1000, 1000]"})
-    start: Tuple[float, float] = field(default=(0.0, 0.0), metadata={"range": WORLD_RANGE})
-    end: Tuple[float, float] = field(default=(1.0, 0.0), metadata={"range": WORLD_RANGE})
-    thickness_m: float = field(default=0.1, metadata={"range": "[0.001, 100]"})
-    height_m: float = field(default=1.0, metadata={"range": "[0.01, 100]"})
+    center: Tuple[float, float] = field(
+        default=(0.0, 0.0),
+        metadata={
+            "doc": "circle, ellipse, box: centre x, y in the world frame (m)",
+            "range": WORLD_RANGE,
+        },
+    )
+    radius_m: float = field(
+        default=0.3, metadata={"doc": "circle: radius (m)", "range": "[0.001, 1000]"}
+    )
+    semi_axes: Tuple[float, float] = field(
+        default=(0.3, 0.3),
+        metadata={
+            "doc": "ellipse: semi-axes a, b along the obstacle's own x and y (m)",
+            "range": "[0.001, 1000]",
+        },
+    )
+    half_extents: Tuple[float, float] = field(
+        default=(0.5, 0.5),
+        metadata={
+            "doc": "box: half side lengths hx, hy along the obstacle's own x and y (m)",
+            "range": "[0.001, 1000]",
+        },
+    )
+    angle_rad: float = field(
+        default=0.0,
+        metadata={
+            "doc": "ellipse, box: rotation of the obstacle's x axis from the world x axis (rad)",
+            "range": "[-1000, 1000]",
+        },
+    )
+    start: Tuple[float, float] = field(
+        default=(0.0, 0.0),
+        metadata={
+            "doc": "wall: first end point x, y of the wall's centre line (m)",
+            "range": WORLD_RANGE,
+        },
+    )
+    end: Tuple[float, float] = field(
+        default=(1.0, 0.0),
+        metadata={
+            "doc": "wall: second end point x, y of the wall's centre line (m)",
+            "range": WORLD_RANGE,
+        },
+    )
+    thickness_m: float = field(
+        default=0.1,
+        metadata={"doc": "wall: thickness across the centre line (m)", "range": "[0.001, 100]"},
+    )
+    height_m: float = field(
+        default=1.0,
+        metadata={
+            "doc": "vertical extent from the floor (m); below 0.36 m the LIDARs do not see it",
+            "range": "[0.01, 100]",
+        },
+    )
     name: str = field(
-        default="", metadata={"pattern": NAME_OR_EMPTY, "pattern_doc": "empty or " + SAFE_NAME_RULE}
+        default="",
+        metadata={
+            "doc": "name of the body in the model (empty: numbered automatically)",
+            "pattern": NAME_OR_EMPTY,
+            "pattern_doc": "empty or " + SAFE_NAME_RULE,
+        },
     )
 
     def __post_init__(self) -> None:
@@ -320,24 +454,109 @@ class RenderConfig:
     slow on llvmpipe (≈3× the cost of a frame).
     """
 
-    width: int = field(default=1280, metadata={"range": "[16, 4096]"})
-    height: int = field(default=720, metadata={"range": "[16, 4096]"})
-    fps: int = field(default=10, metadata={"range": "[1, 120]"})
-    camera: str = field(default="high_chase", metadata={"choices": RENDER_CAMERAS})
-    shadows: bool = False
-    overlays: bool = True
-    layout: str = field(default="composite", metadata={"choices": RENDER_LAYOUTS})
-    hud: bool = True
-    map_span_m: float = field(default=11.0, metadata={"range": "[1, 200]"})
-    trail_s: float = field(default=30.0, metadata={"range": "[0, 3600]"})
-    chase_distance_m: float = field(default=9.0, metadata={"range": "[0.5, 50]"})
-    chase_pitch_deg: float = field(default=62.0, metadata={"range": "[0, 90]"})
-    chase_smoothing_s: float = field(default=1.5, metadata={"range": "[0, 10]"})
-    occluder_alpha: float = field(default=0.25, metadata={"range": "[0, 1]"})
-    quality_crf: int = field(default=25, metadata={"range": "[0, 51]"})
-    encoder_preset: str = field(default="ultrafast", metadata={"choices": X264_PRESETS})
-    antialias_samples: int = field(default=0, metadata={"range": "[0, 8]"})
-    floor_texture: bool = False
+    width: int = field(
+        default=1280, metadata={"doc": "video frame width (pixels)", "range": "[16, 4096]"}
+    )
+    height: int = field(
+        default=720, metadata={"doc": "video frame height (pixels)", "range": "[16, 4096]"}
+    )
+    fps: int = field(
+        default=10,
+        metadata={
+            "doc": "video frames per second of simulated time (the video lasts as long as the run)",
+            "range": "[1, 120]",
+        },
+    )
+    camera: str = field(
+        default="high_chase",
+        metadata={
+            "doc": "3-D view: high_chase (free camera behind the direction of travel) or the model's follow, top, chase cameras",
+            "choices": RENDER_CAMERAS,
+        },
+    )
+    shadows: bool = field(
+        default=False, metadata={"doc": "draw shadows (about 3× the cost of a frame on llvmpipe)"}
+    )
+    overlays: bool = field(
+        default=True,
+        metadata={"doc": "draw the obstacle circles, DS field and plan over the 3-D view"},
+    )
+    layout: str = field(
+        default="composite",
+        metadata={
+            "doc": "frame layout: composite (3-D view left, top-down map right), 3d or map alone",
+            "choices": RENDER_LAYOUTS,
+        },
+    )
+    hud: bool = field(
+        default=True, metadata={"doc": "draw the text panel (time, speeds, statuses)"}
+    )
+    map_span_m: float = field(
+        default=11.0,
+        metadata={
+            "doc": "side of the square the top-down map shows around the robot (m)",
+            "range": "[1, 200]",
+        },
+    )
+    trail_s: float = field(
+        default=30.0,
+        metadata={
+            "doc": "the map draws the robot's path over this last stretch of time (s)",
+            "range": "[0, 3600]",
+        },
+    )
+    chase_distance_m: float = field(
+        default=9.0,
+        metadata={"doc": "high_chase: camera distance behind the robot (m)", "range": "[0.5, 50]"},
+    )
+    chase_pitch_deg: float = field(
+        default=62.0,
+        metadata={
+            "doc": "high_chase: camera pitch below the horizon (degrees)",
+            "range": "[0, 90]",
+        },
+    )
+    chase_smoothing_s: float = field(
+        default=1.5,
+        metadata={
+            "doc": "high_chase: time constant smoothing the camera heading (s; 0: none)",
+            "range": "[0, 10]",
+        },
+    )
+    occluder_alpha: float = field(
+        default=0.25,
+        metadata={
+            "doc": "high_chase: opacity of pedestrians between the camera and the robot (0 transparent, 1 opaque)",
+            "range": "[0, 1]",
+        },
+    )
+    quality_crf: int = field(
+        default=25,
+        metadata={
+            "doc": "x264 constant rate factor: 0 lossless, 51 worst; lower is larger files",
+            "range": "[0, 51]",
+        },
+    )
+    encoder_preset: str = field(
+        default="ultrafast",
+        metadata={
+            "doc": "x264 preset: speed against file size (ultrafast ≈0.45× the CPU of veryfast for ≈3× the size)",
+            "choices": X264_PRESETS,
+        },
+    )
+    antialias_samples: int = field(
+        default=0,
+        metadata={
+            "doc": "MSAA samples per pixel (0: off; 4 ≈ 2.6× the cost of a frame on llvmpipe)",
+            "range": "[0, 8]",
+        },
+    )
+    floor_texture: bool = field(
+        default=False,
+        metadata={
+            "doc": "draw the model's checker floor (≈1.5× a frame) instead of a plain floor with a 1 m grid"
+        },
+    )
 
     def __post_init__(self) -> None:
         _check(16 <= self.width <= 4096, "render.width", "in [16, 4096]")

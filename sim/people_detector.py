@@ -38,15 +38,63 @@ __all__ = ["PeopleDetectorConfig", "SimulatedPeopleDetector"]
 class PeopleDetectorConfig:
     """Simulated detector parameters (see the module docstring for the model and sources)."""
 
-    rate_hz: float = field(default=10.0, metadata={"range": "(0, 1000]"})
-    max_range_m: float = field(default=6.0, metadata={"range": "(0, 100]"})
-    min_range_m: float = field(default=0.0, metadata={"range": "[0, 100]"})
-    fov_rad: float = field(default=2.0 * math.pi, metadata={"range": "(0, 6.283185307179587]"})
-    position_noise_m: float = field(default=0.05, metadata={"range": "[0, 10]"})
-    miss_rate: float = field(default=0.1, metadata={"range": "[0, 1]"})
-    false_positive_rate: float = field(default=0.3, metadata={"range": "[0, 100]"})
-    true_confidence: float = field(default=1.0, metadata={"range": "[0, 1]"})
-    false_positive_confidence: float = field(default=1.0, metadata={"range": "[0, 1]"})
+    rate_hz: float = field(
+        default=10.0,
+        metadata={
+            "doc": "detection cycles per second of simulated time (thesis: 10 Hz)",
+            "range": "(0, 1000]",
+        },
+    )
+    max_range_m: float = field(
+        default=6.0,
+        metadata={
+            "doc": "people further than this from the robot are not reported (m)",
+            "range": "(0, 100]",
+        },
+    )
+    min_range_m: float = field(
+        default=0.0,
+        metadata={
+            "doc": "people nearer than this to the robot are not reported (m)",
+            "range": "[0, 100]",
+        },
+    )
+    fov_rad: float = field(
+        default=2.0 * math.pi,
+        metadata={
+            "doc": "field of view centred on the robot's heading (rad; 2π: all around)",
+            "range": "(0, 6.283185307179587]",
+        },
+    )
+    position_noise_m: float = field(
+        default=0.05,
+        metadata={
+            "doc": "standard deviation of the isotropic Gaussian noise on a reported position (m)",
+            "range": "[0, 10]",
+        },
+    )
+    miss_rate: float = field(
+        default=0.1,
+        metadata={
+            "doc": "probability that a visible person is not reported in a cycle",
+            "range": "[0, 1]",
+        },
+    )
+    false_positive_rate: float = field(
+        default=0.3,
+        metadata={
+            "doc": "mean number of false detections per cycle (Poisson), uniform over the sensor's area",
+            "range": "[0, 100]",
+        },
+    )
+    true_confidence: float = field(
+        default=1.0,
+        metadata={"doc": "confidence reported with a true detection", "range": "[0, 1]"},
+    )
+    false_positive_confidence: float = field(
+        default=1.0,
+        metadata={"doc": "confidence reported with a false detection", "range": "[0, 1]"},
+    )
 
     def __post_init__(self) -> None:
         if not self.rate_hz > 0:

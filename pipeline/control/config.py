@@ -89,26 +89,95 @@ class NmpcVelocityConfig:
     and the default N = 20 reverses through the whole demo.  ``False`` is the literal thesis cost.
     """
 
-    heading: str = field(default="velocity", metadata={"choices": HEADING_METHODS})
-    gain_set: str = field(default="thesis", metadata={"choices": tuple(GAIN_SETS)})
-    sigmoid_s: float = field(default=20.0, metadata={"range": "(0, 1000]"})
-    sigmoid_n: float = field(default=0.5, metadata={"range": "(0, 100]"})
-    accel_weight: float = field(default=0.1, metadata={"range": "[0, 1e4]"})
-    reverse_flip: bool = True
-    min_speed_for_heading_mps: float = field(default=0.02, metadata={"range": "[0, 10]"})
-    jerk_limits: bool = False  # Eq. 6.58–6.59 (Table 6.1 jerk); off: see nmpc_problem.py
+    heading: str = field(
+        default="velocity",
+        metadata={
+            "doc": "heading reference: velocity (Eq. 6.49), target (Eq. 6.50, the target's velocity) or sigmoid (Eq. 6.51-6.53)",
+            "choices": HEADING_METHODS,
+        },
+    )
+    gain_set: str = field(
+        default="thesis",
+        metadata={
+            "doc": "weights Q, R: thesis, eq_6_63 or tuned (pipeline.control.config GAIN_SETS)",
+            "choices": tuple(GAIN_SETS),
+        },
+    )
+    sigmoid_s: float = field(
+        default=20.0,
+        metadata={"doc": "sigmoid heading: slope s of Eq. 6.51-6.53 (1/m)", "range": "(0, 1000]"},
+    )
+    sigmoid_n: float = field(
+        default=0.5,
+        metadata={
+            "doc": "sigmoid heading: half-way distance n of Eq. 6.51-6.53 (m)",
+            "range": "(0, 100]",
+        },
+    )
+    accel_weight: float = field(
+        default=0.1,
+        metadata={
+            "doc": "weight of the accelerations ‖a_k‖² in the cost (not in the thesis; 0: the literal thesis cost)",
+            "range": "[0, 1e4]",
+        },
+    )
+    reverse_flip: bool = field(
+        default=True,
+        metadata={
+            "doc": "when |θ_mod − θ_target| > π/2 drive backwards (θ_mod + π), our reading of the thesis' θ_mod = −θ_mod"
+        },
+    )
+    min_speed_for_heading_mps: float = field(
+        default=0.02,
+        metadata={
+            "doc": "below this DS speed the heading reference is the robot's current heading (m/s)",
+            "range": "[0, 10]",
+        },
+    )
+    jerk_limits: bool = field(
+        default=False, metadata={"doc": "enforce the Table 6.1 jerk limits (Eq. 6.58-6.59)"}
+    )
     jerk_scope: str = field(
-        default="plan", metadata={"choices": ("applied", "plan")}
-    )  # Eq. 6.58 literally (or "applied"), see nmpc_problem.py
-    travel_direction: bool = True  # choose forward travel on a cold start and after long reversals
-    # 3π/4: facing this far from θ_ref while reversing counts
-    direction_trigger_rad: float = field(default=2.356, metadata={"range": "[0, 3.1416]"})
-    # band around ±π/2 in which the DS implies no direction
-    direction_margin_rad: float = field(default=0.2, metadata={"range": "[0, 3.1416]"})
-    # v below minus this counts as reversing
-    direction_reversing_mps: float = field(default=0.05, metadata={"range": "[0, 10]"})
-    # reversing facing away this long: the robot turns round
-    direction_reversing_s: float = field(default=3.0, metadata={"range": "[0, 600]"})
+        default="plan",
+        metadata={
+            "doc": "jerk_limits: bound the jerk over the plan (Eq. 6.58 literally) or of the applied command only (applied)",
+            "choices": ("applied", "plan"),
+        },
+    )
+    travel_direction: bool = field(
+        default=True,
+        metadata={
+            "doc": "choose forward travel on a cold start and turn round after long reversals (ours; false: the literal thesis cost)"
+        },
+    )
+    direction_trigger_rad: float = field(
+        default=2.356,
+        metadata={
+            "doc": "travel_direction: facing further than this from θ_ref counts as facing away (rad; 3π/4)",
+            "range": "[0, 3.1416]",
+        },
+    )
+    direction_margin_rad: float = field(
+        default=0.2,
+        metadata={
+            "doc": "travel_direction: band around ±π/2 from θ_ref in which the DS implies no direction (rad)",
+            "range": "[0, 3.1416]",
+        },
+    )
+    direction_reversing_mps: float = field(
+        default=0.05,
+        metadata={
+            "doc": "travel_direction: v below minus this counts as reversing (m/s)",
+            "range": "[0, 10]",
+        },
+    )
+    direction_reversing_s: float = field(
+        default=3.0,
+        metadata={
+            "doc": "travel_direction: reversing while facing away this long makes the robot turn round (s)",
+            "range": "[0, 600]",
+        },
+    )
 
 
 @dataclass(frozen=True)
@@ -124,18 +193,55 @@ class NmpcPositionConfig:
     ≥ 0.01 makes N = 7 oscillate on a moving target (measured), so it is opt-in here.
     """
 
-    q_x: float = field(default=10.0, metadata={"range": "[0, 1e4]"})
-    q_y: float = field(default=10.0, metadata={"range": "[0, 1e4]"})
-    q_theta: float = field(default=0.1, metadata={"range": "[0, 1e4]"})
-    r_v: float = field(default=0.0, metadata={"range": "[0, 1e4]"})
-    r_omega: float = field(default=0.0, metadata={"range": "[0, 1e4]"})
-    reference: str = field(default="ramp", metadata={"choices": ("ramp", "next_pose")})
-    lookahead_steps: int = field(default=1, metadata={"range": "[0, 100]"})
-    accel_weight: float = field(default=1e-3, metadata={"range": "[0, 1e4]"})
-    jerk_limits: bool = False  # Eq. 6.39–6.40 (§6.4 Test 3); off: see nmpc_problem.py
+    q_x: float = field(
+        default=10.0,
+        metadata={
+            "doc": "weight of the x error (Q = diag(q_x, q_y, q_θ), Eq. 6.44)",
+            "range": "[0, 1e4]",
+        },
+    )
+    q_y: float = field(
+        default=10.0, metadata={"doc": "weight of the y error (Eq. 6.44)", "range": "[0, 1e4]"}
+    )
+    q_theta: float = field(
+        default=0.1, metadata={"doc": "weight of the heading error (Eq. 6.44)", "range": "[0, 1e4]"}
+    )
+    r_v: float = field(
+        default=0.0,
+        metadata={"doc": "weight of v in the cost (R, Eq. 6.45; thesis 0)", "range": "[0, 1e4]"},
+    )
+    r_omega: float = field(
+        default=0.0,
+        metadata={"doc": "weight of ω in the cost (R, Eq. 6.45; thesis 0)", "range": "[0, 1e4]"},
+    )
+    reference: str = field(
+        default="ramp",
+        metadata={
+            "doc": "pose reference: ramp (the DS integrated along the horizon, ours) or next_pose (one pose ξ + dt·ξ̇, Eq. 6.31-6.32)",
+            "choices": ("ramp", "next_pose"),
+        },
+    )
+    lookahead_steps: int = field(
+        default=1, metadata={"doc": "ramp: stage k tracks ξ + (k + this)·dt·ξ̇", "range": "[0, 100]"}
+    )
+    accel_weight: float = field(
+        default=1e-3,
+        metadata={
+            "doc": "weight of the accelerations ‖a_k‖² in the cost (≈0: R = 0 in the thesis; from 0.01 N = 7 oscillates)",
+            "range": "[0, 1e4]",
+        },
+    )
+    jerk_limits: bool = field(
+        default=False,
+        metadata={"doc": "enforce the Table 6.1 jerk limits (Eq. 6.39-6.40, §6.4 Test 3)"},
+    )
     jerk_scope: str = field(
-        default="plan", metadata={"choices": ("applied", "plan")}
-    )  # Eq. 6.39 literally (or "applied"), see nmpc_problem.py
+        default="plan",
+        metadata={
+            "doc": "jerk_limits: bound the jerk over the plan (Eq. 6.39 literally) or of the applied command only (applied)",
+            "choices": ("applied", "plan"),
+        },
+    )
 
 
 @dataclass(frozen=True)
@@ -148,16 +254,58 @@ class BoundedMpcConfig:
     wants to evaluate the DS at P itself).
     """
 
-    epsilon_m: float = field(default=0.2, metadata={"range": "(0, 5]"})
-    q_v: float = field(default=1.0, metadata={"range": "[0, 1e4]"})
-    q_omega: float = field(default=1.0, metadata={"range": "[0, 1e4]"})
-    qn_v: float = field(default=1.0, metadata={"range": "[0, 1e4]"})
-    qn_omega: float = field(default=1.0, metadata={"range": "[0, 1e4]"})
-    r_a: float = field(default=0.1, metadata={"range": "[0, 1e4]"})
-    r_alpha: float = field(default=0.1, metadata={"range": "[0, 1e4]"})
-    eps_abs: float = field(default=1e-4, metadata={"range": "(0, 1]"})
-    eps_rel: float = field(default=1e-4, metadata={"range": "(0, 1]"})
-    max_iter: int = field(default=4000, metadata={"range": "[1, 100000]"})
+    epsilon_m: float = field(
+        default=0.2,
+        metadata={
+            "doc": "distance of the linearised point P ahead of the robot centre (ε, Eq. 6.70; thesis 0.2) (m)",
+            "range": "(0, 5]",
+        },
+    )
+    q_v: float = field(
+        default=1.0,
+        metadata={"doc": "weight of the v tracking error (Q, Eq. 6.79)", "range": "[0, 1e4]"},
+    )
+    q_omega: float = field(
+        default=1.0,
+        metadata={"doc": "weight of the ω tracking error (Q, Eq. 6.79)", "range": "[0, 1e4]"},
+    )
+    qn_v: float = field(
+        default=1.0,
+        metadata={
+            "doc": "terminal weight of the v tracking error (Q_N, Eq. 6.79)",
+            "range": "[0, 1e4]",
+        },
+    )
+    qn_omega: float = field(
+        default=1.0,
+        metadata={
+            "doc": "terminal weight of the ω tracking error (Q_N, Eq. 6.79)",
+            "range": "[0, 1e4]",
+        },
+    )
+    r_a: float = field(
+        default=0.1,
+        metadata={
+            "doc": "weight of the linear acceleration input (R, Eq. 6.79)",
+            "range": "[0, 1e4]",
+        },
+    )
+    r_alpha: float = field(
+        default=0.1,
+        metadata={
+            "doc": "weight of the angular acceleration input (R, Eq. 6.79)",
+            "range": "[0, 1e4]",
+        },
+    )
+    eps_abs: float = field(
+        default=1e-4, metadata={"doc": "OSQP absolute tolerance", "range": "(0, 1]"}
+    )
+    eps_rel: float = field(
+        default=1e-4, metadata={"doc": "OSQP relative tolerance", "range": "(0, 1]"}
+    )
+    max_iter: int = field(
+        default=4000, metadata={"doc": "OSQP iteration cap", "range": "[1, 100000]"}
+    )
 
 
 @dataclass(frozen=True)
@@ -171,12 +319,41 @@ class StabilizedFeedbackConfig:
     which barely moves the robot; see :class:`~pipeline.control.config.ControlConfig`).
     """
 
-    k1: float = field(default=1.5, metadata={"range": "(0, 100]"})
-    k2: float = field(default=1.8, metadata={"range": "(0, 100]"})
-    k3: float = field(default=2.5, metadata={"range": "(0, 100]"})
-    bound_gamma: bool = True
-    gamma_eps: float = field(default=1e-6, metadata={"range": "[0, 1]"})
-    lookahead_s: float = field(default=1.0, metadata={"range": "(0, 100]"})
+    k1: float = field(
+        default=1.5,
+        metadata={
+            "doc": "gain k1 of v = k1 ρ cos γ (Eq. 6.18; Test 3/4: 1.5, Test 1: 0.1)",
+            "range": "(0, 100]",
+        },
+    )
+    k2: float = field(
+        default=1.8,
+        metadata={
+            "doc": "gain k2 of ω = k2 γ + ... (Eq. 6.18; Test 3/4: 1.8, Test 1: 0.3)",
+            "range": "(0, 100]",
+        },
+    )
+    k3: float = field(
+        default=2.5,
+        metadata={
+            "doc": "gain k3 of the δ term of ω (Eq. 6.18-6.19; Test 3/4: 2.5, Test 1: 1.5)",
+            "range": "(0, 100]",
+        },
+    )
+    bound_gamma: bool = field(
+        default=True, metadata={"doc": "wrap γ_e and δ_e to [−π, π) (the fix of §6.2 Test 2)"}
+    )
+    gamma_eps: float = field(
+        default=1e-6,
+        metadata={"doc": "below this |γ_e| the law switches to Eq. 6.19 (rad)", "range": "[0, 1]"},
+    )
+    lookahead_s: float = field(
+        default=1.0,
+        metadata={
+            "doc": "the goal pose is ξ + lookahead_s·ξ̇ with heading atan2(ξ̇) (thesis: one control period) (s)",
+            "range": "(0, 100]",
+        },
+    )
 
 
 @dataclass(frozen=True)
@@ -189,8 +366,20 @@ class FlatnessConfig:
     thesis's k = 10 makes v = k/T huge (its conclusion: "unusable").
     """
 
-    n_step: int = field(default=10, metadata={"range": "[1, 1000]"})
-    k: float = field(default=0.0, metadata={"range": "[0, 1000]"})
+    n_step: int = field(
+        default=10,
+        metadata={
+            "doc": "the next pose is the DS integrated over n_step control periods (§6.1 Test 3: 1, 10, 100)",
+            "range": "[1, 1000]",
+        },
+    )
+    k: float = field(
+        default=0.0,
+        metadata={
+            "doc": "k_i = k_f of Eq. 6.9-6.12 (0: ‖ξ_f − ξ_i‖, about the path length; thesis 10) (m)",
+            "range": "[0, 1000]",
+        },
+    )
 
 
 @dataclass(frozen=True)
@@ -203,11 +392,32 @@ class FaultInjection:
     (added to the modelled compute time, or slept with ``deadline_clock = "wall"``); ``raise_steps``: the solve raises an exception.
     """
 
-    fail_steps: Tuple[int, ...] = field(default=(), metadata={"range": "[0, 1e9]"})
-    nan_steps: Tuple[int, ...] = field(default=(), metadata={"range": "[0, 1e9]"})
-    delay_steps: Tuple[int, ...] = field(default=(), metadata={"range": "[0, 1e9]"})
-    delay_ms: float = field(default=0.0, metadata={"range": "[0, 1e4]"})
-    raise_steps: Tuple[int, ...] = field(default=(), metadata={"range": "[0, 1e9]"})
+    fail_steps: Tuple[int, ...] = field(
+        default=(),
+        metadata={
+            "doc": "controller steps (0-based since reset) whose solve is reported failed",
+            "range": "[0, 1e9]",
+        },
+    )
+    nan_steps: Tuple[int, ...] = field(
+        default=(),
+        metadata={"doc": "controller steps whose solution is replaced by NaN", "range": "[0, 1e9]"},
+    )
+    delay_steps: Tuple[int, ...] = field(
+        default=(),
+        metadata={"doc": "controller steps whose solve takes delay_ms longer", "range": "[0, 1e9]"},
+    )
+    delay_ms: float = field(
+        default=0.0,
+        metadata={
+            "doc": "extra solve time on delay_steps: modelled, or slept with deadline_clock = wall (ms)",
+            "range": "[0, 1e4]",
+        },
+    )
+    raise_steps: Tuple[int, ...] = field(
+        default=(),
+        metadata={"doc": "controller steps whose solve raises an exception", "range": "[0, 1e9]"},
+    )
 
 
 @dataclass(frozen=True)
@@ -225,12 +435,12 @@ class ControlConfig:
         default="nmpc_velocity",
         metadata={
             "choices": CONTROLLERS,
-            "doc": "the low-level controller (thesis ch. 6; go_to_goal: the proportional baseline)",
+            "doc": "low-level controller: nmpc_velocity (§6.5), nmpc_position (§6.4), bounded_mpc (§6.6), stabilized_feedback (§6.2), flatness (§6.1) or go_to_goal (proportional baseline)",
         },
     )
     horizon: int = field(
         default=20,
-        metadata={"range": "[1, 100]", "doc": "MPC horizon N (steps of the control period)"},
+        metadata={"range": "[1, 100]", "doc": "MPC horizon N, in control periods"},
     )
     # Set by whoever wires the pipeline to a robot (experiments/: the robot spec, the control
     # period sim.physics.control_dt_s and the step deadline pipeline.deadline_ms); the defaults
@@ -238,28 +448,47 @@ class ControlConfig:
     dt_s: float = field(default=CONTROL_PERIOD_S, metadata={"derived": "sim.physics.control_dt_s"})
     integrator: str = field(
         default="rk4",
-        metadata={"choices": ("euler", "rk4"), "doc": "discretisation of the unicycle"},
+        metadata={
+            "choices": ("euler", "rk4"),
+            "doc": "discretisation of the unicycle in the MPC: euler or rk4",
+        },
     )
     solver: str = field(
-        default="fatrop", metadata={"choices": SOLVERS, "doc": "solver of the nMPC"}
+        default="fatrop",
+        metadata={
+            "choices": SOLVERS,
+            "doc": "NLP solver of the nMPC: fatrop (to convergence), rti (real-time iteration) or ipopt (exact Hessian, the thesis baseline)",
+        },
     )
-    warm_start: bool = True
+    warm_start: bool = field(
+        default=True,
+        metadata={"doc": "start each solve from the previous solution shifted by one step"},
+    )
     deadline_ms: float = field(default=DEADLINE_MS, metadata={"derived": "pipeline.deadline_ms"})
     deadline_clock: str = field(default="model", metadata={"derived": "pipeline.deadline_clock"})
     model_solve_ms: float = field(default=0.0, metadata={"derived": "pipeline.model_solve_ms"})
     limits: RobotLimits = field(default=RobotLimits(), metadata={"derived": "robot"})
-    jit: bool = False
+    jit: bool = field(
+        default=False,
+        metadata={"doc": "compile the NLP functions to C (3-7 s build, faster solves)"},
+    )
     max_iter: int = field(
         default=100,
-        metadata={"range": "[1, 1000]", "doc": "solver iteration cap (bounds overruns)"},
+        metadata={"range": "[1, 1000]", "doc": "solver iteration cap; bounds an overrun"},
     )
-    tol: float = field(default=1e-6, metadata={"range": "(0, 1]", "doc": "solver tolerance"})
+    tol: float = field(
+        default=1e-6, metadata={"range": "(0, 1]", "doc": "solver convergence tolerance"}
+    )
     rti_qpsol: str = field(
         default="hpipm",
-        metadata={"choices": RTI_QP_SOLVERS, "doc": "QP solver of the real-time iteration"},
+        metadata={"choices": RTI_QP_SOLVERS, "doc": "rti: QP solver of each SQP step"},
     )
     rti_iterations: int = field(
-        default=1, metadata={"range": "[1, 100]", "doc": "SQP steps per control step (rti)"}
+        default=1,
+        metadata={
+            "range": "[1, 100]",
+            "doc": "rti: Gauss-Newton SQP steps per control step (a cold start runs 5)",
+        },
     )
     nmpc_velocity: NmpcVelocityConfig = NmpcVelocityConfig()
     nmpc_position: NmpcPositionConfig = NmpcPositionConfig()

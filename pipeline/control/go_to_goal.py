@@ -36,7 +36,10 @@ class GoToGoalConfig:
     """Gain of the heading error; the period and the limits are the control config's
     (``ControlConfig.dt_s`` / ``limits``: the robot's)."""
 
-    k_omega: float = field(default=2.0, metadata={"range": "(0, 100]"})
+    k_omega: float = field(
+        default=2.0,
+        metadata={"doc": "go_to_goal: heading-error gain, ω = k_ω e (1/s)", "range": "(0, 100]"},
+    )
 
 
 class GoToGoalController:

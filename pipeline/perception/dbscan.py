@@ -18,9 +18,23 @@ class DBSCANConfig:
     """``eps_m`` neighbourhood, ``min_samples`` core size; clusters wider than ``max_width_m``
     (walls) are dropped."""
 
-    eps_m: float = field(default=0.25, metadata={"range": "(0, 10]"})
-    min_samples: int = field(default=3, metadata={"range": "[1, 1000]"})
-    max_width_m: float = field(default=1.0, metadata={"range": "(0, 100]"})
+    eps_m: float = field(
+        default=0.25, metadata={"doc": "DBSCAN neighbourhood radius (m)", "range": "(0, 10]"}
+    )
+    min_samples: int = field(
+        default=3,
+        metadata={
+            "doc": "DBSCAN: points within eps_m that make a core point",
+            "range": "[1, 1000]",
+        },
+    )
+    max_width_m: float = field(
+        default=1.0,
+        metadata={
+            "doc": "clusters wider than this are walls and are dropped (m)",
+            "range": "(0, 100]",
+        },
+    )
 
 
 def dbscan_labels(points: np.ndarray, cfg: DBSCANConfig = DBSCANConfig()) -> np.ndarray:

@@ -35,16 +35,54 @@ class GMMConfig:
     line 20 does; "mean" averages them.
     """
 
-    n_components: int = field(default=15, metadata={"range": "[1, 100]"})
-    covariance_type: str = "full"
-    warm_start: bool = True
-    reset_period_s: float = field(default=1.0, metadata={"range": "[0, 10000]"})
-    max_iter: int = field(default=20, metadata={"range": "[1, 1000]"})
-    d_fuse_m: float = field(default=0.7, metadata={"range": "[0, 10]"})
-    min_weight: float = field(default=0.01, metadata={"range": "[0, 1]"})
-    reg_covar: float = field(default=1e-4, metadata={"range": "(0, 1]"})
-    fuse_cov: str = "sum"
-    literal_thesis_axes: bool = False
+    n_components: int = field(
+        default=15,
+        metadata={"doc": "Gaussian components of the mixture (§7.2.3: 15)", "range": "[1, 100]"},
+    )
+    covariance_type: str = field(
+        default="full", metadata={"doc": "sklearn covariance type: full, diag or spherical"}
+    )
+    warm_start: bool = field(
+        default=True, metadata={"doc": "start each fit from the previous frame's mixture"}
+    )
+    reset_period_s: float = field(
+        default=1.0,
+        metadata={
+            "doc": "with warm_start, fit from scratch every this long (T_reset, §7.2.3) (s)",
+            "range": "[0, 10000]",
+        },
+    )
+    max_iter: int = field(
+        default=20, metadata={"doc": "EM iterations per fit (§7.2.3: 20)", "range": "[1, 1000]"}
+    )
+    d_fuse_m: float = field(
+        default=0.7,
+        metadata={
+            "doc": "components whose means are closer are fused (Alg. 9, d_fuse) (m)",
+            "range": "[0, 10]",
+        },
+    )
+    min_weight: float = field(
+        default=0.01,
+        metadata={"doc": "components with a smaller mixture weight are dropped", "range": "[0, 1]"},
+    )
+    reg_covar: float = field(
+        default=1e-4,
+        metadata={
+            "doc": "sklearn reg_covar: added to the covariance diagonals (m²)",
+            "range": "(0, 1]",
+        },
+    )
+    fuse_cov: str = field(
+        default="sum",
+        metadata={"doc": "fused covariance: sum (Alg. 9 line 20) or mean of the fused components'"},
+    )
+    literal_thesis_axes: bool = field(
+        default=False,
+        metadata={
+            "doc": "semi-axes √3 × the variances as written in Eq. 7.32-7.33 (false: √3 × the standard deviations)"
+        },
+    )
 
 
 def full_covariances(gm: GaussianMixture) -> np.ndarray:
@@ -188,10 +226,24 @@ class GMMApproachConfig:
     r_robot + ε_safe, Eq 7.30) and reports their moment-matched union; approach 2 mirrors the
     points about the centroid (Eq 7.31) and fits one ``covariance_type`` component."""
 
-    max_assign_m: float = field(default=1.0, metadata={"range": "(0, 10]"})
-    covariance_type: str = "spherical"
-    min_points: int = field(default=2, metadata={"range": "[1, 1000]"})
-    max_iter: int = field(default=20, metadata={"range": "[1, 1000]"})
+    max_assign_m: float = field(
+        default=1.0,
+        metadata={
+            "doc": "a point is assigned to the nearest people detection within this (m)",
+            "range": "(0, 10]",
+        },
+    )
+    covariance_type: str = field(
+        default="spherical",
+        metadata={"doc": "approach 2: covariance type of the one component fitted per person"},
+    )
+    min_points: int = field(
+        default=2,
+        metadata={"doc": "people with fewer assigned points are dropped", "range": "[1, 1000]"},
+    )
+    max_iter: int = field(
+        default=20, metadata={"doc": "EM iterations per fit", "range": "[1, 1000]"}
+    )
 
 
 def mirror_points(points: np.ndarray, centroid) -> np.ndarray:

@@ -31,13 +31,37 @@ class KMeansConfig:
     ``min_points`` drops clusters with fewer points (a stray beam is not a person).
     """
 
-    n_clusters: int = field(default=10, metadata={"range": "[1, 100]"})
-    max_iter: int = field(default=20, metadata={"range": "[1, 1000]"})
-    n_init: int = field(default=3, metadata={"range": "[1, 100]"})
-    d_fuse_m: float = field(default=0.7, metadata={"range": "[0, 10]"})
-    shape: str = "spherical"
-    min_points: int = field(default=2, metadata={"range": "[1, 1000]"})
-    literal_thesis_axes: bool = False
+    n_clusters: int = field(
+        default=10, metadata={"doc": "K of K-means (§7.3: 10)", "range": "[1, 100]"}
+    )
+    max_iter: int = field(
+        default=20, metadata={"doc": "K-means iterations per run (§7.3: 20)", "range": "[1, 1000]"}
+    )
+    n_init: int = field(
+        default=3, metadata={"doc": "K-means restarts, best kept (§7.3: 3)", "range": "[1, 100]"}
+    )
+    d_fuse_m: float = field(
+        default=0.7,
+        metadata={
+            "doc": "clusters whose centroids are closer are fused (Alg. 11, d_fuse) (m)",
+            "range": "[0, 10]",
+        },
+    )
+    shape: str = field(
+        default="spherical",
+        metadata={
+            "doc": "cluster shape: spherical (radius = max distance to the centroid, Eq. 7.37), full or diag ellipse from the covariance (Eq. 7.34-7.36)"
+        },
+    )
+    min_points: int = field(
+        default=2, metadata={"doc": "clusters with fewer points are dropped", "range": "[1, 1000]"}
+    )
+    literal_thesis_axes: bool = field(
+        default=False,
+        metadata={
+            "doc": "full/diag: semi-axes √3 × the variances as written in Eq. 7.34-7.35 (false: √3 × the standard deviations)"
+        },
+    )
 
 
 def fuse_centroids(centroids: np.ndarray, d_fuse_m: float = 0.7) -> Tuple[np.ndarray, np.ndarray]:

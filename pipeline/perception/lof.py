@@ -15,11 +15,26 @@ __all__ = ["LOFConfig", "lof_inlier_mask", "remove_outliers"]
 class LOFConfig:
     """sklearn LocalOutlierFactor parameters of the thesis' Test 1 (§7.2.3); n_jobs = 1."""
 
-    n_neighbors: int = field(default=20, metadata={"range": "[1, 1000]"})
-    contamination: float = field(default=0.1, metadata={"range": "(0, 0.5]"})
-    algorithm: str = "ball_tree"
-    leaf_size: int = field(default=30, metadata={"range": "[1, 1000]"})
-    n_jobs: int = field(default=1, metadata={"range": "[1, 64]"})
+    n_neighbors: int = field(
+        default=20,
+        metadata={
+            "doc": "sklearn LocalOutlierFactor n_neighbors (§7.2.3 Test 1)",
+            "range": "[1, 1000]",
+        },
+    )
+    contamination: float = field(
+        default=0.1, metadata={"doc": "share of points removed as outliers", "range": "(0, 0.5]"}
+    )
+    algorithm: str = field(
+        default="ball_tree",
+        metadata={"doc": "sklearn neighbour search: ball_tree, kd_tree, brute or auto"},
+    )
+    leaf_size: int = field(
+        default=30, metadata={"doc": "leaf size of the ball or kd tree", "range": "[1, 1000]"}
+    )
+    n_jobs: int = field(
+        default=1, metadata={"doc": "parallel jobs of the neighbour search", "range": "[1, 64]"}
+    )
 
 
 def lof_inlier_mask(points: np.ndarray, cfg: LOFConfig = LOFConfig()) -> np.ndarray:

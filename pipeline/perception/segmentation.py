@@ -42,26 +42,131 @@ class SegmentationConfig:
     ``emit_walls=False`` drops them.
     """
 
-    jump_abs_m: float = field(default=0.12, metadata={"range": "[0, 10]"})
-    jump_rel: float = field(default=3.0, metadata={"range": "[0, 100]"})
-    max_beam_gap: int = field(default=2, metadata={"range": "[0, 8192]"})
-    cusp_m: float = field(default=0.04, metadata={"range": "[0, 10]"})
-    min_points: int = field(default=3, metadata={"range": "[1, 8192]"})
-    merge_m: float = field(default=0.3, metadata={"range": "[0, 10]"})
-    radius_prior_m: float = field(default=0.25, metadata={"range": "(0, 5]"})
-    radius_prior_sigma_m: float = field(default=0.05, metadata={"range": "(0, 5]"})
-    noise_sigma_m: float = field(default=0.02, metadata={"range": "(0, 1]"})
-    min_radius_m: float = field(default=0.08, metadata={"range": "[0, 5]"})
-    max_radius_m: float = field(default=0.6, metadata={"range": "(0, 10]"})
-    max_width_m: float = field(default=1.0, metadata={"range": "(0, 100]"})
-    line_std_m: float = field(default=0.012, metadata={"range": "[0, 10]"})
-    line_min_width_m: float = field(default=0.3, metadata={"range": "[0, 100]"})
-    max_rms_m: float = field(default=0.08, metadata={"range": "(0, 10]"})
-    wall_min_axis_m: float = field(default=0.05, metadata={"range": "[0, 10]"})
-    wall_depth_m: float = field(default=0.2, metadata={"range": "[0, 10]"})
-    background_fragments: bool = True
-    emit_walls: bool = True
-    n_iter: int = field(default=2, metadata={"range": "[0, 100]"})
+    jump_abs_m: float = field(
+        default=0.12,
+        metadata={
+            "doc": "a segment breaks between neighbouring points further apart than jump_abs_m + jump_rel·range·Δθ: the absolute part (m)",
+            "range": "[0, 10]",
+        },
+    )
+    jump_rel: float = field(
+        default=3.0,
+        metadata={
+            "doc": "the range-proportional part of the break distance, in beam spacings range·Δθ",
+            "range": "[0, 100]",
+        },
+    )
+    max_beam_gap: int = field(
+        default=2,
+        metadata={
+            "doc": "a segment breaks where more than this many beams in a row are missing",
+            "range": "[0, 8192]",
+        },
+    )
+    cusp_m: float = field(
+        default=0.04,
+        metadata={
+            "doc": "a segment splits after an interior range maximum more prominent than this over two beams each side (two people touching) (m)",
+            "range": "[0, 10]",
+        },
+    )
+    min_points: int = field(
+        default=3, metadata={"doc": "segments with fewer points are dropped", "range": "[1, 8192]"}
+    )
+    merge_m: float = field(
+        default=0.3,
+        metadata={
+            "doc": "pieces whose first centre guesses are within this are merged (one person seen by both LIDARs or split by an occluder) (m)",
+            "range": "[0, 10]",
+        },
+    )
+    radius_prior_m: float = field(
+        default=0.25,
+        metadata={
+            "doc": "mean of the Gaussian radius prior of the circle fit (m)",
+            "range": "(0, 5]",
+        },
+    )
+    radius_prior_sigma_m: float = field(
+        default=0.05,
+        metadata={
+            "doc": "standard deviation of the radius prior of the circle fit (m)",
+            "range": "(0, 5]",
+        },
+    )
+    noise_sigma_m: float = field(
+        default=0.02,
+        metadata={
+            "doc": "range noise assumed by the circle fit; with radius_prior_sigma_m sets the prior's weight (m)",
+            "range": "(0, 1]",
+        },
+    )
+    min_radius_m: float = field(
+        default=0.08,
+        metadata={"doc": "fitted radii are clipped to at least this (m)", "range": "[0, 5]"},
+    )
+    max_radius_m: float = field(
+        default=0.6,
+        metadata={"doc": "fitted radii are clipped to at most this (m)", "range": "(0, 10]"},
+    )
+    max_width_m: float = field(
+        default=1.0,
+        metadata={
+            "doc": "segments longer than this are walls or furniture, not people (m)",
+            "range": "(0, 100]",
+        },
+    )
+    line_std_m: float = field(
+        default=0.012,
+        metadata={
+            "doc": "a segment whose spread across its main axis is below this is straight: a wall, not a person (m)",
+            "range": "[0, 10]",
+        },
+    )
+    line_min_width_m: float = field(
+        default=0.3,
+        metadata={
+            "doc": "the straightness test applies to segments at least this long (m)",
+            "range": "[0, 100]",
+        },
+    )
+    max_rms_m: float = field(
+        default=0.08,
+        metadata={
+            "doc": "circle fits with a larger RMS residual are dropped (m)",
+            "range": "(0, 10]",
+        },
+    )
+    wall_min_axis_m: float = field(
+        default=0.05,
+        metadata={
+            "doc": "walls passed on as ellipses get semi-axes of at least this (m)",
+            "range": "[0, 10]",
+        },
+    )
+    wall_depth_m: float = field(
+        default=0.2,
+        metadata={
+            "doc": "walls passed on as ellipses extend this far behind the visible face (m)",
+            "range": "[0, 10]",
+        },
+    )
+    background_fragments: bool = field(
+        default=True,
+        metadata={
+            "doc": "also drop a straight segment with nearer returns on both sides (wall seen between two people)"
+        },
+    )
+    emit_walls: bool = field(
+        default=True,
+        metadata={
+            "doc": "walls and furniture are passed on as static untracked ellipses (false: dropped)"
+        },
+    )
+    n_iter: int = field(
+        default=2,
+        metadata={"doc": "Gauss-Newton iterations of the circle fit", "range": "[0, 100]"},
+    )
 
 
 def segment_labels(sp: ScanPoints, cfg: SegmentationConfig = SegmentationConfig()):

@@ -63,9 +63,24 @@ class KalmanConfig:
     prior on the velocity of a new track.
     """
 
-    accel_sigma_mps2: float = field(default=1.5, metadata={"range": "(0, 100]"})
-    meas_sigma_m: float = field(default=0.04, metadata={"range": "(0, 10]"})
-    init_vel_sigma_mps: float = field(default=1.0, metadata={"range": "(0, 100]"})
+    accel_sigma_mps2: float = field(
+        default=1.5,
+        metadata={
+            "doc": "white-acceleration process noise of the constant-velocity Kalman filter (m/s²)",
+            "range": "(0, 100]",
+        },
+    )
+    meas_sigma_m: float = field(
+        default=0.04,
+        metadata={"doc": "standard deviation of a detection's centre (m)", "range": "(0, 10]"},
+    )
+    init_vel_sigma_mps: float = field(
+        default=1.0,
+        metadata={
+            "doc": "prior standard deviation of a new track's velocity (m/s)",
+            "range": "(0, 100]",
+        },
+    )
 
 
 def kalman_init_cov(n: int, cfg: KalmanConfig = KalmanConfig()) -> np.ndarray:

@@ -47,7 +47,11 @@ class TrackerConfig:
     """
 
     k_omega: float = field(
-        default=2.0, metadata={"range": "(0, 100]", "doc": "heading-error gain (1/s)"}
+        default=2.0,
+        metadata={
+            "range": "(0, 100]",
+            "doc": "orca, social_force: heading-error gain of the unicycle tracking the policy's velocity, ω = k_ω e (1/s)",
+        },
     )
 
     def __post_init__(self) -> None:
@@ -67,29 +71,47 @@ class OrcaPolicyConfig:
     """
 
     responsibility: float = field(
-        default=0.5, metadata={"range": "(0, 1]", "doc": "share of the avoidance the robot takes"}
+        default=0.5,
+        metadata={
+            "range": "(0, 1]",
+            "doc": "orca: share of the avoidance the robot takes (0.5: reciprocal, 1: the robot avoids alone)",
+        },
     )
     neighbor_dist_m: float = field(
-        default=10.0, metadata={"range": "(0, 100]", "doc": "neighbours within this (m)"}
+        default=10.0,
+        metadata={"range": "(0, 100]", "doc": "orca: obstacles within this are neighbours (m)"},
     )
     max_neighbors: int = field(
-        default=10, metadata={"range": "[0, 1000]", "doc": "nearest neighbours considered"}
+        default=10,
+        metadata={
+            "range": "[0, 1000]",
+            "doc": "orca: at most this many nearest neighbours are considered",
+        },
     )
     time_horizon_s: float = field(
-        default=5.0, metadata={"range": "(0, 60]", "doc": "ORCA time horizon for agents (s)"}
+        default=5.0,
+        metadata={"range": "(0, 60]", "doc": "orca: time horizon against moving obstacles (s)"},
     )
     time_horizon_obst_s: float = field(
-        default=5.0, metadata={"range": "(0, 60]", "doc": "time horizon for static obstacles (s)"}
+        default=5.0,
+        metadata={"range": "(0, 60]", "doc": "orca: time horizon against static obstacles (s)"},
     )
     radius_m: float = field(
         default=0.0,
-        metadata={"range": "[0, 5]", "doc": "agent radius on top of the enlargement (m)"},
+        metadata={
+            "range": "[0, 5]",
+            "doc": "orca: agent radius added on top of the obstacles' enlargement (m; 0: the enlargement covers the robot)",
+        },
     )
     safety_margin_m: float = field(
-        default=0.0, metadata={"range": "[0, 5]", "doc": "extra margin on the agent radius (m)"}
+        default=0.0, metadata={"range": "[0, 5]", "doc": "orca: extra margin added to radius_m (m)"}
     )
     time_step_s: float = field(
-        default=0.25, metadata={"range": "(0, 10]", "doc": "RVO2 time step (s)"}
+        default=0.25,
+        metadata={
+            "range": "(0, 10]",
+            "doc": "orca: RVO2 time step, used when already colliding (s)",
+        },
     )
 
     def __post_init__(self) -> None:
@@ -120,43 +142,92 @@ class SocialForcePolicyConfig:
     """
 
     relaxation_time_s: float = field(
-        default=0.5, metadata={"range": "(0, 10]", "doc": "goal relaxation time τ (s)"}
+        default=0.5,
+        metadata={
+            "range": "(0, 10]",
+            "doc": "social_force: relaxation time τ towards the desired velocity (s)",
+        },
     )
     strength_mps2: float = field(
-        default=7.0, metadata={"range": "[0, 1000]", "doc": "social repulsion A (m/s²)"}
+        default=7.0,
+        metadata={
+            "range": "[0, 1000]",
+            "doc": "social_force: repulsion strength A of a person (m/s²)",
+        },
     )
     range_m: float = field(
-        default=0.3, metadata={"range": "(0, 10]", "doc": "social repulsion range B (m)"}
+        default=0.3,
+        metadata={"range": "(0, 10]", "doc": "social_force: repulsion range B of a person (m)"},
     )
     wall_strength_mps2: float = field(
-        default=50.0, metadata={"range": "[0, 1000]", "doc": "repulsion of untracked obstacles"}
+        default=50.0,
+        metadata={
+            "range": "[0, 1000]",
+            "doc": "social_force: repulsion strength of untracked obstacles (walls, furniture) (m/s²)",
+        },
     )
     wall_range_m: float = field(
-        default=0.2, metadata={"range": "(0, 10]", "doc": "range of untracked obstacles (m)"}
+        default=0.2,
+        metadata={
+            "range": "(0, 10]",
+            "doc": "social_force: repulsion range of untracked obstacles (m)",
+        },
     )
     body_stiffness_ps2: float = field(
-        default=1500.0, metadata={"range": "[0, 1e5]", "doc": "body force k/m (1/s²)"}
+        default=1500.0,
+        metadata={
+            "range": "[0, 1e5]",
+            "doc": "social_force: body compression force k/m on overlap (1/s²)",
+        },
     )
     friction_coeff_pmps: float = field(
-        default=3000.0, metadata={"range": "[0, 1e5]", "doc": "sliding friction κ/m (1/(m s))"}
+        default=3000.0,
+        metadata={
+            "range": "[0, 1e5]",
+            "doc": "social_force: sliding friction κ/m on overlap (1/(m·s))",
+        },
     )
     fov_half_angle_rad: float = field(
-        default=math.radians(100.0), metadata={"range": "[0, 3.1416]", "doc": "visual field"}
+        default=math.radians(100.0),
+        metadata={
+            "range": "[0, 3.1416]",
+            "doc": "social_force: half angle of the visual field (rad; 100°)",
+        },
     )
     behind_weight: float = field(
-        default=0.5, metadata={"range": "[0, 1]", "doc": "weight outside the visual field"}
+        default=0.5,
+        metadata={
+            "range": "[0, 1]",
+            "doc": "social_force: weight of the forces from outside the visual field",
+        },
     )
     evasion_gain: float = field(
-        default=0.7, metadata={"range": "[0, 10]", "doc": "side-step around what is ahead"}
+        default=0.7,
+        metadata={
+            "range": "[0, 10]",
+            "doc": "social_force: gain of the side-step around what is ahead",
+        },
     )
     right_bias: float = field(
-        default=0.1, metadata={"range": "[0, 1]", "doc": "side-step ties broken to the right"}
+        default=0.1,
+        metadata={
+            "range": "[0, 1]",
+            "doc": "social_force: side-step ties are broken to the right by this",
+        },
     )
     interaction_cutoff_m: float = field(
-        default=3.0, metadata={"range": "(0, 50]", "doc": "obstacles further away are ignored (m)"}
+        default=3.0,
+        metadata={
+            "range": "(0, 50]",
+            "doc": "social_force: obstacles further than this are ignored (m)",
+        },
     )
     max_substep_s: float = field(
-        default=0.025, metadata={"range": "(0, 1]", "doc": "integration sub-step (s)"}
+        default=0.025,
+        metadata={
+            "range": "(0, 1]",
+            "doc": "social_force: integration sub-step of the force model (s)",
+        },
     )
 
     def __post_init__(self) -> None:
@@ -199,25 +270,31 @@ class DwaConfig:
     with the largest clearance.
     """
 
-    v_samples: int = field(default=11, metadata={"range": "[2, 200]", "doc": "samples of v"})
-    omega_samples: int = field(default=21, metadata={"range": "[2, 200]", "doc": "samples of ω"})
+    v_samples: int = field(
+        default=11, metadata={"range": "[2, 200]", "doc": "dwa: samples of v in the dynamic window"}
+    )
+    omega_samples: int = field(
+        default=21, metadata={"range": "[2, 200]", "doc": "dwa: samples of ω in the dynamic window"}
+    )
     horizon_s: float = field(
-        default=2.0, metadata={"range": "(0, 20]", "doc": "forward-simulation horizon (s)"}
+        default=2.0,
+        metadata={"range": "(0, 20]", "doc": "dwa: forward-simulation horizon of each sample (s)"},
     )
     sim_dt_s: float = field(
-        default=0.1, metadata={"range": "(0, 1]", "doc": "forward-simulation step (s)"}
+        default=0.1, metadata={"range": "(0, 1]", "doc": "dwa: forward-simulation step (s)"}
     )
     heading_weight: float = field(
-        default=1.0, metadata={"range": "[0, 100]", "doc": "weight of the heading term"}
+        default=1.0,
+        metadata={"range": "[0, 100]", "doc": "dwa: weight of the heading-to-attractor term"},
     )
     clearance_weight: float = field(
-        default=0.3, metadata={"range": "[0, 100]", "doc": "weight of the clearance term"}
+        default=0.3, metadata={"range": "[0, 100]", "doc": "dwa: weight of the clearance term"}
     )
     velocity_weight: float = field(
-        default=1.0, metadata={"range": "[0, 100]", "doc": "weight of the velocity term"}
+        default=1.0, metadata={"range": "[0, 100]", "doc": "dwa: weight of the forward-speed term"}
     )
     clearance_cap_m: float = field(
-        default=1.0, metadata={"range": "(0, 20]", "doc": "clearance counted up to this (m)"}
+        default=1.0, metadata={"range": "(0, 20]", "doc": "dwa: clearance counts up to this (m)"}
     )
     predict_motion: bool = field(
         default=True,
@@ -249,14 +326,14 @@ class DsMpcPolicyConfig:
     speed_governor: bool = field(
         default=False,
         metadata={
-            "doc": "scale each command so the footprint approaches no one faster than α·gap (ours)"
+            "doc": "ds_mpc: scale each command so that the footprint approaches no obstacle faster than closing_rate_per_s × the gap (ours)"
         },
     )
     closing_rate_per_s: float = field(
         default=1.0,  # 0.5: as few contacts, goal at 0.15 people/m² in 3 of 5 seeds (1.0: 5)
         metadata={
             "range": "(0, 100]",
-            "doc": "α of the governor: allowed approach speed / gap (1/s)",
+            "doc": "ds_mpc speed governor: allowed approach speed per metre of gap, α (1/s)",
         },
     )
 
