@@ -88,13 +88,23 @@ class StackConfig:
     command at the acceleration limits.
     """
 
-    perception_source: str = "lidar"
-    target_source: str = "perception"
+    perception_source: str = field(
+        default="lidar",
+        metadata={
+            "doc": "obstacles from lidar (the perception stage on the scans) or ground_truth (the simulator's, for ablations)"
+        },
+    )
+    target_source: str = field(
+        default="perception",
+        metadata={
+            "doc": "target from perception (Alg. 13 on the people detections) or ground_truth (known exactly: the thesis §8.1 simulated target)"
+        },
+    )
     target_exclusion_m: float = field(
         default=0.6,
         metadata={
             "range": "[0, 10]",
-            "doc": "LIDAR tracks this close to a ground-truth target are dropped (m)",
+            "doc": "target_source = ground_truth: LIDAR tracks within this of the true target centre are dropped from the obstacles (m)",
         },
     )
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
@@ -132,17 +142,44 @@ class StackConfig:
         },
     )
     field_grid: int = field(
-        default=9, metadata={"range": "[0, 64]", "doc": "n×n DS-field arrows in the recording"}
+        default=9,
+        metadata={
+            "range": "[0, 64]",
+            "doc": "side n of the n×n grid of DS-field arrows stored in the recording (0: none)",
+        },
     )
     field_half_width_m: float = field(
-        default=3.0, metadata={"range": "(0, 50]", "doc": "half width of that grid (m)"}
+        default=3.0,
+        metadata={
+            "range": "(0, 50]",
+            "doc": "half side of the DS-field arrow grid, centred on the robot (m)",
+        },
     )
     blind_timeout_s: float = field(
         default=0.5,
-        metadata={"range": "[0, 60]", "doc": "brake after this long without usable LIDAR data (s)"},
+        metadata={
+            "range": "[0, 60]",
+            "doc": "after this long without usable LIDAR data the stack brakes until scans return (s)",
+        },
     )
 
     def __post_init__(self) -> None:
+        # r_robot and ε_safe are defined once, in the perception config (the obstacles'
+        # enlargement); the planner's copies (the target's enlargement, Eq. 8.1) follow them.
+        pc = self.perception
+        if (self.planning.robot_radius_m, self.planning.safety_margin_m) != (
+            pc.robot_radius_m,
+            pc.safety_margin_m,
+        ):
+            object.__setattr__(
+                self,
+                "planning",
+                dataclasses.replace(
+                    self.planning,
+                    robot_radius_m=pc.robot_radius_m,
+                    safety_margin_m=pc.safety_margin_m,
+                ),
+            )
         if self.perception_source not in PERCEPTION_SOURCES:
             raise ValueError(f"perception_source: must be one of {', '.join(PERCEPTION_SOURCES)}")
         if self.policy not in POLICIES:

@@ -17,7 +17,6 @@ from typing import Protocol, Sequence, Tuple
 import numpy as np
 
 from pipeline.types import WORLD_BOUND_M, WORLD_RANGE
-from sim.constants import NAME_OR_EMPTY, SAFE_NAME_RULE
 
 __all__ = [
     "CrowdContext",
@@ -92,23 +91,91 @@ class PedestrianSpec:
     "simulated target" is a known virtual obstacle, not a body the robot can bump into.
     """
 
-    start: Tuple[float, float] = field(metadata={"range": WORLD_RANGE})
-    motion: str = field(default="static", metadata={"choices": SCRIPTED_MOTIONS})
-    radius_m: float = field(default=0.25, metadata={"range": "[0.01, 5]"})
-    height_m: float = field(default=1.7, metadata={"range": "(0, 10]"})
-    velocity: Tuple[float, float] = field(default=(0.0, 0.0), metadata={"range": "[-10, 10]"})
-    waypoints: Tuple[Tuple[float, float], ...] = field(default=(), metadata={"range": WORLD_RANGE})
-    speed_mps: float = field(default=1.0, metadata={"range": "(0, 10]"})
-    loop: bool = False
-    base_velocity: Tuple[float, float] = field(default=(0.3, 0.3), metadata={"range": "[-10, 10]"})
-    amplitude: Tuple[float, float] = field(default=(0.2, 0.2), metadata={"range": "[-10, 10]"})
-    frequency_radps: float = field(default=0.3, metadata={"range": "[-100, 100]"})
-    phase_rad: float = field(default=0.0, metadata={"range": "[-1000, 1000]"})
-    max_speed_mps: float = field(default=0.5, metadata={"range": "[0, 10]"})
-    is_target: bool = False
-    collides: bool = True
-    name: str = field(
-        default="", metadata={"pattern": NAME_OR_EMPTY, "pattern_doc": "empty or " + SAFE_NAME_RULE}
+    start: Tuple[float, float] = field(
+        metadata={"doc": "start position x, y in the world frame (m)", "range": WORLD_RANGE}
+    )
+    motion: str = field(
+        default="static",
+        metadata={
+            "doc": "motion model: static (stands at start), constant_velocity, waypoints, or sinusoidal (thesis Eq. 8.2 family)",
+            "choices": SCRIPTED_MOTIONS,
+        },
+    )
+    radius_m: float = field(
+        default=0.25,
+        metadata={
+            "doc": "body radius: collision cylinder and what the LIDAR sees (m)",
+            "range": "[0.01, 5]",
+        },
+    )
+    height_m: float = field(
+        default=1.7,
+        metadata={"doc": "body height (m); the LIDARs scan at 0.36-0.47 m", "range": "(0, 10]"},
+    )
+    velocity: Tuple[float, float] = field(
+        default=(0.0, 0.0),
+        metadata={"doc": "constant_velocity: velocity vx, vy (m/s)", "range": "[-10, 10]"},
+    )
+    waypoints: Tuple[Tuple[float, float], ...] = field(
+        default=(),
+        metadata={
+            "doc": "waypoints: points x, y walked in order, starting from start (m)",
+            "range": WORLD_RANGE,
+        },
+    )
+    speed_mps: float = field(
+        default=1.0,
+        metadata={"doc": "waypoints: walking speed along the waypoints (m/s)", "range": "(0, 10]"},
+    )
+    loop: bool = field(
+        default=False,
+        metadata={
+            "doc": "waypoints: walk back to the first waypoint and repeat (false: stop at the last one)"
+        },
+    )
+    base_velocity: Tuple[float, float] = field(
+        default=(0.3, 0.3),
+        metadata={
+            "doc": "sinusoidal: mean velocity vx, vy of v(t) = base + amplitude ⊙ (cos ωt, sin ωt) (m/s)",
+            "range": "[-10, 10]",
+        },
+    )
+    amplitude: Tuple[float, float] = field(
+        default=(0.2, 0.2),
+        metadata={
+            "doc": "sinusoidal: amplitude of the oscillating velocity term, per axis (m/s)",
+            "range": "[-10, 10]",
+        },
+    )
+    frequency_radps: float = field(
+        default=0.3,
+        metadata={
+            "doc": "sinusoidal: angular frequency ω of the oscillation (rad/s)",
+            "range": "[-100, 100]",
+        },
+    )
+    phase_rad: float = field(
+        default=0.0,
+        metadata={"doc": "sinusoidal: phase added to ωt (rad)", "range": "[-1000, 1000]"},
+    )
+    max_speed_mps: float = field(
+        default=0.5,
+        metadata={
+            "doc": "sinusoidal: the speed |v(t)| is saturated at this (m/s)",
+            "range": "[0, 10]",
+        },
+    )
+    is_target: bool = field(
+        default=False,
+        metadata={
+            "doc": "this pedestrian is the person the robot follows (at most one; not with a [target] table)"
+        },
+    )
+    collides: bool = field(
+        default=True,
+        metadata={
+            "doc": "the body takes part in contacts; false: contact-free, still seen by the LIDAR (the thesis §8.1 simulated target)"
+        },
     )
 
     def __post_init__(self) -> None:

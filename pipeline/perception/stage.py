@@ -44,24 +44,77 @@ class PerceptionConfig:
 
     ``robot_radius_m`` 0.3 and ``safety_margin_m`` 0.2 are the thesis ch. 8 values used in the
     enlargement (``enlargement`` "linear" Eq 8.4, "sqrt" Eq 8.11, "none").  ``max_view_rad_m`` /
-    ``analysis_rad_m`` are the thesis' max_view_rad / analysis_rad (§7.2.3).  The top-level
-    ``velocity_filter`` and ``initial_target_hint`` override the ones in ``tracker``/``target``.
+    ``analysis_rad_m`` are the thesis' max_view_rad / analysis_rad (§7.2.3).  ``velocity_filter``
+    and ``initial_target_hint`` are set here only: ``tracker`` and ``target`` get them on
+    construction.  ``robot_radius_m`` and ``safety_margin_m`` are the one definition of r_robot
+    and ε_safe: a stack hands them to the planner too (``StackConfig``).
     ``limit_threads`` runs the sklearn-based detectors with one BLAS/OpenMP thread (see
     :class:`~pipeline.perception.common.SingleThread`); our "segments" detector needs none.
     """
 
-    method: str = "segments"
-    velocity_filter: str = "kalman"
-    enlargement: str = "linear"
-    robot_radius_m: float = field(default=0.3, metadata={"range": "[0, 5]"})
-    safety_margin_m: float = field(default=0.2, metadata={"range": "[0, 5]"})
-    max_view_rad_m: float = field(default=6.0, metadata={"range": "(0, 100]"})
-    analysis_rad_m: float = field(default=3.0, metadata={"range": "(0, 100]"})
-    initial_target_hint: Optional[Tuple[float, float]] = field(
-        default=None, metadata={"range": WORLD_RANGE}
+    method: str = field(
+        default="segments",
+        metadata={
+            "doc": "obstacle detector: segments (ours), dbscan, kmeans (§7.3), gmm (§7.2.3), gmm_lof, gmm_approach1, gmm_approach2 (§7.2.1-7.2.2)"
+        },
     )
-    exclude_target: bool = True
-    limit_threads: bool = True
+    velocity_filter: str = field(
+        default="kalman",
+        metadata={
+            "doc": "track velocity estimate: kalman (ours), linear_weight (thesis, over tracker.t_filter frames) or finite_difference (Eq. 7.38)"
+        },
+    )
+    enlargement: str = field(
+        default="linear",
+        metadata={
+            "doc": "obstacle enlargement: linear (Eq. 8.4: r + r_robot + ε_safe), sqrt (Eq. 8.11: √r + r_robot + ε_safe) or none"
+        },
+    )
+    robot_radius_m: float = field(
+        default=0.3,
+        metadata={
+            "doc": "r_robot added to every obstacle (Eq. 8.4/8.11, Eq. 8.1 for the target) and the shrink of Eq. 7.30 (m, ch. 8: 0.3)",
+            "range": "[0, 5]",
+        },
+    )
+    safety_margin_m: float = field(
+        default=0.2,
+        metadata={
+            "doc": "ε_safe added to every obstacle with r_robot (Eq. 8.4/8.11, Eq. 8.1 for the target) (m, ch. 8: 0.2)",
+            "range": "[0, 5]",
+        },
+    )
+    max_view_rad_m: float = field(
+        default=6.0,
+        metadata={
+            "doc": "scan points further than this from the robot are dropped (max_view_rad, §7.2.3) (m)",
+            "range": "(0, 100]",
+        },
+    )
+    analysis_rad_m: float = field(
+        default=3.0,
+        metadata={
+            "doc": "only points within this of the robot are clustered and tracked (analysis_rad, §7.2.3) (m)",
+            "range": "(0, 100]",
+        },
+    )
+    initial_target_hint: Optional[Tuple[float, float]] = field(
+        default=None,
+        metadata={
+            "doc": "world x, y near which the target is first looked for (none: Alg. 13 on the people detections) (m)",
+            "range": WORLD_RANGE,
+        },
+    )
+    exclude_target: bool = field(
+        default=True,
+        metadata={"doc": "the target's track is removed from the obstacles handed to the planner"},
+    )
+    limit_threads: bool = field(
+        default=True,
+        metadata={
+            "doc": "run the sklearn-based detectors with one BLAS/OpenMP thread (segments needs none)"
+        },
+    )
     segmentation: SegmentationConfig = SegmentationConfig()
     dbscan: DBSCANConfig = DBSCANConfig()
     kmeans: KMeansConfig = KMeansConfig()
@@ -80,6 +133,18 @@ class PerceptionConfig:
             )
         if self.enlargement not in ENLARGEMENTS:
             raise ValueError(f"enlargement must be one of {ENLARGEMENTS}, got {self.enlargement!r}")
+        # One key per setting: the tracker's velocity filter and the target chooser's hint are
+        # this config's, so the tree holds the values the stages use.
+        object.__setattr__(
+            self,
+            "tracker",
+            dataclasses.replace(self.tracker, velocity_filter=self.velocity_filter),
+        )
+        object.__setattr__(
+            self,
+            "target",
+            dataclasses.replace(self.target, initial_target_hint=self.initial_target_hint),
+        )
 
 
 @dataclass(frozen=True)
@@ -118,12 +183,8 @@ class Perception:
     def __init__(self, config: PerceptionConfig = PerceptionConfig(), seed: int = 0):
         self.config = config
         self.seed = int(seed)
-        self._tracker_cfg = dataclasses.replace(
-            config.tracker, velocity_filter=config.velocity_filter
-        )
-        self._target_cfg = dataclasses.replace(
-            config.target, initial_target_hint=config.initial_target_hint
-        )
+        self._tracker_cfg = config.tracker
+        self._target_cfg = config.target
         self._spec = DETECTORS[config.method]
         self.detector = make_detector(config, self.seed)
         self._threads = SingleThread(config.limit_threads and self._spec.threaded)

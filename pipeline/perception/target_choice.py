@@ -73,28 +73,141 @@ class TargetChoiceConfig:
     """
 
     initial_target_hint: Optional[Tuple[float, float]] = field(
-        default=None, metadata={"range": WORLD_RANGE}
+        default=None,
+        metadata={
+            "range": WORLD_RANGE,
+            "derived": "pipeline.perception.initial_target_hint",
+            "doc": "world x, y near which the target is first looked for (set by the perception "
+            "config's initial_target_hint)",
+        },
     )
-    hint_radius_m: float = field(default=1.0, metadata={"range": "(0, 100]"})
-    people_match_radius_m: float = field(default=0.5, metadata={"range": "(0, 10]"})
-    confirm_detections: int = field(default=3, metadata={"range": "[1, 1000]"})
-    robust: bool = True
-    reacquire_radius_m: float = field(default=0.7, metadata={"range": "[0, 100]"})
-    search_speed_mps: float = field(default=0.8, metadata={"range": "[0, 100]"})
-    max_reacquire_radius_m: float = field(default=2.0, metadata={"range": "[0, 1000]"})
-    predict_horizon_s: float = field(default=1.5, metadata={"range": "[0, 100]"})
-    lost_timeout_s: float = field(default=5.0, metadata={"range": "[0, 10000]"})
-    default_radius_m: float = field(default=0.3, metadata={"range": "(0, 5]"})
-    reacquire_velocity_gate_mps: float = field(default=0.45, metadata={"range": "[0, 100]"})
-    velocity_gate_growth_mps2: float = field(default=0.15, metadata={"range": "[0, 100]"})
-    max_velocity_gate_mps: float = field(default=0.9, metadata={"range": "[0, 100]"})
-    heading_min_speed_mps: float = field(default=0.25, metadata={"range": "[0, 100]"})
-    max_heading_change_rad: float = field(default=1.05, metadata={"range": "[0, 6.3]"})
-    reacquire_confirm_detections: int = field(default=3, metadata={"range": "[1, 1000]"})
-    reacquire_confirm_steps: int = field(default=3, metadata={"range": "[1, 1000]"})
-    coexist_separation_m: float = field(default=0.35, metadata={"range": "[0, 100]"})
-    coexist_min_steps: int = field(default=4, metadata={"range": "[0, 10000]"})
-    max_inconsistent_steps: int = field(default=10, metadata={"range": "[0, 10000]"})
+    hint_radius_m: float = field(
+        default=1.0,
+        metadata={
+            "doc": "with a hint: the nearest confirmed track within this of it becomes the target (m)",
+            "range": "(0, 100]",
+        },
+    )
+    people_match_radius_m: float = field(
+        default=0.5,
+        metadata={"doc": "a track matches a people detection within this (m)", "range": "(0, 10]"},
+    )
+    confirm_detections: int = field(
+        default=3,
+        metadata={
+            "doc": "without a hint: detector frames a track must match a fresh detection in before it is chosen",
+            "range": "[1, 1000]",
+        },
+    )
+    robust: bool = field(
+        default=True,
+        metadata={
+            "doc": "require confirm_detections matches (false: the literal Alg. 13, first frame, minimum distance)"
+        },
+    )
+    reacquire_radius_m: float = field(
+        default=0.7,
+        metadata={
+            "doc": "after the target's track dies: tracks within this of its predicted position may take over (m)",
+            "range": "[0, 100]",
+        },
+    )
+    search_speed_mps: float = field(
+        default=0.8,
+        metadata={
+            "doc": "the search radius grows by this × the time nothing was found (m/s)",
+            "range": "[0, 100]",
+        },
+    )
+    max_reacquire_radius_m: float = field(
+        default=2.0,
+        metadata={"doc": "the search radius never exceeds this (m)", "range": "[0, 1000]"},
+    )
+    predict_horizon_s: float = field(
+        default=1.5,
+        metadata={
+            "doc": "a lost target's position is predicted at constant velocity for at most this long (s)",
+            "range": "[0, 100]",
+        },
+    )
+    lost_timeout_s: float = field(
+        default=5.0,
+        metadata={
+            "doc": "after this long lost, acquisition starts again around the last estimate (s)",
+            "range": "[0, 10000]",
+        },
+    )
+    default_radius_m: float = field(
+        default=0.3,
+        metadata={"doc": "target radius used until a track gives one (m)", "range": "(0, 5]"},
+    )
+    reacquire_velocity_gate_mps: float = field(
+        default=0.45,
+        metadata={
+            "doc": "a candidate's velocity must be within this of the lost target's (m/s)",
+            "range": "[0, 100]",
+        },
+    )
+    velocity_gate_growth_mps2: float = field(
+        default=0.15,
+        metadata={
+            "doc": "the velocity gate grows by this × the time lost (m/s²)",
+            "range": "[0, 100]",
+        },
+    )
+    max_velocity_gate_mps: float = field(
+        default=0.9,
+        metadata={"doc": "the velocity gate never exceeds this (m/s)", "range": "[0, 100]"},
+    )
+    heading_min_speed_mps: float = field(
+        default=0.25,
+        metadata={
+            "doc": "the heading test applies when both move faster than this (m/s)",
+            "range": "[0, 100]",
+        },
+    )
+    max_heading_change_rad: float = field(
+        default=1.05,
+        metadata={
+            "doc": "a candidate's heading may differ from the lost target's by at most this (rad)",
+            "range": "[0, 6.3]",
+        },
+    )
+    reacquire_confirm_detections: int = field(
+        default=3,
+        metadata={
+            "doc": "detector frames a candidate must match a fresh detection in, while consistent, to become the target",
+            "range": "[1, 1000]",
+        },
+    )
+    reacquire_confirm_steps: int = field(
+        default=3,
+        metadata={
+            "doc": "without people detections: consistent perception steps a candidate needs to become the target",
+            "range": "[1, 1000]",
+        },
+    )
+    coexist_separation_m: float = field(
+        default=0.35,
+        metadata={
+            "doc": "a track updated with the seen target at least this far from it is another person (m)",
+            "range": "[0, 100]",
+        },
+    )
+    coexist_min_steps: int = field(
+        default=4,
+        metadata={
+            "doc": "steps of such coexistence after which a track is never taken for the target",
+            "range": "[0, 10000]",
+        },
+    )
+    max_inconsistent_steps: int = field(
+        default=10,
+        metadata={
+            "doc": "a track inconsistent with the prediction for more steps while the target was lost is a bystander",
+            "range": "[0, 10000]",
+        },
+    )
 
     def __post_init__(self) -> None:
         for name in (

@@ -41,21 +41,95 @@ class TrackerConfig:
     ``t_filter`` = T_filter = 15) or "finite_difference" (Eq 7.38).
     """
 
-    gate_m: float = field(default=0.6, metadata={"range": "(0, 10]"})
-    gate_growth_mps: float = field(default=0.5, metadata={"range": "[0, 10]"})
-    max_gate_m: float = field(default=1.0, metadata={"range": "(0, 100]"})
-    confirm_hits: int = field(default=3, metadata={"range": "[1, 1000]"})
-    tentative_max_misses: int = field(default=1, metadata={"range": "[0, 10000]"})
-    max_misses: int = field(default=20, metadata={"range": "[0, 100000]"})
-    output_max_misses: int = field(default=10, metadata={"range": "[0, 100000]"})
-    out_of_view_max_misses: int = field(default=40, metadata={"range": "[0, 100000]"})
-    view_margin_m: float = field(default=0.1, metadata={"range": "[0, 10]"})
-    velocity_filter: str = "kalman"
-    t_filter: int = field(default=15, metadata={"range": "[1, 1000]"})
+    gate_m: float = field(
+        default=0.6,
+        metadata={
+            "doc": "a detection is associated to a track within this of its predicted position (m)",
+            "range": "(0, 10]",
+        },
+    )
+    gate_growth_mps: float = field(
+        default=0.5,
+        metadata={
+            "doc": "the gate grows by this × the time since the track's last hit (m/s)",
+            "range": "[0, 10]",
+        },
+    )
+    max_gate_m: float = field(
+        default=1.0, metadata={"doc": "the gate never exceeds this (m)", "range": "(0, 100]"}
+    )
+    confirm_hits: int = field(
+        default=3,
+        metadata={"doc": "hits after which a tentative track is confirmed", "range": "[1, 1000]"},
+    )
+    tentative_max_misses: int = field(
+        default=1,
+        metadata={
+            "doc": "a tentative track is deleted after this many consecutive misses",
+            "range": "[0, 10000]",
+        },
+    )
+    max_misses: int = field(
+        default=20,
+        metadata={
+            "doc": "a confirmed track is deleted after this many consecutive misses (20 = 1 s at 20 Hz)",
+            "range": "[0, 100000]",
+        },
+    )
+    output_max_misses: int = field(
+        default=10,
+        metadata={
+            "doc": "confirmed tracks are output while their consecutive misses are at most this (coasting through occlusions)",
+            "range": "[0, 100000]",
+        },
+    )
+    out_of_view_max_misses: int = field(
+        default=40,
+        metadata={
+            "doc": "max_misses for a confirmed track predicted outside the analysis radius (40 = 2 s at 20 Hz)",
+            "range": "[0, 100000]",
+        },
+    )
+    view_margin_m: float = field(
+        default=0.1,
+        metadata={
+            "doc": "a track is out of view when predicted beyond the analysis radius minus this (m)",
+            "range": "[0, 10]",
+        },
+    )
+    velocity_filter: str = field(
+        default="kalman",
+        metadata={
+            "derived": "pipeline.perception.velocity_filter",
+            "doc": "velocity estimate (set by the perception config's velocity_filter)",
+        },
+    )
+    t_filter: int = field(
+        default=15,
+        metadata={
+            "doc": "linear_weight: frames of the velocity filter (T_filter of Eq. 7.40-7.41: 15)",
+            "range": "[1, 1000]",
+        },
+    )
     kalman: KalmanConfig = KalmanConfig()
-    shape_smoothing: float = field(default=0.3, metadata={"range": "[0, 1]"})
-    max_speed_mps: float = field(default=3.0, metadata={"range": "(0, 100]"})
-    nominal_dt_s: float = field(default=0.05, metadata={"range": "(0, 10]"})
+    shape_smoothing: float = field(
+        default=0.3,
+        metadata={
+            "doc": "weight of the new detection in the exponential smoothing of a track's axes (1: no smoothing)",
+            "range": "[0, 1]",
+        },
+    )
+    max_speed_mps: float = field(
+        default=3.0,
+        metadata={"doc": "track velocities are capped at this (m/s)", "range": "(0, 100]"},
+    )
+    nominal_dt_s: float = field(
+        default=0.05,
+        metadata={
+            "doc": "time step assumed when the time stamps give none (first frame, a jump over 2 s) (s)",
+            "range": "(0, 10]",
+        },
+    )
 
 
 @dataclass(frozen=True)

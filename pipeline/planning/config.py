@@ -68,71 +68,180 @@ class PlannerConfig:
     """
 
     mode: str = field(
-        default="default", metadata={"choices": ("default", "continuous", "reference_compat")}
+        default="default",
+        metadata={
+            "doc": "DS modulation: default (Alg. 2/3 with the documented fixes), continuous (discontinuity-free field, ours) or reference_compat (the reference library's field)",
+            "choices": ("default", "continuous", "reference_compat"),
+        },
     )
-    attractor: str = field(default="side", metadata={"choices": ATTRACTORS})
-    side: str = field(default="left", metadata={"choices": ("left", "right")})
+    attractor: str = field(
+        default="side",
+        metadata={
+            "doc": "DS attractor ξa: target (the target centre), side (beside the target, Alg. 4), local (moving local attractor, Alg. 5) or goal (the scenario's [goal])",
+            "choices": ATTRACTORS,
+        },
+    )
+    side: str = field(
+        default="left",
+        metadata={
+            "doc": "side and local attractors: the side of the target the attractor sits on (left or right of its heading)",
+            "choices": ("left", "right"),
+        },
+    )
     side_offset_m: float = field(
         default=0.8,
-        metadata={"range": "[0, 10]", "doc": "r_max of Alg. 4 = 0.3 + 0.3 + 0.2 (Eq. 8.1)"},
+        metadata={
+            "range": "[0, 10]",
+            "doc": "side and local attractors: distance of the attractor from the target centre, r_max of Alg. 4 (0.3 + 0.3 + 0.2, Eq. 8.1) (m)",
+        },
     )
     max_speed_mps: float = field(
         default=0.5,
-        metadata={"range": "(0, 10]", "doc": "DS speed saturation (Eq. 8.3, max_ds; m/s)"},
+        metadata={
+            "range": "(0, 10]",
+            "doc": "the modulated DS velocity is saturated at this (max_ds of Eq. 8.3) (m/s)",
+        },
     )
     influence_radius_m: float = field(
-        default=3.0, metadata={"range": "(0, 50]", "doc": "§5.2 (value ours)"}
+        default=3.0,
+        metadata={
+            "range": "(0, 50]",
+            "doc": "obstacles further than this from the robot do not modulate the DS (§5.2; value ours) (m)",
+        },
     )
     gain: float = field(
-        default=1.0, metadata={"range": "(0, 100]", "doc": "A of Eq. 5.25 (A = 1 throughout ch. 5)"}
+        default=1.0,
+        metadata={
+            "range": "(0, 100]",
+            "doc": "A of the linear DS ξ̇ = −A(ξ − ξa) (Eq. 5.25; 1 in ch. 5) (1/s)",
+        },
     )
-    # Γ (Eq. 5.11 / 5.30)
-    gamma_power_h: int = field(default=1, metadata={"range": "[1, 10]", "doc": ""})
-    gamma_c: float = field(default=1.0, metadata={"range": "(0, 100]", "doc": ""})
-    tail_effect: bool = False
-    # obstacles
+    gamma_power_h: int = field(
+        default=1,
+        metadata={"range": "[1, 10]", "doc": "exponent h of Γ (Eq. 5.11; Alg. 2 line 52: 1)"},
+    )
+    gamma_c: float = field(
+        default=1.0, metadata={"range": "(0, 100]", "doc": "c of Γ (Eq. 5.30; 1 gives Eq. 5.11)"}
+    )
+    tail_effect: bool = field(
+        default=False,
+        metadata={
+            "doc": "modulate also while moving away from an obstacle (the library's default; false: no modulation behind it)"
+        },
+    )
     robot_radius_m: float = field(
-        default=0.3, metadata={"range": "[0, 5]", "doc": "r_robot, ch. 8 (Fig. 5.17 used 0.4)"}
+        default=0.3,
+        metadata={
+            "range": "[0, 5]",
+            "derived": "pipeline.perception.robot_radius_m",
+            "doc": "r_robot of the target's enlargement (Eq. 8.1) and of enlarge_obstacles (m); "
+            "in a stack, the perception config's robot_radius_m",
+        },
     )
     safety_margin_m: float = field(
-        default=0.2, metadata={"range": "[0, 5]", "doc": "ε_safe, §5.10.1 / ch. 8"}
+        default=0.2,
+        metadata={
+            "range": "[0, 5]",
+            "derived": "pipeline.perception.safety_margin_m",
+            "doc": "ε_safe of the target's enlargement (Eq. 8.1) and of enlarge_obstacles (m); "
+            "in a stack, the perception config's safety_margin_m",
+        },
     )
-    enlarge_obstacles: bool = False  # add r_robot + ε_safe (Eq. 5.32); perception usually did it
-    target_as_obstacle: bool = True  # §5.10.2: the target is obstacle K+1, radius Eq. 8.1
-    update_reference_points: bool = True  # shared reference point per cluster (§5.8)
-    obstacle_velocity_decay: bool = True
-    inside_repulsion_speed_mps: float = field(default=0.5, metadata={"range": "[0, 10]"})
-    inside_ramp_gamma: float = field(default=0.2, metadata={"range": "(0, 1]"})
-    attractor_as_obstacle: bool = False
-    attractor_gamma_scale_m: float = field(default=1.0, metadata={"range": "(0, 100]"})
+    enlarge_obstacles: bool = field(
+        default=False,
+        metadata={
+            "doc": "the planner adds r_robot + ε_safe to the obstacle axes (Eq. 5.32); off: perception already enlarged them"
+        },
+    )
+    target_as_obstacle: bool = field(
+        default=True,
+        metadata={
+            "doc": "the target is an obstacle too, radius r_target + r_robot + ε_safe (§5.10.2, Eq. 8.1)"
+        },
+    )
+    update_reference_points: bool = field(
+        default=True,
+        metadata={"doc": "overlapping obstacles share one reference point per cluster (§5.8)"},
+    )
+    obstacle_velocity_decay: bool = field(
+        default=True,
+        metadata={
+            "doc": "an obstacle's velocity in the modulation (Eq. 5.14) fades by exp(−(Γ−1)) with distance (as the reference library)"
+        },
+    )
+    inside_repulsion_speed_mps: float = field(
+        default=0.5,
+        metadata={
+            "doc": "speed of the outward push while the robot is inside an obstacle (ours) (m/s)",
+            "range": "[0, 10]",
+        },
+    )
+    inside_ramp_gamma: float = field(
+        default=0.2,
+        metadata={
+            "doc": "continuous mode: the inside push ramps from 0 to full as Γ falls from 1 to 1 − this",
+            "range": "(0, 1]",
+        },
+    )
+    attractor_as_obstacle: bool = field(
+        default=False,
+        metadata={"doc": "the attractor is obstacle N+1 with M = I in the weights (§5.2)"},
+    )
+    attractor_gamma_scale_m: float = field(
+        default=1.0,
+        metadata={
+            "doc": "attractor_as_obstacle: its Γ = 1 + ‖ξ − ξa‖ / this (ours) (m)",
+            "range": "(0, 100]",
+        },
+    )
     attractor_inside_policy: str = field(
-        default="project", metadata={"choices": ("project", "keep")}
-    )  # §5.9: "project" the DS equilibrium out, or "keep"
+        default="project",
+        metadata={
+            "doc": "an attractor inside an obstacle is projected out of it (project) or kept (§5.9)",
+            "choices": ("project", "keep"),
+        },
+    )
     attractor_clearance_m: float = field(
-        default=0.05, metadata={"range": "[0, 10]"}
-    )  # projected equilibrium this far outside (ours)
-    # Alg. 5 (moving local attractor)
+        default=0.05,
+        metadata={
+            "doc": "project: the equilibrium is placed this far outside the obstacle (ours) (m)",
+            "range": "[0, 10]",
+        },
+    )
     k_attr: float = field(
-        default=3.0, metadata={"range": "[0, 100]", "doc": "Eq. 5.33, ch. 6 / ch. 8"}
+        default=3.0,
+        metadata={
+            "range": "[0, 100]",
+            "doc": "local attractor: gain pulling its angle back to the rest position, k_attr of Alg. 5 / Eq. 5.33 (1/s)",
+        },
     )
     k_rep: float = field(
         default=5.0,
-        metadata={"range": "[0, 100]", "doc": "Eq. 5.33: 5 (ch. 6 Test 2) or 6 (ch. 8)"},
+        metadata={
+            "range": "[0, 100]",
+            "doc": "local attractor: gain of the obstacles' push on its angle, k_rep of Alg. 5 / Eq. 5.33 (5 in ch. 6 Test 2, 6 in ch. 8)",
+        },
     )
     max_theta_dot_radps: float = field(
         default=1.5,
-        metadata={"range": "(0, 50]", "doc": "Alg. 5 line 21 (value ours: thesis gives none)"},
+        metadata={
+            "range": "(0, 50]",
+            "doc": "local attractor: its angular rate is clipped to this (Alg. 5 line 21; value ours) (rad/s)",
+        },
     )
     max_swing_rad: float = field(
         default=3.0,
         metadata={
             "range": "[0, 6.3]",
-            "doc": "how far behind the rest position the attractor may swing (ours)",
+            "doc": "local attractor: how far behind the rest position it may swing (ours) (rad)",
         },
     )
     max_dt_s: float = field(
         default=0.2,
-        metadata={"range": "(0, 10]", "doc": "Alg. 5 integration step is clipped to this (ours)"},
+        metadata={
+            "range": "(0, 10]",
+            "doc": "local attractor: the integration step of Alg. 5 is clipped to this (ours) (s)",
+        },
     )
 
     def __post_init__(self) -> None:
