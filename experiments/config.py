@@ -111,7 +111,7 @@ class MetricsConfig:
     counterfactual: bool = field(default=False, metadata={
         "doc": "re-simulate the crowd without the robot and report the robot's impact on it"})
     path_changed_m: float = field(default=0.1, metadata={
-        "range": "(0, 10]",
+        "used_when": ("counterfactual", (True,)), "range": "(0, 10]",
         "doc": "a pedestrian's path changed: deviation from its counterfactual path above this (m)"})
     min_seen_share: float = field(default=0.5, metadata={
         "range": "[0, 1]", "doc": "following success needs the target present, and reported "
@@ -175,17 +175,22 @@ class ScenarioConfig:
     render: RenderConfig = field(default_factory=RenderConfig)
     metrics: MetricsConfig = field(default_factory=MetricsConfig)
     faults: FaultsConfig = field(default_factory=FaultsConfig, metadata={
-        "doc": "[faults.<kind>] tables: experiments/faults.py FAULT_KINDS"})
+        "doc": "fault injection: one [faults.<kind>] table (or array of tables) per kind: "
+               "lidar_dropout, nan_ranges, range_spikes, timestamp_jitter, frozen_scan, "
+               "false_positives, missed_target, pose_jump, solver, deadline_overrun, "
+               "stage_exception (README: Robustness and fault injection)"})
     source: str = field(default="<memory>", compare=False, metadata={"internal": True})
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "pipeline",
                            derive_pipeline(self.pipeline, self.robot, self.sim.physics))
+        if self.target is not None and not self.target.is_target:  # the [target] table is it
+            object.__setattr__(self, "target", dataclasses.replace(self.target, is_target=True))
 
     def world_spec(self) -> WorldSpec:
         peds = list(self.pedestrians)
         if self.target is not None:
-            peds.insert(0, dataclasses.replace(self.target, is_target=True))
+            peds.insert(0, self.target)
         return WorldSpec(
             robot=self.robot,
             physics=self.sim.physics,
@@ -242,6 +247,10 @@ def parse_scenario(data: Dict[str, Any], source: str) -> ScenarioConfig:
         raise ScenarioError(f"{source}: expected a TOML document")
     data = dict(data)
     data.setdefault("name", Path(source).stem)
+    tgt = data.get("target")
+    if isinstance(tgt, dict) and tgt.get("is_target") is False:
+        raise ScenarioError(f"{source}: target.is_target: the [target] table is the person to "
+                            "follow; is_target is true there (false is only for [[pedestrians]])")
     sc = parse_dataclass(ScenarioConfig, data, "", source, {"source": source})
     _check_scenario(sc, source)
     return sc

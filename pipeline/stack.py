@@ -91,20 +91,23 @@ class StackConfig:
     perception_source: str = field(
         default="lidar",
         metadata={
-            "doc": "obstacles from lidar (the perception stage on the scans) or ground_truth (the simulator's, for ablations)"
+            "doc": "obstacles from lidar (the perception stage on the scans) or ground_truth (the simulator's, for ablations)",
+            "choices": PERCEPTION_SOURCES,
         },
     )
     target_source: str = field(
         default="perception",
         metadata={
-            "doc": "target from perception (Alg. 13 on the people detections) or ground_truth (known exactly: the thesis §8.1 simulated target)"
+            "doc": "target from perception (Alg. 13 on the people detections) or ground_truth (known exactly: the thesis §8.1 simulated target)",
+            "choices": TARGET_SOURCES,
         },
     )
     target_exclusion_m: float = field(
         default=0.6,
         metadata={
+            "used_when": ("target_source", ("ground_truth",)),
             "range": "[0, 10]",
-            "doc": "target_source = ground_truth: LIDAR tracks within this of the true target centre are dropped from the obstacles (m)",
+            "doc": "LIDAR tracks within this of the true target centre are dropped from the obstacles (m)",
         },
     )
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)

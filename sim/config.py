@@ -165,7 +165,8 @@ class LidarConfig:
     sensor_interval_s: float = field(
         default=0.05,
         metadata={
-            "doc": "rangefinder backend: period at which the sensors are evaluated (s)",
+            "used_when": ("backend", ("rangefinder",)),
+            "doc": "period at which the sensors are evaluated (s)",
             "range": "(0, 10]",
         },
     )
@@ -332,51 +333,66 @@ class ObstacleSpec:
     center: Tuple[float, float] = field(
         default=(0.0, 0.0),
         metadata={
-            "doc": "circle, ellipse, box: centre x, y in the world frame (m)",
+            "used_when": ("shape", ("circle", "ellipse", "box")),
+            "doc": "centre x, y in the world frame (m)",
             "range": WORLD_RANGE,
         },
     )
     radius_m: float = field(
-        default=0.3, metadata={"doc": "circle: radius (m)", "range": "[0.001, 1000]"}
+        default=0.3,
+        metadata={
+            "used_when": ("shape", ("circle",)),
+            "doc": "radius (m)",
+            "range": "[0.001, 1000]",
+        },
     )
     semi_axes: Tuple[float, float] = field(
         default=(0.3, 0.3),
         metadata={
-            "doc": "ellipse: semi-axes a, b along the obstacle's own x and y (m)",
+            "used_when": ("shape", ("ellipse",)),
+            "doc": "semi-axes a, b along the obstacle's own x and y (m)",
             "range": "[0.001, 1000]",
         },
     )
     half_extents: Tuple[float, float] = field(
         default=(0.5, 0.5),
         metadata={
-            "doc": "box: half side lengths hx, hy along the obstacle's own x and y (m)",
+            "used_when": ("shape", ("box",)),
+            "doc": "half side lengths hx, hy along the obstacle's own x and y (m)",
             "range": "[0.001, 1000]",
         },
     )
     angle_rad: float = field(
         default=0.0,
         metadata={
-            "doc": "ellipse, box: rotation of the obstacle's x axis from the world x axis (rad)",
+            "used_when": ("shape", ("ellipse", "box")),
+            "doc": "rotation of the obstacle's x axis from the world x axis (rad)",
             "range": "[-1000, 1000]",
         },
     )
     start: Tuple[float, float] = field(
         default=(0.0, 0.0),
         metadata={
-            "doc": "wall: first end point x, y of the wall's centre line (m)",
+            "used_when": ("shape", ("wall",)),
+            "doc": "first end point x, y of the wall's centre line (m)",
             "range": WORLD_RANGE,
         },
     )
     end: Tuple[float, float] = field(
         default=(1.0, 0.0),
         metadata={
-            "doc": "wall: second end point x, y of the wall's centre line (m)",
+            "used_when": ("shape", ("wall",)),
+            "doc": "second end point x, y of the wall's centre line (m)",
             "range": WORLD_RANGE,
         },
     )
     thickness_m: float = field(
         default=0.1,
-        metadata={"doc": "wall: thickness across the centre line (m)", "range": "[0.001, 100]"},
+        metadata={
+            "used_when": ("shape", ("wall",)),
+            "doc": "thickness across the centre line (m)",
+            "range": "[0.001, 100]",
+        },
     )
     height_m: float = field(
         default=1.0,
@@ -494,6 +510,7 @@ class RenderConfig:
     map_span_m: float = field(
         default=11.0,
         metadata={
+            "used_when": ("layout", ("composite", "map")),
             "doc": "side of the square the top-down map shows around the robot (m)",
             "range": "[1, 200]",
         },
@@ -501,32 +518,40 @@ class RenderConfig:
     trail_s: float = field(
         default=30.0,
         metadata={
+            "used_when": ("layout", ("composite", "map")),
             "doc": "the map draws the robot's path over this last stretch of time (s)",
             "range": "[0, 3600]",
         },
     )
     chase_distance_m: float = field(
         default=9.0,
-        metadata={"doc": "high_chase: camera distance behind the robot (m)", "range": "[0.5, 50]"},
+        metadata={
+            "used_when": ("camera", ("high_chase",)),
+            "doc": "camera distance behind the robot (m)",
+            "range": "[0.5, 50]",
+        },
     )
     chase_pitch_deg: float = field(
         default=62.0,
         metadata={
-            "doc": "high_chase: camera pitch below the horizon (degrees)",
+            "used_when": ("camera", ("high_chase",)),
+            "doc": "camera pitch below the horizon (degrees)",
             "range": "[0, 90]",
         },
     )
     chase_smoothing_s: float = field(
         default=1.5,
         metadata={
-            "doc": "high_chase: time constant smoothing the camera heading (s; 0: none)",
+            "used_when": ("camera", ("high_chase",)),
+            "doc": "time constant smoothing the camera heading (s; 0: none)",
             "range": "[0, 10]",
         },
     )
     occluder_alpha: float = field(
         default=0.25,
         metadata={
-            "doc": "high_chase: opacity of pedestrians between the camera and the robot (0 transparent, 1 opaque)",
+            "used_when": ("camera", ("high_chase",)),
+            "doc": "opacity of pedestrians between the camera and the robot (0 transparent, 1 opaque)",
             "range": "[0, 1]",
         },
     )
@@ -548,7 +573,7 @@ class RenderConfig:
         default=0,
         metadata={
             "doc": "MSAA samples per pixel (0: off; 4 ≈ 2.6× the cost of a frame on llvmpipe)",
-            "range": "[0, 8]",
+            "choices": (0, 2, 4, 8),
         },
     )
     floor_texture: bool = field(

@@ -114,54 +114,72 @@ class PedestrianSpec:
     )
     velocity: Tuple[float, float] = field(
         default=(0.0, 0.0),
-        metadata={"doc": "constant_velocity: velocity vx, vy (m/s)", "range": "[-10, 10]"},
+        metadata={
+            "used_when": ("motion", ("constant_velocity",)),
+            "doc": "velocity vx, vy (m/s)",
+            "range": "[-10, 10]",
+        },
     )
     waypoints: Tuple[Tuple[float, float], ...] = field(
         default=(),
         metadata={
-            "doc": "waypoints: points x, y walked in order, starting from start (m)",
+            "used_when": ("motion", ("waypoints",)),
+            "doc": "points x, y walked in order, starting from start (m)",
             "range": WORLD_RANGE,
         },
     )
     speed_mps: float = field(
         default=1.0,
-        metadata={"doc": "waypoints: walking speed along the waypoints (m/s)", "range": "(0, 10]"},
+        metadata={
+            "used_when": ("motion", ("waypoints",)),
+            "doc": "walking speed along the waypoints (m/s)",
+            "range": "(0, 10]",
+        },
     )
     loop: bool = field(
         default=False,
         metadata={
-            "doc": "waypoints: walk back to the first waypoint and repeat (false: stop at the last one)"
+            "used_when": ("motion", ("waypoints",)),
+            "doc": "walk back to the first waypoint and repeat (false: stop at the last one)",
         },
     )
     base_velocity: Tuple[float, float] = field(
         default=(0.3, 0.3),
         metadata={
-            "doc": "sinusoidal: mean velocity vx, vy of v(t) = base + amplitude ⊙ (cos ωt, sin ωt) (m/s)",
+            "used_when": ("motion", ("sinusoidal",)),
+            "doc": "mean velocity vx, vy of v(t) = base + amplitude ⊙ (cos ωt, sin ωt) (m/s)",
             "range": "[-10, 10]",
         },
     )
     amplitude: Tuple[float, float] = field(
         default=(0.2, 0.2),
         metadata={
-            "doc": "sinusoidal: amplitude of the oscillating velocity term, per axis (m/s)",
+            "used_when": ("motion", ("sinusoidal",)),
+            "doc": "amplitude of the oscillating velocity term, per axis (m/s)",
             "range": "[-10, 10]",
         },
     )
     frequency_radps: float = field(
         default=0.3,
         metadata={
-            "doc": "sinusoidal: angular frequency ω of the oscillation (rad/s)",
+            "used_when": ("motion", ("sinusoidal",)),
+            "doc": "angular frequency ω of the oscillation (rad/s)",
             "range": "[-100, 100]",
         },
     )
     phase_rad: float = field(
         default=0.0,
-        metadata={"doc": "sinusoidal: phase added to ωt (rad)", "range": "[-1000, 1000]"},
+        metadata={
+            "used_when": ("motion", ("sinusoidal",)),
+            "doc": "phase added to ωt (rad)",
+            "range": "[-1000, 1000]",
+        },
     )
     max_speed_mps: float = field(
         default=0.5,
         metadata={
-            "doc": "sinusoidal: the speed |v(t)| is saturated at this (m/s)",
+            "used_when": ("motion", ("sinusoidal",)),
+            "doc": "the speed |v(t)| is saturated at this (m/s)",
             "range": "[0, 10]",
         },
     )

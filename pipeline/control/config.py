@@ -105,12 +105,17 @@ class NmpcVelocityConfig:
     )
     sigmoid_s: float = field(
         default=20.0,
-        metadata={"doc": "sigmoid heading: slope s of Eq. 6.51-6.53 (1/m)", "range": "(0, 1000]"},
+        metadata={
+            "used_when": ("heading", ("sigmoid",)),
+            "doc": "slope s of the sigmoid heading, Eq. 6.51-6.53 (1/m)",
+            "range": "(0, 1000]",
+        },
     )
     sigmoid_n: float = field(
         default=0.5,
         metadata={
-            "doc": "sigmoid heading: half-way distance n of Eq. 6.51-6.53 (m)",
+            "used_when": ("heading", ("sigmoid",)),
+            "doc": "half-way distance n of the sigmoid heading, Eq. 6.51-6.53 (m)",
             "range": "(0, 100]",
         },
     )
@@ -140,7 +145,8 @@ class NmpcVelocityConfig:
     jerk_scope: str = field(
         default="plan",
         metadata={
-            "doc": "jerk_limits: bound the jerk over the plan (Eq. 6.58 literally) or of the applied command only (applied)",
+            "used_when": ("jerk_limits", (True,)),
+            "doc": "bound the jerk over the plan (Eq. 6.58 literally) or of the applied command only (applied)",
             "choices": ("applied", "plan"),
         },
     )
@@ -153,28 +159,32 @@ class NmpcVelocityConfig:
     direction_trigger_rad: float = field(
         default=2.356,
         metadata={
-            "doc": "travel_direction: facing further than this from θ_ref counts as facing away (rad; 3π/4)",
+            "used_when": ("travel_direction", (True,)),
+            "doc": "facing further than this from θ_ref counts as facing away (rad; 3π/4)",
             "range": "[0, 3.1416]",
         },
     )
     direction_margin_rad: float = field(
         default=0.2,
         metadata={
-            "doc": "travel_direction: band around ±π/2 from θ_ref in which the DS implies no direction (rad)",
+            "used_when": ("travel_direction", (True,)),
+            "doc": "band around ±π/2 from θ_ref in which the DS implies no direction (rad)",
             "range": "[0, 3.1416]",
         },
     )
     direction_reversing_mps: float = field(
         default=0.05,
         metadata={
-            "doc": "travel_direction: v below minus this counts as reversing (m/s)",
+            "used_when": ("travel_direction", (True,)),
+            "doc": "v below minus this counts as reversing (m/s)",
             "range": "[0, 10]",
         },
     )
     direction_reversing_s: float = field(
         default=3.0,
         metadata={
-            "doc": "travel_direction: reversing while facing away this long makes the robot turn round (s)",
+            "used_when": ("travel_direction", (True,)),
+            "doc": "reversing while facing away this long makes the robot turn round (s)",
             "range": "[0, 600]",
         },
     )
@@ -222,7 +232,12 @@ class NmpcPositionConfig:
         },
     )
     lookahead_steps: int = field(
-        default=1, metadata={"doc": "ramp: stage k tracks ξ + (k + this)·dt·ξ̇", "range": "[0, 100]"}
+        default=1,
+        metadata={
+            "used_when": ("reference", ("ramp",)),
+            "doc": "stage k tracks ξ + (k + this)·dt·ξ̇",
+            "range": "[0, 100]",
+        },
     )
     accel_weight: float = field(
         default=1e-3,
@@ -238,7 +253,8 @@ class NmpcPositionConfig:
     jerk_scope: str = field(
         default="plan",
         metadata={
-            "doc": "jerk_limits: bound the jerk over the plan (Eq. 6.39 literally) or of the applied command only (applied)",
+            "used_when": ("jerk_limits", (True,)),
+            "doc": "bound the jerk over the plan (Eq. 6.39 literally) or of the applied command only (applied)",
             "choices": ("applied", "plan"),
         },
     )
@@ -329,7 +345,7 @@ class StabilizedFeedbackConfig:
     k2: float = field(
         default=1.8,
         metadata={
-            "doc": "gain k2 of ω = k2 γ + ... (Eq. 6.18; Test 3/4: 1.8, Test 1: 0.3)",
+            "doc": "gain k2 of the γ term of ω (Eq. 6.18; Test 3/4: 1.8, Test 1: 0.3)",
             "range": "(0, 100]",
         },
     )
@@ -481,21 +497,39 @@ class ControlConfig:
     )
     rti_qpsol: str = field(
         default="hpipm",
-        metadata={"choices": RTI_QP_SOLVERS, "doc": "rti: QP solver of each SQP step"},
+        metadata={
+            "used_when": (("controller", ("nmpc_velocity", "nmpc_position")), ("solver", ("rti",))),
+            "choices": RTI_QP_SOLVERS,
+            "doc": "QP solver of each SQP step",
+        },
     )
     rti_iterations: int = field(
         default=1,
         metadata={
+            "used_when": (("controller", ("nmpc_velocity", "nmpc_position")), ("solver", ("rti",))),
             "range": "[1, 100]",
-            "doc": "rti: Gauss-Newton SQP steps per control step (a cold start runs 5)",
+            "doc": "Gauss-Newton SQP steps per control step (a cold start runs 5)",
         },
     )
-    nmpc_velocity: NmpcVelocityConfig = NmpcVelocityConfig()
-    nmpc_position: NmpcPositionConfig = NmpcPositionConfig()
-    bounded_mpc: BoundedMpcConfig = BoundedMpcConfig()
-    stabilized_feedback: StabilizedFeedbackConfig = StabilizedFeedbackConfig()
-    flatness: FlatnessConfig = FlatnessConfig()
-    go_to_goal: GoToGoalConfig = GoToGoalConfig()
+    nmpc_velocity: NmpcVelocityConfig = field(
+        default=NmpcVelocityConfig(), metadata={"used_when": ("controller", ("nmpc_velocity",))}
+    )
+    nmpc_position: NmpcPositionConfig = field(
+        default=NmpcPositionConfig(), metadata={"used_when": ("controller", ("nmpc_position",))}
+    )
+    bounded_mpc: BoundedMpcConfig = field(
+        default=BoundedMpcConfig(), metadata={"used_when": ("controller", ("bounded_mpc",))}
+    )
+    stabilized_feedback: StabilizedFeedbackConfig = field(
+        default=StabilizedFeedbackConfig(),
+        metadata={"used_when": ("controller", ("stabilized_feedback",))},
+    )
+    flatness: FlatnessConfig = field(
+        default=FlatnessConfig(), metadata={"used_when": ("controller", ("flatness",))}
+    )
+    go_to_goal: GoToGoalConfig = field(
+        default=GoToGoalConfig(), metadata={"used_when": ("controller", ("go_to_goal",))}
+    )
     faults: FaultInjection = FaultInjection()
 
     def __post_init__(self) -> None:

@@ -38,7 +38,7 @@ class GoToGoalConfig:
 
     k_omega: float = field(
         default=2.0,
-        metadata={"doc": "go_to_goal: heading-error gain, ω = k_ω e (1/s)", "range": "(0, 100]"},
+        metadata={"doc": "heading-error gain, ω = k_ω e (1/s)", "range": "(0, 100]"},
     )
 
 

@@ -235,7 +235,10 @@ class GMMApproachConfig:
     )
     covariance_type: str = field(
         default="spherical",
-        metadata={"doc": "approach 2: covariance type of the one component fitted per person"},
+        metadata={
+            "used_when": ("method", ("gmm_approach2",)),
+            "doc": "covariance type of the one component fitted per person (Eq. 7.31)",
+        },
     )
     min_points: int = field(
         default=2,

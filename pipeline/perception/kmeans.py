@@ -59,7 +59,8 @@ class KMeansConfig:
     literal_thesis_axes: bool = field(
         default=False,
         metadata={
-            "doc": "full/diag: semi-axes √3 × the variances as written in Eq. 7.34-7.35 (false: √3 × the standard deviations)"
+            "used_when": ("shape", ("full", "diag")),
+            "doc": "semi-axes √3 × the variances as written in Eq. 7.34-7.35 (false: √3 × the standard deviations)",
         },
     )
 

@@ -55,19 +55,22 @@ class PerceptionConfig:
     method: str = field(
         default="segments",
         metadata={
-            "doc": "obstacle detector: segments (ours), dbscan, kmeans (§7.3), gmm (§7.2.3), gmm_lof, gmm_approach1, gmm_approach2 (§7.2.1-7.2.2)"
+            "doc": "obstacle detector: segments (ours), dbscan, kmeans (§7.3), gmm (§7.2.3), gmm_lof, gmm_approach1, gmm_approach2 (§7.2.1-7.2.2)",
+            "choices": METHODS,
         },
     )
     velocity_filter: str = field(
         default="kalman",
         metadata={
-            "doc": "track velocity estimate: kalman (ours), linear_weight (thesis, over tracker.t_filter frames) or finite_difference (Eq. 7.38)"
+            "doc": "track velocity estimate: kalman (ours), linear_weight (thesis, over tracker.t_filter frames) or finite_difference (Eq. 7.38)",
+            "choices": VELOCITY_FILTERS,
         },
     )
     enlargement: str = field(
         default="linear",
         metadata={
-            "doc": "obstacle enlargement: linear (Eq. 8.4: r + r_robot + ε_safe), sqrt (Eq. 8.11: √r + r_robot + ε_safe) or none"
+            "doc": "obstacle enlargement: linear (Eq. 8.4: r + r_robot + ε_safe), sqrt (Eq. 8.11: √r + r_robot + ε_safe) or none",
+            "choices": ENLARGEMENTS,
         },
     )
     robot_radius_m: float = field(
@@ -112,15 +115,30 @@ class PerceptionConfig:
     limit_threads: bool = field(
         default=True,
         metadata={
-            "doc": "run the sklearn-based detectors with one BLAS/OpenMP thread (segments needs none)"
+            "used_when": (
+                "method",
+                ("dbscan", "kmeans", "gmm", "gmm_lof", "gmm_approach1", "gmm_approach2"),
+            ),
+            "doc": "run the sklearn-based detectors with one BLAS/OpenMP thread",
         },
     )
-    segmentation: SegmentationConfig = SegmentationConfig()
-    dbscan: DBSCANConfig = DBSCANConfig()
-    kmeans: KMeansConfig = KMeansConfig()
-    gmm: GMMConfig = GMMConfig()
-    lof: LOFConfig = LOFConfig()
-    gmm_approach: GMMApproachConfig = GMMApproachConfig()
+    segmentation: SegmentationConfig = field(
+        default=SegmentationConfig(), metadata={"used_when": ("method", ("segments", "dbscan"))}
+    )
+    dbscan: DBSCANConfig = field(
+        default=DBSCANConfig(), metadata={"used_when": ("method", ("dbscan",))}
+    )
+    kmeans: KMeansConfig = field(
+        default=KMeansConfig(), metadata={"used_when": ("method", ("kmeans",))}
+    )
+    gmm: GMMConfig = field(
+        default=GMMConfig(), metadata={"used_when": ("method", ("gmm", "gmm_lof"))}
+    )
+    lof: LOFConfig = field(default=LOFConfig(), metadata={"used_when": ("method", ("gmm_lof",))})
+    gmm_approach: GMMApproachConfig = field(
+        default=GMMApproachConfig(),
+        metadata={"used_when": ("method", ("gmm_approach1", "gmm_approach2"))},
+    )
     tracker: TrackerConfig = TrackerConfig()
     target: TargetChoiceConfig = TargetChoiceConfig()
 

@@ -107,11 +107,14 @@ class TrackerConfig:
     t_filter: int = field(
         default=15,
         metadata={
-            "doc": "linear_weight: frames of the velocity filter (T_filter of Eq. 7.40-7.41: 15)",
+            "used_when": ("velocity_filter", ("linear_weight",)),
+            "doc": "frames of the velocity filter (T_filter of Eq. 7.40-7.41: 15)",
             "range": "[1, 1000]",
         },
     )
-    kalman: KalmanConfig = KalmanConfig()
+    kalman: KalmanConfig = field(
+        default=KalmanConfig(), metadata={"used_when": ("velocity_filter", ("kalman",))}
+    )
     shape_smoothing: float = field(
         default=0.3,
         metadata={

@@ -84,15 +84,17 @@ class PlannerConfig:
     side: str = field(
         default="left",
         metadata={
-            "doc": "side and local attractors: the side of the target the attractor sits on (left or right of its heading)",
+            "used_when": ("attractor", ("side", "local", "goal")),
+            "doc": "side of the target's heading the attractor sits on while a target is seen: left or right",
             "choices": ("left", "right"),
         },
     )
     side_offset_m: float = field(
         default=0.8,
         metadata={
+            "used_when": ("attractor", ("side", "local", "goal")),
             "range": "[0, 10]",
-            "doc": "side and local attractors: distance of the attractor from the target centre, r_max of Alg. 4 (0.3 + 0.3 + 0.2, Eq. 8.1) (m)",
+            "doc": "distance of the attractor from the target centre, r_max of Alg. 4 (0.3 + 0.3 + 0.2, Eq. 8.1) (m)",
         },
     )
     max_speed_mps: float = field(
@@ -179,7 +181,8 @@ class PlannerConfig:
     inside_ramp_gamma: float = field(
         default=0.2,
         metadata={
-            "doc": "continuous mode: the inside push ramps from 0 to full as Γ falls from 1 to 1 − this",
+            "used_when": ("mode", ("continuous",)),
+            "doc": "the inside push ramps from 0 to full as Γ falls from 1 to 1 − this",
             "range": "(0, 1]",
         },
     )
@@ -190,7 +193,8 @@ class PlannerConfig:
     attractor_gamma_scale_m: float = field(
         default=1.0,
         metadata={
-            "doc": "attractor_as_obstacle: its Γ = 1 + ‖ξ − ξa‖ / this (ours) (m)",
+            "used_when": ("attractor_as_obstacle", (True,)),
+            "doc": "the attractor's Γ = 1 + ‖ξ − ξa‖ / this (ours) (m)",
             "range": "(0, 100]",
         },
     )
@@ -204,43 +208,49 @@ class PlannerConfig:
     attractor_clearance_m: float = field(
         default=0.05,
         metadata={
-            "doc": "project: the equilibrium is placed this far outside the obstacle (ours) (m)",
+            "used_when": ("attractor_inside_policy", ("project",)),
+            "doc": "a projected equilibrium is placed this far outside the obstacle (ours) (m)",
             "range": "[0, 10]",
         },
     )
     k_attr: float = field(
         default=3.0,
         metadata={
+            "used_when": ("attractor", ("local",)),
             "range": "[0, 100]",
-            "doc": "local attractor: gain pulling its angle back to the rest position, k_attr of Alg. 5 / Eq. 5.33 (1/s)",
+            "doc": "gain pulling its angle back to the rest position, k_attr of Alg. 5 / Eq. 5.33 (1/s)",
         },
     )
     k_rep: float = field(
         default=5.0,
         metadata={
+            "used_when": ("attractor", ("local",)),
             "range": "[0, 100]",
-            "doc": "local attractor: gain of the obstacles' push on its angle, k_rep of Alg. 5 / Eq. 5.33 (5 in ch. 6 Test 2, 6 in ch. 8)",
+            "doc": "gain of the obstacles' push on its angle, k_rep of Alg. 5 / Eq. 5.33 (5 in ch. 6 Test 2, 6 in ch. 8)",
         },
     )
     max_theta_dot_radps: float = field(
         default=1.5,
         metadata={
+            "used_when": ("attractor", ("local",)),
             "range": "(0, 50]",
-            "doc": "local attractor: its angular rate is clipped to this (Alg. 5 line 21; value ours) (rad/s)",
+            "doc": "its angular rate is clipped to this (Alg. 5 line 21; value ours) (rad/s)",
         },
     )
     max_swing_rad: float = field(
         default=3.0,
         metadata={
+            "used_when": ("attractor", ("local",)),
             "range": "[0, 6.3]",
-            "doc": "local attractor: how far behind the rest position it may swing (ours) (rad)",
+            "doc": "how far behind the rest position it may swing (ours) (rad)",
         },
     )
     max_dt_s: float = field(
         default=0.2,
         metadata={
+            "used_when": ("attractor", ("local",)),
             "range": "(0, 10]",
-            "doc": "local attractor: the integration step of Alg. 5 is clipped to this (ours) (s)",
+            "doc": "the integration step of Alg. 5 is clipped to this (ours) (s)",
         },
     )
 

@@ -50,7 +50,7 @@ class TrackerConfig:
         default=2.0,
         metadata={
             "range": "(0, 100]",
-            "doc": "orca, social_force: heading-error gain of the unicycle tracking the policy's velocity, ω = k_ω e (1/s)",
+            "doc": "heading-error gain of the unicycle tracking the policy's velocity, ω = k_ω e (1/s)",
         },
     )
 
@@ -74,43 +74,43 @@ class OrcaPolicyConfig:
         default=0.5,
         metadata={
             "range": "(0, 1]",
-            "doc": "orca: share of the avoidance the robot takes (0.5: reciprocal, 1: the robot avoids alone)",
+            "doc": "share of the avoidance the robot takes (0.5: reciprocal, 1: the robot avoids alone)",
         },
     )
     neighbor_dist_m: float = field(
         default=10.0,
-        metadata={"range": "(0, 100]", "doc": "orca: obstacles within this are neighbours (m)"},
+        metadata={"range": "(0, 100]", "doc": "obstacles within this are neighbours (m)"},
     )
     max_neighbors: int = field(
         default=10,
         metadata={
             "range": "[0, 1000]",
-            "doc": "orca: at most this many nearest neighbours are considered",
+            "doc": "at most this many nearest neighbours are considered",
         },
     )
     time_horizon_s: float = field(
         default=5.0,
-        metadata={"range": "(0, 60]", "doc": "orca: time horizon against moving obstacles (s)"},
+        metadata={"range": "(0, 60]", "doc": "time horizon against moving obstacles (s)"},
     )
     time_horizon_obst_s: float = field(
         default=5.0,
-        metadata={"range": "(0, 60]", "doc": "orca: time horizon against static obstacles (s)"},
+        metadata={"range": "(0, 60]", "doc": "time horizon against static obstacles (s)"},
     )
     radius_m: float = field(
         default=0.0,
         metadata={
             "range": "[0, 5]",
-            "doc": "orca: agent radius added on top of the obstacles' enlargement (m; 0: the enlargement covers the robot)",
+            "doc": "agent radius added on top of the obstacles' enlargement (m; 0: the enlargement covers the robot)",
         },
     )
     safety_margin_m: float = field(
-        default=0.0, metadata={"range": "[0, 5]", "doc": "orca: extra margin added to radius_m (m)"}
+        default=0.0, metadata={"range": "[0, 5]", "doc": "extra margin added to radius_m (m)"}
     )
     time_step_s: float = field(
         default=0.25,
         metadata={
             "range": "(0, 10]",
-            "doc": "orca: RVO2 time step, used when already colliding (s)",
+            "doc": "RVO2 time step, used when already colliding (s)",
         },
     )
 
@@ -145,88 +145,88 @@ class SocialForcePolicyConfig:
         default=0.5,
         metadata={
             "range": "(0, 10]",
-            "doc": "social_force: relaxation time τ towards the desired velocity (s)",
+            "doc": "relaxation time τ towards the desired velocity (s)",
         },
     )
     strength_mps2: float = field(
         default=7.0,
         metadata={
             "range": "[0, 1000]",
-            "doc": "social_force: repulsion strength A of a person (m/s²)",
+            "doc": "repulsion strength A of a person (m/s²)",
         },
     )
     range_m: float = field(
         default=0.3,
-        metadata={"range": "(0, 10]", "doc": "social_force: repulsion range B of a person (m)"},
+        metadata={"range": "(0, 10]", "doc": "repulsion range B of a person (m)"},
     )
     wall_strength_mps2: float = field(
         default=50.0,
         metadata={
             "range": "[0, 1000]",
-            "doc": "social_force: repulsion strength of untracked obstacles (walls, furniture) (m/s²)",
+            "doc": "repulsion strength of untracked obstacles (walls, furniture) (m/s²)",
         },
     )
     wall_range_m: float = field(
         default=0.2,
         metadata={
             "range": "(0, 10]",
-            "doc": "social_force: repulsion range of untracked obstacles (m)",
+            "doc": "repulsion range of untracked obstacles (m)",
         },
     )
     body_stiffness_ps2: float = field(
         default=1500.0,
         metadata={
             "range": "[0, 1e5]",
-            "doc": "social_force: body compression force k/m on overlap (1/s²)",
+            "doc": "body compression force k/m on overlap (1/s²)",
         },
     )
     friction_coeff_pmps: float = field(
         default=3000.0,
         metadata={
             "range": "[0, 1e5]",
-            "doc": "social_force: sliding friction κ/m on overlap (1/(m·s))",
+            "doc": "sliding friction κ/m on overlap (1/(m·s))",
         },
     )
     fov_half_angle_rad: float = field(
         default=math.radians(100.0),
         metadata={
             "range": "[0, 3.1416]",
-            "doc": "social_force: half angle of the visual field (rad; 100°)",
+            "doc": "half angle of the visual field (rad; 100°)",
         },
     )
     behind_weight: float = field(
         default=0.5,
         metadata={
             "range": "[0, 1]",
-            "doc": "social_force: weight of the forces from outside the visual field",
+            "doc": "weight of the forces from outside the visual field",
         },
     )
     evasion_gain: float = field(
         default=0.7,
         metadata={
             "range": "[0, 10]",
-            "doc": "social_force: gain of the side-step around what is ahead",
+            "doc": "gain of the side-step around what is ahead",
         },
     )
     right_bias: float = field(
         default=0.1,
         metadata={
             "range": "[0, 1]",
-            "doc": "social_force: side-step ties are broken to the right by this",
+            "doc": "side-step ties are broken to the right by this",
         },
     )
     interaction_cutoff_m: float = field(
         default=3.0,
         metadata={
             "range": "(0, 50]",
-            "doc": "social_force: obstacles further than this are ignored (m)",
+            "doc": "obstacles further than this are ignored (m)",
         },
     )
     max_substep_s: float = field(
         default=0.025,
         metadata={
             "range": "(0, 1]",
-            "doc": "social_force: integration sub-step of the force model (s)",
+            "doc": "integration sub-step of the force model (s)",
         },
     )
 
@@ -271,30 +271,30 @@ class DwaConfig:
     """
 
     v_samples: int = field(
-        default=11, metadata={"range": "[2, 200]", "doc": "dwa: samples of v in the dynamic window"}
+        default=11, metadata={"range": "[2, 200]", "doc": "samples of v in the dynamic window"}
     )
     omega_samples: int = field(
-        default=21, metadata={"range": "[2, 200]", "doc": "dwa: samples of ω in the dynamic window"}
+        default=21, metadata={"range": "[2, 200]", "doc": "samples of ω in the dynamic window"}
     )
     horizon_s: float = field(
         default=2.0,
-        metadata={"range": "(0, 20]", "doc": "dwa: forward-simulation horizon of each sample (s)"},
+        metadata={"range": "(0, 20]", "doc": "forward-simulation horizon of each sample (s)"},
     )
     sim_dt_s: float = field(
-        default=0.1, metadata={"range": "(0, 1]", "doc": "dwa: forward-simulation step (s)"}
+        default=0.1, metadata={"range": "(0, 1]", "doc": "forward-simulation step (s)"}
     )
     heading_weight: float = field(
         default=1.0,
-        metadata={"range": "[0, 100]", "doc": "dwa: weight of the heading-to-attractor term"},
+        metadata={"range": "[0, 100]", "doc": "weight of the heading-to-attractor term"},
     )
     clearance_weight: float = field(
-        default=0.3, metadata={"range": "[0, 100]", "doc": "dwa: weight of the clearance term"}
+        default=0.3, metadata={"range": "[0, 100]", "doc": "weight of the clearance term"}
     )
     velocity_weight: float = field(
-        default=1.0, metadata={"range": "[0, 100]", "doc": "dwa: weight of the forward-speed term"}
+        default=1.0, metadata={"range": "[0, 100]", "doc": "weight of the forward-speed term"}
     )
     clearance_cap_m: float = field(
-        default=1.0, metadata={"range": "(0, 20]", "doc": "dwa: clearance counts up to this (m)"}
+        default=1.0, metadata={"range": "(0, 20]", "doc": "clearance counts up to this (m)"}
     )
     predict_motion: bool = field(
         default=True,
@@ -326,14 +326,14 @@ class DsMpcPolicyConfig:
     speed_governor: bool = field(
         default=False,
         metadata={
-            "doc": "ds_mpc: scale each command so that the footprint approaches no obstacle faster than closing_rate_per_s × the gap (ours)"
+            "doc": "scale each command so that the footprint approaches no obstacle faster than closing_rate_per_s × the gap (ours)"
         },
     )
     closing_rate_per_s: float = field(
         default=1.0,  # 0.5: as few contacts, goal at 0.15 people/m² in 3 of 5 seeds (1.0: 5)
         metadata={
             "range": "(0, 100]",
-            "doc": "ds_mpc speed governor: allowed approach speed per metre of gap, α (1/s)",
+            "doc": "speed governor: allowed approach speed per metre of gap, α (1/s)",
         },
     )
 
@@ -346,8 +346,17 @@ class PoliciesConfig:
     """Parameters of each policy ``pipeline.policy`` can select (the thesis stack's are
     ``pipeline.planning`` and ``pipeline.control``)."""
 
-    tracker: TrackerConfig = field(default_factory=TrackerConfig)
-    ds_mpc: DsMpcPolicyConfig = field(default_factory=DsMpcPolicyConfig)
-    orca: OrcaPolicyConfig = field(default_factory=OrcaPolicyConfig)
-    social_force: SocialForcePolicyConfig = field(default_factory=SocialForcePolicyConfig)
-    dwa: DwaConfig = field(default_factory=DwaConfig)
+    tracker: TrackerConfig = field(
+        default_factory=TrackerConfig, metadata={"used_when": ("policy", ("orca", "social_force"))}
+    )
+    ds_mpc: DsMpcPolicyConfig = field(
+        default_factory=DsMpcPolicyConfig, metadata={"used_when": ("policy", ("ds_mpc",))}
+    )
+    orca: OrcaPolicyConfig = field(
+        default_factory=OrcaPolicyConfig, metadata={"used_when": ("policy", ("orca",))}
+    )
+    social_force: SocialForcePolicyConfig = field(
+        default_factory=SocialForcePolicyConfig,
+        metadata={"used_when": ("policy", ("social_force",))},
+    )
+    dwa: DwaConfig = field(default_factory=DwaConfig, metadata={"used_when": ("policy", ("dwa",))})

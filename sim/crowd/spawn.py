@@ -82,119 +82,146 @@ class CrowdSpec:
     layout: str = field(
         default="circle_crossing",
         metadata={
-            "doc": "social_force, orca: start/goal layout: circle_crossing, corridor or random_crossing",
+            "used_when": ("model", ("social_force", "orca")),
+            "doc": "start/goal layout: circle_crossing, corridor or random_crossing",
             "choices": CROWD_LAYOUTS,
         },
     )
     count: int = field(
         default=5,
         metadata={
-            "doc": "social_force, orca: number of people (replaced by density_ppsm when set)",
+            "used_when": ("model", ("social_force", "orca")),
+            "doc": "number of people (replaced by density_ppsm when set)",
             "range": f"[0, {MAX_CROWD_PEOPLE}]",
         },
     )
     density_ppsm: Optional[float] = field(
         default=None,
         metadata={
-            "doc": "social_force, orca: people per m² of the layout's area (circle: πR², corridor, region); replaces count (none: use count)",
+            "used_when": ("model", ("social_force", "orca")),
+            "doc": "people per m² of the layout's area (circle: πR², corridor, region); replaces count (none: use count)",
             "range": "[0, 10]",
         },
     )
     region: Tuple[float, float, float, float] = field(
         default=(-5.0, -5.0, 5.0, 5.0),
         metadata={
-            "doc": "random_crossing: starts and goals uniform in xmin, ymin, xmax, ymax (m)",
+            "used_when": (("model", ("social_force", "orca")), ("layout", ("random_crossing",))),
+            "doc": "starts and goals uniform in xmin, ymin, xmax, ymax (m)",
             "range": WORLD_RANGE,
         },
     )
     center: Tuple[float, float] = field(
         default=(0.0, 0.0),
         metadata={
-            "doc": "circle_crossing, corridor: centre x, y of the circle or the corridor (m)",
+            "used_when": (
+                ("model", ("social_force", "orca")),
+                ("layout", ("circle_crossing", "corridor")),
+            ),
+            "doc": "centre x, y of the circle or the corridor (m)",
             "range": WORLD_RANGE,
         },
     )
     circle_radius_m: float = field(
         default=4.0,
         metadata={
-            "doc": "circle_crossing: radius R of the circle the people start on (m)",
+            "used_when": (("model", ("social_force", "orca")), ("layout", ("circle_crossing",))),
+            "doc": "radius R of the circle the people start on (m)",
             "range": "[0.1, 1000]",
         },
     )
     jitter_m: float = field(
         default=0.5,
         metadata={
-            "doc": "circle_crossing: uniform ± jitter of each start and goal position (m)",
+            "used_when": (("model", ("social_force", "orca")), ("layout", ("circle_crossing",))),
+            "doc": "uniform ± jitter of each start and goal position (m)",
             "range": "[0, 100]",
         },
     )
     corridor_width_m: float = field(
         default=5.6,
-        metadata={"doc": "corridor: width across the corridor (y) (m)", "range": "[0.1, 1000]"},
+        metadata={
+            "used_when": (("model", ("social_force", "orca")), ("layout", ("corridor",))),
+            "doc": "width across the corridor (y) (m)",
+            "range": "[0.1, 1000]",
+        },
     )
     corridor_length_m: float = field(
         default=20.0,
-        metadata={"doc": "corridor: length along the corridor (x) (m)", "range": "[1, 10000]"},
+        metadata={
+            "used_when": (("model", ("social_force", "orca")), ("layout", ("corridor",))),
+            "doc": "length along the corridor (x) (m)",
+            "range": "[1, 10000]",
+        },
     )
     radius_m: float = field(
         default=0.3,
         metadata={
-            "doc": "social_force, orca: body radius of every person (m)",
+            "used_when": ("model", ("social_force", "orca", "replay")),
+            "doc": "body radius of every person (m)",
             "range": "[0.05, 2]",
         },
     )
     preferred_speed_mps: float = field(
         default=1.0,
         metadata={
-            "doc": "social_force, orca: walking speed each person seeks (m/s)",
+            "used_when": ("model", ("social_force", "orca")),
+            "doc": "walking speed each person seeks (m/s)",
             "range": "[0.01, 10]",
         },
     )
     min_separation_m: Optional[float] = field(
         default=None,
         metadata={
-            "doc": "social_force, orca: minimum distance between spawned starts (and goals) (m; none: twice radius_m)",
+            "used_when": ("model", ("social_force", "orca")),
+            "doc": "minimum distance between spawned starts (and goals) (m; none: 2 × radius_m + 0.1 m)",
             "range": "[0, 100]",
         },
     )
     robot_visible: bool = field(
         default=True,
         metadata={
-            "doc": "social_force, orca: the people see and avoid the robot (false: they walk through its place)"
+            "used_when": ("model", ("social_force", "orca")),
+            "doc": "the people see and avoid the robot (false: they walk through its place)",
         },
     )
     clear_radius_m: float = field(
         default=1.0,
         metadata={
-            "doc": "social_force, orca: no start within this of robot_start and no goal within it of robot_goal (m)",
+            "used_when": ("model", ("social_force", "orca")),
+            "doc": "no start within this of robot_start and no goal within it of robot_goal (m)",
             "range": "[0, 1000]",
         },
     )
     robot_start: Optional[Tuple[float, float]] = field(
         default=None,
         metadata={
-            "doc": "social_force, orca: point kept clear of starts (x, y; none: the robot's start)",
+            "used_when": ("model", ("social_force", "orca")),
+            "doc": "point kept clear of starts (x, y; none: no clearing)",
             "range": WORLD_RANGE,
         },
     )
     robot_goal: Optional[Tuple[float, float]] = field(
         default=None,
         metadata={
-            "doc": "social_force, orca: point kept clear of goals (x, y; none: no clearing)",
+            "used_when": ("model", ("social_force", "orca")),
+            "doc": "point kept clear of goals (x, y; none: no clearing)",
             "range": WORLD_RANGE,
         },
     )
     on_goal: str = field(
         default="stop",
         metadata={
-            "doc": "social_force, orca: at its goal a person stops, gets a new random goal (new_goal), or swaps start and goal (swap)",
+            "used_when": ("model", ("social_force", "orca")),
+            "doc": "at its goal a person stops, gets a new random goal (new_goal), or swaps start and goal (swap)",
             "choices": ("stop", "new_goal", "swap"),
         },
     )
     dataset: str = field(
         default="zara1",
         metadata={
-            "doc": "replay: trajectory file stem in sim/crowd/data (zara1, eth, ...)",
+            "used_when": ("model", ("replay",)),
+            "doc": "trajectory file stem in sim/crowd/data: eth, hotel, univ, univ_students001, zara1, zara2",
             "pattern": SAFE_NAME,
             "pattern_doc": SAFE_NAME_RULE,
         },
@@ -202,39 +229,48 @@ class CrowdSpec:
     dt_row_s: Optional[float] = field(
         default=None,
         metadata={
-            "doc": "replay: time between the file's frames (s; none: the dataset's known period)",
+            "used_when": ("model", ("replay",)),
+            "doc": "time between the file's frames (s; none: the dataset's known period)",
             "range": "(0, 100]",
         },
     )
     time_offset_s: float = field(
         default=0.0,
         metadata={
-            "doc": "replay: simulation time t plays data time t + this (s)",
+            "used_when": ("model", ("replay",)),
+            "doc": "simulation time t plays data time t + this (s)",
             "range": "[0, 1e6]",
         },
     )
     crop: Optional[Tuple[float, float, float, float]] = field(
         default=None,
         metadata={
-            "doc": "replay: only people inside xmin, ymin, xmax, ymax of the data are replayed, while inside (data frame, m; none: all)",
+            "used_when": ("model", ("replay",)),
+            "doc": "only people inside xmin, ymin, xmax, ymax of the data are replayed, while inside (data frame, m; none: all)",
             "range": WORLD_RANGE,
         },
     )
     origin_shift: Tuple[float, float] = field(
         default=(0.0, 0.0),
-        metadata={"doc": "replay: added to every replayed position (m)", "range": WORLD_RANGE},
+        metadata={
+            "used_when": ("model", ("replay",)),
+            "doc": "added to every replayed position (m)",
+            "range": WORLD_RANGE,
+        },
     )
     replace_pedestrian: Optional[int] = field(
         default=None,
         metadata={
-            "doc": "replay: this person id is not replayed (its path can serve as the target's; none: all replayed)",
+            "used_when": ("model", ("replay",)),
+            "doc": "this person id is not replayed (its path can serve as the target's; none: all replayed)",
             "range": "[0, 1e9]",
         },
     )
     max_pedestrians: Optional[int] = field(
         default=None,
         metadata={
-            "doc": "replay: at most this many bodies at once; tracks that do not fit are dropped (none: as many as the data has)",
+            "used_when": ("model", ("replay",)),
+            "doc": "at most this many bodies at once; tracks that do not fit are dropped (none: as many as the data has)",
             "range": f"[0, {MAX_CROWD_PEOPLE}]",
         },
     )
