@@ -495,7 +495,9 @@ class RenderConfig:
     )
     overlays: bool = field(
         default=True,
-        metadata={"doc": "draw the obstacle circles, DS field and plan over the 3-D view"},
+        metadata={
+            "doc": "draw the scan points, the obstacle circles and the planned path over the 3-D view"
+        },
     )
     layout: str = field(
         default="composite",
@@ -505,7 +507,10 @@ class RenderConfig:
         },
     )
     hud: bool = field(
-        default=True, metadata={"doc": "draw the text panel (time, speeds, statuses)"}
+        default=True,
+        metadata={
+            "doc": "draw the text panel: time, v and ω, command and perception status, following error, clearance"
+        },
     )
     map_span_m: float = field(
         default=11.0,
