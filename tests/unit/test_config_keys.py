@@ -262,3 +262,14 @@ def test_inert_keys_name_the_selector_that_leaves_them_unread():
     assert "policy = ds_mpc" in inert["pipeline.policies.dwa.horizon_s"]
     kmeans = with_overrides(sc, {"pipeline.perception.method": "kmeans"})
     assert "pipeline.perception.kmeans.n_clusters" not in inert_keys(kmeans)
+
+
+def test_setting_a_removed_shadow_key_exits_2_naming_the_key_to_use(capsys):
+    from experiments.cli import main
+
+    assert main(["config", SCENARIO, "--set",
+                 "pipeline.perception.tracker.velocity_filter=linear_weight"]) == 2
+    err = capsys.readouterr().err
+    assert "pipeline.perception.tracker.velocity_filter" in err
+    assert "derived from pipeline.perception.velocity_filter" in err
+    assert len(err.strip().splitlines()) == 1
