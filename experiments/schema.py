@@ -17,7 +17,10 @@ Non-finite numbers (``nan``, ``inf``) are rejected everywhere.  Errors are ``Sce
 whose one-line message names the file, the dotted key and what was expected (the CLI exits 2).
 ``to_table`` and ``dumps_toml`` write a tree back (every default filled in), ``apply_override``
 sets a dotted key in a parsed document (``--set`` and sweep grids), and ``reference_rows`` lists
-every key with its type, default, range and meaning (the README's configuration reference).
+every key with its type, default, range and meaning (the README's configuration reference), all
+from the fields' metadata: ``"doc"`` (the meaning, with its unit), and ``"used_when"``: a
+``(sibling field, values)`` pair for a field or table read only when a sibling selects it (e.g.
+the parameters of one detector), which ``inert_reason`` reports.
 """
 
 from __future__ import annotations
@@ -35,7 +38,8 @@ from typing import Any, Dict, List, Mapping, Optional, Tuple, Union
 
 __all__ = ["ScenarioError", "CustomTable", "parse_dataclass", "type_name", "shipped_files",
            "resolve_named_file", "read_toml", "to_table", "dumps_toml", "apply_override",
-           "parse_assignment", "reference_rows", "check_range", "DEFAULT_RANGE", "check_document",
+           "parse_assignment", "reference_rows", "field_doc", "inert_reason", "settable_fields",
+           "plain", "check_range", "DEFAULT_RANGE", "check_document",
            "read_text_bounded", "read_json", "MAX_FILE_BYTES", "MAX_DEPTH", "MAX_KEY_CHARS"]
 
 
@@ -487,55 +491,92 @@ def _inner_dataclass(tp: Any) -> Optional[type]:
     return None
 
 
-_FIELD_COMMENT = re.compile(r"^\s+(\w+)\s*:[^#]*#\s*(.+?)\s*$")
+def settable_fields(cls: type) -> List[dataclasses.Field]:
+    """The fields of ``cls`` a file sets (neither internal nor derived)."""
+    return _settable(cls)
 
 
-def _field_comments(cls: type) -> Dict[str, str]:
-    """``name: type = default  # meaning`` comments of a dataclass's source (meanings for fields
-    without ``metadata["doc"]``)."""
-    import inspect
-
-    try:
-        src = inspect.getsource(cls)
-    except (OSError, TypeError):
-        return {}
-    out: Dict[str, str] = {}
-    for line in src.splitlines():
-        m = _FIELD_COMMENT.match(line)
-        if m and not m.group(2).startswith(("noqa", "type:")):
-            out.setdefault(m.group(1), m.group(2))
-    # then the first sentence of the class docstring that names the field (``name``)
-    doc = " ".join((cls.__doc__ or "").split())
-    for sentence in re.split(r"(?<=[.;])\s+|\s+-\s+", doc):
-        for name in re.findall(r"``(\w+)``", sentence):
-            text = sentence if len(sentence) <= 160 else sentence[:157] + "..."
-            out.setdefault(name, text)
-    return out
+def plain(value: Any) -> Any:
+    """The TOML form of a configuration value (tables as dicts, tuples as lists)."""
+    return _plain(value)
 
 
-def reference_rows(cls: type, prefix: str = "") -> List[Dict[str, str]]:
-    """One row per settable leaf key of ``cls``: key, type, default, range, meaning."""
+def field_doc(f: dataclasses.Field, inherited: Tuple[str, ...] = ()) -> str:
+    """A field's meaning for the reference: its ``metadata["doc"]``, and when ``used_when``
+    (its own, or ``inherited`` from the tables above it) limits where it is read,
+    "(read only with ...)"."""
+    conds = (*inherited, *_condition_texts(f))
+    note = f" (read only with {' and '.join(conds)})" if conds else ""
+    return str(f.metadata.get("doc", "")) + note
+
+
+def _conditions(f: dataclasses.Field) -> List[Tuple[str, Tuple[Any, ...]]]:
+    """``metadata["used_when"]``: one ``(name, values)`` pair or a tuple of them (all must hold)."""
+    when = f.metadata.get("used_when")
+    if not when:
+        return []
+    return [when] if isinstance(when[0], str) else list(when)
+
+
+def _shown(value: Any) -> str:
+    """A selector value as the reference writes it: strings bare, others as TOML."""
+    return "none" if value is None else value if isinstance(value, str) else _scalar(value)
+
+
+def _condition_texts(f: dataclasses.Field) -> Tuple[str, ...]:
+    return tuple(f"{name} = {' or '.join(map(_shown, values))}" for name, values in _conditions(f))
+
+
+def inert_reason(f: dataclasses.Field, tables: List[Any]) -> Optional[str]:
+    """Why field ``f`` of ``tables[0]`` is not read in this configuration, or ``None``.
+
+    ``metadata["used_when"]``: ``(name, values)`` pairs; the field (or the whole sub-table) is
+    read only when the field ``name`` of the nearest enclosing table that has one (``tables``:
+    the table holding ``f``, then its parents) holds one of ``values``: e.g. the parameters of a
+    non-selected detector, controller, motion model or obstacle shape.
+    """
+    for name, values in _conditions(f):
+        owner = next((t for t in tables if any(g.name == name for g in dataclasses.fields(t))),
+                     None)
+        if owner is None:
+            raise ValueError(f"used_when of {f.name}: no enclosing table has a field {name!r}")
+        current = getattr(owner, name)
+        if current not in values:
+            return (f"{name} = {_shown(current)}: read only with {name} = "
+                    f"{' or '.join(map(_shown, values))}")
+    return None
+
+
+def reference_rows(cls: type, prefix: str = "",
+                   inherited: Tuple[str, ...] = ()) -> List[Dict[str, str]]:
+    """One row per settable leaf key of ``cls``: key, type, default, range, meaning.
+
+    Everything comes from the fields' metadata (``doc``, ``range``, ``choices``, ``pattern_doc``,
+    ``used_when``) and defaults; the default is written as TOML would write it.
+    """
     rows: List[Dict[str, str]] = []
     hints = typing.get_type_hints(cls)
-    comments = _field_comments(cls)
     for f in _settable(cls):
         key = f"{prefix}{f.name}"
         tp = hints[f.name]
         sub = _inner_dataclass(tp)
         if sub is not None:
             is_array = typing.get_origin(tp) in (tuple, Tuple)
-            rows.extend(reference_rows(sub, f"{key}[]." if is_array else f"{key}."))
+            # a table read only under a condition: each of its keys says so
+            rows.extend(reference_rows(sub, f"{key}[]." if is_array else f"{key}.",
+                                       (*inherited, *_condition_texts(f))))
             continue
         default = _doc_default(f)
-        rng = f.metadata.get("range") or (DEFAULT_RANGE if _is_numeric(tp) else "") or (
-            ", ".join(map(str, f.metadata["choices"])) if "choices" in f.metadata else "") or (
+        rng = f.metadata.get("range") or (
+            ", ".join(map(_shown, f.metadata["choices"])) if "choices" in f.metadata else "") or (
+            DEFAULT_RANGE if _is_numeric(tp) else "") or (
             f.metadata.get("pattern_doc", "") if "pattern" in f.metadata else "")
         if isinstance(tp, type) and issubclass(tp, CustomTable):
             shown = "{}"
         else:
-            shown = "—" if default is None else _scalar(_plain(default))
+            shown = "none" if default is None else _scalar(_plain(default))
         rows.append({"key": key, "type": type_name(tp), "default": shown, "range": rng,
-                     "meaning": f.metadata.get("doc", comments.get(f.name, ""))})
+                     "meaning": field_doc(f, inherited)})
     return rows
 
 
