@@ -247,7 +247,7 @@ def _check_start(sc: ScenarioConfig, source: str) -> None:
     for label, p in people:
         if p.collides:  # a contact-free body overlaps nothing
             bodies.append((label, ObstacleSpec(shape="circle", center=p.start,
-                                               radius_m=p.radius_m, name=p.name)))
+                                               radius_m=p.radius_m)))
     for label, ob in bodies:
         depth = capsule_overlap(segment, radius, ob)
         if depth > 0.0:
