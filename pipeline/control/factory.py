@@ -4,12 +4,7 @@ from __future__ import annotations
 
 from typing import Protocol, runtime_checkable
 
-from pipeline.control.bounded_mpc import BoundedMpcController
 from pipeline.control.config import ControlConfig
-from pipeline.control.flatness import FlatnessController
-from pipeline.control.go_to_goal import GoToGoalController
-from pipeline.control.nmpc import NmpcPositionController, NmpcVelocityController
-from pipeline.control.stabilized_feedback import StabilizedFeedbackController
 from pipeline.types import Command, PlannerOutput, RobotState
 
 __all__ = ["Controller", "make_controller"]
@@ -25,18 +20,34 @@ class Controller(Protocol):
 
 
 def make_controller(config: ControlConfig = ControlConfig()) -> Controller:
-    """Build the controller named by ``config.controller`` (solvers are built here, once)."""
+    """Build the controller named by ``config.controller`` (solvers are built here, once).
+
+    Each controller's module is imported here, not at the top: CasADi (the NMPCs) and
+    osqp/scipy.sparse (``bounded_mpc``) take seconds to import, and loading a configuration must not.
+    """
     kind = config.controller
     if kind == "nmpc_velocity":
+        from pipeline.control.nmpc import NmpcVelocityController
+
         return NmpcVelocityController(config)
     if kind == "nmpc_position":
+        from pipeline.control.nmpc import NmpcPositionController
+
         return NmpcPositionController(config)
     if kind == "bounded_mpc":
+        from pipeline.control.bounded_mpc import BoundedMpcController
+
         return BoundedMpcController(config)
     if kind == "stabilized_feedback":
+        from pipeline.control.stabilized_feedback import StabilizedFeedbackController
+
         return StabilizedFeedbackController(config)
     if kind == "flatness":
+        from pipeline.control.flatness import FlatnessController
+
         return FlatnessController(config)
     if kind == "go_to_goal":
+        from pipeline.control.go_to_goal import GoToGoalController
+
         return GoToGoalController(config)
     raise ValueError(f"unknown controller {kind!r}")

@@ -5,7 +5,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from sklearn.cluster import DBSCAN
 
 from pipeline.perception.common import Detections
 from pipeline.perception.segmentation import SegmentationConfig, fit_circles
@@ -25,6 +24,8 @@ class DBSCANConfig:
 
 def dbscan_labels(points: np.ndarray, cfg: DBSCANConfig = DBSCANConfig()) -> np.ndarray:
     """DBSCAN label per point (-1 = noise)."""
+    from sklearn.cluster import DBSCAN  # sklearn costs seconds to import; only when clustering
+
     pts = np.asarray(points, float).reshape(-1, 2)
     if pts.shape[0] == 0:
         return np.zeros(0, np.int64)

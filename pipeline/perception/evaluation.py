@@ -5,7 +5,6 @@ from __future__ import annotations
 from typing import Dict, Optional
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 from pipeline.types import Obstacles, Target
 
@@ -99,6 +98,8 @@ class DetectionEvaluator:
         if tc.shape[0] and gt.shape[0]:
             d = np.hypot(tc[:, None, 0] - gt[None, :, 0], tc[:, None, 1] - gt[None, :, 1])
             cost = np.where(d <= self.match_radius_m, d, 1e6)
+            from scipy.optimize import linear_sum_assignment  # a second to import; not at load
+
             rows, cols = linear_sum_assignment(cost)
             ok = cost[rows, cols] < 1e6
             rows, cols = rows[ok], cols[ok]

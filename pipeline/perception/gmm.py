@@ -4,11 +4,9 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass, field
-from typing import Any, Optional
+from typing import TYPE_CHECKING, Any, Optional
 
 import numpy as np
-from sklearn.exceptions import ConvergenceWarning
-from sklearn.mixture import GaussianMixture
 
 from pipeline.perception.common import SQRT3, Detections, cov_to_ellipse
 from pipeline.perception.lof import LOFConfig, lof_inlier_mask
@@ -23,6 +21,9 @@ __all__ = [
     "mirror_points",
     "detect_gmm_approach",
 ]
+
+if TYPE_CHECKING:
+    from sklearn.mixture import GaussianMixture
 
 
 @dataclass(frozen=True)
@@ -87,6 +88,8 @@ def fuse_components(means: np.ndarray, covs: np.ndarray, d_fuse_m: float = 0.7, 
 
 
 def _fit(gm: GaussianMixture, pts: np.ndarray) -> GaussianMixture:
+    from sklearn.exceptions import ConvergenceWarning
+
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
         warnings.simplefilter("ignore", RuntimeWarning)
@@ -124,6 +127,8 @@ def detect_gmm(
     if m < 2:
         return Detections.empty(), None
     k = min(cfg.n_components, max(m // 2, 1))
+    from sklearn.mixture import GaussianMixture  # sklearn costs seconds to import
+
     if model is None or model.n_components != k or not cfg.warm_start:
         model = GaussianMixture(
             n_components=k,
@@ -213,6 +218,8 @@ def detect_gmm_approach(
     cen = cen[np.isfinite(cen).all(axis=1)]
     if pts.shape[0] == 0 or cen.shape[0] == 0:
         return Detections.empty()
+    from sklearn.mixture import GaussianMixture  # sklearn costs seconds to import
+
     d = np.hypot(pts[:, None, 0] - cen[None, :, 0], pts[:, None, 1] - cen[None, :, 1])
     lab = np.argmin(d, axis=1)
     near = d[np.arange(len(pts)), lab] <= cfg.max_assign_m

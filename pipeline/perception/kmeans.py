@@ -7,8 +7,6 @@ from dataclasses import dataclass, field
 from typing import Optional, Tuple
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
-from sklearn.cluster import KMeans
 
 from pipeline.perception.common import SQRT3, Detections, cov_to_ellipse
 
@@ -91,6 +89,8 @@ def change_labels(
     # inf/NaN costs: a real centroid prefers a real old one (1e3), padding goes with padding (0).
     cost = np.where(np.isfinite(d), d, 1e3)
     cost[np.ix_(~fin_new, ~fin_old)] = 0.0
+    from scipy.optimize import linear_sum_assignment  # scipy.optimize costs a second to import
+
     rows, cols = linear_sum_assignment(cost)
     slot = np.empty(n, np.int64)
     slot[rows] = cols
@@ -145,6 +145,8 @@ def detect_kmeans(points: np.ndarray, cfg: KMeansConfig = KMeansConfig(), seed: 
     if m == 0:
         return Detections.empty(), np.zeros((0, 2)), np.zeros(0, np.int64)
     k = min(cfg.n_clusters, m)
+    from sklearn.cluster import KMeans  # sklearn costs seconds to import; only when clustering
+
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # duplicate points → fewer distinct clusters
         if init is not None and len(init) == k:

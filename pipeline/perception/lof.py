@@ -6,7 +6,6 @@ import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
-from sklearn.neighbors import LocalOutlierFactor
 
 __all__ = ["LOFConfig", "lof_inlier_mask", "remove_outliers"]
 
@@ -29,6 +28,8 @@ def lof_inlier_mask(points: np.ndarray, cfg: LOFConfig = LOFConfig()) -> np.ndar
     m = pts.shape[0]
     if m < 3:
         return np.ones(m, bool)
+    from sklearn.neighbors import LocalOutlierFactor  # sklearn costs seconds to import
+
     lof = LocalOutlierFactor(
         n_neighbors=min(cfg.n_neighbors, m - 1),
         contamination=cfg.contamination,

@@ -7,7 +7,6 @@ from dataclasses import dataclass, field
 from typing import Optional
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 from pipeline.perception.common import Detections
 from pipeline.perception.velocity import (
@@ -101,6 +100,8 @@ def associate(pred: np.ndarray, det: np.ndarray, gate: np.ndarray):
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
     d = np.hypot(pred[:, None, 0] - det[None, :, 0], pred[:, None, 1] - det[None, :, 1])
     cost = np.where(d <= gate[:, None], d, _BIG)
+    from scipy.optimize import linear_sum_assignment  # a second to import; not at load
+
     rows, cols = linear_sum_assignment(cost)
     ok = cost[rows, cols] < _BIG
     return rows[ok].astype(np.int64), cols[ok].astype(np.int64)

@@ -27,8 +27,6 @@ from __future__ import annotations
 from typing import Tuple
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 __all__ = [
     "ellipse_matrices",
@@ -140,6 +138,9 @@ def _components(n: int, ei: np.ndarray, ej: np.ndarray) -> np.ndarray:
     ``scipy.sparse.csgraph.connected_components``.
     """
     if n > _CLOSURE_MAX_N:
+        from scipy.sparse import coo_matrix  # scipy.sparse costs a second to import
+        from scipy.sparse.csgraph import connected_components
+
         graph = coo_matrix((np.ones(ei.size), (ei, ej)), shape=(n, n))
         _, labels = connected_components(graph, directed=False)
         return labels.astype(np.int64)
