@@ -61,9 +61,9 @@ def _load(args: argparse.Namespace):
 
 
 def cmd_run(args: argparse.Namespace, demo: bool = False) -> int:
+    scenario = _load(args)  # before the runner's imports (MuJoCo, Pillow): bad input answers at once
     from experiments.runner import run_episode
 
-    scenario = _load(args)
     seed = scenario.seed
     out = Path(args.out) / scenario.name / str(seed) if args.out else None
     res = run_episode(scenario, seed=seed, out_dir=out, video=args.video, rerun=args.rerun,

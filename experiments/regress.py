@@ -48,7 +48,6 @@ from pathlib import Path
 from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
-from scipy import stats
 
 from experiments.schema import ScenarioError, read_toml, resolve_named_file, shipped_files
 
@@ -288,6 +287,8 @@ def compare(gate: Gate, case: str, base: Mapping[int, Optional[float]],
     delta = gate.margin(float(b.mean()))
     mean = float(d.mean())
     if len(d) > 1 and float(d.std(ddof=1)) > 0:
+        from scipy import stats  # seconds to import: not before a bad suite is reported
+
         se = float(d.std(ddof=1)) / math.sqrt(len(d))
         t = mean / se
         p_worse = float(stats.t.sf(t, len(d) - 1))
