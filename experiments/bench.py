@@ -33,6 +33,8 @@ Thesis-equivalent baselines (the ``baseline`` column):
 The closed loop against the simulator's own floor (``closed_loop.floor_ratio.20peds``, the crowd
 models, the people detector and the perception scorer beside the physics sub-steps) and the
 learning environment's throughput (``env.steps_per_s.*``): :mod:`experiments.bench_loop`.
+How fast a command answers (``cli.startup.ratio``, CPU time of ``qolo config`` over that of
+``import numpy, mujoco``): :mod:`experiments.bench_startup`.
 
 Machine noise: the figures are wall-clock on whatever the machine is doing; the environment
 block records the load average before and after the run.
@@ -68,6 +70,7 @@ from experiments.bench_stages import (
     profile_closed_loop,
     profile_full_step,
 )
+from experiments.bench_startup import bench_cli_startup
 from experiments.bench_timing import BenchConfig, blas_threads, environment, measure
 from experiments.io import dumps_json
 from pipeline.planning.baseline import ThesisPlanner
@@ -115,7 +118,7 @@ REQUIRED_RESULTS = (
 )
 REQUIRED_RATES = ("closed_loop.realtime_factor.20peds", "render.fps.640x480",
                   "closed_loop.floor_ratio.20peds", "closed_loop.floor_ratio.20peds.simple",
-                  "env.steps_per_s.ground_truth", "env.steps_per_s.full")
+                  "env.steps_per_s.ground_truth", "env.steps_per_s.full", "cli.startup.ratio")
 
 
 # -------------------------------------------------------------------------------------- the run
@@ -128,6 +131,7 @@ def run_bench(cfg: BenchConfig = BenchConfig()) -> Dict[str, Any]:
     results: Dict[str, Any] = {}
     rates: Dict[str, Any] = {}
     skipped: Dict[str, str] = {}
+    bench_cli_startup(cfg, rates)  # fresh interpreters: outside the pinned thread pools
     with blas_threads(cfg.single_thread) as lim:
         if lim is not None:
             from threadpoolctl import threadpool_info

@@ -31,6 +31,8 @@ GOALS = {
     "evaluation.perception_scorer.20peds.vs_physics": (
         ("results", "evaluation.perception_scorer.20peds", "vs_physics"), "<=", 1.0),
     "render.realtime_factor.composite": (("rates", "render.realtime_factor.composite"), ">=", 3.0),
+    # CPU time of a fresh `qolo config` / `import numpy, mujoco` (experiments.bench_startup)
+    "cli.startup.ratio": (("rates", "cli.startup.ratio"), "<=", 2.0),
 }
 _CPU = {"median_ms": "cpu_median_ms", "p99_ms": "cpu_p99_ms", "vs_physics": "vs_physics_cpu"}
 

@@ -29,6 +29,7 @@ class BenchConfig:
     ``min_repeats`` ran); ``warmup``: untimed calls first.  ``capture_s``: seconds of the crowd
     scenario recorded as inputs.  ``control_steps``: closed-loop steps per controller (the first
     ``warmup`` are not counted).  ``closed_loop_s``: simulated seconds of the real-time-factor run.
+    ``startup_repeats``: fresh interpreters per side of ``cli.startup.ratio``.
     """
 
     quick: bool = False
@@ -55,6 +56,7 @@ class BenchConfig:
     render_frames: int = 60
     composite_s: float = 30.0
     single_thread: bool = True
+    startup_repeats: int = 7
 
     @classmethod
     def full(cls) -> "BenchConfig":
@@ -67,7 +69,7 @@ class BenchConfig:
             beams=(360,), perception_methods=("segments", "kmeans", "gmm", "gmm_lof"),
             detector_only=False, modulation_counts=(1, 20), overlap_counts=(10,), horizons=(20,),
             control_steps=80, closed_loop_s=4.0, closed_loop_thesis=False, render_frames=12, composite_s=3.0,
-            step_gmm_lof_variant=False,
+            step_gmm_lof_variant=False, startup_repeats=3,
         )
 
 
