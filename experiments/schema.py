@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import functools
 import json
 import math
 import re
@@ -230,6 +231,13 @@ def _keyed_message(cls: type, prefix: str, msg: str) -> str:
     return f"{prefix.rstrip('.') or cls.__name__}: {msg}"
 
 
+@functools.cache
+def _type_hints(cls: type) -> Mapping[str, Any]:
+    """``typing.get_type_hints(cls)``, once per class: evaluating the string annotations was half
+    the time of loading a scenario (``qolo scenarios`` loads every shipped one)."""
+    return types.MappingProxyType(typing.get_type_hints(cls))
+
+
 def _settable(cls: type) -> List[dataclasses.Field]:
     return [f for f in dataclasses.fields(cls)
             if f.init and not f.metadata.get("internal") and not f.metadata.get("derived")]
@@ -243,7 +251,7 @@ def parse_dataclass(cls: type, table: Mapping[str, Any], where: str, source: str
     """
     if not isinstance(table, Mapping):
         raise ScenarioError(f"{source}: {where}: expected a table, got {table!r}")
-    hints = typing.get_type_hints(cls)
+    hints = _type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls)}
     names = [f.name for f in _settable(cls)]
     prefix = f"{where}." if where else ""
@@ -457,7 +465,7 @@ def _field_comments(cls: type) -> Dict[str, str]:
 def reference_rows(cls: type, prefix: str = "") -> List[Dict[str, str]]:
     """One row per settable leaf key of ``cls``: key, type, default, range, meaning."""
     rows: List[Dict[str, str]] = []
-    hints = typing.get_type_hints(cls)
+    hints = _type_hints(cls)
     comments = _field_comments(cls)
     for f in _settable(cls):
         key = f"{prefix}{f.name}"
