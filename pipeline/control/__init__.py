@@ -21,6 +21,10 @@ command; failures, NaN, exceptions and overruns give the shifted previous plan (
 bounded brake (BRAKE) with ``Command.message`` saying why.
 """
 
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
 from pipeline.control.config import (
     GAIN_SETS,
     BoundedMpcConfig,
@@ -32,8 +36,18 @@ from pipeline.control.config import (
     StabilizedFeedbackConfig,
     VelocityGains,
 )
-from pipeline.control.factory import Controller, make_controller
-from pipeline.control.stabilized_feedback import grid_search
+
+if TYPE_CHECKING:
+    from pipeline.control.factory import Controller, make_controller
+    from pipeline.control.stabilized_feedback import grid_search
+
+#: Names resolved on first use (PEP 562): a configuration needs only the configs above; the
+#: controllers' modules are imported by whoever builds or searches one.
+_LAZY = {
+    "Controller": "pipeline.control.factory",
+    "make_controller": "pipeline.control.factory",
+    "grid_search": "pipeline.control.stabilized_feedback",
+}
 
 __all__ = [
     "ControlConfig",
@@ -49,3 +63,15 @@ __all__ = [
     "make_controller",
     "grid_search",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _LAZY:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    import importlib
+
+    return getattr(importlib.import_module(_LAZY[name]), name)
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))
