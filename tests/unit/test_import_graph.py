@@ -43,16 +43,22 @@ def _heavy_imported(code: str) -> list:
 
 
 def _cli(*argv: str) -> str:
-    """Code running ``qolo ARGV`` in-process (stdout discarded), asserting its exit code."""
+    """Code running ``qolo ARGV`` in-process: ``rc`` its exit code, ``err`` its stderr."""
     return f"""
         import contextlib, io
         from experiments.cli import main
-        with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        _err = io.StringIO()
+        with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(_err):
             try:
                 rc = main({list(argv)!r})
             except SystemExit as exc:  # argparse's --help
                 rc = exc.code
+        err = _err.getvalue()
         """
+
+
+#: After ``_cli``: the command rejected its input with qolo's one-line error (not argparse's).
+_BAD_INPUT = 'assert rc == 2 and err.startswith("qolo: error: "), (rc, err)\n'
 
 
 def test_loading_validating_and_rejecting_a_scenario_imports_no_heavy_library():
@@ -91,14 +97,16 @@ def test_qolo_scenarios_loads_every_shipped_scenario_without_heavy_libraries():
 
 def test_qolo_config_and_its_errors_import_no_heavy_library():
     code = (_cli("config", "demo_crowd_follow") + "assert rc == 0\n"
-            + _cli("config", "demo_crowd_follow", "--set", "robot.v_max_mps=abc") + "assert rc == 2\n")
+            + _cli("config", "demo_crowd_follow", "--set", "robot.v_max_mps=abc") + _BAD_INPUT)
     assert _heavy_imported(code) == []
 
 
-def test_bad_input_to_run_and_regress_is_reported_before_heavy_imports():
-    code = (_cli("run", "no_such_scenario") + "assert rc == 2\n"
-            + _cli("run", "demo_crowd_follow", "--set", "robot.no_such_key=1") + "assert rc == 2\n"
-            + _cli("regress", "no_such_suite") + "assert rc == 2\n")
+def test_bad_input_to_run_view_sweep_and_regress_is_reported_before_heavy_imports():
+    code = (_cli("run", "no_such_scenario") + _BAD_INPUT
+            + _cli("run", "demo_crowd_follow", "--set", "robot.no_such_key=1") + _BAD_INPUT
+            + _cli("view", "demo_crowd_follow", "--seed", "-1") + _BAD_INPUT
+            + _cli("sweep", "no_such_sweep") + _BAD_INPUT
+            + _cli("regress", "no_such_suite") + _BAD_INPUT)
     assert _heavy_imported(code) == []
 
 
