@@ -35,8 +35,8 @@ def _load(tmp_path, text: str):
      ("inside obstacles[0] (ellipse",)),
     ("[[obstacles]]\nshape = 'box'\ncenter = [0.0, 0.0]\nhalf_extents = [20.0, 20.0]",  # all of it
      ("inside obstacles[0] (box",)),
-    ("[[pedestrians]]\nstart = [3.0, 3.0]\n[[pedestrians]]\nname = 'ann'\nstart = [0.2, 0.1]",
-     ("inside pedestrians[1] 'ann' (a person",)),
+    ("[[pedestrians]]\nstart = [3.0, 3.0]\n[[pedestrians]]\nstart = [0.2, 0.1]",
+     ("inside pedestrians[1] (a person",)),
     ("[target]\nstart = [0.5, 0.0]", ("inside target (a person",)),
     ("[crowd]\nlayout = 'corridor'\ncenter = [0.0, 2.8]\ncount = 1", ("crowd corridor wall 0",)),
 ])
