@@ -11,11 +11,36 @@ pedestrian's own motion (the counterfactual metrics rely on it).
 
 from __future__ import annotations
 
+import os
 from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
-__all__ = ["GoalSeekingCrowd"]
+__all__ = ["GoalSeekingCrowd", "KERNEL_CHOICES", "use_compiled_kernels"]
+
+#: Values of the ``QOLO_KERNELS`` environment variable: the compiled kernels or the numpy reference.
+KERNEL_CHOICES = ("numba", "numpy")
+
+
+def use_compiled_kernels() -> bool:
+    """Whether ``QOLO_KERNELS`` (read now) selects :mod:`sim.crowd.kernels` over numpy.
+
+    Unset or empty: the compiled kernels when numba imports, else the numpy path.  ``numba``
+    requires them; ``numpy`` is the reference path.  Imported here, on first use, so that code
+    that never builds a crowd does not pay numba's import.
+    """
+    choice = os.environ.get("QOLO_KERNELS", "").strip().lower()
+    if choice not in ("",) + KERNEL_CHOICES:
+        raise ValueError(f"QOLO_KERNELS: {choice!r}; expected one of {KERNEL_CHOICES}")
+    if choice == "numpy":
+        return False
+    try:
+        import sim.crowd.kernels  # noqa: F401
+    except ImportError as exc:
+        if choice == "numba":
+            raise ImportError(f"QOLO_KERNELS=numba but numba does not import: {exc}") from exc
+        return False
+    return True
 
 
 class GoalSeekingCrowd:
@@ -53,6 +78,8 @@ class GoalSeekingCrowd:
             goal_region = (*pts.min(axis=0), *pts.max(axis=0))
         self.goal_region = tuple(float(v) for v in goal_region)
         self._rng = rng if rng is not None else np.random.default_rng(0)
+        # Chosen once per model (QOLO_KERNELS at construction); False runs the numpy reference.
+        self.compiled = use_compiled_kernels()
         self.reset(self._rng)
 
     # -- MotionModel -----------------------------------------------------------------------

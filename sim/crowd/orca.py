@@ -83,24 +83,27 @@ class OrcaMotion(GoalSeekingCrowd):
         # A stream of its own (fixed count per update), independent of the caller's other draws.
         self._perturb_rng = rng.spawn(1)[0]
 
-    def _neighbours(self, ctx: CrowdContext):
-        n = self._pos.shape[0]
+    def _candidates(self, ctx: CrowdContext):
+        """Dynamic neighbour candidates, the same for every agent (K,): the agents themselves
+        (the first n), other models' pedestrians, the robot's discs (if visible).
+
+        Returns positions (K, 2), velocities (K, 2), radii (K,) and responsibilities (K,).
+        """
         p_all = np.asarray(ctx.positions, dtype=float)
         own = np.zeros(p_all.shape[0], dtype=bool)
         own[self.indices[self.indices < own.shape[0]]] = True
         others = (~own) & np.all(np.isfinite(p_all), axis=1)
-        cand_pos = [np.broadcast_to(self._pos, (n, n, 2))]
-        cand_vel = [np.broadcast_to(self._vel, (n, n, 2))]
-        cand_rad = [np.broadcast_to(self.radii + self.config.safety_margin_m, (n, n))]
-        cand_resp = [np.full((n, n), 0.5)]
+        n = self._pos.shape[0]
+        cand_pos = [self._pos]
+        cand_vel = [self._vel]
+        cand_rad = [self.radii + self.config.safety_margin_m]
+        cand_resp = [np.full(n, 0.5)]
         o_pos = p_all[others]
         if o_pos.shape[0]:
-            o_vel = np.nan_to_num(np.asarray(ctx.velocities, dtype=float)[others])
-            k = o_pos.shape[0]
-            cand_pos.append(np.broadcast_to(o_pos, (n, k, 2)))
-            cand_vel.append(np.broadcast_to(o_vel, (n, k, 2)))
-            cand_rad.append(np.broadcast_to(np.asarray(ctx.radii, float)[others], (n, k)))
-            cand_resp.append(np.ones((n, k)))
+            cand_pos.append(o_pos)
+            cand_vel.append(np.nan_to_num(np.asarray(ctx.velocities, dtype=float)[others]))
+            cand_rad.append(np.asarray(ctx.radii, float)[others])
+            cand_resp.append(np.ones(o_pos.shape[0]))
         if ctx.robot_visible:
             seg = np.asarray(ctx.robot_segment, dtype=float).reshape(2, 2)
             if np.all(np.isfinite(seg)):
@@ -108,17 +111,29 @@ class OrcaMotion(GoalSeekingCrowd):
                 f = np.linspace(0.0, 1.0, m) if m > 1 else np.array([0.5])
                 discs = seg[0] + f[:, None] * (seg[1] - seg[0])
                 rv = np.nan_to_num(np.asarray(ctx.robot_velocity, float).reshape(-1)[:2])
-                cand_pos.append(np.broadcast_to(discs, (n, m, 2)))
-                cand_vel.append(np.broadcast_to(rv, (n, m, 2)))
-                cand_rad.append(np.full((n, m), float(ctx.robot_radius_m)))
-                cand_resp.append(np.ones((n, m)))
-        a_pos = np.concatenate(cand_pos, axis=1).copy()
+                cand_pos.append(discs)
+                cand_vel.append(np.broadcast_to(rv, (m, 2)))
+                cand_rad.append(np.full(m, float(ctx.robot_radius_m)))
+                cand_resp.append(np.ones(m))
+        return (
+            np.concatenate(cand_pos),
+            np.concatenate(cand_vel),
+            np.concatenate(cand_rad),
+            np.concatenate(cand_resp),
+        )
+
+    def _neighbours(self, ctx: CrowdContext):
+        """:func:`orca_velocities`' per-agent neighbour arrays (the candidates, broadcast)."""
+        n = self._pos.shape[0]
+        c_pos, c_vel, c_rad, c_resp = self._candidates(ctx)
+        k = c_pos.shape[0]
+        a_pos = np.broadcast_to(c_pos, (n, k, 2)).copy()
         a_pos[np.arange(n), np.arange(n)] = np.nan  # not one's own neighbour
         agents = (
             a_pos,
-            np.concatenate(cand_vel, axis=1),
-            np.concatenate(cand_rad, axis=1),
-            np.concatenate(cand_resp, axis=1),
+            np.broadcast_to(c_vel, (n, k, 2)),
+            np.broadcast_to(c_rad, (n, k)),
+            np.broadcast_to(c_resp, (n, k)),
         )
         s_pos = [np.zeros((n, 0, 2))]
         s_rad = [np.zeros((n, 0))]
@@ -136,6 +151,37 @@ class OrcaMotion(GoalSeekingCrowd):
         statics = (np.concatenate(s_pos, axis=1), np.concatenate(s_rad, axis=1))
         return agents, statics
 
+    def _compiled_velocities(
+        self, ctx: CrowdContext, pref: np.ndarray, vmax: np.ndarray, dt_s: float
+    ) -> np.ndarray:
+        """:func:`orca_velocities` on :meth:`_neighbours`, in :mod:`sim.crowd.kernels`."""
+        from sim.crowd.kernels import orca_step_velocities
+
+        cfg = self.config
+        c_pos, c_vel, c_rad, c_resp = self._candidates(ctx)
+        c = np.ascontiguousarray
+        return orca_step_velocities(
+            c(self._pos),
+            c(self._vel),
+            c(self.radii, dtype=float),
+            c(pref),
+            c(vmax, dtype=float),
+            c(c_pos),
+            c(np.nan_to_num(c_vel)),
+            c(c_rad),
+            c(c_resp),
+            self._pos.shape[0],
+            c(np.asarray(ctx.circles, dtype=float).reshape(-1, 3)),
+            c(np.asarray(ctx.walls, dtype=float).reshape(-1, 2, 2)),
+            float(cfg.safety_margin_m),
+            float(cfg.neighbor_dist_m),
+            int(cfg.max_neighbors),
+            1.0 / cfg.time_horizon_s,
+            1.0 / cfg.time_horizon_obst_s,
+            float(cfg.time_horizon_obst_s),
+            1.0 / dt_s,
+        )
+
     def step(self, ctx: CrowdContext) -> Tuple[np.ndarray, np.ndarray]:
         n = self._pos.shape[0]
         if n == 0:
@@ -152,19 +198,22 @@ class OrcaMotion(GoalSeekingCrowd):
                 ang = self._perturb_rng.uniform(0.0, 2.0 * np.pi, n)
                 mag = self._perturb_rng.uniform(0.0, cfg.pref_velocity_perturbation_mps, n)
                 pref = pref + mag[:, None] * np.column_stack([np.cos(ang), np.sin(ang)])
-            agents, statics = self._neighbours(ctx)
             vmax = cfg.max_speed_factor * self._v0
-            self._vel = orca_velocities(
-                self._pos,
-                self._vel,
-                self.radii,
-                pref,
-                vmax,
-                agents,
-                statics,
-                cfg,
-                max(period, ctx.dt_s),
-            )
+            if self.compiled:
+                self._vel = self._compiled_velocities(ctx, pref, vmax, max(period, ctx.dt_s))
+            else:
+                agents, statics = self._neighbours(ctx)
+                self._vel = orca_velocities(
+                    self._pos,
+                    self._vel,
+                    self.radii,
+                    pref,
+                    vmax,
+                    agents,
+                    statics,
+                    cfg,
+                    max(period, ctx.dt_s),
+                )
             self._since_update = 0.0
         self._pos = self._pos + self._vel * ctx.dt_s
         self._since_update += ctx.dt_s

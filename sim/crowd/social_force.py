@@ -132,6 +132,10 @@ class SocialForceMotion(GoalSeekingCrowd):
         h = dt / k
         env = self._environment(ctx)
         vmax = cfg.max_speed_factor * np.maximum(self._v0, 1e-3)
+        if self.compiled:
+            self._pos, self._vel = self._compiled_substeps(env, k, h, vmax)
+            self._handle_goals()
+            return self._pos.copy(), self._vel.copy()
         for _ in range(k):
             acc = self._acceleration(self._pos, self._vel, env, h)
             v = self._vel + h * acc
@@ -171,6 +175,57 @@ class SocialForceMotion(GoalSeekingCrowd):
                 rv = np.asarray(ctx.robot_velocity, dtype=float).reshape(-1)[:2]
                 env["robot"] = (seg, float(ctx.robot_radius_m), finite_or_zero(rv))
         return env
+
+    def _compiled_substeps(
+        self, env: dict, k: int, h: float, vmax: np.ndarray
+    ) -> Tuple[np.ndarray, np.ndarray]:
+        """The ``k`` sub-steps of :meth:`step` in :func:`sim.crowd.kernels.social_force_substeps`."""
+        from sim.crowd.kernels import social_force_substeps
+
+        cfg = self.config
+        robot = env["robot"]
+        seg, rr, rv = robot if robot is not None else (np.zeros((2, 2)), 0.0, np.zeros(2))
+        prm = (
+            float(cfg.relaxation_time_s),
+            float(cfg.ped_strength_mps2),
+            float(cfg.ped_range_m),
+            float(cfg.robot_strength_mps2),
+            float(cfg.robot_range_m),
+            float(cfg.wall_strength_mps2),
+            float(cfg.wall_range_m),
+            float(cfg.body_stiffness_ps2),
+            float(cfg.friction_coeff_pmps),
+            math.cos(cfg.fov_half_angle_rad),
+            float(cfg.behind_weight),
+            float(cfg.evasion_gain),
+            float(cfg.right_bias),
+            float(cfg.interaction_cutoff_m),
+        )
+        c = np.ascontiguousarray
+        return social_force_substeps(
+            c(self._pos),
+            c(self._vel),
+            c(self._goal),
+            c(self._v0),
+            c(self._arrived),
+            c(self.radii),
+            c(env["o_pos"]),
+            c(env["o_vel"]),
+            c(env["o_rad"]),
+            c(env["walls"]),
+            c(env["circles"]),
+            robot is not None,
+            c(seg, dtype=float),
+            float(rr),
+            c(rv, dtype=float),
+            prm,
+            cfg.on_goal == "stop",
+            bool(cfg.resolve_overlaps),
+            int(cfg.overlap_passes),
+            k,
+            float(h),
+            c(vmax, dtype=float),
+        )
 
     def _heading(
         self, pos: np.ndarray, vel: np.ndarray
