@@ -1,4 +1,4 @@
-"""ORCA pedestrians: collision-free circle crossing, robot awareness, LP fallback."""
+"""ORCA pedestrians (numpy path and compiled kernels): collision-free circle crossing, robot awareness, LP fallback."""
 
 from __future__ import annotations
 
@@ -10,6 +10,13 @@ from sim.crowd.geometry import capsule_surface_distance
 from sim.crowd.orca import OrcaConfig, OrcaMotion
 from sim.crowd.spawn import CrowdSpec, spawn_crowd
 from sim.pedestrians import CrowdContext
+
+
+@pytest.fixture(autouse=True, params=["numpy", "numba"])
+def kernels(request, monkeypatch):
+    """Every test here runs on both paths: the numpy reference and the compiled kernels."""
+    monkeypatch.setenv("QOLO_KERNELS", request.param)
+    return request.param
 
 DT = 0.01
 FAR_ROBOT = np.array([[100.05, 100.0], [99.5, 100.0]])

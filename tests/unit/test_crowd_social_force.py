@@ -1,4 +1,4 @@
-"""Social-force pedestrians: goals, no overlap, robot awareness, obstacles."""
+"""Social-force pedestrians (numpy path and compiled kernels): goals, no overlap, robot awareness, obstacles."""
 
 from __future__ import annotations
 
@@ -9,6 +9,13 @@ from sim.crowd.geometry import capsule_surface_distance
 from sim.crowd.social_force import SocialForceConfig, SocialForceMotion
 from sim.crowd.spawn import CrowdSpec, spawn_crowd
 from sim.pedestrians import CrowdContext
+
+
+@pytest.fixture(autouse=True, params=["numpy", "numba"])
+def kernels(request, monkeypatch):
+    """Every test here runs on both paths: the numpy reference and the compiled kernels."""
+    monkeypatch.setenv("QOLO_KERNELS", request.param)
+    return request.param
 
 DT = 0.01
 

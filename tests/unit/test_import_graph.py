@@ -1,6 +1,7 @@
 """Commands that only read a configuration answer at once: loading, validating and rejecting a
 scenario, ``qolo --help`` and ``qolo scenarios`` import none of the libraries that take seconds to
-import (scikit-learn, CasADi, osqp, SciPy, rerun, matplotlib, mediapy, dm_control, gymnasium).
+import (scikit-learn, CasADi, osqp, SciPy, rerun, matplotlib, mediapy, dm_control, gymnasium,
+numba).
 
 Each case runs in a fresh interpreter (this process has imported everything already) and reports
 which of those top-level packages ended up in ``sys.modules``.
@@ -21,7 +22,7 @@ ROOT = Path(__file__).resolve().parents[2]
 #: Seconds of CPU each to import (scikit-learn alone ~6 s on a loaded machine); SciPy and osqp
 #: are here because ``scipy.optimize`` / ``scipy.sparse`` alone cost more than numpy + MuJoCo.
 HEAVY = ("sklearn", "casadi", "osqp", "scipy", "rerun", "matplotlib", "mediapy", "dm_control",
-         "gymnasium")
+         "gymnasium", "numba")
 
 _REPORT = textwrap.dedent(
     """
