@@ -1,4 +1,5 @@
-"""ORCA pedestrians (numpy path and compiled kernels): collision-free circle crossing, robot awareness, LP fallback."""
+"""ORCA pedestrians, on the numpy path and the compiled kernels: collision-free circle crossing,
+robot awareness, LP fallback."""
 
 from __future__ import annotations
 

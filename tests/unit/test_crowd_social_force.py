@@ -1,4 +1,5 @@
-"""Social-force pedestrians (numpy path and compiled kernels): goals, no overlap, robot awareness, obstacles."""
+"""Social-force pedestrians, on the numpy path and the compiled kernels: goals, no overlap,
+robot awareness, obstacles."""
 
 from __future__ import annotations
 
