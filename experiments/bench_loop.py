@@ -20,6 +20,11 @@ Per control period of a 20-person world (``BenchConfig.crowd_people``):
   detector's 10 Hz, ORCA's velocity update every ``update_period_s``) is averaged over that
   cycle first: its median would otherwise be the cheap in-between period's.
 
+``crowd.kernels.first_call_s`` (rates): what a fresh process pays before the first compiled crowd
+step (:mod:`sim.crowd.kernels`' ``warm_up``: loading the kernels from numba's disk cache), with
+``crowd.kernels.import_s`` (importing the kernels, numba included) beside it; ``.compile_s``
+(full bench only, or when the cache was empty): the same into an empty cache, i.e. compiling.
+
 ``env.steps_per_s.ground_truth`` / ``.full``: the gymnasium environment's throughput, steps per
 wall second with a constant action, without the pipeline (ground-truth target and obstacles) and
 with it (perception + DS + nMPC every step).
@@ -27,16 +32,23 @@ with it (perception + DS + nMPC every step).
 
 from __future__ import annotations
 
+import json
 import logging
+import os
+import subprocess
+import sys
+import tempfile
+import textwrap
 import time
-from typing import Any, Callable, Dict, List, Sequence, Tuple
+from pathlib import Path
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
 from experiments.bench_baseline import make_stack
 from experiments.bench_timing import BenchConfig, result_row, timing_stats
 
-__all__ = ["bench_closed_loop_floor", "bench_env_throughput"]
+__all__ = ["bench_closed_loop_floor", "bench_env_throughput", "bench_kernels_first_call"]
 
 log = logging.getLogger(__name__)
 
@@ -176,6 +188,49 @@ def bench_closed_loop_floor(cfg: BenchConfig, res: Dict[str, Any], rates: Dict[s
                                              ("crowd.model", "orca")))
     _part_row(res, clock, "crowd.OrcaMotion", f"crowd.orca.{n}peds", periods,
               _stats(clock, "physics", periods), groups.get("crowd.OrcaMotion", 1))
+    bench_kernels_first_call(cfg, rates)
+
+
+#: Run in a fresh interpreter: seconds to import the kernels and to warm them up, cache misses.
+_FIRST_CALL = textwrap.dedent(
+    """
+    import json, time
+    t0 = time.perf_counter()
+    import sim.crowd.kernels as k
+    t1 = time.perf_counter()
+    k.warm_up()
+    t2 = time.perf_counter()
+    fns = (k.social_force_substeps, k.orca_step_velocities)
+    misses = sum(sum(f.stats.cache_misses.values()) for f in fns)
+    print(json.dumps([t1 - t0, t2 - t1, misses]))
+    """
+)
+
+
+def _kernels_first_call(cache_dir: Optional[str] = None) -> Tuple[float, float, int]:
+    env = dict(os.environ)
+    if cache_dir is not None:
+        env["NUMBA_CACHE_DIR"] = cache_dir
+    r = subprocess.run([sys.executable, "-c", _FIRST_CALL], cwd=Path(__file__).resolve().parents[1],
+                       env=env, capture_output=True, text=True, check=False, timeout=900)
+    if r.returncode != 0:
+        tail = (r.stderr.strip().splitlines() or ["no output"])[-1]
+        raise RuntimeError(f"bench: crowd kernels warm-up exited {r.returncode}: {tail}")
+    imp, warm, misses = json.loads(r.stdout.strip().splitlines()[-1])
+    return float(imp), float(warm), int(misses)
+
+
+def bench_kernels_first_call(cfg: BenchConfig, rates: Dict[str, Any]) -> None:
+    """``crowd.kernels.first_call_s`` / ``.import_s`` / ``.compile_s`` into ``rates`` (seconds)."""
+    imp, warm, misses = _kernels_first_call()
+    if misses:  # the default cache was empty: that was a compile; measure the cached load now
+        rates["crowd.kernels.compile_s"] = warm
+        imp, warm, misses = _kernels_first_call()
+    rates["crowd.kernels.import_s"] = imp
+    rates["crowd.kernels.first_call_s"] = warm
+    if not cfg.quick and "crowd.kernels.compile_s" not in rates:
+        with tempfile.TemporaryDirectory() as empty:
+            rates["crowd.kernels.compile_s"] = _kernels_first_call(empty)[1]
 
 
 def _part_row(res: Dict[str, Any], clock: _Clock, part: str, name: str, periods: int,
@@ -190,7 +245,12 @@ def _part_row(res: Dict[str, Any], clock: _Clock, part: str, name: str, periods:
 
 
 def bench_env_throughput(cfg: BenchConfig, rates: Dict[str, Any], skipped: Dict[str, str]) -> None:
-    """``env.steps_per_s.ground_truth`` / ``.full``: gymnasium steps per wall second (and CPU)."""
+    """``crowd.kernels.first_call_s`` (rates): what a fresh process pays before the first compiled crowd
+step (:mod:`sim.crowd.kernels`' ``warm_up``: loading the kernels from numba's disk cache), with
+``crowd.kernels.import_s`` (importing the kernels, numba included) beside it; ``.compile_s``
+(full bench only, or when the cache was empty): the same into an empty cache, i.e. compiling.
+
+``env.steps_per_s.ground_truth`` / ``.full``: gymnasium steps per wall second (and CPU)."""
     try:
         from experiments.envs.core import EnvConfig
         from experiments.envs.gym import QoloGymEnv

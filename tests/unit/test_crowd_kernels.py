@@ -155,3 +155,15 @@ def test_warm_up_compiles_the_signatures_the_models_use(monkeypatch):
     _rollout(OrcaMotion, OrcaConfig(), 0, 5, 2, monkeypatch, "numba")
     after = [len(f.signatures) for f in (kernels.social_force_substeps, kernels.orca_step_velocities)]
     assert after == before  # nothing compiled after the warm-up: the bench's first-call figure is all
+
+
+def test_bench_reports_the_kernels_first_call_cost():
+    from experiments.bench_loop import bench_kernels_first_call
+    from experiments.bench_timing import BenchConfig
+
+    rates = {}
+    bench_kernels_first_call(BenchConfig.quick_config(), rates)
+    for key in ("crowd.kernels.import_s", "crowd.kernels.first_call_s"):
+        assert np.isfinite(rates[key]) and rates[key] > 0.0
+    assert set(rates) <= {"crowd.kernels.import_s", "crowd.kernels.first_call_s",
+                          "crowd.kernels.compile_s"}
