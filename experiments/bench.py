@@ -118,7 +118,8 @@ REQUIRED_RESULTS = (
 )
 REQUIRED_RATES = ("closed_loop.realtime_factor.20peds", "render.fps.640x480",
                   "closed_loop.floor_ratio.20peds", "closed_loop.floor_ratio.20peds.simple",
-                  "env.steps_per_s.ground_truth", "env.steps_per_s.full", "cli.startup.ratio")
+                  "env.steps_per_s.ground_truth", "env.steps_per_s.full", "cli.startup.ratio",
+                  "crowd.kernels.first_call_s")
 
 
 # -------------------------------------------------------------------------------------- the run
