@@ -2,7 +2,8 @@
 
 ``build_crowd(spec, first_index, rng, data_dir)`` turns a scenario's ``[crowd]`` table
 (``CrowdSpec``) into one vectorised ``MotionModel`` plus the body radii; the world calls it.
-Everything here is pure numpy (no MuJoCo).
+Everything here is numpy (no MuJoCo); the reactive models' per-step work runs in the numba
+kernels of :mod:`sim.crowd.kernels` unless ``QOLO_KERNELS=numpy`` (the reference path).
 """
 
 from __future__ import annotations

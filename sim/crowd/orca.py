@@ -8,7 +8,8 @@ Cython bindings of CrowdNav must be compiled — the installation pain users rep
 algorithm (RVO2's ``Agent::computeNewVelocity``: half-planes and linear programs) lives in
 :mod:`crowd_models.orca`, shared with the ORCA robot policy; this module builds each pedestrian's
 neighbours (responsibility ½ between ORCA agents and 1 against everything that does not
-reciprocate: other models' pedestrians, the robot, static obstacles) and integrates.
+reciprocate: other models' pedestrians, the robot, static obstacles) and integrates.  The velocity update
+runs compiled (:mod:`sim.crowd.kernels.orca`, same arithmetic) unless ``QOLO_KERNELS=numpy``.
 
 Approximations (documented): the robot capsule is three discs of the capsule radius along its
 axis (≤ 2.5 cm under the true outline for Qolo); static circles are discs and walls the closest

@@ -31,6 +31,8 @@ a few vectorised projection passes that push overlapping discs apart (each side 
 penetration; fully out of walls, circles, other models' pedestrians and the visible robot).
 Other models' pedestrians in the context are moving obstacles; forces are computed on the
 sparse set of pairs closer than ``interaction_cutoff_m`` (accumulated with ``np.bincount``).
+The sub-steps run compiled (:mod:`sim.crowd.kernels.social_force`, same arithmetic) unless
+``QOLO_KERNELS=numpy`` selects this numpy path, the reference.
 
 On reaching its goal (within ``goal_tolerance_m``) a pedestrian ``stop``s (desired speed 0, still
 pushed by others), picks a ``new_goal`` uniformly in ``goal_region`` (from the model's Generator),
