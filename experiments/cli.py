@@ -300,6 +300,13 @@ def main(argv: Optional[List[str]] = None) -> int:
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
     try:
+        from sim.crowd.goal_seeking import kernel_choice
+
+        kernel_choice()  # a bad QOLO_KERNELS is bad input, refused before anything runs
+    except ValueError as exc:
+        print(f"qolo: error: {_one_line(str(exc))}", file=sys.stderr)
+        return 2
+    try:
         if args.command == "run":
             return cmd_run(args)
         if args.command == "demo":

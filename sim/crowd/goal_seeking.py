@@ -11,15 +11,26 @@ pedestrian's own motion (the counterfactual metrics rely on it).
 
 from __future__ import annotations
 
+import logging
 import os
 from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
-__all__ = ["GoalSeekingCrowd", "KERNEL_CHOICES", "use_compiled_kernels"]
+__all__ = ["GoalSeekingCrowd", "KERNEL_CHOICES", "kernel_choice", "use_compiled_kernels"]
+
+_LOG = logging.getLogger(__name__)
 
 #: Values of the ``QOLO_KERNELS`` environment variable: the compiled kernels or the numpy reference.
 KERNEL_CHOICES = ("numba", "numpy")
+
+
+def kernel_choice() -> str:
+    """``QOLO_KERNELS`` (read now), lower-case: "" (unset), "numba" or "numpy"; else ValueError."""
+    choice = os.environ.get("QOLO_KERNELS", "").strip().lower()
+    if choice not in ("",) + KERNEL_CHOICES:
+        raise ValueError(f"QOLO_KERNELS: {choice!r}; expected one of {KERNEL_CHOICES}")
+    return choice
 
 
 def use_compiled_kernels() -> bool:
@@ -29,16 +40,17 @@ def use_compiled_kernels() -> bool:
     requires them; ``numpy`` is the reference path.  Imported here, on first use, so that code
     that never builds a crowd does not pay numba's import.
     """
-    choice = os.environ.get("QOLO_KERNELS", "").strip().lower()
-    if choice not in ("",) + KERNEL_CHOICES:
-        raise ValueError(f"QOLO_KERNELS: {choice!r}; expected one of {KERNEL_CHOICES}")
+    choice = kernel_choice()
     if choice == "numpy":
         return False
     try:
         import sim.crowd.kernels  # noqa: F401
-    except ImportError as exc:
+    except (ImportError, RuntimeError) as exc:  # no numba, or no cache location it can use
         if choice == "numba":
-            raise ImportError(f"QOLO_KERNELS=numba but numba does not import: {exc}") from exc
+            raise ImportError(
+                f"QOLO_KERNELS=numba but the crowd kernels do not load: {exc}"
+            ) from exc
+        _LOG.warning("crowd kernels unavailable (%s): using the numpy path", exc)
         return False
     return True
 

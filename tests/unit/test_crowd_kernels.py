@@ -167,3 +167,16 @@ def test_bench_reports_the_kernels_first_call_cost():
         assert np.isfinite(rates[key]) and rates[key] > 0.0
     assert set(rates) <= {"crowd.kernels.import_s", "crowd.kernels.first_call_s",
                           "crowd.kernels.compile_s"}
+
+
+def test_a_bad_kernel_choice_is_refused_as_bad_input(monkeypatch, capsys, tmp_path):
+    from experiments.cli import main
+
+    monkeypatch.setenv("QOLO_KERNELS", "fortran")
+    out = tmp_path / "run"
+    rc = main(["run", "crowd_density_0.65", "--set", "duration_s=1", "--no-video", "--no-rerun",
+               "--quiet", "--out", str(out)])
+    assert rc == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["qolo: error: QOLO_KERNELS: 'fortran'; expected one of ('numba', 'numpy')"]
+    assert not out.exists()
