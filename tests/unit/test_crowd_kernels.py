@@ -157,6 +157,7 @@ def test_warm_up_compiles_the_signatures_the_models_use(monkeypatch):
     assert after == before  # nothing compiled after the warm-up: the bench's first-call figure is all
 
 
+@pytest.mark.slow  # two fresh interpreters; a compile too when the disk cache is stale
 def test_bench_reports_the_kernels_first_call_cost():
     from experiments.bench_loop import bench_kernels_first_call
     from experiments.bench_timing import BenchConfig
