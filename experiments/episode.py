@@ -163,7 +163,8 @@ class Episode:
         self.detector = build_detector(sc, np.random.default_rng([seed, 1]))
         if reset_policy and self.policy is not None:
             self.policy.reset()
-        self.meter = StepMeter(sc.metrics, self.goal)
+        self.meter = StepMeter(sc.metrics, self.goal, walls=[
+            i for i, ob in enumerate(self.world.spec.obstacles) if ob.shape == "wall"])
         self.metrics = MetricsRecorder(
             config=sc.metrics, dt_s=self.dt_s, goal=self.goal,
             goal_tolerance_m=sc.goal.tolerance_m if sc.goal else 0.3,
@@ -225,7 +226,7 @@ class Episode:
         tv = peds.velocities[peds.target_index] if peds.target_index >= 0 else None
         m = self.meter.measure(truth.pose, peds.positions, peds.radii, peds.active,
                                peds.target_index, tv, contacts.pedestrians, contacts.obstacles,
-                               robot_twist=truth.twist)
+                               robot_twist=truth.twist, ped_velocities=peds.velocities)
         return contacts, m
 
     def record(self, obs: Observation, decision: Decision) -> StepRecord:

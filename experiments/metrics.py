@@ -40,16 +40,27 @@ Definitions (frames and formulas; the README's metrics table repeats them):
       p95 following error is within 3·``band_m`` + ``follow_offset_m``.
   A scenario with a target whose target never exists, or with neither task, is not a success.
 - Compute: wall-clock ms per stage (median / p99 / max); deadline misses = steps over 50 ms.
+- ``nav``: the reference social-navigation metric set (outcome, failure to progress, stalled time,
+  SPL, collisions by kind, velocity / acceleration / jerk, clearing distance, space compliance,
+  time to collision, command fluency, relative jerk) and ``thresholds`` / ``threshold_profile``:
+  every threshold of this file and its hash (``experiments.navmetrics``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Dict, List, Optional
+from typing import Any, Dict, List, Optional, Sequence
 
 import numpy as np
 
 from experiments.config import MetricsConfig
+from experiments.navmetrics import (
+    DENSITY_RADII_M,
+    nav_summary,
+    profile_hash,
+    threshold_profile,
+    time_to_collision,
+)
 from experiments.social_metrics import at_fault, path_irregularity, zone_summary
 from pipeline.types import DEADLINE_MS
 from sim.constants import FOOTPRINT_RADIUS_M
@@ -107,7 +118,10 @@ class StepMeasures:
     the goal (None without one); ``still_follow_error_m``: the following error of a robot that had
     stayed at its first measured position (NaN without an active target: does the task need motion);
     ``density_2_5m`` / ``density_5m``: people per m² whose centre is within 2.5 / 5 m (None when
-    nobody is present).
+    nobody is present); ``new_contacts_walls``: those of ``new_contacts_obstacles`` with a wall;
+    ``ttc_s``: the smallest constant-velocity time to collision with a pedestrian other than the
+    target (``experiments.navmetrics.time_to_collision``; inf when none is on a collision course
+    or the velocities are unknown).
     """
 
     surface_m: np.ndarray
@@ -122,6 +136,8 @@ class StepMeasures:
     density_5m: Optional[float]
     new_contacts_pedestrians_at_fault: int = 0
     still_follow_error_m: float = float("nan")
+    new_contacts_walls: int = 0
+    ttc_s: float = float("inf")
 
     @property
     def new_contacts(self) -> int:
@@ -131,9 +147,12 @@ class StepMeasures:
 class StepMeter:
     """Per-episode state of the per-step measures (previous contacts, the target's last heading)."""
 
-    def __init__(self, config: MetricsConfig, goal: Optional[np.ndarray] = None) -> None:
+    def __init__(self, config: MetricsConfig, goal: Optional[np.ndarray] = None,
+                 walls: Sequence[int] = ()) -> None:
+        """``walls``: the obstacle indices that are walls (``nav.collisions_wall``)."""
         self.config = config
         self.goal = None if goal is None else np.asarray(goal, float)
+        self.walls = frozenset(int(i) for i in walls)
         self.reset()
 
     def reset(self) -> None:
@@ -144,9 +163,11 @@ class StepMeter:
     def measure(self, pose_true: np.ndarray, ped_positions: np.ndarray, ped_radii: np.ndarray,
                 ped_active: np.ndarray, target_index: int, target_velocity: Optional[np.ndarray],
                 contacts_peds: np.ndarray, contacts_obs: np.ndarray,
-                robot_twist: Optional[np.ndarray] = None) -> StepMeasures:
+                robot_twist: Optional[np.ndarray] = None,
+                ped_velocities: Optional[np.ndarray] = None) -> StepMeasures:
         """``robot_twist`` (v, ω) true: judges who is at fault in new pedestrian contacts (None:
-        the robot is taken as still, never at fault)."""
+        the robot is taken as still, never at fault); with ``ped_velocities`` (P, 2) it also gives
+        the time to collision."""
         pose = np.asarray(pose_true, dtype=float)
         if self._start_xy is None:
             self._start_xy = pose[:2].copy()
@@ -167,8 +188,16 @@ class StepMeter:
         if act.any():
             dp = ped_positions[act] - pose[:2]
             centre_d = np.sqrt(dp[:, 0] * dp[:, 0] + dp[:, 1] * dp[:, 1])
-            d25 = float((centre_d <= 2.5).sum() / (np.pi * 2.5**2))
-            d5 = float((centre_d <= 5.0).sum() / (np.pi * 5.0**2))
+            r_in, r_out = DENSITY_RADII_M
+            d25 = float((centre_d <= r_in).sum() / (np.pi * r_in**2))
+            d5 = float((centre_d <= r_out).sum() / (np.pi * r_out**2))
+        ttc = float("inf")
+        if others.any() and robot_twist is not None and ped_velocities is not None:
+            v = float(robot_twist[0])
+            vr = np.array([v * np.cos(pose[2]), v * np.sin(pose[2])])
+            ttc = float(time_to_collision(pose, vr, ped_positions[others],
+                                          np.asarray(ped_velocities, float)[others],
+                                          ped_radii[others]).min())
         now = frozenset([("p", int(i)) for i in contacts_peds] + [("o", int(j)) for j in contacts_obs])
         new = now - self._prev_contacts
         self._prev_contacts = now
@@ -193,6 +222,8 @@ class StepMeter:
             new_contacts_pedestrians=int(new_peds.size),
             new_contacts_pedestrians_at_fault=fault,
             new_contacts_obstacles=sum(1 for k, _ in new if k == "o"),
+            new_contacts_walls=sum(1 for k, j in new if k == "o" and j in self.walls),
+            ttc_s=ttc,
             goal_distance_m=goal_d, density_2_5m=d25, density_5m=d5, still_follow_error_m=still,
         )
 
@@ -226,6 +257,8 @@ class MetricsRecorder:
     collisions: int = 0
     ped_collisions: int = 0
     obstacle_collisions: int = 0
+    wall_collisions: int = 0
+    ttc: List[float] = field(default_factory=list)  # per step, s (inf: no collision course)
     collisions_at_fault: int = 0
     goal_time: Optional[float] = None
     discomfort_steps: int = 0
@@ -270,6 +303,8 @@ class MetricsRecorder:
         self.collisions += m.new_contacts
         self.ped_collisions += m.new_contacts_pedestrians
         self.obstacle_collisions += m.new_contacts_obstacles
+        self.wall_collisions += m.new_contacts_walls
+        self.ttc.append(m.ttc_s)
         self.collisions_at_fault += m.new_contacts_pedestrians_at_fault + m.new_contacts_obstacles
         for k in self.timings:
             if k in timings_ms:
@@ -411,6 +446,19 @@ class MetricsRecorder:
             "control": {"fallback_share": fallback_share},
             "detection": dict(self.detection),
             "social": self.social_summary(pose),
+            "nav": nav_summary(
+                success=success, goal_reached=self.goal_reached if self.goal is not None else None,
+                has_task=self.goal is not None or self.has_target,
+                collisions={"wall": self.wall_collisions, "person": self.ped_collisions,
+                            "obstacle": self.obstacle_collisions - self.wall_collisions},
+                positions=pose[:, :2], goal=self.goal, path_m=path, dt_s=dt, cmd=cmd,
+                cmd_jerk=jerk, obstacle_clearance_m=np.asarray(self.obs_clear, float),
+                surface_m=np.asarray(self.surface, float).reshape(steps, -1) if steps else
+                np.zeros((0, 0)), target_index=self.target_index,
+                ttc_s=np.asarray(self.ttc, float)),
         }
+        thresholds = threshold_profile(self.config, self.deadline_ms)
+        out["thresholds"] = thresholds
+        out["threshold_profile"] = profile_hash(thresholds)
         out.update(self.extra)
         return out
