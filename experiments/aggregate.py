@@ -198,6 +198,32 @@ def _objective(groups: List[Dict[str, Any]], terms, normalize: bool):
     return best, pareto
 
 
+def check_threshold_profiles(rows: Sequence[Mapping[str, Any]], source: str) -> None:
+    """``ScenarioError`` naming the thresholds (``thresholds.*`` of metrics.json,
+    ``experiments.navmetrics``) whose values differ between the finished cells of one table: their
+    metrics measure different things and are not averaged or ranked together.  A threshold the
+    sweep varies on purpose (a ``param.<key>`` column of the same name) is a group key, not a mix;
+    a metrics.json without a profile differs from one with it."""
+    from experiments.schema import ScenarioError  # the CLI's one-line, exit-2 error
+
+    ok = [r for r in rows if r.get("status") == "ok"]
+    if len({r.get("threshold_profile") for r in ok}) <= 1:
+        return
+    swept = {k[len("param."):] for r in rows for k in r if k.startswith("param.")}
+    names = sorted({k[len("thresholds."):] for r in ok for k in r if k.startswith("thresholds.")})
+    differ = []
+    for name in names:
+        values = sorted({json.dumps(r.get(f"thresholds.{name}")) for r in ok})
+        if len(values) > 1 and name not in swept:
+            differ.append(f"{name} ({' vs '.join(values)})")
+    if differ or not names:
+        hashes = sorted(str(r.get("threshold_profile")) for r in ok)
+        raise ScenarioError(
+            f"{source}: thresholds: the cells were measured with different threshold profiles "
+            f"({', '.join(dict.fromkeys(hashes))}), refusing to aggregate them: "
+            + ("; ".join(differ) if differ else "no threshold table in metrics.json"))
+
+
 def aggregate_sweep(spec: Any, cells: Sequence[Any], out_dir: Path) -> Aggregate:
     """Read every cell's cell.json / metrics.json and write the tables, best, summary and figure."""
     out_dir = Path(out_dir)
@@ -234,6 +260,7 @@ def aggregate_sweep(spec: Any, cells: Sequence[Any], out_dir: Path) -> Aggregate
         gkeys.setdefault(gk, {"scenario": c.scenario,
                               **{k: v for k, v in row.items() if k.startswith("param.")}})
         members.setdefault(gk, []).append(row)
+    check_threshold_profiles(rows, str(getattr(spec, "source", out_dir)))
     meta_cols = {"id", "dir", "scenario", "seed", "status", "error"}
     groups: List[Dict[str, Any]] = []
     for gk, g in gkeys.items():

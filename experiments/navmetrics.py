@@ -48,8 +48,8 @@ already holds.  Names follow the source; where this testbed measures differently
 window a metric of metrics.json compares with, name → value (the ``metrics.*`` / ``pipeline.*``
 names are configuration keys; ``nav.*`` are this module's constants), and a 12-hex-digit hash of
 the table.  Two episodes measured with different thresholds are not comparable:
-``experiments.aggregate`` refuses to mix them.  The goal tolerance is the task's, not a metric
-threshold, and is not part of the profile.
+``experiments.aggregate`` refuses to mix them.  The goal tolerance and the following point are
+the task's, not metric thresholds, and are not part of the profile.
 """
 
 from __future__ import annotations
@@ -86,9 +86,10 @@ class NavThresholds:
 
 NAV_THRESHOLDS = NavThresholds()
 
-#: The ``metrics.*`` configuration keys that are thresholds of a metric (the others choose a
-#: side or switch a computation on).
-_CONFIG_THRESHOLDS = ("follow_offset_m", "band_m", "discomfort_m", "at_fault_speed_mps",
+#: The ``metrics.*`` configuration keys that are thresholds of a metric.  The following point
+#: (``follow_offset_m``, ``follow_side``) is the task, like the goal and its tolerance; the
+#: counterfactual switch chooses what is computed, not how it is measured.
+_CONFIG_THRESHOLDS = ("band_m", "discomfort_m", "at_fault_speed_mps",
                       "intimate_zone_m", "personal_zone_m", "path_changed_m", "min_seen_share",
                       "min_band_share", "max_fallback_share", "min_path_m")
 
@@ -97,7 +98,6 @@ def threshold_profile(config: Any, deadline_ms: float,
                       nav: NavThresholds = NAV_THRESHOLDS) -> Dict[str, float]:
     """Every threshold metrics.json is measured with, name → value (sorted by name)."""
     out: Dict[str, float] = {f"metrics.{k}": float(getattr(config, k)) for k in _CONFIG_THRESHOLDS}
-    out["metrics.follow_side"] = config.follow_side  # where the following point is
     out["pipeline.deadline_ms"] = float(deadline_ms)
     out["nav.collision_surface_m"] = 0.0  # a collision is a contact
     out["nav.density_inner_radius_m"], out["nav.density_outer_radius_m"] = DENSITY_RADII_M
@@ -151,9 +151,9 @@ def time_to_collision(pose: np.ndarray, robot_velocity: np.ndarray, points: np.n
                    _ray_circle(pts, u, np.broadcast_to(b, pts.shape), big_r))
     h0, un, s_rel, us = rel @ n, u @ n, rel @ e, u @ e
     for side in (1.0, -1.0):
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore"):  # parallel to the side: inf/nan
             ts = (side * big_r - h0) / un
-        s = s_rel + ts * us
+            s = s_rel + ts * us
         ok = (un != 0) & (ts >= 0) & (s >= 0) & (s <= length)
         t = np.minimum(t, np.where(ok, ts, np.inf))
     return np.where(gap <= big_r, 0.0, t)
