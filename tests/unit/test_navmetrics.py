@@ -210,3 +210,14 @@ def test_a_sweep_over_cells_of_two_threshold_profiles_is_refused(tmp_path):
     cells = sorted((tmp_path / "out" / "cells").glob("*/metrics.json"))
     assert len(cells) == 2
     assert {json.loads(p.read_text())["thresholds"]["nav.personal_space_m"] for p in cells} == {0.5, 1.0}
+
+
+def test_the_reference_metrics_and_thresholds_are_not_regression_gates():
+    from experiments.regress import DEFAULT_GATES, load_suite
+
+    suite = load_suite("default")
+    gated = {g.metric for g in suite.gates}
+    # the suite gates exactly the metrics listed in DEFAULT_GATES (plus its own [gates] table):
+    # a new metrics.json key never becomes a gate by being written
+    assert gated == {g.metric for g in DEFAULT_GATES}
+    assert not any(m.startswith(("nav.", "thresholds", "threshold_profile")) for m in gated)
