@@ -1,10 +1,10 @@
 """The reference social-navigation metric set (``nav.*`` in metrics.json) and the threshold profile.
 
 The metrics of Francis et al. 2023, *Principles and Guidelines for Evaluating Social Robot
-Navigation Algorithms*, Table 1, as Robot SF implements them (its ``benchmark/metrics.py``), and
-of the CrowdBot evaluation tools (Paez-Granados et al. 2022, ``qolo`` evaluation: fluency and
-relative jerk), computed from the per-step arrays :class:`experiments.metrics.MetricsRecorder`
-already holds.  Names follow the source; where this testbed measures differently it says so.
+Navigation Algorithms*, Table 1, as Robot SF implements them, and of the CrowdBot evaluation
+tools (Qolo's command fluency and relative jerk), computed from the per-step arrays
+:class:`experiments.metrics.MetricsRecorder` already holds.  Names follow the source; where this
+testbed measures differently it says so.
 
 - ``outcome``: one of ``success`` (the ``success`` flag), ``collision`` (any contact event),
   ``failure`` (the task ended without success: goal reached with too many fallback commands, or
@@ -21,7 +21,7 @@ already holds.  Names follow the source; where this testbed measures differently
 - ``collisions_wall`` / ``collisions_obstacle`` / ``collisions_person``: the contact events of
   ``collisions`` split by what was hit (walls: obstacles of shape ``wall`` and a corridor's side
   walls; they sum to ``collisions``).  A collision is a MuJoCo contact (surface distance 0), not a
-  centre distance below a radius as in Robot SF (0.25 m).
+  centre distance below a radius as some testbeds count it (0.25 m).
 - ``velocity_{min,avg,max}_mps``, ``acceleration_{min,avg,max}_mps2``, ``jerk_{min,avg,max}_mps3``
   (V, A, J): min / mean / max over the steps of ‖v‖, ‖a‖, ‖j‖ with v, a, j the first, second and
   third finite differences of the true positions (m/s, m/s², m/s³).
@@ -45,11 +45,13 @@ already holds.  Names follow the source; where this testbed measures differently
   not repeated here.
 
 **Threshold profile** (``thresholds`` and ``threshold_profile``): every distance, speed, share and
-window a metric of metrics.json compares with, name → value (the ``metrics.*`` / ``pipeline.*``
-names are configuration keys; ``nav.*`` are this module's constants), and a 12-hex-digit hash of
-the table.  Two episodes measured with different thresholds are not comparable:
-``experiments.aggregate`` refuses to mix them.  The goal tolerance and the following point are
-the task's, not metric thresholds, and are not part of the profile.
+window the metrics of ``experiments.metrics``, ``experiments.social_metrics``,
+``experiments.counterfactual`` and this module compare with, name → value (the ``metrics.*`` /
+``pipeline.*`` names are configuration keys; ``nav.*`` are this module's constants), and a
+12-hex-digit hash of the table.  Two episodes measured with different thresholds are not
+comparable: ``experiments.aggregate`` refuses to mix them.  The goal tolerance and the following
+point are the task's, not metric thresholds, and are not part of the profile; nor, yet, are the
+detection scores' radii (``detection``) and the pedestrians' path-efficiency minimum track.
 """
 
 from __future__ import annotations
