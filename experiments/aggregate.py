@@ -41,7 +41,7 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 import numpy as np
 
 from experiments.io import atomic_path, atomic_write_json, atomic_write_text
-from experiments.sweep_cells import verify_cell, write_json
+from experiments.sweep_cells import verify_cell
 
 __all__ = ["Aggregate", "aggregate_sweep", "flatten_metrics", "summary_lines", "write_table",
            "read_csv_table", "group_stats", "expand_metrics", "markdown_table"]
@@ -124,6 +124,9 @@ def _cell_str(v: Any) -> str:
     return str(v)
 
 
+_INT64 = (-(2**63), 2**63 - 1)
+
+
 def write_table(rows: Sequence[Mapping[str, Any]], path_csv: Path, first: Sequence[str]) -> List[Path]:
     """CSV (stdlib) and, when pyarrow imports, Parquet next to it; both written atomically."""
     cols = _columns(rows, first)
@@ -138,25 +141,28 @@ def write_table(rows: Sequence[Mapping[str, Any]], path_csv: Path, first: Sequen
         import pyarrow.parquet as pq
     except ImportError:
         return written
-    try:
-        arrays = {}
-        for c in cols:
-            vals = [r.get(c) for r in rows]
-            present = [v for v in vals if v is not None]
-            if present and all(isinstance(v, bool) for v in present):
-                arrays[c] = pa.array(vals, pa.bool_())
-            elif present and all(isinstance(v, int) and not isinstance(v, bool) for v in present):
-                arrays[c] = pa.array(vals, pa.int64())
-            elif present and all(_num(v) is not None for v in present):
-                arrays[c] = pa.array([None if v is None else float(v) for v in vals], pa.float64())
-            else:
-                arrays[c] = pa.array([None if v is None else str(v) for v in vals], pa.string())
-        pq_path = path_csv.with_suffix(".parquet")
-        with atomic_path(pq_path) as tmpq:
-            pq.write_table(pa.table(arrays), tmpq)
-        written.append(pq_path)
-    except Exception as exc:  # noqa: BLE001 - Parquet is optional, the CSV is the table
-        log.warning("parquet not written: %s", exc)
+    # Every column has a type that holds all its values (an integer beyond int64 makes the
+    # column a string one), so a Parquet table is never skipped; a write error is an error.
+    arrays = {}
+    for c in cols:
+        vals = [r.get(c) for r in rows]
+        present = [v for v in vals if v is not None]
+        if present and all(isinstance(v, bool) for v in present):
+            arrays[c] = pa.array(vals, pa.bool_())
+        elif present and all(isinstance(v, int) and not isinstance(v, bool)
+                             and _INT64[0] <= v <= _INT64[1] for v in present):
+            arrays[c] = pa.array(vals, pa.int64())
+        elif present and all(_num(v) is not None and not isinstance(v, int) for v in present):
+            arrays[c] = pa.array([None if v is None else float(v) for v in vals], pa.float64())
+        elif present and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                             and abs(v) < 2**53 for v in present):  # ints and floats: exact as float
+            arrays[c] = pa.array([None if v is None else float(v) for v in vals], pa.float64())
+        else:
+            arrays[c] = pa.array([None if v is None else _cell_str(v) for v in vals], pa.string())
+    pq_path = path_csv.with_suffix(".parquet")
+    with atomic_path(pq_path) as tmpq:
+        pq.write_table(pa.table(arrays), tmpq)
+    written.append(pq_path)
     return written
 
 

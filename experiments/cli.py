@@ -213,6 +213,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="a suite file (.toml) or a name from experiments/suites/ (default: default)")
     rg.add_argument("--baseline", default=None, help="baseline JSON (default: the suite's own)")
     rg.add_argument("--update", action="store_true", help="rewrite the baseline from this run")
+    rg.add_argument("--resume", action="store_true",
+                    help="reuse finished runs in --out whose code, libraries and configuration match")
     rg.add_argument("--out", default=None, help="output folder (default: runs/regress/<suite>)")
     rg.add_argument("--workers", type=int, default=None, help="local workers (default: cores)")
     rg.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
@@ -278,7 +280,7 @@ def main(argv: Optional[List[str]] = None) -> int:
         return 2
     except KeyboardInterrupt:
         print("qolo: interrupted", file=sys.stderr)
-        return 1
+        return 130
     except Exception as exc:  # noqa: BLE001 - last resort: one line, exit 1
         log.debug("unhandled", exc_info=True)
         print(f"qolo: error: {type(exc).__name__}: {_one_line(str(exc))}", file=sys.stderr)

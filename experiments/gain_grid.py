@@ -87,6 +87,8 @@ def gain_grid_cell(params: GainGridParams, seed: int) -> Dict[str, Any]:
 
 
 gain_grid_cell.params_type = GainGridParams  # type: ignore[attr-defined]
+gain_grid_cell.metric_names = ("index", "k1", "k2", "k3", "distance_cost",  # type: ignore[attr-defined]
+                               "derivative_cost", "final_distance_m")
 
 
 def _grid_index(v: float, values: Sequence[float]) -> int:

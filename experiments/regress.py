@@ -41,7 +41,7 @@ import dataclasses
 import json
 import logging
 import math
-import platform
+import re
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -50,7 +50,10 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 import numpy as np
 from scipy import stats
 
+from experiments.fingerprint import library_versions
 from experiments.schema import ScenarioError, read_toml, resolve_named_file, shipped_files
+from experiments.sweep_spec import flatten_table, is_episode_metric
+from sim.constants import SAFE_NAME, SAFE_NAME_RULE
 
 __all__ = [
     "ALPHA",
@@ -144,6 +147,8 @@ class Row:
 
 
 _SUITE_KEYS = {"name", "description", "seeds", "baseline", "cases", "gates"}
+#: A suite's name and a case's id name folders (``runs/regress/<suite>``, ``OUT/runs/<id>``).
+_SAFE = re.compile(SAFE_NAME)
 
 
 def list_suites() -> Dict[str, Path]:
@@ -172,8 +177,8 @@ def load_suite(name_or_path: str) -> Suite:
     if unknown:
         raise ScenarioError(f"{source}: {unknown[0]}: unknown key; allowed: {', '.join(sorted(_SUITE_KEYS))}")
     name = data.get("name", path.stem)
-    if not isinstance(name, str) or not name.replace("_", "").replace("-", "").isalnum():
-        raise ScenarioError(f"{source}: name: expected letters, digits, '_' or '-', got {name!r}")
+    if not isinstance(name, str) or not _SAFE.fullmatch(name):
+        raise ScenarioError(f"{source}: name: expected {SAFE_NAME_RULE}, got {name!r}")
     seeds = _seeds(data.get("seeds", 5), source)
     raw_cases = data.get("cases")
     if not isinstance(raw_cases, list) or not raw_cases:
@@ -191,20 +196,27 @@ def load_suite(name_or_path: str) -> Suite:
         scen = c["scenario"]
         rel = path.parent / scen
         scen_path = resolve_scenario(str(rel) if rel.is_file() else scen)
-        pairs = tuple(sorted(_flatten(overrides)))
+        pairs = tuple(sorted(flatten_table(overrides, source, f"{where}.set").items()))
         try:
             sc = load_scenario(scen_path, list(pairs))
         except ScenarioError as exc:
             raise ScenarioError(f"{source}: {where}: {exc}") from None
         case_id = c.get("id", sc.name)
-        if not isinstance(case_id, str) or any(x.case_id == case_id for x in cases):
-            raise ScenarioError(f"{source}: {where}.id: expected a unique string, got {case_id!r}")
+        # the id names the case's folder (OUT/runs/<id>) and its sweep: one safe path component
+        if not isinstance(case_id, str) or not _SAFE.fullmatch(case_id):
+            raise ScenarioError(f"{source}: {where}.id: expected {SAFE_NAME_RULE}, got {case_id!r}")
+        if any(x.case_id == case_id for x in cases):
+            raise ScenarioError(f"{source}: {where}.id: {case_id!r} is the id of an earlier case; "
+                                "give each case a unique id")
         cases.append(SuiteCase(case_id, str(scen_path), pairs))
     gates = {g.metric: g for g in DEFAULT_GATES}
     raw_gates = data.get("gates", {})
     if not isinstance(raw_gates, dict):
         raise ScenarioError(f"{source}: gates: expected a table of metric tables")
     for metric, g in raw_gates.items():
+        if not is_episode_metric(metric):
+            raise ScenarioError(f"{source}: gates.{metric}: unknown metric (not in an episode's "
+                                "metrics.json)")
         if not isinstance(g, dict) or set(g) - {"better", "abs_margin", "rel_margin"}:
             raise ScenarioError(f"{source}: gates.{metric}: expected better, abs_margin, rel_margin")
         try:
@@ -212,21 +224,19 @@ def load_suite(name_or_path: str) -> Suite:
         except (TypeError, ValueError) as exc:
             raise ScenarioError(f"{source}: {exc}") from None
     baseline = data.get("baseline", f"{name}.baseline.json")
-    if not isinstance(baseline, str):
-        raise ScenarioError(f"{source}: baseline: expected a file name")
-    return Suite(name, source, str(data.get("description", "")), seeds, tuple(cases),
-                 tuple(gates.values()), str(path.parent / baseline))
-
-
-def _flatten(table: Mapping[str, Any], prefix: str = "") -> List[Tuple[str, Any]]:
-    out: List[Tuple[str, Any]] = []
-    for k, v in table.items():
-        key = f"{prefix}{k}"
-        if isinstance(v, dict):
-            out += _flatten(v, key + ".")
-        else:
-            out.append((key, v))
-    return out
+    if not isinstance(baseline, str) or not baseline.endswith(".json"):
+        raise ScenarioError(f"{source}: baseline: expected a .json file name, got {baseline!r}")
+    # --update writes it: it stays inside the suite's folder (another path: --baseline FILE)
+    folder = path.parent.resolve()
+    base_path = (folder / baseline).resolve()
+    if not base_path.is_relative_to(folder) or base_path == folder:
+        raise ScenarioError(f"{source}: baseline: {baseline!r} resolves outside the suite's folder "
+                            f"{folder}; name a file in it (or give --baseline FILE)")
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise ScenarioError(f"{source}: description: expected a string")
+    return Suite(name, source, description, seeds, tuple(cases), tuple(gates.values()),
+                 str(base_path))
 
 
 def _lookup(metrics: Mapping[str, Any], dotted: str) -> Optional[float]:
@@ -243,21 +253,36 @@ def _lookup(metrics: Mapping[str, Any], dotted: str) -> Optional[float]:
 
 
 # ---------------------------------------------------------------------------------- running
-def run_suite(suite: Suite, out_dir: Path, workers: Optional[int] = None,
-              extra: Sequence[Tuple[str, Any]] = (), progress: bool = False
-              ) -> Dict[str, Dict[str, Dict[int, Optional[float]]]]:
-    """Run every case × seed (as resumable sweeps under ``out_dir/runs``) and return
-    ``{case: {metric: {seed: value}}}`` for the gated metrics."""
-    from experiments.sweep import parse_sweep, run_sweep
+def suite_sweeps(suite: Suite, extra: Sequence[Tuple[str, Any]] = ()) -> List[Tuple[SuiteCase, Any]]:
+    """Every case's sweep spec, each expanded (so validated) before any case runs."""
+    from experiments.sweep import expand_cells, parse_sweep
 
-    values: Dict[str, Dict[str, Dict[int, Optional[float]]]] = {}
+    out = []
     for case in suite.cases:
         overrides = dict(case.overrides)
         overrides.update(dict(extra))
-        spec = parse_sweep({"name": f"{suite.name}-{case.case_id}", "scenarios": [case.scenario],
+        spec = parse_sweep({"name": f"{suite.name}-{case.case_id}"[:100], "scenarios": [case.scenario],
                             "seeds": list(suite.seeds), "set": overrides}, suite.source)
+        expand_cells(spec)
+        out.append((case, spec))
+    return out
+
+
+def run_suite(suite: Suite, out_dir: Path, workers: Optional[int] = None,
+              extra: Sequence[Tuple[str, Any]] = (), progress: bool = False, resume: bool = False
+              ) -> Dict[str, Dict[str, Dict[int, Optional[float]]]]:
+    """Run every case × seed (as sweeps under ``out_dir/runs``) and return
+    ``{case: {metric: {seed: value}}}`` for the gated metrics.
+
+    Every run is computed afresh, unless ``resume``: then a finished run is reused when its
+    fingerprint (code, libraries, configuration: :mod:`experiments.fingerprint`) is this one's.
+    """
+    from experiments.sweep import run_sweep
+
+    values: Dict[str, Dict[str, Dict[int, Optional[float]]]] = {}
+    for case, spec in suite_sweeps(suite, extra):
         res = run_sweep(spec, out_dir / "runs" / case.case_id, workers=workers, progress=progress,
-                        aggregate=False)
+                        aggregate=False, reuse=resume)
         if res.failed:
             raise RuntimeError(f"{case.case_id}: {len(res.failed)} run(s) failed; see "
                                f"{res.out_dir / 'cells'} (traceback.txt)")
@@ -309,25 +334,13 @@ def compare(gate: Gate, case: str, base: Mapping[int, Optional[float]],
 
 
 # ------------------------------------------------------------------------------- baseline
-def _versions() -> Dict[str, str]:
-    from importlib import metadata
-
-    out = {"python": platform.python_version()}
-    for pkg in ("mujoco", "casadi", "numpy", "scipy", "scikit-learn", "osqp"):
-        try:
-            out[pkg] = metadata.version(pkg)
-        except metadata.PackageNotFoundError:
-            pass
-    return out
-
-
 def write_baseline(path: Path, suite: Suite, values: Mapping[str, Any]) -> None:
     from experiments.io import atomic_write_json
 
     doc = {
         "suite": suite.name,
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-        "versions": _versions(),
+        "versions": library_versions(),
         "seeds": list(suite.seeds),
         "cases": {c: {m: {str(s): v for s, v in sorted(per.items())} for m, per in metrics.items()}
                   for c, metrics in values.items()},
@@ -335,16 +348,52 @@ def write_baseline(path: Path, suite: Suite, values: Mapping[str, Any]) -> None:
     atomic_write_json(Path(path), doc, indent=1)
 
 
-def read_baseline(path: Path) -> Dict[str, Dict[str, Dict[int, Optional[float]]]]:
+def _refuse_constant(c: str) -> float:
+    raise ValueError(f"non-finite number {c}")
+
+
+def read_baseline(path: Path, suite: Suite) -> Dict[str, Dict[str, Dict[int, Optional[float]]]]:
+    """The baseline's values, refused (``ScenarioError`` naming the entry) unless it is of this
+    suite: its name, its seeds, its cases, and for each case every gated metric at every seed,
+    each a finite number or null (the metric does not apply)."""
     p = Path(path)
     if not p.is_file():
         raise ScenarioError(f"{p}: no baseline file (create it deliberately with --update)")
+    redo = "re-create it with --update"
     try:
-        doc = json.loads(p.read_text(encoding="utf-8"))
-        return {c: {m: {int(s): (None if v is None else float(v)) for s, v in per.items()}
-                    for m, per in metrics.items()} for c, metrics in doc["cases"].items()}
-    except (ValueError, KeyError, TypeError, AttributeError) as exc:
+        doc = json.loads(p.read_text(encoding="utf-8"), parse_constant=_refuse_constant)
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
         raise ScenarioError(f"{p}: malformed baseline: {exc}") from None
+    if not isinstance(doc, dict) or not isinstance(doc.get("cases"), dict):
+        raise ScenarioError(f"{p}: cases: expected a table of cases; {redo}")
+    if doc.get("suite") != suite.name:
+        raise ScenarioError(f"{p}: suite: {doc.get('suite')!r} is not the suite {suite.name!r}; {redo}")
+    if doc.get("seeds") != list(suite.seeds):
+        raise ScenarioError(f"{p}: seeds: {doc.get('seeds')!r} differ from the suite's "
+                            f"{list(suite.seeds)}; {redo}")
+    want = {c.case_id for c in suite.cases}
+    for c in sorted(set(doc["cases"]) ^ want):
+        raise ScenarioError(f"{p}: cases.{c}: {'not a case of the suite' if c not in want else 'missing'}; {redo}")
+    out: Dict[str, Dict[str, Dict[int, Optional[float]]]] = {}
+    for case in suite.cases:
+        metrics = doc["cases"][case.case_id]
+        if not isinstance(metrics, dict):
+            raise ScenarioError(f"{p}: cases.{case.case_id}: expected a table of metrics; {redo}")
+        out[case.case_id] = {}
+        for g in suite.gates:
+            per = metrics.get(g.metric)
+            where = f"{p}: cases.{case.case_id}.{g.metric}"
+            if not isinstance(per, dict) or set(per) != {str(s) for s in suite.seeds}:
+                raise ScenarioError(f"{where}: expected a value for each seed {list(suite.seeds)}; {redo}")
+            vals: Dict[int, Optional[float]] = {}
+            for s in suite.seeds:
+                v = per[str(s)]
+                if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))
+                                      or not math.isfinite(v)):
+                    raise ScenarioError(f"{where}.{s}: expected a finite number or null, got {v!r}; {redo}")
+                vals[s] = None if v is None else float(v)
+            out[case.case_id][g.metric] = vals
+    return out
 
 
 # --------------------------------------------------------------------------------- report
@@ -380,16 +429,21 @@ class RegressResult:
 
 def run_regress(suite: Suite, out_dir: Path, baseline: Optional[Path] = None, update: bool = False,
                 workers: Optional[int] = None, extra: Sequence[Tuple[str, Any]] = (),
-                progress: bool = False) -> RegressResult:
-    """Run the suite; with ``update`` rewrite the baseline, else compare and write the report."""
+                progress: bool = False, resume: bool = False) -> RegressResult:
+    """Run the suite (afresh unless ``resume``: :func:`run_suite`); with ``update`` rewrite the
+    baseline, else compare and write the report."""
     from experiments.io import atomic_write_json, atomic_write_text
+    from experiments.sweep import check_workers
 
+    check_workers(workers)
     base_path = Path(baseline or suite.baseline)
-    base = None if update else read_baseline(base_path)  # a missing baseline fails before running
+    base = None if update else read_baseline(base_path, suite)  # refused before anything runs
+    suite_sweeps(suite, extra)  # every case valid before the output folder exists
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    values = run_suite(suite, out_dir, workers=workers, extra=extra, progress=progress)
+    values = run_suite(suite, out_dir, workers=workers, extra=extra, progress=progress,
+                       resume=resume)
     wall = time.perf_counter() - t0
     if update:
         write_baseline(base_path, suite, values)
@@ -397,13 +451,13 @@ def run_regress(suite: Suite, out_dir: Path, baseline: Optional[Path] = None, up
     rows = []
     for case in suite.cases:
         for g in suite.gates:
-            rows.append(compare(g, case.case_id, base.get(case.case_id, {}).get(g.metric, {}),
+            rows.append(compare(g, case.case_id, base[case.case_id][g.metric],
                                 values[case.case_id][g.metric]))
     rows = [r for r in rows if r.verdict != "n/a"]
     atomic_write_text(out_dir / "report.md", report_markdown(rows))
     atomic_write_json(out_dir / "report.json",
                       {"suite": suite.name, "baseline": str(base_path), "alpha": ALPHA,
-                       "wall_time_s": wall, "versions": _versions(),
+                       "wall_time_s": wall, "versions": library_versions(),
                        "rows": [dataclasses.asdict(r) for r in rows]}, indent=1, sort_keys=False)
     return RegressResult(suite, tuple(rows), False, out_dir, wall)
 
@@ -425,7 +479,7 @@ def run_regress_cli(args: Any) -> int:
     out = Path(args.out) if args.out else Path("runs") / "regress" / suite.name
     res = run_regress(suite, out, baseline=Path(args.baseline) if args.baseline else None,
                       update=args.update, workers=args.workers, extra=extra,
-                      progress=not args.quiet)
+                      progress=not args.quiet, resume=args.resume)
     if res.updated:
         print(f"baseline written: {args.baseline or suite.baseline} "
               f"({len(suite.cases)} cases × {len(suite.seeds)} seeds, {res.wall_time_s:.0f} s)")

@@ -100,6 +100,7 @@ from experiments.schema import (
 )
 from experiments.sweep_backends import default_workers, progress_bar, run_local, run_ray
 from experiments.sweep_cells import (
+    STALE,
     cell_done,
     clean_stale,
     execute_cell,
@@ -150,6 +151,7 @@ class SweepResult:
     failed: Tuple[str, ...]  # ids whose status is failed after this invocation
     wall_time_s: float
     aggregate: Any = None  # experiments.aggregate.Aggregate
+    stale: Tuple[str, ...] = ()  # ids recomputed because their fingerprint differed
 
 
 def run_sweep(
@@ -160,13 +162,13 @@ def run_sweep(
     workers: Optional[int] = None,
     progress: bool = False,
     aggregate: bool = True,
+    reuse: bool = True,
 ) -> SweepResult:
-    """Run the missing/failed cells of ``spec`` and aggregate every finished cell."""
+    """Run the missing, failed and stale cells of ``spec`` (every cell when ``reuse`` is false)
+    and aggregate every finished cell."""
     if backend not in ("local", "ray"):
         raise ScenarioError(f"--backend: expected 'local' or 'ray', got {backend!r}")
-    nworkers = default_workers() if workers is None else int(workers)
-    if nworkers < 0:
-        raise ScenarioError(f"--workers: expected >= 0, got {nworkers}")
+    nworkers = check_workers(workers)
     if backend == "ray" and importlib.util.find_spec("ray") is None:
         raise ScenarioError("--backend ray: ray is not installed (pip install 'qolo-testbed[ray]')")
     out = Path(out_dir) if out_dir is not None else Path("runs") / "sweeps" / spec.name
@@ -174,11 +176,20 @@ def run_sweep(
     # One driver per sweep folder: a second is refused (FolderBusyError), so no cell is computed
     # twice at once; the lock dies with its holder, whose workers die with it.
     with FolderLock(out / "sweep"):
-        return _run_locked(spec, cells, out, backend, address, nworkers, progress, aggregate)
+        return _run_locked(spec, cells, out, backend, address, nworkers, progress, aggregate, reuse)
+
+
+def check_workers(workers: Optional[int]) -> int:
+    """``--workers``: None (every usable core) or a count >= 0 (0 runs the cells in-process)."""
+    if workers is None:
+        return default_workers()
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 0:
+        raise ScenarioError(f"--workers: expected an integer >= 0, got {workers!r}")
+    return workers
 
 
 def _run_locked(spec: SweepSpec, cells, out: Path, backend: str, address: Optional[str],
-                nworkers: int, progress: bool, aggregate: bool) -> SweepResult:
+                nworkers: int, progress: bool, aggregate: bool, reuse: bool) -> SweepResult:
     from experiments.aggregate import aggregate_sweep
 
     cells_dir = out / "cells"
@@ -187,15 +198,20 @@ def _run_locked(spec: SweepSpec, cells, out: Path, backend: str, address: Option
     write_json(out / "sweep.json", {
         "name": spec.name, "source": spec.source, "kind": spec.kind, "description": spec.description,
         "spec": dataclasses.asdict(spec), "cells": [c.describe() for c in cells]})
-    skipped, todo_cells = [], []
+    skipped, todo_cells, stale = [], [], []
     for c in cells:
-        reason = verify_cell(cells_dir, c)
+        reason = verify_cell(cells_dir, c) if reuse else "missing"
         if reason is None:
             skipped.append(c)
             continue
-        if reason != "missing":
+        if reason == STALE:
+            stale.append(c)
+        elif reason != "missing":
             log.warning("cell %s: %s; computing it again", c.dirname, reason)
         todo_cells.append(c)
+    if stale:  # one line, not one per cell: after a code change every cell is stale
+        log.warning("sweep %s: %d finished cells are stale (computed by other code, libraries or "
+                    "configuration); computing them again", spec.name, len(stale))
     # Seed by seed (each seed's cells in file order): an interrupted sweep has every group at
     # about the same number of seeds instead of the first scenarios complete and the rest empty.
     rank = {s: i for i, s in enumerate(dict.fromkeys(c.seed for c in cells))}
@@ -217,7 +233,8 @@ def _run_locked(spec: SweepSpec, cells, out: Path, backend: str, address: Option
     failed = [c.cell_id for c in cells if not cell_done(cells_dir, c)]
     agg = aggregate_sweep(spec, cells, out) if aggregate else None
     return SweepResult(spec, out, tuple(cells), tuple(c.cell_id for c in todo_cells),
-                       tuple(c.cell_id for c in skipped), tuple(failed), wall, agg)
+                       tuple(c.cell_id for c in skipped), tuple(failed), wall, agg,
+                       tuple(c.cell_id for c in stale))
 
 
 def run_sweep_cli(args: Any) -> int:
@@ -230,7 +247,8 @@ def run_sweep_cli(args: Any) -> int:
     if not args.quiet:
         print(f"sweep              {spec.name} ({spec.source})")
         print(f"cells              {len(res.cells)}: {len(res.executed)} run now, "
-              f"{len(res.skipped)} already finished, {len(res.failed)} failed "
+              f"{len(res.skipped)} already finished, {len(res.stale)} stale recomputed, "
+              f"{len(res.failed)} failed "
               f"({res.wall_time_s:.1f} s wall, backend {args.backend})")
         for line in summary_lines(res.aggregate):
             print(line)

@@ -11,10 +11,10 @@ from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Any, Dict, List, Optional
 
+from experiments.io import replace_dir
 from experiments.schema import (
     ScenarioError,
 )
-from experiments.io import replace_dir
 from experiments.sweep_cells import (
     cell_done,
     clean_stale,
@@ -44,6 +44,11 @@ def progress_bar(total: int, initial: int, enabled: bool, desc: str):
 
 def run_local(todo: List[Dict[str, Any]], cells_dir: Path, workers: int, bar,
                max_pool_restarts: int = 20) -> List[Dict[str, Any]]:
+    """Run ``todo`` on a "spawn" process pool (in-process with ``workers = 0``).
+
+    At most ``2 · workers`` cells are submitted at a time: a Ctrl-C then has a handful of
+    futures to cancel, not the whole sweep, and stops the pool at once (:func:`_interrupted`).
+    """
     import multiprocessing
 
     results: List[Dict[str, Any]] = []
@@ -53,13 +58,13 @@ def run_local(todo: List[Dict[str, Any]], cells_dir: Path, workers: int, bar,
             bar.update(1)
         return results
     ctx = multiprocessing.get_context("spawn")
-    pending = list(todo)
+    pending: Dict[str, Dict[str, Any]] = {c["id"]: c for c in todo}  # in order (dicts keep it)
     restarts = 0
     suspects: set = set()
     while pending:
         # Cells in flight when a worker died run alone first, each in its own one-worker pool:
         # if that pool breaks too, the cell killed its worker and is recorded as failed.
-        for c in [c for c in pending if c["id"] in suspects]:
+        for c in [pending[i] for i in list(suspects) if i in pending]:
             ex = ProcessPoolExecutor(max_workers=1, mp_context=ctx, initializer=_worker_init,
                                      initargs=(os.getpid(),))
             try:
@@ -68,46 +73,55 @@ def run_local(todo: List[Dict[str, Any]], cells_dir: Path, workers: int, bar,
                 clean_stale(cells_dir)
                 meta = _record_crash(c, cells_dir)
             except BaseException:
-                _terminate_pool(ex)
+                _interrupted(ex)
                 raise
             ex.shutdown(wait=True)
             results.append(meta)
-            pending.remove(c)
+            del pending[c["id"]]
             suspects.discard(c["id"])
             bar.update(1)
         if not pending:
             break
         ex = ProcessPoolExecutor(max_workers=min(workers, len(pending)), mp_context=ctx,
                                  initializer=_worker_init, initargs=(os.getpid(),))
-        futs = {ex.submit(execute_cell, c, str(cells_dir), "local"): c for c in pending}
+        queue = iter(list(pending.values()))
+        futs: Dict[Any, Dict[str, Any]] = {}
         broken = False
         try:
-            not_done = set(futs)
-            while not_done:
-                done, not_done = wait(not_done, return_when=FIRST_COMPLETED)
+            while True:
+                while not broken and len(futs) < 2 * workers:
+                    c = next(queue, None)
+                    if c is None:
+                        break
+                    futs[ex.submit(execute_cell, c, str(cells_dir), "local")] = c
+                if not futs:
+                    break
+                done, _ = wait(futs, return_when=FIRST_COMPLETED)
                 for f in done:
-                    c = futs[f]
+                    c = futs.pop(f)
                     try:
                         results.append(f.result())
-                        pending.remove(c)
+                        del pending[c["id"]]
                         bar.update(1)
                     except BrokenProcessPool:
                         broken = True
                     except Exception as exc:  # noqa: BLE001 - e.g. unpicklable result
                         log.warning("cell %s: worker error %s", c["dir"], exc)
                         results.append({**c, "status": "failed", "error": f"worker: {exc}"})
-                        pending.remove(c)
+                        del pending[c["id"]]
                         bar.update(1)
+                if broken and not futs:
+                    break
         except BaseException:  # Ctrl-C: stop now; finished cells are already on disk
-            _terminate_pool(ex)
+            _interrupted(ex)
             raise
         ex.shutdown(wait=True, cancel_futures=True)
         if broken:
             restarts += 1
             # A worker died (killed, segfault, OOM).  Finished cells are on disk; the cells that
             # were in flight left a .tmp-<id>-* dir: they become suspects, the others are retried.
-            pending = [c for c in pending if not cell_done(cells_dir, _cell_from_desc(c))]
-            suspects |= {c["id"] for c in pending if any(cells_dir.glob(f".tmp-{c['id']}-*"))}
+            pending = {i: c for i, c in pending.items() if not cell_done(cells_dir, _cell_from_desc(c))}
+            suspects |= {i for i in pending if any(cells_dir.glob(f".tmp-{i}-*"))}
             clean_stale(cells_dir)
             if restarts > max_pool_restarts:
                 log.error("process pool broke %d times; %d cells left for the next run",
@@ -117,6 +131,22 @@ def run_local(todo: List[Dict[str, Any]], cells_dir: Path, workers: int, bar,
                 log.warning("a worker process died; %d cells left (%d run alone first)",
                             len(pending), len(suspects))
     return results
+
+
+def _interrupted(ex: ProcessPoolExecutor) -> None:
+    """Stop the pool after a Ctrl-C (or any error of the driver), with SIGINT ignored meanwhile:
+    a second Ctrl-C does not abandon the clean-up halfway (the first one is re-raised after)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        _terminate_pool(ex)
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        _terminate_pool(ex)
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 _CRASH = ("worker process died while running this cell (alone, after dying once with it in "
@@ -177,7 +207,7 @@ def _terminate_pool(ex: ProcessPoolExecutor) -> None:
     ex.shutdown(wait=False, cancel_futures=True)
     for p in procs:  # in-flight cells are abandoned (their temp dirs are removed next run)
         if p.is_alive():
-            p.terminate()
+            p.kill()
     for p in procs:
         p.join(timeout=5)
 

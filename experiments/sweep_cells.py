@@ -9,12 +9,10 @@ cell is trusted (skipped on a re-run, averaged).
 from __future__ import annotations
 
 import copy
-import dataclasses
 import hashlib
 import itertools
 import json
 import logging
-import math
 import os
 import re
 import shutil
@@ -25,9 +23,8 @@ import traceback
 from pathlib import Path
 from typing import Any, Dict, List, Mapping, Optional, Sequence
 
-import numpy as np
-
-from experiments.io import atomic_write_json, atomic_write_text, replace_dir
+from experiments.fingerprint import fingerprint
+from experiments.io import atomic_write_json, replace_dir
 from experiments.schema import (
     ScenarioError,
     apply_override,
@@ -155,12 +152,18 @@ def payload_digest(payload_json: str) -> str:
     return hashlib.sha1(payload_json.encode()).hexdigest()
 
 
+#: ``verify_cell``'s reason for a cell computed by other code, libraries or configuration.
+STALE = "stale: computed by other code, libraries or configuration (fingerprint differs)"
+
+
 def verify_cell(cells_dir: Path, cell: Cell) -> Optional[str]:
     """None when ``cells_dir/<dir>`` holds this cell finished and intact, else why not.
 
     Intact: cell.json parses, says ``ok`` and matches the spec's cell (id, kind, seed, parameters,
-    the payload's hash), every file it lists has the recorded SHA-1, and metrics.json parses to a
-    table of this seed.  Anything else is recomputed, never trusted.
+    the payload's hash), carries the fingerprint this process would compute it with
+    (:mod:`experiments.fingerprint`: else :data:`STALE`), every file it lists has the recorded
+    SHA-1, and metrics.json parses to a table of this seed.  Anything else is recomputed, never
+    trusted.
     """
     d = cells_dir / cell.dirname
     if not d.is_dir():
@@ -175,6 +178,8 @@ def verify_cell(cells_dir: Path, cell: Cell) -> Optional[str]:
     for key, want in expected.items():
         if meta.get(key) != want:
             return f"cell.json {key} does not match the sweep's cell"
+    if meta.get("fingerprint") != fingerprint(cell.payload_json):
+        return STALE
     files = meta.get("files")
     if not isinstance(files, dict) or "metrics.json" not in files:
         return "cell.json lists no files"
@@ -224,6 +229,7 @@ def execute_cell(cell_desc: Dict[str, Any], cells_dir: Optional[str], backend: s
     tmp = root / f".tmp-{cell_desc['id']}-{os.getpid()}-{time.monotonic_ns()}"
     tmp.mkdir(parents=True)
     payload = json.loads(cell_desc["payload"])
+    fp = fingerprint(cell_desc["payload"])  # what this worker computes it with, before it runs
     meta = {k: cell_desc[k] for k in ("id", "dir", "kind", "scenario", "params", "seed")}
     meta.update(attempt=int(prev.get("attempt", 0)) + 1, backend=backend, host=socket.gethostname(),
                 pid=os.getpid(), started=time.strftime("%Y-%m-%dT%H:%M:%S%z"))
@@ -243,6 +249,7 @@ def execute_cell(cell_desc: Dict[str, Any], cells_dir: Optional[str], backend: s
     meta["elapsed_s"] = time.perf_counter() - t0
     meta["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
     meta["payload_sha1"] = payload_digest(cell_desc["payload"])
+    meta["fingerprint"] = fp
     meta["files"] = {p.name: _sha1(p) for p in sorted(tmp.iterdir()) if p.is_file()}
     write_json(tmp / "cell.json", meta)
     replace_dir(tmp, final)

@@ -37,7 +37,34 @@ DEFAULT_SUMMARY = ("success", "collisions", "min_clearance_m", "target.mean_erro
 #: Most cells a sweep may have (scenarios × variants × seeds), and so most values a generator
 #: or a seed count may produce: beyond it the expansion alone would exhaust memory.
 MAX_CELLS = 100_000
-_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")  # one path component, never hidden, never ".."
+SAFE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")  # one path component, never hidden, never ".."
+#: Seeds (and integers generally) are stored in Parquet as int64 and fed to numpy's generators:
+#: both take any integer in [0, 2^63).
+MAX_SEED = 2**63 - 1
+
+#: The metrics an episode writes to metrics.json (``experiments.metrics``), flattened to dotted
+#: names: what an objective term, a summary metric or a regress gate may name.  Families whose
+#: members depend on the scenario (controllers, faults, pedestrian classes, ...) are prefixes.
+EPISODE_METRICS = frozenset({
+    "success", "collisions", "collisions_pedestrians", "collisions_obstacles",
+    "collisions_at_fault", "collisions_not_at_fault", "max_contact_force_n", "min_clearance_m",
+    "min_clearance_pedestrians_m", "min_clearance_obstacles_m", "min_clearance_target_m",
+    "discomfort_frequency", "crowd_density_2_5m_ppsm", "crowd_density_5m_ppsm", "sim_time_s",
+    "steps", "realtime_factor", "wall_time_s", "solver_failures",
+    "target.mean_error_m", "target.p95_error_m", "target.lost_frames", "target.time_in_band_s",
+    "target.visibility_ratio", "target.present_ratio", "goal.reached", "goal.time_to_goal_s",
+    "motion.max_accel", "motion.max_ang_accel", "motion.max_jerk", "motion.max_ang_jerk",
+    "motion.distance_cost", "motion.derivative_cost", "motion.path_length_m",
+})
+EPISODE_METRIC_FAMILIES = ("compute.", "command_status.", "detection.", "social.",
+                           "counterfactual.", "faults.", "pipeline.", "min_clearance_by_class_m.",
+                           "pedestrian_path_efficiency.")
+
+
+def is_episode_metric(name: str) -> bool:
+    """Whether an episode's metrics.json can hold the dotted metric ``name``."""
+    return name in EPISODE_METRICS or (name.startswith(EPISODE_METRIC_FAMILIES)
+                                       and not name.endswith(".") and ".." not in name)
 
 
 # --------------------------------------------------------------------------- the spec
@@ -121,6 +148,19 @@ def _flatten_table(table: Mapping[str, Any], prefix: str = "") -> List[Tuple[str
     return out
 
 
+def flatten_table(table: Mapping[str, Any], source: str, where: str) -> Dict[str, Any]:
+    """:func:`_flatten_table` as a dict, refusing a dotted key given twice: TOML keeps
+    ``"a.b" = 1`` (one quoted key) and ``a.b = 2`` (table a, key b) apart, and both mean the
+    override ``a.b``; one would silently win."""
+    out: Dict[str, Any] = {}
+    for k, v in _flatten_table(table):
+        if k in out:
+            raise ScenarioError(f"{source}: {where}.{k}: given twice (a quoted and a bare dotted "
+                                "spelling of one key); keep one")
+        out[k] = v
+    return out
+
+
 def _is_generator(v: Any) -> bool:
     return isinstance(v, dict) and len(v) == 1 and next(iter(v)) in _GENERATORS
 
@@ -175,10 +215,56 @@ def load_sweep(path: Path) -> SweepSpec:
     return parse_sweep(data, str(path))
 
 
-def import_callable(ref: str, source: str) -> Callable:
-    mod, _, attr = ref.partition(":")
-    if not mod or not attr:
+#: The project's own packages: a function cell may always name a callable in them.
+FIRST_PARTY = ("experiments", "pipeline", "sim", "crowd_models")
+_MODULE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*")
+_ATTR = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
+
+
+def check_function_ref(ref: Any, source: str) -> str:
+    """The rule for ``function = "package.module:callable"``, checked before anything is imported.
+
+    ``package.module`` is dotted identifiers and ``callable`` a public name (no leading ``_``).
+    ``package`` is one of the project's packages (:data:`FIRST_PARTY`) or a local one: found on
+    ``sys.path`` outside the standard library and the installed distributions (site-packages),
+    e.g. a module beside the sweep or the tests.  So ``subprocess:call``, ``os:system``,
+    ``builtins:exec`` or ``numpy:...`` are refused without being imported.  A sweep file that
+    names a local module still runs that module's code: sweep files are code, like a Makefile.
+    """
+    import importlib.machinery
+    import sys
+    import sysconfig
+
+    if not isinstance(ref, str):
         raise ScenarioError(f"{source}: function: expected 'package.module:callable', got {ref!r}")
+    mod, _, attr = ref.partition(":")
+    if not _MODULE.fullmatch(mod) or not _ATTR.fullmatch(attr):
+        raise ScenarioError(f"{source}: function: expected 'package.module:callable' (dotted "
+                            f"identifiers, a public callable), got {ref!r}")
+    top = mod.split(".")[0]
+    if top in FIRST_PARTY:
+        return ref
+    refused = f"{source}: function: {ref!r}: only the project's packages ({', '.join(FIRST_PARTY)}) " \
+              "or a local module (not the standard library nor an installed package) may be named"
+    if top in sys.stdlib_module_names or top in sys.builtin_module_names:
+        raise ScenarioError(refused)
+    spec = importlib.machinery.PathFinder.find_spec(top)  # locates, imports nothing
+    origin = None if spec is None else (spec.origin if spec.has_location else None)
+    if origin is None and spec is not None and spec.submodule_search_locations:
+        origin = next(iter(spec.submodule_search_locations), None)
+    if origin is None:
+        raise ScenarioError(f"{source}: function: cannot import {ref!r}: no module named {top!r}")
+    installed = {sysconfig.get_paths()[k] for k in ("stdlib", "platstdlib", "purelib", "platlib")}
+    where = Path(origin).resolve()
+    if any(where.is_relative_to(Path(p).resolve()) for p in installed) \
+            or "site-packages" in where.parts or "dist-packages" in where.parts:
+        raise ScenarioError(refused)
+    return ref
+
+
+def import_callable(ref: str, source: str) -> Callable:
+    check_function_ref(ref, source)
+    mod, _, attr = ref.partition(":")
     try:
         fn = getattr(importlib.import_module(mod), attr)
     except (ImportError, AttributeError) as exc:
@@ -212,7 +298,7 @@ def parse_sweep(data: Mapping[str, Any], source: str) -> SweepSpec:
                             f"{', '.join(sorted(_TOP_KEYS))}")
     kw: Dict[str, Any] = {"source": source}
     name = data.get("name", Path(source).stem)
-    if not isinstance(name, str) or not _NAME.fullmatch(name) or len(name) > 100:
+    if not isinstance(name, str) or not SAFE_NAME.fullmatch(name) or len(name) > 100:
         raise ScenarioError(f"{source}: name: expected 1-100 characters of [A-Za-z0-9_.-], not "
                             f"starting with '.' or '-', got {name!r}")
     kw["name"] = name
@@ -244,36 +330,33 @@ def parse_sweep(data: Mapping[str, Any], source: str) -> SweepSpec:
     else:
         if "scenarios" in data:
             raise ScenarioError(f"{source}: scenarios: not used by kind = 'function'")
-        ref = data.get("function")
-        if not isinstance(ref, str):
-            raise ScenarioError(f"{source}: function: expected 'package.module:callable'")
-        import_callable(ref, source)
-        kw["function"] = ref
+        # checked here, imported only once the whole spec is valid (at the end)
+        kw["function"] = check_function_ref(data.get("function"), source)
     if "seeds" in data:
         s = data["seeds"]
         if isinstance(s, int) and not isinstance(s, bool) and 1 <= s <= MAX_CELLS:
             seeds = tuple(range(s))
         elif (isinstance(s, list) and s
-              and all(isinstance(x, int) and not isinstance(x, bool) and x >= 0 for x in s)):
+              and all(isinstance(x, int) and not isinstance(x, bool) and 0 <= x <= MAX_SEED for x in s)):
             seeds = tuple(s)
             if len(set(seeds)) != len(seeds):
                 raise ScenarioError(f"{source}: seeds: duplicate seeds {list(s)}")
         else:
             raise ScenarioError(f"{source}: seeds: expected a count in [1, {MAX_CELLS}] or a list "
-                                f"of integers >= 0, got {s!r}")
+                                f"of integers in [0, 2^63), got {s!r}")
         kw["seeds"] = seeds
     elif kind == "function":
         kw["seeds"] = (0,)
     for tbl in ("set", "grid", "objective", "summary", "episode"):
         if tbl in data and not isinstance(data[tbl], dict):
             raise ScenarioError(f"{source}: {tbl}: expected a table")
-    fixed = dict(_flatten_table(data.get("set", {})))
+    fixed = flatten_table(data.get("set", {}), source, "set")
     for k in fixed:
         if k == "seed":
             raise ScenarioError(f"{source}: set.seed: use the top-level 'seeds' list")
     kw["fixed_json"] = canonical(fixed)
     grid = []
-    for k, v in _flatten_table(data.get("grid", {})):
+    for k, v in flatten_table(data.get("grid", {}), source, "grid").items():
         if k == "seed":
             raise ScenarioError(f"{source}: grid.seed: use the top-level 'seeds' list")
         if k in fixed:
@@ -286,14 +369,14 @@ def parse_sweep(data: Mapping[str, Any], source: str) -> SweepSpec:
         raise ScenarioError(f"{source}: cases: expected an array of tables ([[cases]])")
     flat_cases = []
     for i, c in enumerate(cases):
-        fc = dict(_flatten_table(c))
+        fc = flatten_table(c, source, f"cases[{i}]")
         for k in fc:
             if k == "seed" or k in fixed or k in dict(grid):
                 raise ScenarioError(f"{source}: cases[{i}].{k}: seed, or also in [set]/[grid]")
         flat_cases.append(fc)
     kw["cases_json"] = canonical(flat_cases)
     n_cells = (len(kw.get("scenarios", ())) or 1) * max(1, len(flat_cases)) * len(kw.get("seeds") or (0,))
-    for k, v in grid:
+    for _k, v in grid:
         n_cells *= len(json.loads(v))
     if n_cells > MAX_CELLS:
         raise ScenarioError(f"{source}: grid: expected at most {MAX_CELLS} cells (scenarios x cases x "
@@ -306,7 +389,7 @@ def parse_sweep(data: Mapping[str, Any], source: str) -> SweepSpec:
     if not isinstance(terms, dict):
         raise ScenarioError(f"{source}: objective.terms: expected a table {{metric = weight}}")
     tt = []
-    for k, w in _flatten_table(terms):
+    for k, w in flatten_table(terms, source, "objective.terms").items():
         if isinstance(w, bool) or not isinstance(w, (int, float)) or w == 0:
             raise ScenarioError(f"{source}: objective.terms.{k}: expected a non-zero number, got {w!r}")
         tt.append((k, float(w)))
@@ -333,4 +416,17 @@ def parse_sweep(data: Mapping[str, Any], source: str) -> SweepSpec:
         kw[k] = v
     if kind == "function" and kw.get("rerun") or kind == "function" and kw.get("video"):
         raise ScenarioError(f"{source}: episode: only for kind = 'episode'")
+    known = None
+    if kind == "function":  # the whole document is valid: only now is its module imported
+        known = getattr(import_callable(kw["function"], source), "metric_names", None)
+    for k, _ in tt:
+        if kind == "episode" and not is_episode_metric(k):
+            raise ScenarioError(f"{source}: objective.terms.{k}: unknown metric (not in an "
+                                "episode's metrics.json)")
+        if kind == "function" and known is None:
+            raise ScenarioError(f"{source}: objective.terms.{k}: {kw['function']} declares no "
+                                "metric_names, so the objective cannot be checked before running")
+        if known is not None and k not in known:
+            raise ScenarioError(f"{source}: objective.terms.{k}: unknown metric; "
+                                f"{kw['function']} returns {', '.join(sorted(known))}")
     return SweepSpec(**kw)

@@ -63,6 +63,9 @@ def slow_cell(params, seed):
     return {"value": params["x"] * 10 + seed, "nested": {"square": params["x"] ** 2}, "ok": True}
 
 
+slow_cell.metric_names = ("value", "nested.square", "ok")
+
+
 def _write(tmp: Path, name: str, text: str) -> Path:
     p = tmp / name
     p.write_text(textwrap.dedent(text), encoding="utf-8")

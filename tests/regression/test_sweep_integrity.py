@@ -30,6 +30,9 @@ def seed_flaky_cell(params, seed):
     return {"value": float(params["x"]) + 0.1 * seed}
 
 
+seed_flaky_cell.metric_names = ("value",)
+
+
 def held_cell(params, seed):
     """Records its pid, then computes for as long as the ``hold`` file exists (at most 120 s)."""
     marker = Path(params["marks"]) / f"x{params['x']}"
