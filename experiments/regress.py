@@ -1,6 +1,12 @@
 """Statistical regression gates: a suite of scenarios × seeds compared with a committed baseline.
 
-``qolo regress [SUITE] [--baseline FILE] [--update] [--out DIR] [--workers N] [--set KEY=VALUE]``
+``qolo regress [SUITE] [--baseline FILE] [--update] [--resume] [--out DIR] [--workers N] [--set KEY=VALUE]``
+
+Every run is computed afresh; ``--resume`` reuses the finished runs in ``--out`` whose fingerprint
+(code, numerics libraries, configuration: :mod:`experiments.fingerprint`) is this one's.  The
+baseline must be of the suite (its name, seeds and cases, every gated metric at every seed, each a
+finite number or null) and a suite's ``baseline`` must lie in the suite's folder; a gate names a
+metric episodes write.  Suite files are code, like a Makefile: their scenarios are run.
 
 Suite file (TOML; shipped ones in ``experiments/suites/``, resolvable by name)::
 

@@ -38,7 +38,11 @@ of tables).  They are applied to the parsed TOML dict *before* ``parse_scenario`
 
 ``kind = "function"`` cells call ``function = "module:callable"`` with ``(params, seed)`` instead
 of running an episode; ``params`` is the cell's overrides (``[set]`` + ``[grid]`` + ``[cases]``),
-validated up front against ``callable.params_type`` (a frozen dataclass) when it has one.  The
+validated up front against ``callable.params_type`` (a frozen dataclass) when it has one, and the
+objective's terms against ``callable.metric_names`` (required for an objective).  Sweep files are
+code, like a Makefile: the callable must be in the project's packages or a local module, never the
+standard library or an installed package (``experiments.sweep_spec.check_function_ref``), and is
+imported only once the rest of the file is valid.  The
 shipped ``thesis_gain_grid.toml`` uses :func:`experiments.gain_grid.gain_grid_cell`: the 8³ = 512 stabilized-feedback
 gain search of thesis §6.2.1 (Eq. 6.20–6.21, Fig. 6.16) on its Test 4 scenario (ideal unicycle +
 the *modulated* DS of the three ellipses, 5 % input and Gaussian state noise, 25 s).  That is what
@@ -66,18 +70,21 @@ Output layout (``--out``, default ``runs/sweeps/<name>``)::
     summary.txt, summary.png
 
 Resumability: a cell is computed in ``cells/.tmp-*`` and renamed into place when done (failed
-cells too, with ``status = "failed"`` and their traceback), so an interrupted sweep (Ctrl-C, a
-killed worker or driver) loses nothing that finished.  A re-run skips the cells that verify
-(``cell.json`` says ``ok`` and matches the cell, every file has the SHA-1 recorded when it
-finished, metrics.json parses: ``experiments.sweep_cells.verify_cell``) and recomputes failed,
-missing and corrupted ones.  One driver at a time writes a sweep folder (``.sweep.lock``, an
+cells too, with ``status = "failed"`` and their traceback), so an interrupted sweep (Ctrl-C: the
+pool is stopped at once, exit 130; a killed worker or driver) loses nothing that finished.  A
+re-run skips the cells that verify (``cell.json`` says ``ok`` and matches the cell, carries the
+fingerprint of this code, these libraries and this configuration (:mod:`experiments.fingerprint`),
+every file has the SHA-1 recorded when it finished, metrics.json parses:
+``experiments.sweep_cells.verify_cell``) and recomputes failed, missing, stale (counted in the
+log and the summary) and corrupted ones.  One driver at a time writes a sweep folder (``.sweep.lock``, an
 ``flock``: a second ``qolo sweep`` on it exits 2), and workers die with their driver (Linux
 ``PR_SET_PDEATHSIG``), so a killed sweep leaves nothing computing.  A group whose mean is over
 fewer seeds than the sweep asked for is marked incomplete in ``groups.csv`` and the summary, and
 takes no part in the best group and the Pareto front.
 
-Every number of a sweep file must be finite (a ``nan`` is a bad input, exit 2), and a sweep has at
-most ``MAX_CELLS`` cells.  A cell's id is a hash of its kind, scenario name,
+Every number of a sweep file must be finite (a ``nan`` is a bad input, exit 2), a dotted key is
+given once (``"a.b"`` and bare ``a.b`` are one key), seeds are in [0, 2^63), objective metrics
+exist, and a sweep has at most ``MAX_CELLS`` cells.  A cell's id is a hash of its kind, scenario name,
 *effective* scenario document (after overrides, without the seed) or function params, and seed:
 editing a scenario file recomputes exactly the cells it affects.  Directory names are readable:
 ``<scenario>__<key=value>...__s<seed>__<id>``.  A failing cell never aborts the sweep.
