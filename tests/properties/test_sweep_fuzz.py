@@ -17,15 +17,17 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
-from typing import Any, Dict, List
+from typing import Any, Dict, List, Optional, Tuple
 
 import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from experiments.cli import main
+from experiments.regress import DEFAULT_GATES, load_suite
 from experiments.schema import ScenarioError
 from experiments.sweep import expand_cells, load_sweep
+from experiments.sweep_spec import is_episode_metric
 
 ROOT = Path(__file__).resolve().parents[2]
 TIME_BOUND_S = 300  # a hang detector for one subprocess sweep of at most a few 0.1 s episodes
@@ -55,6 +57,9 @@ def fuzz_cell(params, seed):
     return {"seed": seed, "n_params": len(params),
             "first": next((float(v) for v in params.values()
                            if isinstance(v, (int, float)) and not isinstance(v, bool)), 0.0)}
+
+
+fuzz_cell.metric_names = ("seed", "n_params", "first")
 
 
 # Keys of the typed tree whose values leave an episode's length alone (``duration_s`` and the
@@ -310,3 +315,250 @@ def test_sweep_spec_fuzz_long(doc):
 @given(DOCS)
 def test_sweep_cli_fuzz_long(doc):
     _fuzz_subprocess(doc)
+
+
+# ----------------------------------------------------------------- the findings, one class each
+# Each class below protects one way a spec used to be accepted (or to run, or to write) wrongly;
+# the default suite replays a few derandomized examples, ``-m slow`` many more.
+DOTTED_KEY = st.sampled_from(sorted(VALID_KEYS))
+SMALL = st.lists(st.floats(0.1, 1.0), min_size=1, max_size=2)
+
+
+def _spelled(key: str, quoted: bool) -> str:
+    return json.dumps(key) if quoted else key
+
+
+@st.composite
+def duplicated_key_specs(draw) -> Tuple[str, str]:
+    """A grid, set or cases table with one dotted key in two spellings (quoted and bare)."""
+    key = draw(DOTTED_KEY)
+    table = draw(st.sampled_from(["grid", "set", "cases"]))
+    a, b = (draw(SMALL), draw(SMALL)) if table == "grid" else (draw(st.floats(0.1, 1.0)),) * 2
+    first_quoted = draw(st.booleans())
+    head = "[[cases]]" if table == "cases" else f"[{table}]"
+    body = (f'scenarios = ["base.toml"]\nseeds = [0]\n{head}\n'
+            f"{_spelled(key, first_quoted)} = {_value(a)}\n{_spelled(key, not first_quoted)} = {_value(b)}\n")
+    where = "cases[0]" if table == "cases" else table
+    return body, f"{where}.{key}"
+
+
+STDLIB_FUNCTIONS = st.builds(lambda m, a: f"{m}:{a}", st.sampled_from(sorted(sys.stdlib_module_names)),
+                             st.sampled_from(["call", "system", "run", "exec", "eval", "main", "open"]))
+REFUSED_FUNCTIONS = st.one_of(
+    STDLIB_FUNCTIONS,
+    st.sampled_from(["builtins:exec", "subprocess:call", "os:system", "numpy:save", "pytest:main",
+                     "shutil:rmtree", "experiments.cli:_one_line", "experiments..x:f", ":f", "f:",
+                     "experiments.gain_grid:gain_grid_cell:x", "os.path:join"]),
+    TEXT.filter(lambda t: ":" not in t))
+
+
+@st.composite
+def huge_seed_or_metric_specs(draw) -> Tuple[str, Optional[str]]:
+    """Seeds beyond int64 and objective terms of unknown metrics: refused naming the key."""
+    seeds = draw(st.lists(st.one_of(st.integers(0, 3), st.integers(2**63 - 2, 2**80)), min_size=1,
+                          max_size=2, unique=True))
+    metric = draw(st.one_of(st.sampled_from(["motion.distance_cost", "success", "social.time_intimate_s"]),
+                            KEY, TEXT))
+    body = (f'scenarios = ["base.toml"]\nseeds = {_value(seeds)}\n[objective]\n'
+            f"terms = {{ {_key(metric)} = 1.0 }}\n")
+    if any(s > 2**63 - 1 for s in seeds):
+        return body, "seeds"
+    if not is_episode_metric(metric):
+        return body, "objective.terms"
+    return body, None
+
+
+def _refused_in_process(body: str, key: str, argv_tail=()) -> None:
+    with tempfile.TemporaryDirectory() as tmp:
+        work = Path(tmp)
+        (work / "base.toml").write_text(BASE, encoding="utf-8")
+        spec = work / "spec.toml"
+        spec.write_text(body, encoding="utf-8")
+        before = _tree(work)
+        err = io.StringIO()
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+            rc = main(["sweep", str(spec), "--out", str(work / "out"), "--quiet", "--workers", "0",
+                       *argv_tail])
+        assert rc == 2, err.getvalue()
+        _check_exit_2(err.getvalue(), spec, work, before)
+        assert key in err.getvalue(), err.getvalue()
+
+
+FINDINGS = settings(max_examples=25, derandomize=True, deadline=None,
+                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+FINDINGS_LONG = settings(max_examples=400, derandomize=True, deadline=None,
+                         suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+
+
+def _duplicate_keys(case) -> None:
+    body, key = case
+    _refused_in_process(body, key)
+
+
+def _function_refs(ref) -> None:
+    body = f'kind = "function"\nfunction = {_value(ref)}\n[set]\nargs = ["touch", "PWNED"]\n'
+    modules = set(sys.modules)
+    _refused_in_process(body, "function")
+    assert not set(sys.modules) - modules, "a refused function reference imported a module"
+
+
+def _seeds_and_metrics(case) -> None:
+    body, key = case
+    if key is None:  # valid: expands (not run here: the seeds may be huge but are int64)
+        assert expand_sweep_text(body)
+        return
+    _refused_in_process(body, key)
+
+
+def _workers(n) -> None:
+    _refused_in_process('scenarios = ["base.toml"]\nseeds = [0]\n', "--workers",
+                        ("--workers", str(n)))
+
+
+def expand_sweep_text(body: str):
+    with tempfile.TemporaryDirectory() as tmp:
+        (Path(tmp) / "base.toml").write_text(BASE, encoding="utf-8")
+        (Path(tmp) / "spec.toml").write_text(body, encoding="utf-8")
+        return expand_cells(load_sweep(Path(tmp) / "spec.toml"))
+
+
+class TestFindings:
+    """Derandomized and small: the default suite."""
+
+    @FINDINGS
+    @given(duplicated_key_specs())
+    def test_a_key_in_two_spellings_is_refused(self, case):
+        _duplicate_keys(case)
+
+    @FINDINGS
+    @given(REFUSED_FUNCTIONS)
+    def test_functions_outside_the_project_are_refused_unimported(self, ref):
+        _function_refs(ref)
+
+    @FINDINGS
+    @given(huge_seed_or_metric_specs())
+    def test_huge_seeds_and_unknown_objective_metrics_are_refused(self, case):
+        _seeds_and_metrics(case)
+
+    @FINDINGS
+    @given(st.integers(-(2**70), -1))
+    def test_negative_workers_are_refused_before_any_folder(self, n):
+        _workers(n)
+
+
+@pytest.mark.slow
+class TestFindingsLong:
+    @FINDINGS_LONG
+    @given(duplicated_key_specs())
+    def test_a_key_in_two_spellings_is_refused(self, case):
+        _duplicate_keys(case)
+
+    @FINDINGS_LONG
+    @given(REFUSED_FUNCTIONS)
+    def test_functions_outside_the_project_are_refused_unimported(self, ref):
+        _function_refs(ref)
+
+    @FINDINGS_LONG
+    @given(huge_seed_or_metric_specs())
+    def test_huge_seeds_and_unknown_objective_metrics_are_refused(self, case):
+        _seeds_and_metrics(case)
+
+
+# ----------------------------------------------------------------- suites and baselines
+GATED = [g.metric for g in DEFAULT_GATES]
+SUITE_NAME = st.one_of(st.just("fz"), TEXT, st.sampled_from(["prøbe", "..", "-x", "a/b", "ok.1"]))
+CASE_ID = st.one_of(st.none(), st.just("c1"), TEXT, st.sampled_from(["../x", "/abs", ".hidden", "ok"]))
+BASELINE_PATH = st.one_of(st.none(), st.sampled_from(["/tmp/qolo-fuzz-elsewhere.json", "../up.json",
+                                                     "ok.json", "sub/../ok.json", "x.txt"]), TEXT)
+GATE_NAME = st.one_of(st.sampled_from(["colisions", "success", "motion.path_length_m",
+                                       "social.time_intimate_s", "compute."]), KEY)
+BASELINE_VALUE = st.one_of(st.floats(-5, 5), st.none(), st.just(math.nan), st.just(math.inf),
+                           st.just("1.0"), st.booleans())
+
+
+@st.composite
+def suites(draw) -> Tuple[str, str]:
+    """A suite file and a baseline for it, both perturbed: (suite TOML, baseline JSON text)."""
+    def sometimes(strategy, usual):  # mostly valid, so that a good share of the suites run
+        return draw(strategy) if draw(st.integers(0, 3)) == 0 else usual
+
+    name = sometimes(SUITE_NAME, "fz")
+    seeds = draw(st.lists(st.integers(0, 3), min_size=1, max_size=2, unique=True))
+    ids = [sometimes(CASE_ID, f"c{k}") for k in range(draw(st.integers(1, 2)))]
+    lines = [f"name = {_value(name)}", f"seeds = {_value(seeds)}"]
+    base_path = sometimes(BASELINE_PATH, None)
+    if base_path is not None:
+        lines.append(f"baseline = {_value(base_path)}")
+    for i in ids:
+        lines += ["[[cases]]", 'scenario = "base.toml"'] + ([f"id = {_value(i)}"] if i is not None else [])
+    gates = sometimes(st.lists(GATE_NAME, max_size=2, unique=True), [])
+    for g in gates:
+        lines += [f"[gates.{_key(g)}]", 'better = "lower"', "abs_margin = 1.0"]
+    metrics = GATED + [g for g in gates if g not in GATED]
+    doc = {"suite": name if draw(st.integers(0, 9)) else "other", "seeds": seeds,
+           "cases": {(i if i is not None else "fuzz_base"): {m: {str(s): 0.5 for s in seeds} for m in metrics}
+                     for i in ids}}
+    for _ in range(sometimes(st.integers(1, 2), 0)):  # perturb a value, drop one, or add a seed
+        case = draw(st.sampled_from(sorted(doc["cases"])))
+        m = draw(st.sampled_from(metrics))
+        what = draw(st.sampled_from(["value", "value", "drop", "seed"]))
+        if what == "value":
+            doc["cases"][case][m][str(seeds[0])] = draw(BASELINE_VALUE)
+        elif what == "drop":
+            del doc["cases"][case][m]
+        else:
+            doc["seeds"] = seeds + [7]
+    return "\n".join(lines) + "\n", json.dumps(doc)
+
+
+def _suite_fuzz(case) -> None:
+    suite_text, baseline_text = case
+    with tempfile.TemporaryDirectory() as tmp:
+        work = Path(tmp)
+        (work / "base.toml").write_text(BASE, encoding="utf-8")
+        suite = work / "suite.toml"
+        suite.write_text(suite_text, encoding="utf-8")
+        try:
+            s = load_suite(str(suite))
+            Path(s.baseline).write_text(baseline_text, encoding="utf-8")
+        except ScenarioError:
+            pass
+        elsewhere = Path("/tmp/qolo-fuzz-elsewhere.json")
+        before = _tree(work)
+        err = io.StringIO()
+        cwd = os.getcwd()
+        os.chdir(work)
+        try:
+            with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+                rc = main(["regress", str(suite), "--out", str(work / "out"), "--workers", "0", "--quiet"])
+        finally:
+            os.chdir(cwd)
+        event(f"regress exit {rc}")
+        assert not elsewhere.exists()
+        if rc == 2:
+            _check_exit_2(err.getvalue(), suite, work, before)
+            return
+        assert rc in (0, 1), err.getvalue()
+        assert (work / "out" / "report.json").is_file(), err.getvalue()  # 1 = a gate, not an error
+        created = _tree(work) - before
+        assert all(p == "out" or p.startswith("out" + os.sep) for p in created), created
+        for f in (work / "out").rglob("*.json"):
+            json.loads(f.read_text(encoding="utf-8"), parse_constant=_refuse)
+
+
+class TestSuiteFindings:
+    """Suites and baselines: exit 0/1 with strict files under --out, or exit 2 writing nothing."""
+
+    @settings(max_examples=15, derandomize=True, deadline=None,
+              suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+    @given(suites())
+    def test_suite_and_baseline_fuzz(self, case):
+        _suite_fuzz(case)
+
+
+@pytest.mark.slow
+class TestSuiteFindingsLong:
+    @FINDINGS_LONG
+    @given(suites())
+    def test_suite_and_baseline_fuzz(self, case):
+        _suite_fuzz(case)
