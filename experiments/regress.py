@@ -354,10 +354,6 @@ def write_baseline(path: Path, suite: Suite, values: Mapping[str, Any]) -> None:
     atomic_write_json(Path(path), doc, indent=1)
 
 
-def _refuse_constant(c: str) -> float:
-    raise ValueError(f"non-finite number {c}")
-
-
 def read_baseline(path: Path, suite: Suite) -> Dict[str, Dict[str, Dict[int, Optional[float]]]]:
     """The baseline's values, refused (``ScenarioError`` naming the entry) unless it is of this
     suite: its name, its seeds, its cases, and for each case every gated metric at every seed,
@@ -367,7 +363,8 @@ def read_baseline(path: Path, suite: Suite) -> Dict[str, Dict[str, Dict[int, Opt
         raise ScenarioError(f"{p}: no baseline file (create it deliberately with --update)")
     redo = "re-create it with --update"
     try:
-        doc = json.loads(p.read_text(encoding="utf-8"), parse_constant=_refuse_constant)
+        # NaN / Infinity kept as their names: refused below, naming the entry that holds one
+        doc = json.loads(p.read_text(encoding="utf-8"), parse_constant=str)
     except (OSError, UnicodeDecodeError, ValueError) as exc:
         raise ScenarioError(f"{p}: malformed baseline: {exc}") from None
     if not isinstance(doc, dict) or not isinstance(doc.get("cases"), dict):

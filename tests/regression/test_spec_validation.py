@@ -188,9 +188,11 @@ def _set(path, value):
 
 
 @pytest.mark.parametrize("edit, text_edit, key", [
-    (_set(["cases", "spec_probe", "min_clearance_m", "1"], float("nan")), None, "NaN"),
-    (_set(["cases", "spec_probe", "collisions", "0"], float("inf")), None, "Infinity"),
-    (None, lambda t: t.replace("1.0", "NaN"), "NaN"),  # an all-NaN baseline
+    (_set(["cases", "spec_probe", "min_clearance_m", "1"], float("nan")), None,
+     "cases.spec_probe.min_clearance_m.1: expected a finite number or null, got 'NaN'"),
+    (_set(["cases", "spec_probe", "collisions", "0"], float("inf")), None,
+     "cases.spec_probe.collisions.0: expected a finite number or null, got 'Infinity'"),
+    (None, lambda t: t.replace("1.0", "NaN"), "got 'NaN'"),  # an all-NaN baseline
     (_set(["cases", "spec_probe", "success", "1"], KeyError), None, "cases.spec_probe.success"),
     (_set(["cases", "spec_probe", "solver_failures"], KeyError), None,
      "cases.spec_probe.solver_failures"),
