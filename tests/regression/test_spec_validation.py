@@ -170,7 +170,7 @@ def _baseline(**edit) -> dict:
     doc = {"suite": "probe", "seeds": [0, 1],
            "cases": {"spec_probe": {m: {"0": 1.0, "1": 1.0} for m in GATED}}}
     doc["cases"]["spec_probe"]["target.mean_error_m"] = {"0": None, "1": None}  # n/a: allowed
-    for k, v in edit.items():
+    for v in edit.values():
         v(doc)
     return doc
 
