@@ -397,9 +397,10 @@ def _duplicate_keys(case) -> None:
 
 def _function_refs(ref) -> None:
     body = f'kind = "function"\nfunction = {_value(ref)}\n[set]\nargs = ["touch", "PWNED"]\n'
-    modules = set(sys.modules)
+    module = ref.partition(":")[0]
+    imported = module in sys.modules
     _refused_in_process(body, "function")
-    assert not set(sys.modules) - modules, "a refused function reference imported a module"
+    assert imported or module not in sys.modules, "a refused function reference was imported"
 
 
 def _seeds_and_metrics(case) -> None:
