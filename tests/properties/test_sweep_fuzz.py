@@ -349,7 +349,7 @@ REFUSED_FUNCTIONS = st.one_of(
     st.sampled_from(["builtins:exec", "subprocess:call", "os:system", "numpy:save", "pytest:main",
                      "shutil:rmtree", "experiments.cli:_one_line", "experiments..x:f", ":f", "f:",
                      "experiments.gain_grid:gain_grid_cell:x", "os.path:join"]),
-    TEXT.filter(lambda t: ":" not in t))
+    TEXT.filter(lambda t: ":" not in t and t.isprintable()))  # TOML refuses raw control characters
 
 
 @st.composite
