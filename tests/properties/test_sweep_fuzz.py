@@ -503,6 +503,8 @@ def suites(draw) -> Tuple[str, str]:
         case = draw(st.sampled_from(sorted(doc["cases"])))
         m = draw(st.sampled_from(metrics))
         what = draw(st.sampled_from(["value", "value", "drop", "seed"]))
+        if m not in doc["cases"][case]:  # dropped by an earlier perturbation
+            continue
         if what == "value":
             doc["cases"][case][m][str(seeds[0])] = draw(BASELINE_VALUE)
         elif what == "drop":
