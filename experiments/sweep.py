@@ -38,7 +38,11 @@ of tables).  They are applied to the parsed TOML dict *before* ``parse_scenario`
 
 ``kind = "function"`` cells call ``function = "module:callable"`` with ``(params, seed)`` instead
 of running an episode; ``params`` is the cell's overrides (``[set]`` + ``[grid]`` + ``[cases]``),
-validated up front against ``callable.params_type`` (a frozen dataclass) when it has one.  The
+validated up front against ``callable.params_type`` (a frozen dataclass) when it has one, and the
+objective's terms against ``callable.metric_names`` (required for an objective).  Sweep files are
+code, like a Makefile: the callable must be in the project's packages or a local module, never the
+standard library or an installed package (``experiments.sweep_spec.check_function_ref``), and is
+imported only once the rest of the file is valid.  The
 shipped ``thesis_gain_grid.toml`` uses :func:`experiments.gain_grid.gain_grid_cell`: the 8³ = 512 stabilized-feedback
 gain search of thesis §6.2.1 (Eq. 6.20–6.21, Fig. 6.16) on its Test 4 scenario (ideal unicycle +
 the *modulated* DS of the three ellipses, 5 % input and Gaussian state noise, 25 s).  That is what
@@ -66,18 +70,21 @@ Output layout (``--out``, default ``runs/sweeps/<name>``)::
     summary.txt, summary.png
 
 Resumability: a cell is computed in ``cells/.tmp-*`` and renamed into place when done (failed
-cells too, with ``status = "failed"`` and their traceback), so an interrupted sweep (Ctrl-C, a
-killed worker or driver) loses nothing that finished.  A re-run skips the cells that verify
-(``cell.json`` says ``ok`` and matches the cell, every file has the SHA-1 recorded when it
-finished, metrics.json parses: ``experiments.sweep_cells.verify_cell``) and recomputes failed,
-missing and corrupted ones.  One driver at a time writes a sweep folder (``.sweep.lock``, an
+cells too, with ``status = "failed"`` and their traceback), so an interrupted sweep (Ctrl-C: the
+pool is stopped at once, exit 130; a killed worker or driver) loses nothing that finished.  A
+re-run skips the cells that verify (``cell.json`` says ``ok`` and matches the cell, carries the
+fingerprint of this code, these libraries and this configuration (:mod:`experiments.fingerprint`),
+every file has the SHA-1 recorded when it finished, metrics.json parses:
+``experiments.sweep_cells.verify_cell``) and recomputes failed, missing, stale (counted in the
+log and the summary) and corrupted ones.  One driver at a time writes a sweep folder (``.sweep.lock``, an
 ``flock``: a second ``qolo sweep`` on it exits 2), and workers die with their driver (Linux
 ``PR_SET_PDEATHSIG``), so a killed sweep leaves nothing computing.  A group whose mean is over
 fewer seeds than the sweep asked for is marked incomplete in ``groups.csv`` and the summary, and
 takes no part in the best group and the Pareto front.
 
-Every number of a sweep file must be finite (a ``nan`` is a bad input, exit 2), and a sweep has at
-most ``MAX_CELLS`` cells.  A cell's id is a hash of its kind, scenario name,
+Every number of a sweep file must be finite (a ``nan`` is a bad input, exit 2), a dotted key is
+given once (``"a.b"`` and bare ``a.b`` are one key), seeds are in [0, 2^63), objective metrics
+exist, and a sweep has at most ``MAX_CELLS`` cells.  A cell's id is a hash of its kind, scenario name,
 *effective* scenario document (after overrides, without the seed) or function params, and seed:
 editing a scenario file recomputes exactly the cells it affects.  Directory names are readable:
 ``<scenario>__<key=value>...__s<seed>__<id>``.  A failing cell never aborts the sweep.
@@ -100,6 +107,7 @@ from experiments.schema import (
 )
 from experiments.sweep_backends import default_workers, progress_bar, run_local, run_ray
 from experiments.sweep_cells import (
+    STALE,
     cell_done,
     clean_stale,
     execute_cell,
@@ -150,6 +158,7 @@ class SweepResult:
     failed: Tuple[str, ...]  # ids whose status is failed after this invocation
     wall_time_s: float
     aggregate: Any = None  # experiments.aggregate.Aggregate
+    stale: Tuple[str, ...] = ()  # ids recomputed because their fingerprint differed
 
 
 def run_sweep(
@@ -160,13 +169,13 @@ def run_sweep(
     workers: Optional[int] = None,
     progress: bool = False,
     aggregate: bool = True,
+    reuse: bool = True,
 ) -> SweepResult:
-    """Run the missing/failed cells of ``spec`` and aggregate every finished cell."""
+    """Run the missing, failed and stale cells of ``spec`` (every cell when ``reuse`` is false)
+    and aggregate every finished cell."""
     if backend not in ("local", "ray"):
         raise ScenarioError(f"--backend: expected 'local' or 'ray', got {backend!r}")
-    nworkers = default_workers() if workers is None else int(workers)
-    if nworkers < 0:
-        raise ScenarioError(f"--workers: expected >= 0, got {nworkers}")
+    nworkers = check_workers(workers)
     if backend == "ray" and importlib.util.find_spec("ray") is None:
         raise ScenarioError("--backend ray: ray is not installed (pip install 'qolo-testbed[ray]')")
     out = Path(out_dir) if out_dir is not None else Path("runs") / "sweeps" / spec.name
@@ -174,11 +183,20 @@ def run_sweep(
     # One driver per sweep folder: a second is refused (FolderBusyError), so no cell is computed
     # twice at once; the lock dies with its holder, whose workers die with it.
     with FolderLock(out / "sweep"):
-        return _run_locked(spec, cells, out, backend, address, nworkers, progress, aggregate)
+        return _run_locked(spec, cells, out, backend, address, nworkers, progress, aggregate, reuse)
+
+
+def check_workers(workers: Optional[int]) -> int:
+    """``--workers``: None (every usable core) or a count >= 0 (0 runs the cells in-process)."""
+    if workers is None:
+        return default_workers()
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 0:
+        raise ScenarioError(f"--workers: expected an integer >= 0, got {workers!r}")
+    return workers
 
 
 def _run_locked(spec: SweepSpec, cells, out: Path, backend: str, address: Optional[str],
-                nworkers: int, progress: bool, aggregate: bool) -> SweepResult:
+                nworkers: int, progress: bool, aggregate: bool, reuse: bool) -> SweepResult:
     from experiments.aggregate import aggregate_sweep
 
     cells_dir = out / "cells"
@@ -187,15 +205,20 @@ def _run_locked(spec: SweepSpec, cells, out: Path, backend: str, address: Option
     write_json(out / "sweep.json", {
         "name": spec.name, "source": spec.source, "kind": spec.kind, "description": spec.description,
         "spec": dataclasses.asdict(spec), "cells": [c.describe() for c in cells]})
-    skipped, todo_cells = [], []
+    skipped, todo_cells, stale = [], [], []
     for c in cells:
-        reason = verify_cell(cells_dir, c)
+        reason = verify_cell(cells_dir, c) if reuse else "missing"
         if reason is None:
             skipped.append(c)
             continue
-        if reason != "missing":
+        if reason == STALE:
+            stale.append(c)
+        elif reason != "missing":
             log.warning("cell %s: %s; computing it again", c.dirname, reason)
         todo_cells.append(c)
+    if stale:  # one line, not one per cell: after a code change every cell is stale
+        log.warning("sweep %s: %d finished cells are stale (computed by other code, libraries or "
+                    "configuration); computing them again", spec.name, len(stale))
     # Seed by seed (each seed's cells in file order): an interrupted sweep has every group at
     # about the same number of seeds instead of the first scenarios complete and the rest empty.
     rank = {s: i for i, s in enumerate(dict.fromkeys(c.seed for c in cells))}
@@ -217,7 +240,8 @@ def _run_locked(spec: SweepSpec, cells, out: Path, backend: str, address: Option
     failed = [c.cell_id for c in cells if not cell_done(cells_dir, c)]
     agg = aggregate_sweep(spec, cells, out) if aggregate else None
     return SweepResult(spec, out, tuple(cells), tuple(c.cell_id for c in todo_cells),
-                       tuple(c.cell_id for c in skipped), tuple(failed), wall, agg)
+                       tuple(c.cell_id for c in skipped), tuple(failed), wall, agg,
+                       tuple(c.cell_id for c in stale))
 
 
 def run_sweep_cli(args: Any) -> int:
@@ -230,7 +254,8 @@ def run_sweep_cli(args: Any) -> int:
     if not args.quiet:
         print(f"sweep              {spec.name} ({spec.source})")
         print(f"cells              {len(res.cells)}: {len(res.executed)} run now, "
-              f"{len(res.skipped)} already finished, {len(res.failed)} failed "
+              f"{len(res.skipped)} already finished, {len(res.stale)} stale recomputed, "
+              f"{len(res.failed)} failed "
               f"({res.wall_time_s:.1f} s wall, backend {args.backend})")
         for line in summary_lines(res.aggregate):
             print(line)
