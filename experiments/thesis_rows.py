@@ -34,6 +34,7 @@ class Row:
 _HEADING = "pipeline.control.nmpc_velocity.heading"
 _N = "pipeline.control.horizon"
 _BOUNDED = (("pipeline.control.controller", "bounded_mpc"),)
+_STATIC = "pipeline.planning.use_obstacle_velocities"
 
 ROWS: Dict[str, Row] = {
     "6.4.1_test1": Row("thesis_ch6_limits_test1"),
@@ -65,8 +66,14 @@ ROWS: Dict[str, Row] = {
     "6.6.1_test4_eps0.1": Row("thesis_ch6_moving_target", _BOUNDED + (
         (_N, 10), ("pipeline.control.bounded_mpc.epsilon_m", 0.1))),
     "8.1_test1": Row("thesis_ch8_sim_target_test1", seeds=(0, 1, 2)),
+    "8.1_test1_static_walkers": Row("thesis_ch8_sim_target_test1", ((_STATIC, False),), (0, 1, 2)),
+    "8.1_test1_static_walkers_thesis_cost": Row("thesis_ch8_sim_target_test1", (
+        (_STATIC, False), ("pipeline.control.nmpc_velocity.travel_direction", False)), (0, 1, 2)),
+    "8.1_test1_thesis_cost": Row("thesis_ch8_sim_target_test1", (
+        ("pipeline.control.nmpc_velocity.travel_direction", False),), (0, 1, 2)),
     "8.1_test2": Row("thesis_ch8_sim_target_test2", seeds=(0, 1, 2)),
     "8.1_test3": Row("thesis_ch8_sim_target_test3", seeds=(0, 1, 2)),
+    "8.1_test3_static_walkers": Row("thesis_ch8_sim_target_test3", ((_STATIC, False),), (0, 1, 2)),
     "8.1_test4": Row("thesis_ch8_sim_target_test4", seeds=(0, 1, 2)),
     "8.1_test5": Row("thesis_ch8_sim_target_test5", seeds=(0, 1, 2)),
     "8.2_test1": Row("thesis_ch8_detected_target_test1"),

@@ -165,6 +165,13 @@ class PlannerConfig:
         default=True,
         metadata={"doc": "overlapping obstacles share one reference point per cluster (§5.8)"},
     )
+    use_obstacle_velocities: bool = field(
+        default=True,
+        metadata={
+            "doc": "the detected obstacles' linear and angular velocities enter the modulation (Eq. 5.13-5.14); "
+            "false: they are taken as static, as the thesis's ch. 8 planner was given them (the target obstacle keeps the target's velocity)"
+        },
+    )
     obstacle_velocity_decay: bool = field(
         default=True,
         metadata={

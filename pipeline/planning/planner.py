@@ -4,7 +4,7 @@
 ξ̇ (:class:`pipeline.types.PlannerOutput`).  One step:
 
 1. sanitise the inputs: obstacles with a non-finite centre/axes/angle are dropped, non-finite
-   velocities become 0; ``margin_m`` is added to the axes (and r_robot + ε_safe, Eq. 5.32, when
+   velocities become 0 (all of them with ``use_obstacle_velocities = false``); ``margin_m`` is added to the axes (and r_robot + ε_safe, Eq. 5.32, when
    ``enlarge_obstacles``);
 2. the attractor: target centre, side attractor (Alg. 4), moving local attractor (Alg. 5) or the
    fixed goal; no usable target and no goal → ξ̇ = 0, status ``"no_target"``;
@@ -146,7 +146,7 @@ class DSPlanner:
         target obstacle and no attractor projection: it is the field the robot would see.
         """
         cfg = self.config
-        arr = obstacle_arrays(obstacles, self._extra_m())
+        arr = self._obstacle_arrays(obstacles)
         pts = np.asarray(points, float).reshape(-1, 2)
         xa = np.asarray(attractor, float).reshape(2)
         va = np.zeros(2) if attractor_velocity is None else np.asarray(attractor_velocity, float)
@@ -199,7 +199,7 @@ class DSPlanner:
         if obstacles is not None and tgt is not None and tgt.track_id >= 0 and n_in:
             keep_mask = obstacles.track_id != tgt.track_id
             kept = obstacles.select(keep_mask)
-        arr = obstacle_arrays(kept, self._extra_m())
+        arr = self._obstacle_arrays(kept)
         if keep_mask is not None:
             arr.index = np.flatnonzero(keep_mask)[arr.index]
 
@@ -298,6 +298,14 @@ class DSPlanner:
         return float(
             enlarged_axes(0.0, cfg.robot_radius_m, cfg.safety_margin_m)
         )  # Eq. 5.32, enlarged obstacle axes
+
+    def _obstacle_arrays(self, obstacles: Optional[Obstacles]) -> ObstacleArrays:
+        arr = obstacle_arrays(obstacles, self._extra_m())
+        if not self.config.use_obstacle_velocities:
+            # the thesis's ch. 8 planner saw the detected obstacles as static (Eq. 5.13 with u = 0)
+            arr.velocities = np.zeros_like(arr.velocities)
+            arr.angular_velocities = np.zeros_like(arr.angular_velocities)
+        return arr
 
     def _reference_points(self, arr: ObstacleArrays, update: Optional[bool]) -> np.ndarray:
         update = self.config.update_reference_points if update is None else update

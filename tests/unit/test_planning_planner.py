@@ -200,3 +200,24 @@ def test_nan_robot_pose_or_target_velocity_is_handled():
     assert out.status == "ok" and np.all(np.isfinite(out.xi_dot))
     nan_target = Target(position=[np.nan, 0.0], track_id=1, visible=True)
     assert DSPlanner().step(_robot(), Obstacles(), nan_target, None, 0.0).status == "no_target"
+
+
+def test_obstacle_velocities_switch_off_plans_as_if_the_walkers_stood_still():
+    """use_obstacle_velocities = false: the detected obstacles are static in Eq. 5.13-5.14 (the
+    thesis's ch. 8 planner), while the target obstacle keeps the target's velocity."""
+    moving = Obstacles(center=[[0.9, 0.3]], axes_m=[[0.6, 0.6]], velocity=[[0.0, -0.6]],
+                       angular_velocity_radps=[0.5])
+    still = Obstacles(center=[[0.9, 0.3]], axes_m=[[0.6, 0.6]])
+    goal = np.array([1.5, 0.0])
+    on = DSPlanner().step(_robot(), moving, None, goal, 0.0).xi_dot
+    off = DSPlanner(PlannerConfig(use_obstacle_velocities=False))
+    np.testing.assert_array_equal(off.step(_robot(), moving, None, goal, 0.0).xi_dot,
+                                  DSPlanner().step(_robot(), still, None, goal, 0.0).xi_dot)
+    assert np.linalg.norm(on - off.step(_robot(), moving, None, goal, 0.0).xi_dot) > 1e-3
+    np.testing.assert_array_equal(off.field([[0.0, 0.0]], moving, goal),
+                                  DSPlanner().field([[0.0, 0.0]], still, goal))
+    # the target obstacle (Eq. 8.1) is not a detected obstacle: its velocity is still used
+    robot = _robot(4.0, -1.2)
+    tgt = _target(vel=(0.0, 0.5))
+    np.testing.assert_array_equal(off.step(robot, None, tgt, None, 0.0).xi_dot,
+                                  DSPlanner().step(robot, None, tgt, None, 0.0).xi_dot)
