@@ -44,6 +44,10 @@ ROWS: Dict[str, Row] = {
     "6.4.1_test3": Row("thesis_ch6_limits_test3"),
     "6.4.1_test3_plan": Row("thesis_ch6_limits_test3",
                             (("pipeline.control.nmpc_position.jerk_scope", "plan"),)),
+    **{f"6.4_position_moving_target_n{n}{tag}": Row("thesis_ch6_moving_target", (
+        ("pipeline.control.controller", "nmpc_position"), (_N, n),
+        ("pipeline.control.nmpc_position.travel_direction", on)))
+       for n in (7, 10, 15, 20, 30) for tag, on in (("", False), ("_direction", True))},
     "6.5.1_test1": Row("thesis_ch6_static_ellipses"),
     "6.5.1_test1_eq_6_63": Row("thesis_ch6_static_ellipses",
                                (("pipeline.control.nmpc_velocity.gain_set", "eq_6_63"),)),

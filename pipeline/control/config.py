@@ -201,6 +201,10 @@ class NmpcPositionConfig:
     ``accel_weight``: see :class:`NmpcVelocityConfig`; ≈0 (R = 0 in the thesis) by default: 0.05
     cuts the Eq. 6.21 derivative cost under noise from ≈1550 to ≈420 at N = 20, but any value
     ≥ 0.01 makes N = 7 oscillate on a moving target (measured), so it is opt-in here.
+    ``travel_direction``: the rule of :class:`NmpcVelocityConfig` (same parameters, θ_ref =
+    atan2(ξ̇); while turning round q_θ² is raised to q_x²).  The position cost has no term
+    that tells forwards from backwards either (q_θ = 0.1): on the §6.5.1 moving target the
+    position form reverses most of the run.  Off by default, so §6.4's scenarios stay as measured.
     """
 
     q_x: float = field(
@@ -256,6 +260,45 @@ class NmpcPositionConfig:
             "used_when": ("jerk_limits", (True,)),
             "doc": "bound the jerk over the plan (Eq. 6.39 literally) or of the applied command only (applied)",
             "choices": ("applied", "plan"),
+        },
+    )
+    travel_direction: bool = field(
+        default=False,
+        metadata={
+            "doc": "the velocity form's direction-of-travel rule (nmpc_velocity.travel_direction): forward on a cold start, "
+            "turn round after long reversals (ours; off by default so §6.4's scenarios stay as measured)"
+        },
+    )
+    direction_trigger_rad: float = field(
+        default=2.356,
+        metadata={
+            "used_when": ("travel_direction", (True,)),
+            "doc": "facing further than this from θ_ref counts as facing away (rad; 3π/4)",
+            "range": "[0, 3.1416]",
+        },
+    )
+    direction_margin_rad: float = field(
+        default=0.2,
+        metadata={
+            "used_when": ("travel_direction", (True,)),
+            "doc": "band around ±π/2 from θ_ref in which the DS implies no direction (rad)",
+            "range": "[0, 3.1416]",
+        },
+    )
+    direction_reversing_mps: float = field(
+        default=0.05,
+        metadata={
+            "used_when": ("travel_direction", (True,)),
+            "doc": "v below minus this counts as reversing (m/s)",
+            "range": "[0, 10]",
+        },
+    )
+    direction_reversing_s: float = field(
+        default=3.0,
+        metadata={
+            "used_when": ("travel_direction", (True,)),
+            "doc": "reversing while facing away this long makes the robot turn round (s)",
+            "range": "[0, 600]",
         },
     )
 

@@ -29,6 +29,8 @@ __all__ = ["NmpcProblem", "NmpcVelocityController", "NmpcPositionController"]
 
 class _NmpcController(GuardedController):
     kind = ""
+    #: (index of the heading weight, index of the weight it is raised to while turning round)
+    _turn_weights = (0, 1)
 
     def __init__(self, config: ControlConfig, problem: Optional[NmpcProblem] = None) -> None:
         sub = config.nmpc_velocity if self.kind == "velocity" else config.nmpc_position
@@ -71,8 +73,30 @@ class _NmpcController(GuardedController):
     def _direction(
         self, theta_ref: float, state0: np.ndarray, plan: PlannerOutput
     ) -> Tuple[int, bool]:
-        """Sign restriction of v for this solve (0: free) and whether the robot is turning round."""
-        return 0, False
+        """Sign restriction of v for this solve (0: free) and whether the robot is turning round
+        (:func:`~pipeline.control.references.travel_direction`, the same rule for both forms)."""
+        c = self.config.nmpc_velocity if self.kind == "velocity" else self.config.nmpc_position
+        if not c.travel_direction:
+            return 0, False
+        implied = implied_direction(
+            plan.xi_dot,
+            theta_ref,
+            c.direction_margin_rad,
+            self.config.nmpc_velocity.min_speed_for_heading_mps,
+        )
+        direction, self._direction_state = travel_direction(
+            implied,
+            theta_ref,
+            float(state0[2]),
+            float(state0[3]),
+            self._w_prev is None,
+            self._direction_state,
+            self.dt_s,
+            c.direction_trigger_rad,
+            c.direction_reversing_mps,
+            c.direction_reversing_s,
+        )
+        return direction, self._direction_state.turning_round
 
     def _solve(self, state, plan, t_s, prev) -> RawSolution:
         prev = np.asarray(prev, dtype=float)
@@ -90,9 +114,10 @@ class _NmpcController(GuardedController):
         warm = self._w_prev if self.config.warm_start else None
         direction, turning_round = self._direction(theta_ref, state0, plan)
         weights = self._weights()
-        if turning_round:  # the heading weighs like the velocity until the robot faces θ_ref
+        if turning_round:  # the heading weighs like the tracked quantity until it faces θ_ref
             weights = weights.copy()
-            weights[0] = max(weights[0], weights[1])
+            th, like = self._turn_weights
+            weights[th] = max(weights[th], weights[like])
         res = self.problem.solve(state0, theta_ref, ref, weights, None, direction, warm)
         if res["success"]:
             self._w_prev = res["w"]
@@ -131,35 +156,13 @@ class NmpcVelocityController(_NmpcController):
         )
         return theta_ref, np.asarray(plan.xi_dot, dtype=float)
 
-    def _direction(
-        self, theta_ref: float, state0: np.ndarray, plan: PlannerOutput
-    ) -> Tuple[int, bool]:
-        c = self.config.nmpc_velocity
-        if not c.travel_direction:
-            return 0, False
-        implied = implied_direction(
-            plan.xi_dot, theta_ref, c.direction_margin_rad, c.min_speed_for_heading_mps
-        )
-        direction, self._direction_state = travel_direction(
-            implied,
-            theta_ref,
-            float(state0[2]),
-            float(state0[3]),
-            self._w_prev is None,
-            self._direction_state,
-            self.dt_s,
-            c.direction_trigger_rad,
-            c.direction_reversing_mps,
-            c.direction_reversing_s,
-        )
-        return direction, self._direction_state.turning_round
-
 
 class NmpcPositionController(_NmpcController):
     """nMPC position control (§6.4, Algorithm 6): tracks the DS integrated along the horizon."""
 
     kind = "position"
     name = "nmpc_position"
+    _turn_weights = (2, 0)  # weights (q_x², q_y², q_θ², r_v², r_ω²): q_θ² raised to q_x²
 
     def _weights(self) -> np.ndarray:
         c = self.config.nmpc_position

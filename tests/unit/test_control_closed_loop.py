@@ -15,6 +15,7 @@ from pipeline.control import (
     BoundedMpcConfig,
     ControlConfig,
     FlatnessConfig,
+    NmpcPositionConfig,
     NmpcVelocityConfig,
     make_controller,
 )
@@ -182,6 +183,36 @@ def test_thesis_cost_without_direction_choice_keeps_reversing():
     θ → θ + π) keeps the reversing branch it starts on, heading about π off the target's."""
     _, reverse_share, heading_error_deg = _follow_straight_target(20, "target",
                                                                   travel_direction=False)
+    assert reverse_share > 0.9 and heading_error_deg > 150.0
+
+
+def _follow_straight_target_by_position(horizon, travel_direction):
+    from pipeline.control.closed_loop import run_closed_loop as run
+    from pipeline.control.closed_loop import straight_target_ds
+
+    cfg = ControlConfig(controller="nmpc_position", horizon=horizon, deadline_ms=1e4,
+                        nmpc_position=NmpcPositionConfig(travel_direction=travel_direction))
+    log = run(make_controller(cfg), straight_target_ds(), duration_s=14.0)
+    settled = log["t_s"] >= 8.0
+    heading_error = np.abs(np.angle(np.exp(1j * log["pose"][settled, 2])))  # target heads +x
+    return log, float(np.mean(log["v"][settled] < -1e-3)), float(np.degrees(heading_error.mean()))
+
+
+@pytest.mark.parametrize("horizon", [7, 15, 30])
+def test_position_nmpc_with_direction_rule_follows_a_walking_target_forwards(horizon):
+    """§6.4 with the velocity form's ``travel_direction`` rule: the same walking target, the
+    position nMPC drives forwards after the start at N = 7-30 (measured: 0-2 % reversing)."""
+    log, reverse_share, heading_error_deg = _follow_straight_target_by_position(horizon, True)
+    assert reverse_share <= 0.05, f"reversing in {reverse_share:.0%} of the steps after 8 s"
+    assert heading_error_deg < 60.0
+    assert log["v"][-40:].mean() > 0.2
+    assert np.all(log["status"] == "ok")
+
+
+def test_position_nmpc_without_direction_rule_keeps_reversing():
+    """Why the position form needs the rule too: its cost (q_θ = 0.1 against q_x = q_y = 10)
+    barely tells forwards from backwards, and it keeps the reversing branch it starts on."""
+    _, reverse_share, heading_error_deg = _follow_straight_target_by_position(20, False)
     assert reverse_share > 0.9 and heading_error_deg > 150.0
 
 
