@@ -34,6 +34,7 @@ class Row:
 _HEADING = "pipeline.control.nmpc_velocity.heading"
 _N = "pipeline.control.horizon"
 _BOUNDED = (("pipeline.control.controller", "bounded_mpc"),)
+_AT_P = (("pipeline.control.bounded_mpc.modulate_at", "look_ahead"),)
 _STATIC = "pipeline.planning.use_obstacle_velocities"
 
 ROWS: Dict[str, Row] = {
@@ -68,6 +69,12 @@ ROWS: Dict[str, Row] = {
     "6.6.1_test4_eps0.05": Row("thesis_ch6_moving_target", _BOUNDED + (
         (_N, 10), ("pipeline.control.bounded_mpc.epsilon_m", 0.05))),
     "6.6.1_test4_eps0.1": Row("thesis_ch6_moving_target", _BOUNDED + (
+        (_N, 10), ("pipeline.control.bounded_mpc.epsilon_m", 0.1))),
+    "6.6.1_test2_look_ahead": Row("thesis_ch6_moving_target", _BOUNDED + _AT_P + ((_N, 20),)),
+    "6.6.1_test3_look_ahead": Row("thesis_ch6_moving_target", _BOUNDED + _AT_P + ((_N, 10),)),
+    "6.6.1_test4_eps0.05_look_ahead": Row("thesis_ch6_moving_target", _BOUNDED + _AT_P + (
+        (_N, 10), ("pipeline.control.bounded_mpc.epsilon_m", 0.05))),
+    "6.6.1_test4_eps0.1_look_ahead": Row("thesis_ch6_moving_target", _BOUNDED + _AT_P + (
         (_N, 10), ("pipeline.control.bounded_mpc.epsilon_m", 0.1))),
     "8.1_test1": Row("thesis_ch8_sim_target_test1", seeds=(0, 1, 2)),
     "8.1_test1_static_walkers": Row("thesis_ch8_sim_target_test1", ((_STATIC, False),), (0, 1, 2)),

@@ -21,6 +21,7 @@ from typing import Any, Dict, Optional, Sequence
 import numpy as np
 
 from pipeline.control import ControlConfig
+from pipeline.control.references import planning_state
 from pipeline.perception import Perception, PerceptionConfig
 from pipeline.perception.enlargement import enlarge_obstacles
 from pipeline.planning import DSPlanner, PlannerConfig
@@ -410,7 +411,9 @@ class Stack:
         t1 = time.perf_counter()
         # -- planning
         try:
-            plan = self.planner.step(robot_state, obstacles, target, self.goal_xy, t_s)
+            # the DS at the robot centre, or at the bounded MPC's point P (§6.6, modulate_at)
+            at = planning_state(robot_state, cfg.control)
+            plan = self.planner.step(at, obstacles, target, self.goal_xy, t_s)
             plan = self.policy.plan(robot_state, plan, obstacles, target, t_s)
             if not np.all(np.isfinite(plan.xi_dot)):
                 raise FloatingPointError("non-finite desired velocity")

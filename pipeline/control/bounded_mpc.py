@@ -15,9 +15,10 @@ The decision variables are the body-frame commands themselves, so the rate limit
 bounds on U: a known pitfall (rate-limiting world-frame point velocities with
 R(θ_k)ᵀ(w_k − w_{k−1}) blocks turning) cannot occur in this formulation.
 
-The stack evaluates the DS at the robot centre; ``plan.xi_dot`` is used as V_P (an approximation
-of O(ε)); :func:`point_p` gives P for callers that evaluate the DS at P themselves (§6.6 Test 2
-discusses why the point matters near obstacles).
+Where the DS is evaluated (``bounded_mpc.modulate_at``): at the robot centre by default, with
+``plan.xi_dot`` used as V_P (an approximation of O(ε)); with ``"look_ahead"`` the stack plans
+from P (:func:`~pipeline.control.references.planning_state`), so V_P is the DS modulated at P as in the thesis (§6.6.1
+Tests 2 and 4 attribute the near-misses to modulating at P, ε ahead of the centre).
 """
 
 from __future__ import annotations
@@ -30,14 +31,15 @@ import scipy.sparse as sp
 
 from pipeline.control.config import ControlConfig
 from pipeline.control.guard import GuardedController, RawSolution
+from pipeline.control.references import point_p
 
-__all__ = ["point_p", "feedback_linearisation", "rollout", "BoundedMpcQP", "BoundedMpcController"]
-
-
-def point_p(pose, epsilon_m: float) -> np.ndarray:
-    """The point P at distance ε ahead of the robot centre (Eq. 6.70)."""
-    x, y, th = (float(c) for c in pose)
-    return np.array([x + epsilon_m * np.cos(th), y + epsilon_m * np.sin(th)])
+__all__ = [
+    "point_p",
+    "feedback_linearisation",
+    "rollout",
+    "BoundedMpcQP",
+    "BoundedMpcController",
+]
 
 
 def feedback_linearisation(theta_rad: float, v_p, epsilon_m: float) -> np.ndarray:

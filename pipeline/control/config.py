@@ -37,6 +37,7 @@ CONTROLLERS = (
 SOLVERS = ("fatrop", "ipopt", "rti")
 RTI_QP_SOLVERS = ("hpipm", "qrqp", "osqp", "proxqp")
 HEADING_METHODS = ("velocity", "target", "sigmoid")
+MODULATE_AT = ("centre", "look_ahead")
 
 
 @dataclass(frozen=True)
@@ -308,9 +309,10 @@ class BoundedMpcConfig:
     """MPC with input bounding via feedback linearisation of a point P (§6.6, Eq. 6.70–6.79).
 
     ``epsilon_m``: distance of P ahead of the centre (thesis: 0.2 = ε_safe; 0.05 / 0.1 tested).
-    Q = Q_N = I, R = 0.1·I (Eq. 6.79).  The DS is evaluated at the robot centre by the stack, so
-    ``plan.xi_dot`` is used as V_P (an approximation; :func:`point_p` gives P for a caller that
-    wants to evaluate the DS at P itself).
+    Q = Q_N = I, R = 0.1·I (Eq. 6.79).  ``modulate_at``: the stack evaluates the DS at the robot
+    centre (``"centre"``, default: ``plan.xi_dot`` is used as V_P, an approximation of O(ε)) or
+    at P (``"look_ahead"``: the thesis's V_P = ξ̇(P), Eq. 6.71;
+    :func:`~pipeline.control.bounded_mpc.planning_state`).
     """
 
     epsilon_m: float = field(
@@ -318,6 +320,14 @@ class BoundedMpcConfig:
         metadata={
             "doc": "distance of the linearised point P ahead of the robot centre (ε, Eq. 6.70; thesis 0.2) (m)",
             "range": "(0, 5]",
+        },
+    )
+    modulate_at: str = field(
+        default="centre",
+        metadata={
+            "doc": "where the DS is evaluated and modulated: centre (the robot centre, V_P ≈ ξ̇(centre)) "
+            "or look_ahead (the point P ε ahead, V_P = ξ̇(P) as in §6.6, Eq. 6.70-6.71)",
+            "choices": MODULATE_AT,
         },
     )
     q_v: float = field(
@@ -599,6 +609,8 @@ class ControlConfig:
                 raise ValueError(f"jerk_scope {sub.jerk_scope!r} not in ('applied', 'plan')")
         if self.nmpc_position.reference not in ("ramp", "next_pose"):
             raise ValueError("nmpc_position.reference must be 'ramp' or 'next_pose'")
+        if self.bounded_mpc.modulate_at not in MODULATE_AT:
+            raise ValueError(f"bounded_mpc.modulate_at must be one of {MODULATE_AT}")
         if not self.bounded_mpc.epsilon_m > 0.0:
             raise ValueError("bounded_mpc.epsilon_m must be > 0")
         if self.flatness.n_step < 1:

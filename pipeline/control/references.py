@@ -1,4 +1,5 @@
-"""References derived from the DS output (thesis §6.4–6.5): heading methods and reference poses."""
+"""References derived from the DS output (thesis §6.4–6.6): heading methods, reference poses and
+the point the DS is evaluated at."""
 
 from __future__ import annotations
 
@@ -7,7 +8,8 @@ from typing import Tuple
 
 import numpy as np
 
-from pipeline.types import wrap_angle
+from pipeline.control.config import ControlConfig
+from pipeline.types import RobotState, wrap_angle
 
 __all__ = [
     "heading_from_velocity",
@@ -19,6 +21,8 @@ __all__ = [
     "DirectionState",
     "travel_direction",
     "reference_positions",
+    "point_p",
+    "planning_state",
 ]
 
 
@@ -179,3 +183,18 @@ def reference_positions(
     else:
         raise ValueError(f"unknown reference mode {mode!r}")
     return p[None, :] + steps[:, None] * dt_s * v[None, :]
+
+
+def point_p(pose, epsilon_m: float) -> np.ndarray:
+    """The point P at distance ε ahead of the robot centre (Eq. 6.70)."""
+    x, y, th = (float(c) for c in pose)
+    return np.array([x + epsilon_m * np.cos(th), y + epsilon_m * np.sin(th)])
+
+
+def planning_state(state: RobotState, config: ControlConfig) -> RobotState:
+    """The state the DS is evaluated at: the robot's own, or with the bounded MPC and
+    ``modulate_at = "look_ahead"`` the same state moved to P (Eq. 6.70, V_P = ξ̇(P), Eq. 6.71)."""
+    if config.controller != "bounded_mpc" or config.bounded_mpc.modulate_at != "look_ahead":
+        return state
+    p = point_p(state.pose, config.bounded_mpc.epsilon_m)
+    return RobotState(t_s=state.t_s, pose=[p[0], p[1], state.pose[2]], twist=state.twist)
