@@ -197,4 +197,4 @@ def planning_state(state: RobotState, config: ControlConfig) -> RobotState:
     if config.controller != "bounded_mpc" or config.bounded_mpc.modulate_at != "look_ahead":
         return state
     p = point_p(state.pose, config.bounded_mpc.epsilon_m)
-    return RobotState(t_s=state.t_s, pose=[p[0], p[1], state.pose[2]], twist=state.twist)
+    return RobotState(t_s=state.t_s, pose=np.array([p[0], p[1], state.pose[2]]), twist=state.twist)
