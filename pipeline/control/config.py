@@ -37,6 +37,7 @@ CONTROLLERS = (
 SOLVERS = ("fatrop", "ipopt", "rti")
 RTI_QP_SOLVERS = ("hpipm", "qrqp", "osqp", "proxqp")
 HEADING_METHODS = ("velocity", "target", "sigmoid")
+MODULATE_AT = ("centre", "look_ahead")
 
 
 @dataclass(frozen=True)
@@ -201,6 +202,10 @@ class NmpcPositionConfig:
     ``accel_weight``: see :class:`NmpcVelocityConfig`; ≈0 (R = 0 in the thesis) by default: 0.05
     cuts the Eq. 6.21 derivative cost under noise from ≈1550 to ≈420 at N = 20, but any value
     ≥ 0.01 makes N = 7 oscillate on a moving target (measured), so it is opt-in here.
+    ``travel_direction``: the rule of :class:`NmpcVelocityConfig` (same parameters, θ_ref =
+    atan2(ξ̇); while turning round q_θ² is raised to q_x²).  The position cost has no term
+    that tells forwards from backwards either (q_θ = 0.1): on the §6.5.1 moving target the
+    position form reverses most of the run.  Off by default, so §6.4's scenarios stay as measured.
     """
 
     q_x: float = field(
@@ -258,6 +263,45 @@ class NmpcPositionConfig:
             "choices": ("applied", "plan"),
         },
     )
+    travel_direction: bool = field(
+        default=False,
+        metadata={
+            "doc": "the velocity form's direction-of-travel rule (nmpc_velocity.travel_direction): forward on a cold start, "
+            "turn round after long reversals (ours; off by default so §6.4's scenarios stay as measured)"
+        },
+    )
+    direction_trigger_rad: float = field(
+        default=2.356,
+        metadata={
+            "used_when": ("travel_direction", (True,)),
+            "doc": "facing further than this from θ_ref counts as facing away (rad; 3π/4)",
+            "range": "[0, 3.1416]",
+        },
+    )
+    direction_margin_rad: float = field(
+        default=0.2,
+        metadata={
+            "used_when": ("travel_direction", (True,)),
+            "doc": "band around ±π/2 from θ_ref in which the DS implies no direction (rad)",
+            "range": "[0, 3.1416]",
+        },
+    )
+    direction_reversing_mps: float = field(
+        default=0.05,
+        metadata={
+            "used_when": ("travel_direction", (True,)),
+            "doc": "v below minus this counts as reversing (m/s)",
+            "range": "[0, 10]",
+        },
+    )
+    direction_reversing_s: float = field(
+        default=3.0,
+        metadata={
+            "used_when": ("travel_direction", (True,)),
+            "doc": "reversing while facing away this long makes the robot turn round (s)",
+            "range": "[0, 600]",
+        },
+    )
 
 
 @dataclass(frozen=True)
@@ -265,9 +309,10 @@ class BoundedMpcConfig:
     """MPC with input bounding via feedback linearisation of a point P (§6.6, Eq. 6.70–6.79).
 
     ``epsilon_m``: distance of P ahead of the centre (thesis: 0.2 = ε_safe; 0.05 / 0.1 tested).
-    Q = Q_N = I, R = 0.1·I (Eq. 6.79).  The DS is evaluated at the robot centre by the stack, so
-    ``plan.xi_dot`` is used as V_P (an approximation; :func:`point_p` gives P for a caller that
-    wants to evaluate the DS at P itself).
+    Q = Q_N = I, R = 0.1·I (Eq. 6.79).  ``modulate_at``: the stack evaluates the DS at the robot
+    centre (``"centre"``, default: ``plan.xi_dot`` is used as V_P, an approximation of O(ε)) or
+    at P (``"look_ahead"``: the thesis's V_P = ξ̇(P), Eq. 6.71;
+    :func:`~pipeline.control.bounded_mpc.planning_state`).
     """
 
     epsilon_m: float = field(
@@ -275,6 +320,14 @@ class BoundedMpcConfig:
         metadata={
             "doc": "distance of the linearised point P ahead of the robot centre (ε, Eq. 6.70; thesis 0.2) (m)",
             "range": "(0, 5]",
+        },
+    )
+    modulate_at: str = field(
+        default="centre",
+        metadata={
+            "doc": "where the DS is evaluated and modulated: centre (the robot centre, V_P ≈ ξ̇(centre)) "
+            "or look_ahead (the point P ε ahead, V_P = ξ̇(P) as in §6.6, Eq. 6.70-6.71)",
+            "choices": MODULATE_AT,
         },
     )
     q_v: float = field(
@@ -556,6 +609,8 @@ class ControlConfig:
                 raise ValueError(f"jerk_scope {sub.jerk_scope!r} not in ('applied', 'plan')")
         if self.nmpc_position.reference not in ("ramp", "next_pose"):
             raise ValueError("nmpc_position.reference must be 'ramp' or 'next_pose'")
+        if self.bounded_mpc.modulate_at not in MODULATE_AT:
+            raise ValueError(f"bounded_mpc.modulate_at must be one of {MODULATE_AT}")
         if not self.bounded_mpc.epsilon_m > 0.0:
             raise ValueError("bounded_mpc.epsilon_m must be > 0")
         if self.flatness.n_step < 1:
