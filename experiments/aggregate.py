@@ -41,7 +41,7 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 import numpy as np
 
 from experiments.io import atomic_path, atomic_write_json, atomic_write_text
-from experiments.sweep_cells import verify_cell, write_json
+from experiments.sweep_cells import verify_cell
 
 __all__ = ["Aggregate", "aggregate_sweep", "flatten_metrics", "summary_lines", "write_table",
            "read_csv_table", "group_stats", "expand_metrics", "markdown_table"]
@@ -124,6 +124,9 @@ def _cell_str(v: Any) -> str:
     return str(v)
 
 
+_INT64 = (-(2**63), 2**63 - 1)
+
+
 def write_table(rows: Sequence[Mapping[str, Any]], path_csv: Path, first: Sequence[str]) -> List[Path]:
     """CSV (stdlib) and, when pyarrow imports, Parquet next to it; both written atomically."""
     cols = _columns(rows, first)
@@ -138,25 +141,28 @@ def write_table(rows: Sequence[Mapping[str, Any]], path_csv: Path, first: Sequen
         import pyarrow.parquet as pq
     except ImportError:
         return written
-    try:
-        arrays = {}
-        for c in cols:
-            vals = [r.get(c) for r in rows]
-            present = [v for v in vals if v is not None]
-            if present and all(isinstance(v, bool) for v in present):
-                arrays[c] = pa.array(vals, pa.bool_())
-            elif present and all(isinstance(v, int) and not isinstance(v, bool) for v in present):
-                arrays[c] = pa.array(vals, pa.int64())
-            elif present and all(_num(v) is not None for v in present):
-                arrays[c] = pa.array([None if v is None else float(v) for v in vals], pa.float64())
-            else:
-                arrays[c] = pa.array([None if v is None else str(v) for v in vals], pa.string())
-        pq_path = path_csv.with_suffix(".parquet")
-        with atomic_path(pq_path) as tmpq:
-            pq.write_table(pa.table(arrays), tmpq)
-        written.append(pq_path)
-    except Exception as exc:  # noqa: BLE001 - Parquet is optional, the CSV is the table
-        log.warning("parquet not written: %s", exc)
+    # Every column has a type that holds all its values (an integer beyond int64 makes the
+    # column a string one), so a Parquet table is never skipped; a write error is an error.
+    arrays = {}
+    for c in cols:
+        vals = [r.get(c) for r in rows]
+        present = [v for v in vals if v is not None]
+        if present and all(isinstance(v, bool) for v in present):
+            arrays[c] = pa.array(vals, pa.bool_())
+        elif present and all(isinstance(v, int) and not isinstance(v, bool)
+                             and _INT64[0] <= v <= _INT64[1] for v in present):
+            arrays[c] = pa.array(vals, pa.int64())
+        elif present and all(_num(v) is not None and not isinstance(v, int) for v in present):
+            arrays[c] = pa.array([None if v is None else float(v) for v in vals], pa.float64())
+        elif present and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                             and abs(v) < 2**53 for v in present):  # ints and floats: exact as float
+            arrays[c] = pa.array([None if v is None else float(v) for v in vals], pa.float64())
+        else:
+            arrays[c] = pa.array([None if v is None else _cell_str(v) for v in vals], pa.string())
+    pq_path = path_csv.with_suffix(".parquet")
+    with atomic_path(pq_path) as tmpq:
+        pq.write_table(pa.table(arrays), tmpq)
+    written.append(pq_path)
     return written
 
 
@@ -198,6 +204,32 @@ def _objective(groups: List[Dict[str, Any]], terms, normalize: bool):
     return best, pareto
 
 
+def check_threshold_profiles(rows: Sequence[Mapping[str, Any]], source: str) -> None:
+    """``ScenarioError`` naming the thresholds (``thresholds.*`` of metrics.json,
+    ``experiments.navmetrics``) whose values differ between the finished cells of one table: their
+    metrics measure different things and are not averaged or ranked together.  A threshold the
+    sweep varies on purpose (a ``param.<key>`` column of the same name) is a group key, not a mix;
+    a metrics.json without a profile differs from one with it."""
+    from experiments.schema import ScenarioError  # the CLI's one-line, exit-2 error
+
+    ok = [r for r in rows if r.get("status") == "ok"]
+    if len({r.get("threshold_profile") for r in ok}) <= 1:
+        return
+    swept = {k[len("param."):] for r in rows for k in r if k.startswith("param.")}
+    names = sorted({k[len("thresholds."):] for r in ok for k in r if k.startswith("thresholds.")})
+    differ = []
+    for name in names:
+        values = sorted({json.dumps(r.get(f"thresholds.{name}")) for r in ok})
+        if len(values) > 1 and name not in swept:
+            differ.append(f"{name} ({' vs '.join(values)})")
+    if differ or not names:
+        hashes = sorted(str(r.get("threshold_profile")) for r in ok)
+        raise ScenarioError(
+            f"{source}: thresholds: the cells were measured with different threshold profiles "
+            f"({', '.join(dict.fromkeys(hashes))}), refusing to aggregate them: "
+            + ("; ".join(differ) if differ else "no threshold table in metrics.json"))
+
+
 def aggregate_sweep(spec: Any, cells: Sequence[Any], out_dir: Path) -> Aggregate:
     """Read every cell's cell.json / metrics.json and write the tables, best, summary and figure."""
     out_dir = Path(out_dir)
@@ -234,6 +266,7 @@ def aggregate_sweep(spec: Any, cells: Sequence[Any], out_dir: Path) -> Aggregate
         gkeys.setdefault(gk, {"scenario": c.scenario,
                               **{k: v for k, v in row.items() if k.startswith("param.")}})
         members.setdefault(gk, []).append(row)
+    check_threshold_profiles(rows, str(getattr(spec, "source", out_dir)))
     meta_cols = {"id", "dir", "scenario", "seed", "status", "error"}
     groups: List[Dict[str, Any]] = []
     for gk, g in gkeys.items():

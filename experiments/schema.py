@@ -35,7 +35,7 @@ import tomllib
 import types
 import typing
 from pathlib import Path
-from typing import Any, Dict, List, Mapping, Optional, Tuple, Union
+from typing import Any, Callable, Dict, List, Mapping, Optional, Tuple, Union
 
 __all__ = ["ScenarioError", "CustomTable", "parse_dataclass", "type_name", "shipped_files",
            "resolve_named_file", "read_toml", "to_table", "dumps_toml", "apply_override",
@@ -670,13 +670,14 @@ def read_toml(path: Path, kind: str) -> dict:
     return doc
 
 
-def read_json(path: Path, kind: str) -> Any:
+def read_json(path: Path, kind: str, parse_constant: Optional[Callable[[str], Any]] = None) -> Any:
     """Parse a JSON file with the bounds of :func:`read_toml`; ``ValueError`` (or
-    ``ScenarioError``) when it is malformed."""
+    ``ScenarioError``) when it is malformed.  ``parse_constant`` as in :func:`json.loads`
+    (e.g. ``str``, to keep ``NaN`` and ``Infinity`` as their names)."""
     path = Path(path)
     text = read_text_bounded(path, kind)
     try:
-        doc = json.loads(text)
+        doc = json.loads(text, parse_constant=parse_constant)
     except RecursionError:
         raise ScenarioError(f"{path}: nested deeper than {MAX_DEPTH} levels") from None
     check_document(doc, str(path))

@@ -34,6 +34,8 @@ class Row:
 _HEADING = "pipeline.control.nmpc_velocity.heading"
 _N = "pipeline.control.horizon"
 _BOUNDED = (("pipeline.control.controller", "bounded_mpc"),)
+_AT_P = (("pipeline.control.bounded_mpc.modulate_at", "look_ahead"),)
+_STATIC = "pipeline.planning.use_obstacle_velocities"
 
 ROWS: Dict[str, Row] = {
     "6.4.1_test1": Row("thesis_ch6_limits_test1"),
@@ -43,6 +45,10 @@ ROWS: Dict[str, Row] = {
     "6.4.1_test3": Row("thesis_ch6_limits_test3"),
     "6.4.1_test3_plan": Row("thesis_ch6_limits_test3",
                             (("pipeline.control.nmpc_position.jerk_scope", "plan"),)),
+    **{f"6.4_position_moving_target_n{n}{tag}": Row("thesis_ch6_moving_target", (
+        ("pipeline.control.controller", "nmpc_position"), (_N, n),
+        ("pipeline.control.nmpc_position.travel_direction", on)))
+       for n in (7, 10, 15, 20, 30) for tag, on in (("", False), ("_direction", True))},
     "6.5.1_test1": Row("thesis_ch6_static_ellipses"),
     "6.5.1_test1_eq_6_63": Row("thesis_ch6_static_ellipses",
                                (("pipeline.control.nmpc_velocity.gain_set", "eq_6_63"),)),
@@ -64,9 +70,21 @@ ROWS: Dict[str, Row] = {
         (_N, 10), ("pipeline.control.bounded_mpc.epsilon_m", 0.05))),
     "6.6.1_test4_eps0.1": Row("thesis_ch6_moving_target", _BOUNDED + (
         (_N, 10), ("pipeline.control.bounded_mpc.epsilon_m", 0.1))),
+    "6.6.1_test2_look_ahead": Row("thesis_ch6_moving_target", _BOUNDED + _AT_P + ((_N, 20),)),
+    "6.6.1_test3_look_ahead": Row("thesis_ch6_moving_target", _BOUNDED + _AT_P + ((_N, 10),)),
+    "6.6.1_test4_eps0.05_look_ahead": Row("thesis_ch6_moving_target", _BOUNDED + _AT_P + (
+        (_N, 10), ("pipeline.control.bounded_mpc.epsilon_m", 0.05))),
+    "6.6.1_test4_eps0.1_look_ahead": Row("thesis_ch6_moving_target", _BOUNDED + _AT_P + (
+        (_N, 10), ("pipeline.control.bounded_mpc.epsilon_m", 0.1))),
     "8.1_test1": Row("thesis_ch8_sim_target_test1", seeds=(0, 1, 2)),
+    "8.1_test1_static_walkers": Row("thesis_ch8_sim_target_test1", ((_STATIC, False),), (0, 1, 2)),
+    "8.1_test1_static_walkers_thesis_cost": Row("thesis_ch8_sim_target_test1", (
+        (_STATIC, False), ("pipeline.control.nmpc_velocity.travel_direction", False)), (0, 1, 2)),
+    "8.1_test1_thesis_cost": Row("thesis_ch8_sim_target_test1", (
+        ("pipeline.control.nmpc_velocity.travel_direction", False),), (0, 1, 2)),
     "8.1_test2": Row("thesis_ch8_sim_target_test2", seeds=(0, 1, 2)),
     "8.1_test3": Row("thesis_ch8_sim_target_test3", seeds=(0, 1, 2)),
+    "8.1_test3_static_walkers": Row("thesis_ch8_sim_target_test3", ((_STATIC, False),), (0, 1, 2)),
     "8.1_test4": Row("thesis_ch8_sim_target_test4", seeds=(0, 1, 2)),
     "8.1_test5": Row("thesis_ch8_sim_target_test5", seeds=(0, 1, 2)),
     "8.2_test1": Row("thesis_ch8_detected_target_test1"),
