@@ -10,7 +10,8 @@ with; a finished cell is reused only while the fingerprint is the same.  Three p
   of them.  Baselines (``*.baseline.json``) are outputs, not inputs, and are left out, so
   ``qolo regress --update`` does not invalidate its own runs.  Computed once per process.
 * :func:`library_versions`: the installed versions (``importlib.metadata``) of the locked
-  numerics packages and of Python.
+  numerics packages and of Python, and the environment variables that select a computation
+  path (``QOLO_KERNELS``).
 * the resolved configuration of the cell (its effective scenario document or function params),
   given by the caller.
 """
@@ -19,6 +20,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import os
 import platform
 import sys
 from pathlib import Path
@@ -31,7 +33,10 @@ ROOT = Path(__file__).resolve().parents[1]
 SOURCE_DIRS: Tuple[str, ...] = ("pipeline", "sim", "experiments", "crowd_models", "assets")
 #: The locked packages whose numerics reach a result (solvers, physics, linear algebra).
 NUMERICS_PACKAGES: Tuple[str, ...] = ("mujoco", "casadi", "numpy", "scipy", "scikit-learn", "osqp",
-                                      "dm-control")
+                                      "dm-control", "numba", "llvmlite")
+#: Environment variables that select a computation path (the crowd kernels: compiled or numpy,
+#: equal to round-off, not bit for bit).
+PATH_VARIABLES: Tuple[str, ...] = ("QOLO_KERNELS",)
 _STARTUP_HOOKS = ("sitecustomize", "usercustomize")
 
 
@@ -92,5 +97,7 @@ def fingerprint(config_json: str) -> str:
     h.update(source_digest().encode())
     for k, v in _versions():
         h.update(f"\0{k}={v}".encode())
+    for var in PATH_VARIABLES:  # read now: the environment is the caller's, not cached
+        h.update(f"\0${var}={os.environ.get(var, '')}".encode("utf-8", "surrogateescape"))
     h.update(b"\0config\0" + config_json.encode("utf-8", "surrogateescape"))
     return h.hexdigest()

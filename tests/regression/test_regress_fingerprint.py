@@ -160,6 +160,16 @@ def test_source_digest_follows_file_contents_not_times(tmp_path):
     assert fp.fingerprint("{}") != fp.fingerprint('{"a":1}')
 
 
-@pytest.mark.parametrize("pkg", ["mujoco", "numpy", "scipy", "casadi", "scikit-learn"])
+@pytest.mark.parametrize("pkg", ["mujoco", "numpy", "scipy", "casadi", "scikit-learn", "numba"])
 def test_locked_numerics_packages_are_in_the_fingerprint(pkg):
     assert pkg in fp.library_versions()
+
+
+def test_the_crowd_kernel_path_is_in_the_fingerprint(monkeypatch):
+    # Compiled and numpy crowd kernels agree to round-off, not bit for bit: a cell computed on one
+    # path is not reused for the other.
+    monkeypatch.setenv("QOLO_KERNELS", "numpy")
+    on_numpy = fp.fingerprint("{}")
+    monkeypatch.setenv("QOLO_KERNELS", "numba")
+    assert fp.fingerprint("{}") != on_numpy
+    assert "numba" in fp.library_versions()
