@@ -9,6 +9,7 @@
 #   make test-latest  the suite against the newest resolvable versions, in .venv-latest (canary)
 #   make docs-images  the README's demo pictures in docs/ from the deterministic demo
 #                     (BASELINES=runs/sweeps/baselines: also the baselines sweep's summary figure)
+#   make docs         the manual (docs/, mkdocs.yml) built into site/, failing on any broken link
 PYTHON ?= python3
 VENV   ?= .venv
 BIN     = $(VENV)/bin
@@ -29,7 +30,7 @@ UV_PIN = $(shell sed -n 's/^uv==\([^ ]*\).*/\1/p' $(LOCK))
 COMPILE = pip compile pyproject.toml --extra dev --universal --python-version 3.11 \
           --generate-hashes --no-emit-package qolo-testbed --custom-compile-command "make lock"
 
-.PHONY: demo test check fmt bench install lock test-latest clean docs-images
+.PHONY: demo test check fmt bench install lock test-latest clean docs-images docs
 
 $(BIN)/python:
 	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "Python >= 3.11 is required (set PYTHON=...)")'
@@ -76,6 +77,9 @@ bench: $(STAMP)
 BASELINES ?=
 docs-images: $(STAMP) $(FFMPEG)
 	$(BIN)/python -m experiments.docs_images $(if $(BASELINES),--baselines $(BASELINES))
+
+docs: $(STAMP)
+	$(BIN)/mkdocs build --strict -d site
 
 lock: | $(UV)
 	$(UV) $(COMPILE) $(if $(UPGRADE),--upgrade) -o $(LOCK)

@@ -1,6 +1,6 @@
 """The scenario configuration tree: every shipped scenario and sweep cell loads, resolves and
 round-trips through config.toml; --set converts by the field's type; derived quantities (robot
-limits, control period, deadline) have one definition; the README reference is in sync."""
+limits, control period, deadline) have one definition; the reference in docs/configuration.md is in sync."""
 
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ from experiments.config import (
     to_toml,
     with_overrides,
 )
-from experiments.reference import reference_markdown, update_readme
+from experiments.reference import reference_markdown, update_reference
 from experiments.schema import ScenarioError, parse_assignment
 from experiments.sweep import expand_cells, list_sweeps, load_sweep
 
@@ -118,13 +118,13 @@ def test_qolo_config_bad_set_exits_2(capsys):
     assert "robot.v_max_mps" in err and "(0, 10]" in err
 
 
-def test_readme_configuration_reference_is_generated_from_the_dataclasses():
-    readme = ROOT / "README.md"
-    text = readme.read_text(encoding="utf-8")
-    assert update_readme(readme, text) == text, (
-        "README configuration reference is stale: run "
-        "`python -c 'from experiments.reference import update_readme as u; from pathlib import Path; "
-        "p = Path(\"README.md\"); p.write_text(u(p))'`")
+def test_docs_configuration_reference_is_generated_from_the_dataclasses():
+    page = ROOT / "docs" / "configuration.md"
+    text = page.read_text(encoding="utf-8")
+    assert update_reference(page, text) == text, (
+        "docs/configuration.md reference is stale: run "
+        "`python -c 'from experiments.reference import update_reference as u; from pathlib import Path; "
+        "p = Path(\"docs/configuration.md\"); p.write_text(u(p))'`")
     ref = reference_markdown()
     for key in ("`robot.v_max_mps`", "`robot.rate_limit`", "`pipeline.control.horizon`",
                 "`sim.people_detector.miss_rate`", "`pipeline.deadline_ms`"):
