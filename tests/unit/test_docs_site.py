@@ -40,7 +40,10 @@ def _prose(text: str) -> str:
 
 
 def _anchors(path: Path) -> Set[str]:
-    return {_slug(m.group(2)) for m in _HEADING.finditer(_FENCE.sub("", path.read_text(encoding="utf-8")))}
+    return {
+        _slug(m.group(2))
+        for m in _HEADING.finditer(_FENCE.sub("", path.read_text(encoding="utf-8")))
+    }
 
 
 def _relative_links(path: Path) -> Iterator[str]:
@@ -89,15 +92,21 @@ def _pages() -> List[Path]:
 def test_the_link_check_finds_a_missing_file_and_a_missing_heading(tmp_path):
     page = tmp_path / "page.md"
     (tmp_path / "other.md").write_text("# Other\n\n## A heading\n", encoding="utf-8")
-    page.write_text("# Page\n\n[ok](other.md#a-heading) [gone](nowhere.md) [wrong](other.md#b)\n"
-                    "`[in code](nowhere.md)` [site](https://example.org) [self](#page)\n",
-                    encoding="utf-8")
-    assert broken_links([page], root=tmp_path) == ["page.md: nowhere.md (no such file)",
-                                                   "page.md: other.md#b (no such heading)"]
+    page.write_text(
+        "# Page\n\n[ok](other.md#a-heading) [gone](nowhere.md) [wrong](other.md#b)\n"
+        "`[in code](nowhere.md)` [site](https://example.org) [self](#page)\n",
+        encoding="utf-8",
+    )
+    assert broken_links([page], root=tmp_path) == [
+        "page.md: nowhere.md (no such file)",
+        "page.md: other.md#b (no such heading)",
+    ]
 
 
 def test_headings_get_the_anchors_mkdocs_gives_them():
-    assert _slug("The velocity nMPC's direction of travel") == "the-velocity-nmpcs-direction-of-travel"
+    assert (
+        _slug("The velocity nMPC's direction of travel") == "the-velocity-nmpcs-direction-of-travel"
+    )
     assert _slug("Metrics (`metrics.json`)") == "metrics-metricsjson"
     assert _slug("Chapter 5 — dynamical system") == "chapter-5-dynamical-system"
 
@@ -136,8 +145,13 @@ def test_the_configuration_reference_lives_on_its_docs_page_only():
 def test_the_site_builds_in_strict_mode(tmp_path):
     pytest.importorskip("mkdocs", reason="mkdocs-material is not installed (not in the lock yet)")
     pytest.importorskip("material", reason="mkdocs-material is not installed (not in the lock yet)")
-    done = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "-d", str(tmp_path / "site")],
-                          cwd=ROOT, capture_output=True, text=True, timeout=600)
+    done = subprocess.run(
+        [sys.executable, "-m", "mkdocs", "build", "--strict", "-d", str(tmp_path / "site")],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert done.returncode == 0, done.stderr[-4000:]
     assert (tmp_path / "site" / "index.html").is_file()
     assert (tmp_path / "site" / "configuration" / "index.html").is_file()
