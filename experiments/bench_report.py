@@ -1,4 +1,4 @@
-"""Bench report: the performance goals judged, the Markdown table of the README and
+"""Bench report: the performance goals judged, the Markdown table of the manual and
 docs/performance.md, the terminal table, the finiteness check.
 """
 
@@ -150,7 +150,7 @@ def to_markdown(doc: Dict[str, Any]) -> str:
     if bd:
         lines += ["", "Closed loop per control step (thread-CPU ms, 20 people): " + ", ".join(
             f"{k} {_fmt(v)}" for k, v in bd.items()) + "."]
-    lines += ["", "<details><summary>All figures</summary>", ""] + table(None) + ["", "</details>"]
+    lines += ["", '<details markdown="1"><summary>All figures</summary>', ""] + table(None) + ["", "</details>"]
     lines += [
         "",
         "Baselines: perception = LOF + GMM(15) + fusion with the linear-weight filter; modulation = "

@@ -85,7 +85,7 @@ class GoalSpec:
 
 @dataclass(frozen=True)
 class MetricsConfig:
-    """Thresholds of the metrics (documented in the README).
+    """Thresholds of the metrics (documented in docs/metrics.md).
 
     Following: the error is the distance between the robot and the desired following point
     (the target's position offset by ``follow_offset_m`` to its side); ``band_m`` is the
@@ -191,7 +191,7 @@ class ScenarioConfig:
         "doc": "fault injection: one [faults.<kind>] table (or array of tables) per kind: "
                "lidar_dropout, nan_ranges, range_spikes, timestamp_jitter, frozen_scan, "
                "false_positives, missed_target, pose_jump, solver, deadline_overrun, "
-               "stage_exception (README: Robustness and fault injection)"})
+               "stage_exception (docs/robustness.md)"})
     source: str = field(default="<memory>", compare=False, metadata={"internal": True})
 
     def __post_init__(self) -> None:

@@ -1,4 +1,4 @@
-"""The README's demo pictures, made from the deterministic demo: ``make docs-images`` (or
+"""The demo pictures of the README and the manual, made from the deterministic demo: ``make docs-images`` (or
 ``python -m experiments.docs_images [--out DIR]``).
 
 The demo scenario (``experiments.cli.DEMO_SCENARIO``, its own seed) runs to the last picture's
@@ -168,7 +168,7 @@ def baselines_picture(sweep_dir: Path, out_dir: Path = DOCS_DIR) -> Path:
 
 def main(argv: Optional[List[str]] = None) -> int:
     p = argparse.ArgumentParser(prog="python -m experiments.docs_images",
-                                description="the README's demo pictures, from the deterministic demo")
+                                description="the demo pictures of the README and the manual, from the deterministic demo")
     p.add_argument("--out", default=str(DOCS_DIR), help="output folder (default: docs/)")
     p.add_argument("--baselines", default=None, metavar="SWEEP_DIR",
                    help="also draw baselines_summary.png from this finished `qolo sweep baselines` "

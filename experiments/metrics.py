@@ -1,6 +1,6 @@
 """Episode metrics: measured every control step, summarised into metrics.json.
 
-Definitions (frames and formulas; the README's metrics table repeats them):
+Definitions (frames and formulas; docs/metrics.md repeats them):
 - ``min_clearance_m`` covers pedestrians other than the target and static obstacles; the target's
   own clearance is ``min_clearance_target_m`` (following keeps the robot close to it on purpose).
 - Distances to pedestrians are *surface* distances between the robot footprint capsule (axis from

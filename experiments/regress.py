@@ -108,7 +108,7 @@ class Gate:
 
 
 #: What the default suite gates, with margins that a real behavioural change exceeds and a
-#: change of round-off does not (measured on the shipped suite: see the README section).
+#: change of round-off does not (measured on the shipped suite: see docs/sweeps.md).
 DEFAULT_GATES: Tuple[Gate, ...] = (
     Gate("success", "higher", abs_margin=0.2),
     Gate("collisions", "lower", abs_margin=1.0, rel_margin=0.25),

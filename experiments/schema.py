@@ -17,7 +17,7 @@ Non-finite numbers (``nan``, ``inf``) are rejected everywhere.  Errors are ``Sce
 whose one-line message names the file, the dotted key and what was expected (the CLI exits 2).
 ``to_table`` and ``dumps_toml`` write a tree back (every default filled in), ``apply_override``
 sets a dotted key in a parsed document (``--set`` and sweep grids), and ``reference_rows`` lists
-every key with its type, default, range and meaning (the README's configuration reference), all
+every key with its type, default, range and meaning (docs/configuration.md), all
 from the fields' metadata: ``"doc"`` (the meaning, with its unit), and ``"used_when"``: a
 ``(sibling field, values)`` pair for a field or table read only when a sibling selects it (e.g.
 the parameters of one detector), which ``inert_reason`` reports.

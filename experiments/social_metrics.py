@@ -1,6 +1,6 @@
 """Social-navigation metrics: at-fault contacts, proxemic zones and path irregularity.
 
-Definitions (the README's metrics table repeats them):
+Definitions (docs/metrics.md repeats them):
 
 - **At fault** (``collisions_at_fault`` / ``collisions_not_at_fault``): at the onset of a contact
   with a pedestrian (the first control step at which MuJoCo reports it), the *approach speed* of
