@@ -1,4 +1,5 @@
-"""The ``qolo`` command line: run, demo, config, scenarios, figures, sweep, regress, bench, soak, view.
+"""The ``qolo`` command line: run, demo, config, scenarios, figures, sweep, regress, bench, soak, view,
+metrics.
 
 Exit codes: 0 success, 2 bad input (scenario/config), an output folder another process is
 writing or a link where an output belongs, 1 anything else.
@@ -143,6 +144,29 @@ def cmd_soak(args: argparse.Namespace) -> int:
     return run_soak_cli(args)
 
 
+def cmd_metrics(args: argparse.Namespace) -> int:
+    from experiments.io import atomic_write_json, dumps_json
+    from experiments.schema import parse_assignment
+    from experiments.trajectory_metrics import (
+        export_run,
+        load_recording,
+        metrics_config,
+        score_recording,
+    )
+
+    if args.export:
+        path, _ = export_run(Path(args.trajectory), Path(args.export))
+        print(path)
+        return 0
+    config = metrics_config([parse_assignment(a, "--set") for a in args.set])
+    out = score_recording(load_recording(Path(args.trajectory)), config)
+    if args.out:
+        atomic_write_json(Path(args.out), out)
+    else:
+        print(dumps_json(out))
+    return 0
+
+
 def _positive(text: str) -> float:
     try:
         value = float(text)
@@ -276,6 +300,14 @@ def build_parser() -> argparse.ArgumentParser:
     so.add_argument("--seed", type=_count, default=0, help="episode seed (>= 0)")
     so.add_argument("--out", type=_out_dir, default=None,
                     help="output root (default: runs/): OUT/soak/<seed>")
+    mt = sub.add_parser("metrics", help="metrics.json of a recorded trajectory (.npz or a CSV folder)")
+    mt.add_argument("trajectory", help="a recording (.npz, or a folder of robot.csv, people.csv, "
+                                       "task.toml), or a run folder with --export")
+    mt.add_argument("--out", type=_out_file, default=None, help="write the JSON here (default: stdout)")
+    mt.add_argument("--export", type=_out_file, default=None, metavar="FILE",
+                    help="write the run folder TRAJECTORY as a recording .npz to FILE instead")
+    mt.add_argument("--set", action="append", metavar="metrics.KEY=VALUE", default=[],
+                    help="a metrics threshold (repeatable), e.g. metrics.band_m=0.5")
     vw = sub.add_parser("view", help="the closed loop in an interactive viewer (Space pauses, "
                                      "Right steps)")
     vw.add_argument("scenario", help="a name from `qolo scenarios` or a path to a .toml file")
@@ -321,6 +353,8 @@ def main(argv: Optional[List[str]] = None) -> int:
             return cmd_bench(args)
         if args.command == "soak":
             return cmd_soak(args)
+        if args.command == "metrics":
+            return cmd_metrics(args)
         if args.command == "view":
             return cmd_view(args)
     except (ScenarioError, FolderBusyError, UnsafeOutputError) as exc:

@@ -57,8 +57,8 @@ class EpisodeResult:
 class TrajectoryHook(Hook):
     """Collects ``trajectory.npz``'s per-step arrays."""
 
-    KEYS = ("t", "pose", "pose_estimate", "twist", "command", "peds", "target_estimate", "timings_ms",
-            "heading_reference")
+    KEYS = ("t", "pose", "pose_estimate", "twist", "command", "peds", "ped_velocities",
+            "target_estimate", "timings_ms", "heading_reference")
 
     def __init__(self) -> None:
         self.traj: Dict[str, List[Any]] = {k: [] for k in self.KEYS}
@@ -73,6 +73,7 @@ class TrajectoryHook(Hook):
         tr["twist"].append(obs.truth.twist)
         tr["command"].append((cmd.v_mps, cmd.omega_radps))
         tr["peds"].append(obs.peds.positions)
+        tr["ped_velocities"].append(obs.peds.velocities)  # what the metrics measured with
         tr["timings_ms"].append([timings.get(k, np.nan) for k in ("perception", "planning", "control", "step")])
         te = info.get("target_position")
         tr["target_estimate"].append(te if te is not None else (np.nan, np.nan))
