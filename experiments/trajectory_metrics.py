@@ -100,7 +100,7 @@ def _array(src: str, name: str, value: Any, shape: Sequence[Optional[int]],
     except (TypeError, ValueError):
         raise TrajectoryError(f"{src}: {name}: expected numbers") from None
     if a.ndim != len(shape) or any(n is not None and a.shape[i] != n for i, n in enumerate(shape)):
-        want = "(" + ", ".join("N" if n is None else str(n) for n in shape) + ")"
+        want = "(" + ", ".join("N" if n is None else str(n) for n in shape) + ("," if len(shape) == 1 else "") + ")"
         raise TrajectoryError(f"{src}: {name}: expected shape {want}, got {a.shape}")
     bad = np.isinf(a) if allow_nan else ~np.isfinite(a)
     if bad.any():
@@ -109,45 +109,50 @@ def _array(src: str, name: str, value: Any, shape: Sequence[Optional[int]],
     return a
 
 
-def _build(src: str, arrays: Mapping[str, Any]) -> Recording:
-    """Validate the schema's arrays into a :class:`Recording`."""
+def _build(src: str, arrays: Mapping[str, Any],
+           files: Optional[Mapping[str, str]] = None) -> Recording:
+    """Validate the schema's arrays into a :class:`Recording`; ``files`` names the file each array
+    came from when it is not ``src`` (a CSV folder's)."""
+    def at(name: str) -> str:
+        return (files or {}).get(name, src)
+
     for req in ("t", "pose", "command"):
         if req not in arrays:
-            raise TrajectoryError(f"{src}: {req}: required array missing")
-    t = _array(src, "t", arrays["t"], (None,))
+            raise TrajectoryError(f"{at(req)}: {req}: required array missing")
+    t = _array(at("t"), "t", arrays["t"], (None,))
     n = t.size
     if n == 0:
-        raise TrajectoryError(f"{src}: t: no time steps")
+        raise TrajectoryError(f"{at('t')}: t: no time steps")
     dt = np.diff(t)
     if (dt <= 0).any():
-        raise TrajectoryError(f"{src}: t: not strictly increasing (index {int(np.argmax(dt <= 0)) + 1})")
+        raise TrajectoryError(f"{at('t')}: t: not strictly increasing (index {int(np.argmax(dt <= 0)) + 1})")
     if dt.size and np.abs(dt - np.median(dt)).max() > 1e-6 * max(1.0, float(np.median(dt))):
-        raise TrajectoryError(f"{src}: t: the time step is not constant (resample the recording)")
+        raise TrajectoryError(f"{at('t')}: t: the time step is not constant (resample the recording)")
     period = float(np.median(dt)) if dt.size else 0.05
     if "dt" in arrays:
-        period = float(_array(src, "dt", arrays["dt"], ()))
+        period = float(_array(at("dt"), "dt", arrays["dt"], ()))
         if period <= 0 or (dt.size and abs(period - float(np.median(dt))) > 1e-3 * period):
-            raise TrajectoryError(f"{src}: dt: {period:g} s is not the step of t")
-    pose = _array(src, "pose", arrays["pose"], (n, 3))
-    command = _array(src, "command", arrays["command"], (n, 2))
-    twist = _array(src, "twist", arrays["twist"], (n, 2)) if "twist" in arrays else command
-    people = (_array(src, "people", arrays["people"], (n, None, 2), allow_nan=True)
+            raise TrajectoryError(f"{at('dt')}: dt: {period:g} s is not the step of t")
+    pose = _array(at("pose"), "pose", arrays["pose"], (n, 3))
+    command = _array(at("command"), "command", arrays["command"], (n, 2))
+    twist = _array(at("twist"), "twist", arrays["twist"], (n, 2)) if "twist" in arrays else command
+    people = (_array(at("people"), "people", arrays["people"], (n, None, 2), allow_nan=True)
               if "people" in arrays else np.zeros((n, 0, 2)))
     p = people.shape[1]
     half = np.isnan(people).any(axis=2) & ~np.isnan(people).all(axis=2)
     if half.any():
         k, i = (int(v) for v in np.argwhere(half)[0])
-        raise TrajectoryError(f"{src}: people: step {k}, person {i}: one coordinate is NaN")
-    ids = (_array(src, "people_id", arrays["people_id"], (p,))
+        raise TrajectoryError(f"{at('people')}: people: step {k}, person {i}: one coordinate is NaN")
+    ids = (_array(at("people_id"), "people_id", arrays["people_id"], (p,))
            if "people_id" in arrays else np.arange(p, dtype=float))
     if (ids != np.round(ids)).any() or len(set(ids.tolist())) != p:
-        raise TrajectoryError(f"{src}: people_id: expected distinct integers")
-    radius = (_array(src, "people_radius", arrays["people_radius"], (p,))
+        raise TrajectoryError(f"{at('people_id')}: people_id: expected distinct integers")
+    radius = (_array(at("people_radius"), "people_radius", arrays["people_radius"], (p,))
               if "people_radius" in arrays else np.full(p, DEFAULT_RADIUS_M))
     if (radius < 0).any():
-        raise TrajectoryError(f"{src}: people_radius: expected values >= 0")
+        raise TrajectoryError(f"{at('people_radius')}: people_radius: expected values >= 0")
     if "people_velocity" in arrays:
-        vel = _array(src, "people_velocity", arrays["people_velocity"], (n, p, 2), allow_nan=True)
+        vel = _array(at("people_velocity"), "people_velocity", arrays["people_velocity"], (n, p, 2), allow_nan=True)
     else:
         vel = np.zeros_like(people)
         if n > 1:
@@ -155,16 +160,16 @@ def _build(src: str, arrays: Mapping[str, Any]) -> Recording:
     vel = np.where(np.isfinite(people).all(axis=2)[..., None] & np.isfinite(vel), vel, 0.0)
     target = None
     if "target_id" in arrays:
-        tid = _array(src, "target_id", arrays["target_id"], ())
+        tid = _array(at("target_id"), "target_id", arrays["target_id"], ())
         if float(tid) not in set(ids.tolist()):
-            raise TrajectoryError(f"{src}: target_id: {float(tid):g} is not one of people_id")
+            raise TrajectoryError(f"{at('target_id')}: target_id: {float(tid):g} is not one of people_id")
         target = int(tid)
-    goal = _array(src, "goal", arrays["goal"], (2,)) if "goal" in arrays else None
+    goal = _array(at("goal"), "goal", arrays["goal"], (2,)) if "goal" in arrays else None
     tol = DEFAULT_GOAL_TOLERANCE_M
     if "goal_tolerance_m" in arrays:
-        tol = float(_array(src, "goal_tolerance_m", arrays["goal_tolerance_m"], ()))
+        tol = float(_array(at("goal_tolerance_m"), "goal_tolerance_m", arrays["goal_tolerance_m"], ()))
         if tol < 0:
-            raise TrajectoryError(f"{src}: goal_tolerance_m: expected a value >= 0")
+            raise TrajectoryError(f"{at('goal_tolerance_m')}: goal_tolerance_m: expected a value >= 0")
     return Recording(src, t, pose, command, twist, people, ids.astype(np.int64), radius, vel,
                      target, goal, tol, period)
 
@@ -213,6 +218,8 @@ def _read_folder(folder: Path) -> Recording:
     if not robot_csv.is_file():
         raise TrajectoryError(f"{robot_csv}: required file missing")
     r = _read_csv(robot_csv, ("t", "x", "y", "theta", "v", "omega"), ("v_measured", "omega_measured"))
+    if r["t"].size == 0:
+        raise TrajectoryError(f"{robot_csv}: t: no time steps")
     arrays: Dict[str, Any] = {"t": r["t"], "pose": np.column_stack([r["x"], r["y"], r["theta"]]),
                               "command": np.column_stack([r["v"], r["omega"]])}
     if "v_measured" in r and "omega_measured" in r:
@@ -224,6 +231,9 @@ def _read_folder(folder: Path) -> Recording:
             raise TrajectoryError(f"{people_csv}: id: expected integers")
         ids = np.unique(pc["id"])
         col = np.searchsorted(ids, pc["id"])
+        pairs = np.unique(np.column_stack([pc["t"], pc["id"]]), axis=0, return_counts=True)[1]
+        if (pairs > 1).any():
+            raise TrajectoryError(f"{people_csv}: t, id: a person has two rows at one time")
         row = np.searchsorted(r["t"], pc["t"])
         near = np.clip(row, 0, len(r["t"]) - 1)
         off = np.abs(r["t"][near] - pc["t"]) > 1e-9
@@ -249,7 +259,11 @@ def _read_folder(folder: Path) -> Recording:
                 raise TrajectoryError(f"{task_toml}: {k}: unknown key; allowed keys here: goal, "
                                       "goal_tolerance_m, target_id, dt")
             arrays[k] = v
-    return _build(str(folder), arrays)
+    files = {k: str(robot_csv) for k in ("t", "pose", "command", "twist")}
+    files.update({k: str(people_csv) for k in ("people", "people_id", "people_radius",
+                                               "people_velocity")})
+    files.update({k: str(task_toml) for k in ("goal", "goal_tolerance_m", "target_id", "dt")})
+    return _build(str(folder), arrays, files)
 
 
 def load_recording(path: Path) -> Recording:
@@ -321,6 +335,9 @@ def export_run(run_dir: Path, dest: Path) -> Tuple[Path, MetricsConfig]:
     recording ``.npz`` at ``dest``; returns it and the run's metrics thresholds."""
     run_dir = Path(run_dir)
     traj = run_dir / "trajectory.npz"
+    for need in (run_dir / "config.toml", traj):
+        if not need.is_file():
+            raise TrajectoryError(f"{need}: missing (expected a run folder of `qolo run`)")
     scenario = load_scenario(run_dir / "config.toml")
     try:
         with np.load(traj, allow_pickle=False) as d:

@@ -166,3 +166,35 @@ def test_band_threshold_set_on_the_command_line_changes_the_band_share(tmp_path,
     for band, share in (("0.75", 1.0), ("0.25", 0.0)):
         assert main(["metrics", str(path), "--set", f"metrics.band_m={band}"]) == 0
         assert json.loads(capsys.readouterr().out)["target"]["band_share"] == share
+
+
+_ROBOT = "t,x,y,theta,v,omega\n0,0,0,0,0,0\n0.05,0,0,0,0,0\n"
+
+
+@pytest.mark.parametrize("files, named", [
+    ({"robot.csv": "t,x,y,theta,v,omega\n", "people.csv": "t,id,x,y\n"}, "robot.csv: t: no time steps"),
+    ({"robot.csv": _ROBOT, "people.csv": "t,id,x,y\n0,1,2,2\n0,1,2,3\n"},
+     "people.csv: t, id: a person has two rows at one time"),
+    ({"robot.csv": _ROBOT, "task.toml": "goal = [1]\n"}, "task.toml: goal: expected shape (2,)"),
+    ({"robot.csv": _ROBOT, "people.csv": "t,id,x,y\n0,1,2,2\n", "task.toml": "target_id = 3\n"},
+     "task.toml: target_id: 3 is not one of people_id"),
+    ({"robot.csv": _ROBOT, "task.toml": "goals = [1, 2]\n"}, "task.toml: goals: unknown key"),
+    ({"people.csv": "t,id,x,y\n"}, "robot.csv: required file missing"),
+])
+def test_bad_csv_folder_names_the_file_it_came_from(tmp_path, capsys, files, named):
+    folder = tmp_path / "rec"
+    folder.mkdir()
+    for name, text in files.items():
+        (folder / name).write_text(text)
+    out = tmp_path / "out.json"
+    assert main(["metrics", str(folder), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and named in err
+    assert not out.exists()
+
+
+def test_export_of_a_folder_that_is_no_run_is_refused(tmp_path, capsys):
+    dest = tmp_path / "rec.npz"
+    assert main(["metrics", str(tmp_path), "--export", str(dest)]) == 2
+    assert "config.toml: missing (expected a run folder" in capsys.readouterr().err
+    assert not dest.exists()
