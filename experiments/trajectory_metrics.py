@@ -30,6 +30,8 @@ simulated run's.  Those that need the simulator are null and named in ``unavaila
 ``success``, the ``nav`` outcome), contact forces, distances to static obstacles (MuJoCo's
 geometry), the controller's command status, perception's target visibility, compute times and the
 counterfactual crowd.  The people's classes and the pipeline description are not recorded.
+Scoring stops at the first step within the goal tolerance, where a simulated episode ends.
+``export_run`` (``qolo metrics RUN --export FILE``) writes a run folder in this schema.
 """
 
 from __future__ import annotations
@@ -297,10 +299,12 @@ def _null(out: Dict[str, Any], dotted: str) -> None:
     node[last] = None
 
 
-def score_recording(rec: Recording, config: MetricsConfig = MetricsConfig(),
+def score_recording(rec: Recording, config: Optional[MetricsConfig] = None,
                     name: Optional[str] = None) -> Dict[str, Any]:
     """metrics.json's dict for ``rec``: the recorder of the simulated episodes fed the recorded
-    arrays step by step; the keys of :data:`UNAVAILABLE` null and listed in ``unavailable``."""
+    arrays step by step; the keys of :data:`UNAVAILABLE` null and listed in ``unavailable``.
+    ``config``: the thresholds (default: the defaults of ``[metrics]``)."""
+    config = MetricsConfig() if config is None else config
     index = {int(i): k for k, i in enumerate(rec.people_id)}
     target_index = index[rec.target_id] if rec.target_id is not None else -1
     meter = StepMeter(config, rec.goal)
