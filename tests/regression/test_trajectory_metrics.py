@@ -31,8 +31,8 @@ def _unavailable(key: str) -> bool:
     return any(key == u or key.startswith(u + ".") for u in UNAVAILABLE)
 
 
-@pytest.fixture(scope="module", params=["demo_crowd_follow", "crowd_circle_crossing",
-                                                    "crowd_replay_zara1"])
+@pytest.fixture(scope="module",
+                params=["demo_crowd_follow", "crowd_circle_crossing", "crowd_replay_zara1"])
 def scored(request, tmp_path_factory):
     """A 5 s `qolo run` of a following scenario, a crowd with a goal and a replayed crowd (people
     appear and leave), exported and scored by the CLI."""
