@@ -55,10 +55,11 @@ EPISODE_METRICS = frozenset({
     "target.visibility_ratio", "target.present_ratio", "goal.reached", "goal.time_to_goal_s",
     "motion.max_accel", "motion.max_ang_accel", "motion.max_jerk", "motion.max_ang_jerk",
     "motion.distance_cost", "motion.derivative_cost", "motion.path_length_m",
+    "target.band_share", "control.fallback_share", "threshold_profile",
 })
 EPISODE_METRIC_FAMILIES = ("compute.", "command_status.", "detection.", "social.",
                            "counterfactual.", "faults.", "pipeline.", "min_clearance_by_class_m.",
-                           "pedestrian_path_efficiency.")
+                           "pedestrian_path_efficiency.", "nav.", "thresholds.")
 
 
 def is_episode_metric(name: str) -> bool:

@@ -220,7 +220,8 @@ def _check_exit_0(work: Path, out: Path, before: set) -> None:
 
 def _check_exit_2(err: str, spec: Path, work: Path, before: set) -> None:
     lines = err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("qolo: error: "), err
+    # qolo's own errors start "qolo: error:", argparse's "qolo sweep: error:"
+    assert len(lines) == 1 and lines[0].startswith(("qolo: error: ", "qolo sweep: error: ")), err
     assert "Traceback" not in err
     assert _tree(work) == before, "a refused sweep wrote files"
 

@@ -5,6 +5,7 @@ folder.  Baselines are refused unless they are of the suite, complete and finite
 from __future__ import annotations
 
 import json
+import re
 import sys
 import textwrap
 from pathlib import Path
@@ -41,7 +42,8 @@ scenario = "probe.toml"
 def _refused(capsys, argv, tmp: Path, key: str, out: Path) -> str:
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("qolo: error: ") and key in err[0], err
+    # qolo's own errors start "qolo: error:", argparse's "qolo <command>: error:"
+    assert len(err) == 1 and re.match(r"qolo( \w+)?: error: ", err[0]) and key in err[0], err
     assert not out.exists(), "a refused run wrote its output folder"
     return err[0]
 

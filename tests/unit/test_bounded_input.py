@@ -9,7 +9,7 @@ import json
 import pytest
 
 from experiments.cli import main
-from experiments.regress import read_baseline
+from experiments.regress import load_suite, read_baseline
 from experiments.schema import (
     MAX_DEPTH,
     MAX_FILE_BYTES,
@@ -109,7 +109,10 @@ def test_explicit_pedestrians_and_a_crowd_together_are_bounded(tmp_path, capsys)
 def test_a_baseline_nested_too_deep_is_bad_input(tmp_path):
     path = tmp_path / "baseline.json"
     path.write_text('{"cases": ' + "[" * 50_000 + "]" * 50_000 + "}")
+    suite = load_suite("default")
     with pytest.raises(ScenarioError, match="nested deeper"):
-        read_baseline(path)
+        read_baseline(path, suite)
+    # A shallow document gets past the bounds to the checks of its content.
     path.write_text(json.dumps({"cases": {}}))
-    assert read_baseline(path) == {}
+    with pytest.raises(ScenarioError, match="suite"):
+        read_baseline(path, suite)

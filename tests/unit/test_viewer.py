@@ -48,9 +48,7 @@ def test_viewer_options_validated():
 def test_view_bad_input_exits_2(capsys):
     assert main(["view", "no_such_scenario"]) == 2
     assert "no_such_scenario" in capsys.readouterr().err
-    with pytest.raises(SystemExit) as exc:
-        main(["view", "demo_crowd_follow", "--speed", "0"])
-    assert exc.value.code == 2
+    assert main(["view", "demo_crowd_follow", "--speed", "0"]) == 2
     assert main(["view", "thesis_ch6_static_ellipses", "--crowd-count", "3"]) == 2
     assert "--crowd-count" in capsys.readouterr().err
     # --seed is the key `seed`, refused as `qolo run` refuses it (before any window opens)
