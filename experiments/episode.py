@@ -35,8 +35,15 @@ from typing import Any, Dict, List, Optional, Protocol, Sequence, Tuple
 import numpy as np
 
 from experiments.config import ScenarioConfig
+from experiments.metrics import (
+    FOOTPRINT_RADIUS_M,
+    MetricsRecorder,
+    StepMeasures,
+    StepMeter,
+    capsule_point_distance,
+)
 from experiments.schema import ScenarioError
-from experiments.metrics import MetricsRecorder, StepMeasures, StepMeter
+from experiments.social_metrics import group_discs, group_intrusion_summary
 from experiments.wiring import GroundTruthView, build_detector, build_policy, build_world
 from pipeline.types import Command, PeopleDetections, RobotState, Scan
 from sim.crowd.spawn import SpawnError
@@ -282,6 +289,7 @@ class Episode:
             out["detection"] = self.evaluator.summary()
         out["min_clearance_by_class_m"] = m.clearance_by_class(self.world.pedestrian_classes)
         out["pedestrian_path_efficiency"] = path_efficiency_summary(self.peds_log, self.world.n_peds)
+        out["social"].update(self.group_intrusion())
         out["pipeline"] = self.policy.describe() if self.policy is not None else {}
         if self.faults is not None:
             out["faults"] = self.faults.summary()
@@ -290,6 +298,26 @@ class Episode:
 
             out["counterfactual"] = counterfactual_summary(sc, self.seed, np.asarray(self.peds_log))
         return out
+
+
+    def group_intrusion(self) -> Dict[str, Any]:
+        """``social.group_intrusion_s`` / ``group_intrusions`` of the steps run so far: the robot's
+        footprint inside a crowd group's space (``experiments.social_metrics``)."""
+        gid = np.full(self.world.n_peds, -1, np.int64)
+        for mdl in self.world.models:
+            groups = getattr(mdl, "groups", None)  # the social-force crowd's group ids
+            if groups is not None and np.any(groups >= 0):
+                gid[np.asarray(mdl.indices)] = np.where(groups >= 0, groups + gid.max() + 1, -1)
+        steps = min(len(self.peds_log), len(self.metrics.pose))
+        n_groups = int(gid.max()) + 1
+        inside = np.zeros((steps, n_groups), bool)
+        if n_groups:
+            for t in range(steps):
+                centres, radii = group_discs(self.peds_log[t], gid)
+                present = np.isfinite(radii)
+                d = capsule_point_distance(self.metrics.pose[t], centres[present])
+                inside[t, present] = d < radii[present] + FOOTPRINT_RADIUS_M
+        return group_intrusion_summary(inside, self.dt_s)
 
 
 def path_efficiency_summary(peds_per_step: list, n_peds: int) -> Dict[str, Any]:

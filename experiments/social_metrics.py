@@ -23,6 +23,14 @@ Definitions (docs/metrics.md repeats them):
   inclusive: the personal zone contains the intimate one.  ``time_*_s``: time during which at
   least one pedestrian is in the zone; ``intrusions_*``: entries into the zone (outside at the
   previous step, or present inside at the first step), summed over pedestrians.
+- **Group intrusion** (``social.group_intrusion_s``, ``social.group_intrusions``): a group's space
+  is the disc centred on its members' centroid whose radius is the largest distance of a member's
+  centre from that centroid (for a pair: the circle with the two people on its diameter; the
+  space between them).  The robot is inside when its footprint capsule overlaps that disc (the
+  capsule axis within disc radius + capsule radius of the centroid).  Groups of two or more people
+  present at that step only (``crowd.group_size``); ``group_intrusion_s``: time during which the
+  robot is inside at least one group's space; ``group_intrusions``: entries into a group's space
+  (counted as the zones' ``intrusions_*``), summed over groups.  0 without groups.
 - **Path irregularity** (``social.path_irregularity_rad``): SocNavBench's definition
   (``metrics/cost_functions.py`` ``path_irregularity``): the mean over the path's points of the
   absolute angle between the robot's heading and the straight line from the point to the goal
@@ -36,13 +44,20 @@ Definitions (docs/metrics.md repeats them):
 
 from __future__ import annotations
 
-from typing import Any, Dict, Optional
+from typing import Any, Dict, Optional, Tuple
 
 import numpy as np
 
 from sim.robot import footprint_segment
 
-__all__ = ["approach_speed", "at_fault", "zone_summary", "path_irregularity"]
+__all__ = [
+    "approach_speed",
+    "at_fault",
+    "zone_summary",
+    "path_irregularity",
+    "group_discs",
+    "group_intrusion_summary",
+]
 
 
 def approach_speed(pose: np.ndarray, twist: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -103,6 +118,35 @@ def zone_summary(
         "intrusions_intimate": intimate["intrusions"],
         "intrusions_personal": personal["intrusions"],
     }
+
+
+def group_discs(positions: np.ndarray, groups: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+    """Every group's space (module docstring) at one instant: centres (G, 2) and radii (G,) for
+    the group ids 0 … G−1 of ``groups`` (P,) (−1: alone); NaN for a group with fewer than two
+    present (finite) members."""
+    x = np.asarray(positions, float).reshape(-1, 2)
+    g = np.asarray(groups, np.int64).reshape(-1)
+    n_groups = int(g.max()) + 1 if g.size else 0
+    ok = (g >= 0) & np.isfinite(x).all(axis=1)
+    rows = np.flatnonzero(ok)
+    size = np.bincount(g[rows], minlength=n_groups).astype(float)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        centres = np.column_stack([np.bincount(g[rows], x[rows, k], minlength=n_groups)
+                                   for k in (0, 1)]) / size[:, None]
+    spread = np.hypot(*(x[rows] - centres[g[rows]]).T)
+    radii = np.zeros(n_groups)
+    np.maximum.at(radii, g[rows], spread)
+    few = size < 2
+    centres[few] = np.nan
+    radii[few] = np.nan
+    return centres.reshape(n_groups, 2), radii
+
+
+def group_intrusion_summary(inside: np.ndarray, dt_s: float) -> Dict[str, Any]:
+    """Time with the robot inside any group's space and entries into one, from the (T, G) inside
+    flags (module docstring)."""
+    zone = _zone(np.asarray(inside, bool).reshape(len(inside), -1), dt_s)
+    return {"group_intrusion_s": zone["time_s"], "group_intrusions": zone["intrusions"]}
 
 
 def path_irregularity(

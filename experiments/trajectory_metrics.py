@@ -28,8 +28,9 @@ Every metric of metrics.json that the recording determines is computed by the sa
 simulated run's.  Those that need the simulator are null and named in ``unavailable``
 (:data:`UNAVAILABLE`): contacts (MuJoCo) and everything that depends on them (``collisions*``,
 ``success``, the ``nav`` outcome), contact forces, distances to static obstacles (MuJoCo's
-geometry), the controller's command status, perception's target visibility, compute times and the
-counterfactual crowd.  The people's classes and the pipeline description are not recorded.
+geometry), the controller's command status, perception's target visibility, compute times, the
+counterfactual crowd and the group intrusions (a recording has no groups).  The people's classes
+and the pipeline description are not recorded.
 Scoring stops at the first step within the goal tolerance, where a simulated episode ends.
 ``export_run`` (``qolo metrics RUN --export FILE``) writes a run folder in this schema.
 """
@@ -67,6 +68,8 @@ UNAVAILABLE: Tuple[str, ...] = (
     "nav.collisions_obstacle", "nav.collisions_person", "nav.clearing_distance_min_m",
     "nav.clearing_distance_avg_m", "min_clearance_by_class_m", "pipeline", "faults",
     "counterfactual", "video",
+    # A recording does not say who walks with whom (the crowd's groups).
+    "social.group_intrusion_s", "social.group_intrusions",
 )
 
 

@@ -8,6 +8,7 @@ kernels of :mod:`sim.crowd.kernels` unless ``QOLO_KERNELS=numpy`` (the reference
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 from pathlib import Path
 from typing import Optional, Tuple
@@ -23,6 +24,7 @@ from sim.crowd.spawn import (
     CrowdSpec,
     corridor_walls,
     crowd_count,
+    group_ids,
     spawn_crowd,
 )
 from sim.pedestrians import MotionModel
@@ -43,6 +45,7 @@ __all__ = [
     "build_crowd",
     "corridor_walls",
     "crowd_count",
+    "group_ids",
     "spawn_crowd",
 ]
 
@@ -61,28 +64,49 @@ def build_crowd(
     ``spec`` picks the model and the layout (spawned with ``rng``, which the model keeps for
     ``new_goal`` draws and RVO2's symmetry-breaking perturbation).  ``data_dir`` holds the replay
     files (``<spec.dataset>.txt``; default: the ETH/UCY files shipped in ``sim/crowd/data``).  ``social_force`` / ``orca`` override the model parameters;
-    ``spec.preferred_speed_mps`` and ``spec.on_goal`` always win.  The robot's visibility is not
-    part of the model: the world passes ``spec.robot_visible`` in every ``CrowdContext``.
+    ``spec.preferred_speed_mps``, ``spec.on_goal`` and the ``spec.group_*`` parameters always
+    win.  The robot's visibility is not part of the model: the world passes ``spec.robot_visible`` in every ``CrowdContext``.
     """
     if spec.model in ("social_force", "orca"):
-        cls, base = (
-            (SocialForceMotion, social_force or SocialForceConfig())
-            if spec.model == "social_force"
-            else (OrcaMotion, orca or OrcaConfig())
-        )
         starts, goals = spawn_crowd(spec, rng)
         p = starts.shape[0]
-        cfg = replace(base, preferred_speed_mps=spec.preferred_speed_mps, on_goal=spec.on_goal)
         radii = np.full(p, spec.radius_m)
-        crowd = cls(
-            list(range(first_index, first_index + p)),
-            starts,
-            goals,
-            cfg,
-            radii,
-            goal_region=spec.goal_region(),
-            rng=rng,
-        )
+        indices = list(range(first_index, first_index + p))
+        crowd: MotionModel
+        if spec.model == "social_force":
+            sf = replace(
+                social_force or SocialForceConfig(),
+                group_gaze_ps=spec.group_gaze_ps,
+                group_attraction_mps2=spec.group_attraction_mps2,
+                group_vision_half_angle_rad=math.radians(spec.group_vision_half_angle_deg),
+                preferred_speed_mps=spec.preferred_speed_mps,
+                on_goal=spec.on_goal,
+            )
+            groups = group_ids(spec) if spec.group_size > 1 else None
+            crowd = SocialForceMotion(
+                indices,
+                starts,
+                goals,
+                sf,
+                radii,
+                groups=groups,
+                goal_region=spec.goal_region(),
+                rng=rng,
+            )
+        else:
+            crowd = OrcaMotion(
+                indices,
+                starts,
+                goals,
+                replace(
+                    orca or OrcaConfig(),
+                    preferred_speed_mps=spec.preferred_speed_mps,
+                    on_goal=spec.on_goal,
+                ),
+                radii,
+                goal_region=spec.goal_region(),
+                rng=rng,
+            )
         return crowd, radii
     if spec.model == "replay":
         replay = ReplayMotion(

@@ -38,7 +38,23 @@ On reaching its goal (within ``goal_tolerance_m``) a pedestrian ``stop``s (desir
 pushed by others), picks a ``new_goal`` uniformly in ``goal_region`` (from the model's Generator),
 or ``swap``s start and goal (walks back and forth: a continuous crowd).
 
-Groups (Moussaïd et al. 2010) are not modelled.  ``ctx.robot_velocity`` is read as the robot's
+Groups (Moussaïd, Perozo, Garnier, Helbing & Theraulaz, PLoS ONE 5, e10047, 2010): pedestrians
+of a group (``groups``: one id per pedestrian, -1 alone) get two more accelerations,
+
+    a_i += q_A β2 U_i                                              attraction to the group
+         − β1 α_i v_i                                              gaze (head rotation)
+
+with C the centre of mass of the group's members, U_i the unit vector from i to C, q_A = 1 when
+‖C − x_i‖ > (N − 1)/2 m (N members) and 0 inside, and α_i = max(angle(h_i, C − x_i) − φ, 0) the
+head rotation needed to keep C in a vision field of half-angle φ around the walking direction h_i
+(the velocity's direction, or the goal's when slower than 0.1 m/s): a member ahead of the group
+slows down, which gives the paper's V and line-abreast shapes.  Paper values: β1 = 4 s⁻¹,
+β2 = 3 m/s², φ = 90°.  The paper's third term (repulsion between overlapping members) is the
+ordinary pedestrian repulsion here.  On ``swap`` or ``new_goal`` a group's arrival is the first of
+its members reaching its goal: all members then turn back together, or take one new goal (drawn
+from the first member's stream) at their offsets from the group's mean goal.
+
+``ctx.robot_velocity`` is read as the robot's
 world-frame linear velocity (first two components); its rotation is ignored for friction.
 """
 
@@ -47,7 +63,7 @@ from __future__ import annotations
 import logging
 import math
 from dataclasses import dataclass
-from typing import Tuple
+from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -103,6 +119,10 @@ class SocialForceConfig:
     max_substep_s: float = 0.025
     resolve_overlaps: bool = True
     overlap_passes: int = 3
+    # Groups (Moussaïd et al. 2010): gaze β1 (1/s), attraction β2 (m/s²), vision half-angle φ.
+    group_gaze_ps: float = 4.0
+    group_attraction_mps2: float = 3.0
+    group_vision_half_angle_rad: float = math.radians(90.0)
 
     def __post_init__(self) -> None:
         if self.on_goal not in ON_GOAL_CHOICES:
@@ -119,10 +139,43 @@ class SocialForceConfig:
         ):
             if not getattr(self, name) > 0:
                 raise ValueError(f"SocialForceConfig.{name} must be > 0, got {getattr(self, name)}")
+        for name in ("group_gaze_ps", "group_attraction_mps2", "group_vision_half_angle_rad"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(
+                    f"SocialForceConfig.{name} must be >= 0, got {getattr(self, name)}"
+                )
 
 
 class SocialForceMotion(GoalSeekingCrowd):
-    """Social-force pedestrians (MotionModel).  See the module docstring for the model."""
+    """Social-force pedestrians (MotionModel).  See the module docstring for the model.
+
+    ``groups``: a group id per pedestrian (-1 or a group of one: alone); None, no groups.
+    """
+
+    def __init__(
+        self,
+        indices: Sequence[int],
+        starts: np.ndarray,
+        goals: np.ndarray,
+        config: SocialForceConfig,
+        radii: Optional[np.ndarray] = None,
+        *,
+        groups: Optional[np.ndarray] = None,
+        **kwargs,
+    ) -> None:
+        n = len(indices)
+        gid = np.full(n, -1, np.int64) if groups is None else np.asarray(groups, np.int64)
+        if gid.shape != (n,):
+            raise ValueError(f"SocialForceMotion: groups must have one id per pedestrian ({n})")
+        # Dense ids 0..G-1 of the groups of two or more; everyone else -1.
+        self.groups = np.full(n, -1, np.int64)
+        uniq, inv, counts = np.unique(gid[gid >= 0], return_inverse=True, return_counts=True)
+        keep = counts >= 2
+        dense = np.cumsum(keep) - 1
+        self.groups[gid >= 0] = np.where(keep[inv], dense[inv], -1)
+        self.n_groups = int(keep.sum())
+        self._group_size = np.bincount(self.groups[self.groups >= 0], minlength=self.n_groups)
+        super().__init__(indices, starts, goals, config, radii, **kwargs)
 
     def step(self, ctx: CrowdContext) -> Tuple[np.ndarray, np.ndarray]:
         n = self._pos.shape[0]
@@ -202,6 +255,9 @@ class SocialForceMotion(GoalSeekingCrowd):
             float(cfg.evasion_gain),
             float(cfg.right_bias),
             float(cfg.interaction_cutoff_m),
+            float(cfg.group_gaze_ps),
+            float(cfg.group_attraction_mps2),
+            float(cfg.group_vision_half_angle_rad),
         )
         c = np.ascontiguousarray
         return social_force_substeps(
@@ -211,6 +267,8 @@ class SocialForceMotion(GoalSeekingCrowd):
             c(self._v0),
             c(self._arrived),
             c(self.radii),
+            c(self.groups),
+            c(self._group_size.astype(float)),
             c(env["o_pos"]),
             c(env["o_vel"]),
             c(env["o_rad"]),
@@ -309,7 +367,65 @@ class SocialForceMotion(GoalSeekingCrowd):
             groups.append(
                 (rows, s[rows, cols], nrm, -vel[rows], cfg.wall_strength_mps2, cfg.wall_range_m)
             )
-        return repulsion(groups, heading, e, cfg, fric_cap, acc)
+        acc = repulsion(groups, heading, e, cfg, fric_cap, acc)
+        if self.n_groups:
+            acc += self._group_acceleration(pos, vel, heading)
+        return acc
+
+    def _group_acceleration(self, pos, vel, heading) -> np.ndarray:
+        """Attraction to the group's centre of mass and the gaze term (module docstring)."""
+        cfg = self.config
+        g = self.groups
+        out = np.zeros_like(pos)
+        rows = np.flatnonzero(g >= 0)
+        gr = g[rows]
+        size = self._group_size.astype(float)
+        com_x = np.bincount(gr, pos[rows, 0], minlength=self.n_groups) / size
+        com_y = np.bincount(gr, pos[rows, 1], minlength=self.n_groups) / size
+        dx = com_x[gr] - pos[rows, 0]
+        dy = com_y[gr] - pos[rows, 1]
+        dist = np.sqrt(dx * dx + dy * dy)
+        ok = dist > _EPS
+        safe = np.where(ok, dist, 1.0)
+        ux, uy = dx / safe, dy / safe
+        # Attraction only outside the (N - 1)/2 m comfort radius around the centre.
+        pull = np.where(ok & (dist > 0.5 * (size[gr] - 1.0)), cfg.group_attraction_mps2, 0.0)
+        cos_a = np.clip(heading[rows, 0] * ux + heading[rows, 1] * uy, -1.0, 1.0)
+        alpha = np.where(
+            ok, np.maximum(np.arccos(cos_a) - cfg.group_vision_half_angle_rad, 0.0), 0.0
+        )
+        out[rows, 0] = pull * ux - cfg.group_gaze_ps * alpha * vel[rows, 0]
+        out[rows, 1] = pull * uy - cfg.group_gaze_ps * alpha * vel[rows, 1]
+        return out
+
+    def _handle_goals(self) -> None:
+        """Per pedestrian without groups; a group turns back or takes a new goal together."""
+        if not self.n_groups or self.config.on_goal == "stop":
+            super()._handle_goals()
+            return
+        g = self.groups
+        reached = np.linalg.norm(self._goal - self._pos, axis=1) < self.config.goal_tolerance_m
+        grouped = g >= 0
+        hit = np.zeros(self.n_groups, bool)
+        hit[g[grouped & reached]] = True
+        reached |= grouped & hit[np.maximum(g, 0)]
+        if not np.any(reached):
+            return
+        self.goals_reached += reached
+        if self.config.on_goal == "swap":
+            goal = self._goal[reached].copy()
+            self._goal[reached] = self._start[reached]
+            self._start[reached] = goal
+            return
+        xmin, ymin, xmax, ymax = self.goal_region
+        self._start[reached] = self._goal[reached]
+        for i in np.flatnonzero(reached & ~grouped):
+            self._goal[i] = self._goal_rngs[i].uniform((xmin, ymin), (xmax, ymax))
+        for grp in np.flatnonzero(hit):
+            members = np.flatnonzero(g == grp)
+            offset = self._goal[members] - self._goal[members].mean(axis=0)
+            centre = self._goal_rngs[members[0]].uniform((xmin, ymin), (xmax, ymax))
+            self._goal[members] = centre + offset
 
     def _project(self, x: np.ndarray, env: dict) -> np.ndarray:
         """Remove residual penetration (Jacobi passes over the overlapping pairs only)."""

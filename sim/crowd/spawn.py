@@ -15,6 +15,13 @@ no start within ``clear_radius_m`` of ``robot_start``, no goal within it of ``ro
 
 ``density_ppsm`` (people per m²; classes 0.15 / 0.65 / 1.0) overrides ``count`` by density × area
 (area of the region, of the corridor, or of the disc πR² for the circle).
+With ``group_size`` k > 1 (social force only) the layout places groups instead of people:
+``ceil(count / k)`` groups (the last one may be smaller), each a line abreast of its members,
+``separation_m`` apart across the group's walking direction (the formation Moussaïd et al. 2010
+observed at low density), the whole group sharing one start and one goal (every member walks
+to the group's goal at its own offset in the line).  Groups are placed as discs of radius
+(k − 1)/2 × separation_m (so members of different groups stay ``separation_m`` apart);
+:func:`group_ids` numbers them: person i is in group i // k.
 Sampling is random sequential addition (RSA) with batched vectorised checks.  A crowd is refused
 when it is built (``CrowdSpec``, ``ValueError`` naming ``count`` or ``density_ppsm``) if it asks for
 more than :func:`crowd_capacity`: RSA of discs of diameter ``separation_m`` jams at 54.7 % of the
@@ -45,6 +52,8 @@ __all__ = [
     "CROWD_MODELS",
     "CROWD_LAYOUTS",
     "crowd_count",
+    "group_ids",
+    "MAX_GROUP_SIZE",
 ]
 
 CROWD_MODELS = ("social_force", "orca", "replay")
@@ -66,6 +75,8 @@ class SpawnError(ValueError):
 
 
 CROWD_LAYOUTS = ("circle_crossing", "corridor", "random_crossing")
+#: Largest group: a line abreast of more people is no longer a walking group.
+MAX_GROUP_SIZE = 8
 
 
 @dataclass(frozen=True)
@@ -217,6 +228,38 @@ class CrowdSpec:
             "choices": ("stop", "new_goal", "swap"),
         },
     )
+    group_size: int = field(
+        default=1,
+        metadata={
+            "used_when": ("model", ("social_force",)),
+            "doc": "people per group: spawned side by side with a shared goal, held together by the group forces of Moussaïd et al. 2010 (1: no groups)",
+            "range": f"[1, {MAX_GROUP_SIZE}]",
+        },
+    )
+    group_gaze_ps: float = field(
+        default=4.0,
+        metadata={
+            "used_when": ("model", ("social_force",)),
+            "doc": "gaze gain β1: deceleration −β1 α v of a member whose head must turn by α (rad) beyond the vision field to see the group's centre (1/s; Moussaïd et al. 2010)",
+            "range": "[0, 100]",
+        },
+    )
+    group_attraction_mps2: float = field(
+        default=3.0,
+        metadata={
+            "used_when": ("model", ("social_force",)),
+            "doc": "attraction β2 toward the group's centre of mass, acting beyond (k − 1)/2 m from it (m/s²; Moussaïd et al. 2010)",
+            "range": "[0, 100]",
+        },
+    )
+    group_vision_half_angle_deg: float = field(
+        default=90.0,
+        metadata={
+            "used_when": ("model", ("social_force",)),
+            "doc": "half-angle φ of the vision field around the walking direction in the gaze term (deg; Moussaïd et al. 2010)",
+            "range": "[0, 180]",
+        },
+    )
     dataset: str = field(
         default="zara1",
         metadata={
@@ -288,14 +331,30 @@ class CrowdSpec:
             raise ValueError(f"crowd.density_ppsm must be >= 0, got {self.density_ppsm}")
         if not self.radius_m > 0:
             raise ValueError(f"crowd.radius_m must be > 0, got {self.radius_m}")
+        if not 1 <= self.group_size <= MAX_GROUP_SIZE:
+            raise ValueError(
+                f"crowd.group_size must be in [1, {MAX_GROUP_SIZE}], got {self.group_size}"
+            )
+        if self.group_size > 1 and self.model != "social_force":
+            raise ValueError(
+                f"crowd.group_size: groups need model = social_force, got {self.model!r}"
+            )
+        for name, hi in (
+            ("group_gaze_ps", 100.0),
+            ("group_attraction_mps2", 100.0),
+            ("group_vision_half_angle_deg", 180.0),
+        ):
+            if not 0.0 <= getattr(self, name) <= hi:
+                raise ValueError(f"crowd.{name} must be in [0, {hi:g}], got {getattr(self, name)}")
         xmin, ymin, xmax, ymax = self.region
         if not (xmax > xmin and ymax > ymin):
             raise ValueError(f"crowd.region must be (xmin, ymin, xmax, ymax), got {self.region}")
         if self.model != "replay":
-            if self.layout == "corridor" and not self.corridor_width_m > 2 * self.radius_m:
+            if self.layout == "corridor" and not self.corridor_width_m > 2 * self.footprint_m:
+                what = "a group's width" if self.group_size > 1 else "the pedestrian diameter"
                 raise ValueError(
-                    f"corridor_width_m: must exceed the pedestrian diameter 2 × radius_m = "
-                    f"{2 * self.radius_m:g} m, got {self.corridor_width_m:g}"
+                    f"corridor_width_m: must exceed {what} {2 * self.footprint_m:g} m, "
+                    f"got {self.corridor_width_m:g}"
                 )
             n, cap = crowd_count(self), crowd_capacity(self)
             if n > cap:
@@ -312,6 +371,16 @@ class CrowdSpec:
         if self.min_separation_m is not None:
             return float(self.min_separation_m)
         return 2.0 * self.radius_m + 0.1
+
+    @property
+    def group_radius_m(self) -> float:
+        """Distance of a group's outermost member from its centre ((k − 1)/2 × separation)."""
+        return 0.5 * (self.group_size - 1) * self.separation_m
+
+    @property
+    def footprint_m(self) -> float:
+        """Radius of the disc a spawned unit (a person, or a group) covers."""
+        return self.radius_m + self.group_radius_m
 
     def layout_area_m2(self) -> float:
         if self.layout == "circle_crossing":
@@ -348,14 +417,15 @@ def crowd_capacity(spec: CrowdSpec) -> int:
 
     The area where centres can be placed (the region or the corridor shrunk by the radius, the
     jittered ring of the circle) times the RSA jamming coverage, over the area of one exclusion
-    disc π(s/2)²; a ring thinner than a person holds what fits along its length.  At most
-    :data:`MAX_CROWD_PEOPLE`.
+    disc π(s/2)²; a ring thinner than a person holds what fits along its length.  Groups count
+    as discs of their footprint (``group_size`` people each).  At most :data:`MAX_CROWD_PEOPLE`.
     """
-    sep = spec.separation_m
+    k = spec.group_size
+    sep = spec.separation_m + 2.0 * spec.group_radius_m
     disc = math.pi * (0.5 * sep) ** 2
     if not disc > 0:  # no separation at all (or one that underflows): only the hard cap
         return MAX_CROWD_PEOPLE
-    r = spec.radius_m
+    r = spec.footprint_m
     if spec.layout == "circle_crossing":
         length = 2.0 * math.pi * spec.circle_radius_m
         area = length * (2.0 * spec.jitter_m + sep)
@@ -369,7 +439,7 @@ def crowd_capacity(spec: CrowdSpec) -> int:
         w = max(xmax - xmin - 2.0 * r, 0.0) + sep
         h = max(ymax - ymin - 2.0 * r, 0.0) + sep
         cap = RSA_JAMMING_COVERAGE * w * h / disc
-    return int(min(cap, MAX_CROWD_PEOPLE))
+    return int(min(k * int(cap), MAX_CROWD_PEOPLE))
 
 
 def corridor_walls(spec: CrowdSpec) -> np.ndarray:
@@ -399,22 +469,24 @@ def _far_enough(cands: np.ndarray, placed: np.ndarray, sep: float) -> np.ndarray
 def _sample_pairs(
     sampler, count: int, spec: CrowdSpec, rng: np.random.Generator, separate_goals: bool = True
 ):
-    """Random sequential addition of (start, goal) pairs from ``sampler(rng, m) -> (s, g)``."""
-    sep = spec.separation_m
+    """Random sequential addition of (start, goal) pairs from ``sampler(rng, m) -> (s, g)``:
+    ``count`` units (people, or groups) of ``spec.footprint_m``."""
+    sep = spec.separation_m + 2.0 * spec.group_radius_m
     starts = np.zeros((0, 2))
     goals = np.zeros((0, 2))
     robot_s = None if spec.robot_start is None else np.asarray(spec.robot_start, float)
     robot_g = None if spec.robot_goal is None else np.asarray(spec.robot_goal, float)
-    clear = spec.clear_radius_m + spec.radius_m
+    clear = spec.clear_radius_m + spec.footprint_m
     batch = 64
     tries = 0
     max_tries = min(2000 * max(count, 1), MAX_SPAWN_CANDIDATES)
     while starts.shape[0] < count:
         if tries > max_tries:
             key = "density_ppsm" if spec.density_ppsm is not None else "count"
+            unit = "groups" if spec.group_size > 1 else "people"
             raise SpawnError(
                 f"crowd.{key}",
-                f"could only place {starts.shape[0]} of {count} people in {tries} draws "
+                f"could only place {starts.shape[0]} of {count} {unit} in {tries} draws "
                 f"({spec.layout}, separation {sep:.2f} m, clear_radius_m {spec.clear_radius_m:g} "
                 f"around robot_start/robot_goal); lower the count or density",
             )
@@ -445,6 +517,8 @@ def _sample_pairs(
 def spawn_crowd(spec: CrowdSpec, rng: np.random.Generator) -> Tuple[np.ndarray, np.ndarray]:
     """Starts (P, 2) and goals (P, 2) for ``spec.layout`` (see the module docstring)."""
     count = crowd_count(spec)
+    k = spec.group_size
+    units = -(-count // k)  # groups (or people when k = 1)
     cx, cy = spec.center
     c = np.array([cx, cy], dtype=float)
     j = spec.jitter_m
@@ -461,10 +535,10 @@ def spawn_crowd(spec: CrowdSpec, rng: np.random.Generator) -> Tuple[np.ndarray, 
 
     elif spec.layout == "corridor":
         hl = 0.5 * spec.corridor_length_m
-        hw = 0.5 * spec.corridor_width_m - spec.radius_m
+        hw = 0.5 * spec.corridor_width_m - spec.footprint_m
         if hw <= 0:
             raise ValueError("crowd.corridor_width_m must exceed the pedestrian diameter")
-        end = max(hl - spec.radius_m - 0.2, 0.0)
+        end = max(hl - spec.footprint_m - 0.2, 0.0)
 
         def sampler(g, m):
             direction = np.where(g.random(m) < 0.5, 1.0, -1.0)
@@ -477,10 +551,34 @@ def spawn_crowd(spec: CrowdSpec, rng: np.random.Generator) -> Tuple[np.ndarray, 
 
     else:  # random_crossing
         xmin, ymin, xmax, ymax = spec.region
-        lo = np.array([xmin, ymin]) + spec.radius_m
-        hi = np.array([xmax, ymax]) - spec.radius_m
+        lo = np.array([xmin, ymin]) + spec.footprint_m
+        hi = np.array([xmax, ymax]) - spec.footprint_m
 
         def sampler(g, m):
             return g.uniform(lo, hi, (m, 2)), g.uniform(lo, hi, (m, 2))
 
-    return _sample_pairs(sampler, count, spec, rng, separate_goals=spec.layout != "corridor")
+    starts, goals = _sample_pairs(sampler, units, spec, rng, spec.layout != "corridor")
+    if k == 1:
+        return starts, goals
+    return _line_abreast(starts, goals, count, k, spec.separation_m)
+
+
+def _line_abreast(
+    starts: np.ndarray, goals: np.ndarray, count: int, k: int, spacing: float
+) -> Tuple[np.ndarray, np.ndarray]:
+    """Members of group g (rows g·k …) side by side, ``spacing`` apart, across the group's walking
+    direction through its start and goal; the last group keeps only the people left."""
+    way = goals - starts
+    norm = np.hypot(way[:, 0], way[:, 1])
+    way = np.where((norm > 1e-9)[:, None], way / np.maximum(norm, 1e-9)[:, None], [1.0, 0.0])
+    across = np.column_stack([-way[:, 1], way[:, 0]])
+    slot = (np.arange(k) - 0.5 * (k - 1)) * spacing
+    offsets = slot[None, :, None] * across[:, None, :]  # (groups, k, 2)
+    s = (starts[:, None, :] + offsets).reshape(-1, 2)[:count]
+    g = (goals[:, None, :] + offsets).reshape(-1, 2)[:count]
+    return s, g
+
+
+def group_ids(spec: CrowdSpec) -> np.ndarray:
+    """Group id of every spawned person (P,): i // group_size (a group of one: alone)."""
+    return np.arange(crowd_count(spec), dtype=np.int64) // max(spec.group_size, 1)

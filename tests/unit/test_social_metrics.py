@@ -124,5 +124,7 @@ def test_the_social_metrics_are_strict_json():
         "intrusions_intimate",
         "intrusions_personal",
         "path_irregularity_rad",
+        "group_intrusion_s",
+        "group_intrusions",
     }
     assert social["path_irregularity_rad"] == pytest.approx(0.0, abs=1e-9)

@@ -63,7 +63,25 @@ def warm_up() -> None:
     walls = np.array([[[-5.0, 2.0], [5.0, 2.0]]])
     circles = np.array([[0.0, -2.0, 0.5]])
     seg = np.array([[3.0, 0.0], [2.5, 0.0]])
-    prm = (0.5, 7.0, 0.3, 7.0, 0.4, 50.0, 0.2, 1500.0, 3000.0, -0.17, 0.5, 0.7, 0.1, 3.0)
+    prm = (
+        0.5,
+        7.0,
+        0.3,
+        7.0,
+        0.4,
+        50.0,
+        0.2,
+        1500.0,
+        3000.0,
+        -0.17,
+        0.5,
+        0.7,
+        0.1,
+        3.0,
+        4.0,
+        3.0,
+        1.57,
+    )
     social_force_substeps(
         pos,
         vel,
@@ -71,6 +89,8 @@ def warm_up() -> None:
         np.ones(2),
         np.zeros(2, np.bool_),
         radii,
+        np.zeros(2, np.int64),
+        np.full(1, 2.0),
         none2,
         none2,
         np.zeros(0),

@@ -1,6 +1,6 @@
 """Compiled social force: :meth:`sim.crowd.social_force.SocialForceMotion.step`'s sub-steps
 (goal relaxation, pairwise and obstacle forces of :func:`crowd_models.social_force.repulsion`,
-the overlap projection), one scalar loop per pedestrian in the numpy path's summation order."""
+the group terms of ``SocialForceMotion._group_acceleration``, the overlap projection), one scalar loop per pedestrian in the numpy path's summation order."""
 
 from __future__ import annotations
 
@@ -60,6 +60,8 @@ def _acceleration(
     v0,
     arrived,
     radii,
+    groups,
+    group_size,
     o_pos,
     o_vel,
     o_rad,
@@ -88,6 +90,9 @@ def _acceleration(
         evasion,
         right_bias,
         cutoff,
+        gaze,
+        attraction,
+        vision_half,
     ) = prm
     fric_cap = 0.5 / h
     n = pos.shape[0]
@@ -273,7 +278,41 @@ def _acceleration(
             sums[i, 1] = sy
         if count:
             acc += sums
+    ng = group_size.shape[0]
+    if ng:
+        _add_group_terms(acc, pos, vel, hd, groups, group_size, gaze, attraction, vision_half)
     return acc
+
+
+@njit(cache=True)
+def _add_group_terms(acc, pos, vel, hd, groups, group_size, gaze, attraction, vision_half):
+    """Attraction to the group's centre of mass and gaze (``_group_acceleration``)."""
+    ng = group_size.shape[0]
+    com = np.zeros((ng, 2))
+    for i in range(pos.shape[0]):
+        g = groups[i]
+        if g >= 0:
+            com[g, 0] += pos[i, 0]
+            com[g, 1] += pos[i, 1]
+    for g in range(ng):
+        com[g, 0] = com[g, 0] / group_size[g]
+        com[g, 1] = com[g, 1] / group_size[g]
+    for i in range(pos.shape[0]):
+        g = groups[i]
+        if g < 0:
+            continue
+        dx = com[g, 0] - pos[i, 0]
+        dy = com[g, 1] - pos[i, 1]
+        dist = math.sqrt(dx * dx + dy * dy)
+        if not dist > EPS:
+            continue
+        ux = dx / dist
+        uy = dy / dist
+        pull = attraction if dist > 0.5 * (group_size[g] - 1.0) else 0.0
+        cos_a = min(max(hd[i, 0] * ux + hd[i, 1] * uy, -1.0), 1.0)
+        alpha = max(math.acos(cos_a) - vision_half, 0.0)
+        acc[i, 0] += pull * ux - gaze * alpha * vel[i, 0]
+        acc[i, 1] += pull * uy - gaze * alpha * vel[i, 1]
 
 
 @njit(cache=True)
@@ -403,6 +442,8 @@ def social_force_substeps(
     v0,
     arrived,
     radii,
+    groups,
+    group_size,
     o_pos,
     o_vel,
     o_rad,
@@ -423,7 +464,8 @@ def social_force_substeps(
     """``k`` semi-implicit Euler sub-steps of ``h`` s of ``SocialForceMotion.step``.
 
     ``prm`` = (τ, A_ped, B_ped, A_robot, B_robot, A_wall, B_wall, k, κ, cos(fov half-angle),
-    behind weight, evasion gain, right bias, cut-off); returns the new positions and velocities.
+    behind weight, evasion gain, right bias, cut-off, group gaze β1, group attraction β2, group
+    vision half-angle); ``groups`` (n,) dense group ids (-1 alone) of ``group_size`` (G,); returns the new positions and velocities.
     """
     for _ in range(k):
         acc = _acceleration(
@@ -433,6 +475,8 @@ def social_force_substeps(
             v0,
             arrived,
             radii,
+            groups,
+            group_size,
             o_pos,
             o_vel,
             o_rad,
