@@ -48,7 +48,7 @@ with C the centre of mass of the group's members, U_i the unit vector from i to 
 ‖C − x_i‖ > (N − 1)/2 m (N members) and 0 inside, and α_i = max(angle(h_i, C − x_i) − φ, 0) the
 head rotation needed to keep C in a vision field of half-angle φ around the walking direction h_i
 (the velocity's direction, or the goal's when slower than 0.1 m/s): a member ahead of the group
-slows down, which gives the paper's V and line-abreast shapes.  Paper values: β1 = 4 s⁻¹,
+slows down (the paper's mechanism for its line-abreast and V-like walking formations).  Paper values: β1 = 4 s⁻¹,
 β2 = 3 m/s², φ = 90°.  The paper's third term (repulsion between overlapping members) is the
 ordinary pedestrian repulsion here.  On ``swap`` or ``new_goal`` a group's arrival is the first of
 its members reaching its goal: all members then turn back together, or take one new goal (drawn
@@ -169,7 +169,7 @@ class SocialForceMotion(GoalSeekingCrowd):
             raise ValueError(f"SocialForceMotion: groups must have one id per pedestrian ({n})")
         # Dense ids 0..G-1 of the groups of two or more; everyone else -1.
         self.groups = np.full(n, -1, np.int64)
-        uniq, inv, counts = np.unique(gid[gid >= 0], return_inverse=True, return_counts=True)
+        _, inv, counts = np.unique(gid[gid >= 0], return_inverse=True, return_counts=True)
         keep = counts >= 2
         dense = np.cumsum(keep) - 1
         self.groups[gid >= 0] = np.where(keep[inv], dense[inv], -1)
