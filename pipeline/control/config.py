@@ -496,8 +496,10 @@ class ControlConfig:
     ``solver`` "fatrop" (default: solved to convergence), "rti" (real-time iteration,
     ``rti_iterations`` Gauss–Newton SQP steps per control step on a QP solved by ``rti_qpsol``,
     HPIPM by default; a cold start runs 5, see :mod:`pipeline.control.rti`) or "ipopt"
-    (exact Hessian: the thesis baseline).  ``jit`` compiles the NLP functions to C (build 3–7 s;
-    off by default).  ``max_iter`` bounds the solver's work so that an overrun is bounded.
+    (exact Hessian: the thesis baseline).  ``jit`` compiles the NLP functions to C in every
+    process (build 3–7 s; off by default); ``codegen`` (on by default: the solves are
+    bit-identical) compiles them once per machine and caches the library
+    (:mod:`pipeline.control.codegen`).  ``max_iter`` bounds the solver's work so that an overrun is bounded.
     """
 
     controller: str = field(
@@ -539,7 +541,19 @@ class ControlConfig:
     limits: RobotLimits = field(default=RobotLimits(), metadata={"derived": "robot"})
     jit: bool = field(
         default=False,
-        metadata={"doc": "compile the NLP functions to C (3-7 s build, faster solves)"},
+        metadata={
+            "doc": "compile the NLP functions to C in this process (3-7 s build in every process; codegen caches them instead)"
+        },
+    )
+    codegen: bool = field(
+        default=True,
+        metadata={
+            "used_when": (
+                ("controller", ("nmpc_velocity", "nmpc_position")),
+                ("solver", ("fatrop", "ipopt")),
+            ),
+            "doc": "evaluate the NLP functions from C compiled once per machine (first build 5-8 s), cached in $QOLO_CASADI_CACHE (default ~/.cache/qolo/casadi); without a C compiler the in-memory functions are used",
+        },
     )
     max_iter: int = field(
         default=100,

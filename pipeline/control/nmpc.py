@@ -50,6 +50,7 @@ class _NmpcController(GuardedController):
             sub.jerk_scope,
             config.rti_qpsol,
             config.rti_iterations,
+            config.codegen,
         )
         self._w_prev: Optional[np.ndarray] = None
         self._prev_prev: Optional[np.ndarray] = None

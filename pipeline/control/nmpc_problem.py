@@ -48,11 +48,13 @@ from __future__ import annotations
 
 import logging
 import time
+from pathlib import Path
 from typing import Any, Dict, Optional, Tuple
 
 import casadi as ca
 import numpy as np
 
+from pipeline.control.codegen import compiled_library
 from pipeline.types import RobotLimits
 
 __all__ = ["NmpcProblem", "discrete_dynamics", "NX", "NU"]
@@ -99,6 +101,11 @@ class NmpcProblem:
 
     The solver's work is bounded by ``max_iter``; IPOPT additionally gets ``max_wall_time`` =
     ``time_limit_s`` (fatrop 1.1.8 has no wall-time option).
+
+    ``codegen`` evaluates the NLP functions from C compiled once per machine and cached
+    (:mod:`pipeline.control.codegen`; :attr:`library` is its path, None when the build is not
+    possible and the in-memory functions are used); ``jit`` compiles them in this process instead.
+    Neither applies to the RTI's own functions except through ``jit``.
     """
 
     def __init__(
@@ -118,6 +125,7 @@ class NmpcProblem:
         jerk_scope: str = "plan",
         qpsol: str = "hpipm",
         rti_iterations: int = 1,
+        codegen: bool = False,
     ) -> None:
         if kind not in ("velocity", "position"):
             raise ValueError(f"unknown nMPC kind {kind!r}")
@@ -212,9 +220,8 @@ class NmpcProblem:
         self.n_w = int(self._w.numel())
         self.n_g = int(nlp["g"].numel())
 
-        opts: Dict = {"expand": True, "print_time": False, "error_on_fail": False}
-        if jit:
-            opts.update({"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"]}})
+        opts: Dict = {"print_time": False, "error_on_fail": False}
+        jit_opts = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"]}}
         if solver == "fatrop":
             opts.update(
                 {
@@ -237,7 +244,24 @@ class NmpcProblem:
         else:
             raise ValueError(f"unknown solver {solver!r}")
         self.rti = None
-        self.solver = None if solver == "rti" else ca.nlpsol(f"nmpc_{kind}", solver, nlp, opts)
+        self.solver = None
+        #: the machine-cached library the NLP functions are evaluated from (None: in memory)
+        self.library: Optional[Path] = None
+        if solver != "rti":
+            name = f"nmpc_{kind}"
+            expanded = dict(opts, expand=True)
+            if codegen:
+                # the in-memory solver (0.1 s) only supplies the functions to generate
+                source = ca.nlpsol(name, solver, nlp, expanded)
+                self.library = compiled_library(source)
+                if self.library is None:  # no compiler or a failed build (logged once)
+                    self.solver = source
+                else:
+                    self.solver = ca.nlpsol(name, solver, str(self.library), opts)
+            if self.solver is None or (jit and self.library is None):
+                self.solver = ca.nlpsol(
+                    name, solver, nlp, dict(expanded, **jit_opts) if jit else expanded
+                )
 
         # bounds: stage 0 free (fixed by the equality), speeds on s_1..s_N, accelerations on a_k
         lbx = np.full(self.n_w, -np.inf)
