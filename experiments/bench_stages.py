@@ -150,9 +150,10 @@ def bench_control(cfg: BenchConfig, res: Dict[str, Any]) -> None:
     from experiments.tooling.control_cases import CASES
     from pipeline.control.config import ControlConfig
 
+    # the thesis's implementation evaluates CasADi's in-memory functions: no generated C code
     base = {
-        "nmpc_velocity": _control_figure(CASES["thesis_baseline_nmpc_velocity_N15"].config, cfg),
-        "nmpc_position": _control_figure(CASES["thesis_baseline_nmpc_position_N15"].config, cfg),
+        c: _control_figure(dataclasses.replace(CASES[f"thesis_baseline_{c}_N15"].config, codegen=False), cfg)
+        for c in ("nmpc_velocity", "nmpc_position")
     }
     base["bounded_mpc"] = base["nmpc_velocity"]
     notes = {"nmpc_velocity": "velocity nMPC, IPOPT cold, N = 15",
@@ -163,14 +164,34 @@ def bench_control(cfg: BenchConfig, res: Dict[str, Any]) -> None:
             name = f"{c}_N{n}"
             conf = CASES[name].config if name in CASES else ControlConfig(controller=c, horizon=n)
             fig = _control_figure(conf, cfg)
-            res[f"control.{c}.N{n}"] = result_row(fig, base[c], notes[c], baseline_failures=base[c]["failures"])
+            extra = _first_build(conf) if c != "bounded_mpc" and n == 20 else {}
+            res[f"control.{c}.N{n}"] = result_row(fig, base[c], notes[c], baseline_failures=base[c]["failures"],
+                                                  **extra)
             log.info("control %s: %.3f ms", name, fig["median_ms"])
-    for c in ("nmpc_velocity", "nmpc_position"):  # the real-time iteration and the converged
-        if c in cfg.controllers and 20 in cfg.horizons:  # solve, side by side
-            for solver in ("rti", "fatrop"):
-                fig = _control_figure(ControlConfig(controller=c, horizon=20, solver=solver), cfg)
-                res[f"control.{c}.N20.{solver}"] = result_row(fig, base[c], notes[c],
+    for c in ("nmpc_velocity", "nmpc_position"):  # the real-time iteration, the converged solve
+        if c in cfg.controllers and 20 in cfg.horizons:  # and the latter without generated code
+            variants = {"rti": {"solver": "rti"}, "fatrop": {"solver": "fatrop"},
+                        "in_memory": {"solver": "fatrop", "codegen": False}}
+            for tag, kw in variants.items():
+                fig = _control_figure(ControlConfig(controller=c, horizon=20, **kw), cfg)
+                res[f"control.{c}.N20.{tag}"] = result_row(fig, base[c], notes[c],
                                                            baseline_failures=base[c]["failures"])
+
+
+def _first_build(config) -> Dict[str, Any]:
+    """``first_build_s``: generating and compiling the NLP's C code into an empty cache (what the
+    first process on a machine pays; ``build_s`` of the row is a later process's cache hit)."""
+    from pipeline.control.codegen import compiled_library
+    from pipeline.control.factory import make_controller
+
+    if not config.codegen or config.solver == "rti":
+        return {}
+    in_memory = make_controller(dataclasses.replace(config, codegen=False))
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        lib = compiled_library(in_memory.problem.solver, Path(tmp))
+        first = time.perf_counter() - t0
+    return {"first_build_s": first if lib is not None else None}
 
 
 def bench_step(rec, cfg: BenchConfig, res: Dict[str, Any]) -> None:

@@ -115,3 +115,12 @@ def test_the_default_controller_evaluates_the_cached_library(use_cache):
     assert ctrl.problem.library is not None and ctrl.problem.library.parent == use_cache
     off = NmpcVelocityController(ControlConfig(horizon=N, codegen=False))
     assert off.problem.library is None
+
+
+def test_the_bench_reports_the_first_build_into_an_empty_cache_only_for_nlp_solvers():
+    from experiments.bench_stages import _first_build
+
+    row = _first_build(ControlConfig(horizon=N))
+    assert set(row) == {"first_build_s"} and row["first_build_s"] is not None
+    assert _first_build(ControlConfig(horizon=N, solver="rti")) == {}
+    assert _first_build(ControlConfig(horizon=N, codegen=False)) == {}
