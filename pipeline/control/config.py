@@ -499,7 +499,8 @@ class ControlConfig:
     (exact Hessian: the thesis baseline).  ``jit`` compiles the NLP functions to C in every
     process (build 3–7 s; off by default); ``codegen`` (on by default: the solves are
     bit-identical) compiles them once per machine and caches the library
-    (:mod:`pipeline.control.codegen`).  ``max_iter`` bounds the solver's work so that an overrun is bounded.
+    (:mod:`pipeline.control.codegen`).  ``max_iter`` bounds the solver's work so that an
+    overrun is bounded.
     """
 
     controller: str = field(
@@ -552,7 +553,7 @@ class ControlConfig:
                 ("controller", ("nmpc_velocity", "nmpc_position")),
                 ("solver", ("fatrop", "ipopt")),
             ),
-            "doc": "evaluate the NLP functions from C compiled once per machine (first build 5-8 s), cached in $QOLO_CASADI_CACHE (default ~/.cache/qolo/casadi); without a C compiler the in-memory functions are used",
+            "doc": "evaluate the NLP functions from C compiled once per machine (the first build takes a few seconds), cached in $QOLO_CASADI_CACHE (default ~/.cache/qolo/casadi); without a C compiler the in-memory functions are used",
         },
     )
     max_iter: int = field(
