@@ -89,6 +89,28 @@ def test_another_process_loads_the_cached_library_without_compiling(use_cache):
     assert lib.stat().st_mtime_ns == built
 
 
+def test_processes_racing_for_the_same_problem_build_it_once(tmp_path):
+    script = (
+        "import logging, sys\n"
+        "logging.basicConfig(level=logging.INFO, stream=sys.stdout)\n"
+        "from pipeline.control.nmpc_problem import NmpcProblem\n"
+        f"p = NmpcProblem('position', {N}, 0.05, codegen=True)\n"
+        "print('LIBRARY', p.library)\n"
+    )
+    env = dict(os.environ, QOLO_CASADI_CACHE=str(tmp_path))
+    procs = [
+        subprocess.Popen([sys.executable, "-c", script], env=env, stdout=subprocess.PIPE, text=True)
+        for _ in range(2)
+    ]
+    outs = [proc.communicate()[0] for proc in procs]
+    assert [proc.returncode for proc in procs] == [0, 0]
+    libraries = {line for out in outs for line in out.splitlines() if line.startswith("LIBRARY")}
+    assert len(libraries) == 1 and "None" not in libraries.pop()
+    # the lock makes the second process wait for the first build and load it
+    assert sum(out.count("compiling") for out in outs) == 1
+    assert len(list(tmp_path.glob("*.so"))) == 1
+
+
 @pytest.mark.parametrize("cc", ["/nonexistent/cc", "false"], ids=["no_compiler", "failing_build"])
 def test_without_a_working_compiler_the_in_memory_functions_are_used_and_logged_once(
     tmp_path, monkeypatch, caplog, cc
