@@ -13,8 +13,8 @@ The library is cached in ``$QOLO_CASADI_CACHE`` (default ``$XDG_CACHE_HOME/qolo/
 the CasADi version and the compile command.  It is compiled into a temporary file in the cache
 directory and renamed into place, so a process never loads a half-written library; a per-key lock
 file makes concurrent sweep workers wait for the first build instead of compiling the same source
-side by side.  Without a compiler, or when a build fails, :func:`compiled_library` returns None
-(logged once per reason) and the caller keeps the in-memory functions.
+side by side.  Without a compiler, when a build fails or a cached file does not load,
+:func:`compiled_solver` returns the in-memory solver (logged once per reason).
 """
 
 from __future__ import annotations
@@ -29,11 +29,11 @@ import shutil
 import subprocess
 import tempfile
 from pathlib import Path
-from typing import Iterator, Optional, Tuple
+from typing import Any, Dict, Iterator, Optional, Tuple
 
 import casadi as ca
 
-__all__ = ["cache_dir", "compiled_library", "generated_source", "COMPILE_FLAGS"]
+__all__ = ["cache_dir", "compiled_library", "compiled_solver", "generated_source", "COMPILE_FLAGS"]
 
 _LOG = logging.getLogger(__name__)
 
@@ -155,6 +155,24 @@ def _library(source: str, directory: str) -> Optional[str]:
         )
         return None
     return str(target)
+
+
+def compiled_solver(
+    solver: ca.Function, plugin: str, opts: Dict[str, Any], directory: Optional[Path] = None
+) -> Tuple[ca.Function, Optional[Path]]:
+    """``solver`` (an in-memory ``nlpsol`` of ``plugin``) evaluated from its compiled library.
+
+    Returns the solver created from the library with ``opts`` and the library's path, or
+    ``solver`` itself and None when the library cannot be built or loaded (logged once)."""
+    lib = compiled_library(solver, directory)
+    if lib is None:
+        return solver, None
+    try:
+        return ca.nlpsol(solver.name(), plugin, str(lib), opts), lib
+    except RuntimeError as exc:  # a foreign or damaged file under the library's name
+        _LOG.debug("loading %s failed: %s", lib, exc)
+        _warn_once(f"nMPC code generation: cannot load {lib}")
+        return solver, None
 
 
 def compiled_library(solver: ca.Function, directory: Optional[Path] = None) -> Optional[Path]:

@@ -54,7 +54,7 @@ from typing import Any, Dict, Optional, Tuple
 import casadi as ca
 import numpy as np
 
-from pipeline.control.codegen import compiled_library
+from pipeline.control.codegen import compiled_solver
 from pipeline.types import RobotLimits
 
 __all__ = ["NmpcProblem", "discrete_dynamics", "NX", "NU"]
@@ -250,14 +250,9 @@ class NmpcProblem:
         if solver != "rti":
             name = f"nmpc_{kind}"
             expanded = dict(opts, expand=True)
-            if codegen:
-                # the in-memory solver (0.1 s) only supplies the functions to generate
-                source = ca.nlpsol(name, solver, nlp, expanded)
-                self.library = compiled_library(source)
-                if self.library is None:  # no compiler or a failed build (logged once)
-                    self.solver = source
-                else:
-                    self.solver = ca.nlpsol(name, solver, str(self.library), opts)
+            if codegen:  # the in-memory solver (0.1 s) supplies the functions to generate
+                in_memory = ca.nlpsol(name, solver, nlp, expanded)
+                self.solver, self.library = compiled_solver(in_memory, solver, opts)
             if self.solver is None or (jit and self.library is None):
                 self.solver = ca.nlpsol(
                     name, solver, nlp, dict(expanded, **jit_opts) if jit else expanded

@@ -146,3 +146,22 @@ def test_the_bench_reports_the_first_build_into_an_empty_cache_only_for_nlp_solv
     assert set(row) == {"first_build_s"} and row["first_build_s"] is not None
     assert _first_build(ControlConfig(horizon=N, solver="rti")) == {}
     assert _first_build(ControlConfig(horizon=N, codegen=False)) == {}
+
+
+def test_a_damaged_library_in_the_cache_falls_back_to_the_in_memory_functions(
+    use_cache, tmp_path, monkeypatch, caplog
+):
+    good = NmpcProblem("velocity", N, 0.05, codegen=True).library
+    assert good is not None
+    # the same key in another cache directory, holding something that is not a library
+    (tmp_path / good.name).write_bytes(b"not a shared library")
+    monkeypatch.setenv("QOLO_CASADI_CACHE", str(tmp_path))
+    codegen._warn_once.cache_clear()
+    with caplog.at_level(logging.WARNING, logger="pipeline.control.codegen"):
+        problem = NmpcProblem("velocity", N, 0.05, codegen=True)
+    assert problem.library is None
+    assert any("cannot load" in r.getMessage() for r in caplog.records)
+    reference = NmpcProblem("velocity", N, 0.05).solve(STATE0, 0.4, _ref("velocity"), WEIGHTS)
+    np.testing.assert_array_equal(
+        problem.solve(STATE0, 0.4, _ref("velocity"), WEIGHTS)["w"], reference["w"]
+    )
