@@ -98,7 +98,7 @@ class Recording:
 
 # --------------------------------------------------------------------------- validation
 def _array(src: str, name: str, value: Any, shape: Sequence[Optional[int]],
-           allow_nan: bool = False) -> np.ndarray:
+           nan_ok: bool = False) -> np.ndarray:
     """``value`` as a float array of ``shape`` (None: any length), finite (or NaN when allowed)."""
     try:
         a = np.asarray(value, dtype=float)
@@ -107,7 +107,7 @@ def _array(src: str, name: str, value: Any, shape: Sequence[Optional[int]],
     if a.ndim != len(shape) or any(n is not None and a.shape[i] != n for i, n in enumerate(shape)):
         want = "(" + ", ".join("N" if n is None else str(n) for n in shape) + ("," if len(shape) == 1 else "") + ")"
         raise TrajectoryError(f"{src}: {name}: expected shape {want}, got {a.shape}")
-    bad = np.isinf(a) if allow_nan else ~np.isfinite(a)
+    bad = np.isinf(a) if nan_ok else ~np.isfinite(a)
     if bad.any():
         idx = tuple(int(i) for i in np.argwhere(bad)[0])
         raise TrajectoryError(f"{src}: {name}: non-finite value at index {idx}")
@@ -141,7 +141,7 @@ def _build(src: str, arrays: Mapping[str, Any],
     pose = _array(at("pose"), "pose", arrays["pose"], (n, 3))
     command = _array(at("command"), "command", arrays["command"], (n, 2))
     twist = _array(at("twist"), "twist", arrays["twist"], (n, 2)) if "twist" in arrays else command
-    people = (_array(at("people"), "people", arrays["people"], (n, None, 2), allow_nan=True)
+    people = (_array(at("people"), "people", arrays["people"], (n, None, 2), nan_ok=True)
               if "people" in arrays else np.zeros((n, 0, 2)))
     p = people.shape[1]
     half = np.isnan(people).any(axis=2) & ~np.isnan(people).all(axis=2)
@@ -157,7 +157,7 @@ def _build(src: str, arrays: Mapping[str, Any],
     if (radius < 0).any():
         raise TrajectoryError(f"{at('people_radius')}: people_radius: expected values >= 0")
     if "people_velocity" in arrays:
-        vel = _array(at("people_velocity"), "people_velocity", arrays["people_velocity"], (n, p, 2), allow_nan=True)
+        vel = _array(at("people_velocity"), "people_velocity", arrays["people_velocity"], (n, p, 2), nan_ok=True)
     else:
         vel = np.zeros_like(people)
         if n > 1:
