@@ -4,7 +4,8 @@ A scenario file holds only what differs from the defaults beside the code.  Top-
 ``name``, ``description``, ``duration_s``, ``seed``, tables ``[robot]``, ``[target]``, ``[goal]``,
 ``[[pedestrians]]``, ``[[obstacles]]``, ``[crowd]``, ``[pipeline]`` (``pipeline.stack.StackConfig``),
 ``[sim]`` (``physics``, ``lidar``, ``noise``, ``people_detector``), ``[faults]``, ``[render]`` and
-``[metrics]``.  One walker (:mod:`experiments.schema`) converts every table by its dataclass;
+``[metrics]``, and ``variant`` (:data:`VARIANTS`: "thesis" applies :data:`THESIS_VARIANT` on top
+of the file, explicit ``--set``s still winning).  One walker (:mod:`experiments.schema`) converts every table by its dataclass;
 unknown keys, wrong types, non-finite and out-of-range values raise ``ScenarioError`` naming the
 file and the dotted key.  ``to_toml(scenario)`` writes the resolved tree (every default filled in;
 a run folder's ``config.toml``), which loads back to an equal tree.
@@ -19,7 +20,8 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Dict, Iterable, Optional, Tuple
+from types import MappingProxyType
+from typing import Any, Dict, Iterable, Mapping, Optional, Tuple
 
 from experiments.faults import FaultsConfig
 from experiments.schema import (
@@ -64,6 +66,8 @@ __all__ = [
     "derive_pipeline",
     "to_toml",
     "ScenarioError",
+    "THESIS_VARIANT",
+    "VARIANTS",
 ]
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
@@ -71,6 +75,46 @@ SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 
 def scenario_dir() -> Path:
     return SCENARIO_DIR
+
+
+#: The top-level ``variant`` values: "default" runs the scenario as written; "thesis" runs the
+#: thesis's algorithm as written (:data:`THESIS_VARIANT`).
+VARIANTS = ("default", "thesis")
+
+#: Where our default departs from the thesis's algorithm as written, with the thesis's value
+#: (docs/thesis.md, "The thesis's algorithm as written"): ch. 8 planned around the detected
+#: obstacles as if they stood still (Eq. 5.13 with u = 0); the nMPC costs (Eq. 6.44, 6.48) have
+#: no direction-of-travel rule and no acceleration weight; ch. 6 ran with input noise uniform
+#: ±5 % of the limits and pose noise N(0, (0.03 m, 0.03 m, 0.04 rad)) (§6.2.1, §6.5.1).
+THESIS_VARIANT: Mapping[str, Any] = MappingProxyType({
+    "pipeline.planning.use_obstacle_velocities": False,
+    "pipeline.control.nmpc_velocity.travel_direction": False,
+    "pipeline.control.nmpc_position.travel_direction": False,
+    "pipeline.control.nmpc_velocity.accel_weight": 0.0,
+    "pipeline.control.nmpc_position.accel_weight": 0.0,
+    "sim.noise.input_frac": 0.05,
+    "sim.noise.pose_std": (0.03, 0.03, 0.04),
+})
+
+
+def _apply_variant(doc: Dict[str, Any], set_keys: Iterable[str], where: str) -> None:
+    """Apply the document's ``variant`` to ``doc`` (after its ``--set``s, which name
+    ``set_keys``): "thesis" writes :data:`THESIS_VARIANT` over the document except the keys
+    explicitly set, which are recorded in ``variant_kept`` so that the resolved tree (a run's
+    ``config.toml``) loads back to the same values."""
+    variant = doc.get("variant", "default")
+    if variant != "thesis":  # "default" changes nothing; a bad value is the schema's to name
+        return
+    kept = doc.get("variant_kept", [])
+    if not isinstance(kept, (list, tuple)) or not all(k in THESIS_VARIANT for k in kept):
+        raise ScenarioError(f"{where}: variant_kept: expected keys of the thesis variant "
+                            f"({', '.join(THESIS_VARIANT)}), got {kept!r}")
+    keep = set(kept) | (set(set_keys) & set(THESIS_VARIANT))
+    for key, value in THESIS_VARIANT.items():
+        if key not in keep:
+            apply_override(doc, key, list(value) if isinstance(value, tuple) else value, where)
+    if keep:
+        doc["variant_kept"] = sorted(keep)
 
 
 @dataclass(frozen=True)
@@ -177,6 +221,16 @@ class ScenarioConfig:
     duration_s: float = field(default=30.0, metadata={"range": "(0, 86400]",
                                                       "doc": "simulated time (s)"})
     seed: int = field(default=0, metadata={"range": "[0, inf)", "doc": "episode seed"})
+    variant: str = field(default="default", metadata={
+        "choices": VARIANTS,
+        "doc": "default: the scenario as written; thesis: the thesis's algorithm as written "
+               "(static obstacles to the planner, no direction-of-travel rule, no acceleration "
+               "weight, the ch. 6 noise; experiments.config.THESIS_VARIANT, docs/thesis.md) "
+               "applied over the file, explicit --set keys winning"})
+    variant_kept: Tuple[str, ...] = field(default=(), metadata={
+        "used_when": ("variant", ("thesis",)),
+        "doc": "keys of the thesis variant set explicitly (--set) and kept at their own value; "
+               "filled in on load so that a run's config.toml loads back the same"})
     robot: RobotSpec = field(default_factory=RobotSpec)
     target: Optional[PedestrianSpec] = None
     goal: Optional[GoalSpec] = None
@@ -323,8 +377,10 @@ def load_scenario(path: Path, overrides: Iterable[Tuple[str, Any]] = ()) -> Scen
     """Read and validate a scenario file, with dotted-key ``overrides`` applied first (``--set``);
     every problem is a ``ScenarioError``."""
     data = read_toml(path, "scenario")
+    overrides = list(overrides)
     for key, value in overrides:
         apply_override(data, key, value, f"{path} (--set {key})")
+    _apply_variant(data, [k for k, _ in overrides], str(path))
     return parse_scenario(data, str(path))
 
 
@@ -335,6 +391,7 @@ def with_overrides(scenario: ScenarioConfig, overrides: Dict[str, Any],
     where = where or scenario.source
     for key, value in overrides.items():
         apply_override(doc, key, value, where)
+    _apply_variant(doc, overrides, where)
     return parse_scenario(doc, where)
 
 

@@ -16,7 +16,7 @@ from typing import Any, Dict, Iterator, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
-__all__ = ["ROWS", "Row", "row_numbers", "run_rows"]
+__all__ = ["LITERAL_ROWS", "ROWS", "Row", "row_numbers", "run_rows"]
 
 #: commanded v below this counts as driving backwards (docs/thesis.md: "backwards")
 BACKWARDS_MPS = -0.05
@@ -91,6 +91,17 @@ ROWS: Dict[str, Row] = {
     "8.2_test2": Row("thesis_ch8_detected_target_test2"),
     "demo": Row("demo_crowd_follow", seeds=(0, 1, 2)),
 }
+
+#: The rows measured again with the thesis's algorithm as written (``variant = "thesis"``,
+#: :data:`experiments.config.THESIS_VARIANT`): ``<row>_literal``, the row's overrides kept.
+LITERAL_ROWS = ("6.4.1_test1", "6.4.1_test2", "6.4.1_test3", "6.5.1_test1", "6.5.1_test2",
+                "6.5.1_test3", "6.5.1_test4", "6.6.1_test1", "6.6.1_test2", "8.1_test1",
+                "8.1_test2", "8.1_test3", "8.1_test4", "8.1_test5", "8.2_test1", "8.2_test2",
+                "demo")
+ROWS.update({f"{name}_literal": Row(ROWS[name].scenario,
+                                    ROWS[name].overrides + (("variant", "thesis"),),
+                                    ROWS[name].seeds)
+             for name in LITERAL_ROWS})
 
 
 def row_numbers(metrics: Mapping[str, Any], traj: Mapping[str, np.ndarray]) -> Dict[str, float]:
