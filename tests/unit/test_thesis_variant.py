@@ -2,6 +2,7 @@
 (experiments.config.THESIS_VARIANT applied over the file, explicit --set keys winning),
 "default" runs the scenario as written; and the shipped scenarios that state it."""
 
+import math
 from pathlib import Path
 
 import pytest
@@ -122,3 +123,11 @@ def test_literal_rows_are_the_rows_with_the_thesis_variant():
         assert ("variant", "thesis") in row.overrides
 
 
+
+
+def test_demo_starts_facing_its_target():
+    sc = load_scenario(resolve_scenario("demo_crowd_follow"))
+    x, y, theta = sc.robot.start
+    tx, ty = sc.target.start
+    bearing = math.atan2(ty - y, tx - x)
+    assert abs(math.remainder(theta - bearing, 2 * math.pi)) < 0.01
