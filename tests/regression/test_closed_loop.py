@@ -48,7 +48,8 @@ CASES = {
     # with the footprint speed governor the scenario turns on (without it seed 1 made 2 contacts,
     # both at fault: the robot drove into a crosser)
     "crowd_density_0.15": dict(collisions=0, jerk=61.0, goal_by_s=30.0),
-    # measured: mean 0.53-0.57, p95 1.80-1.81, jerk 51-60, min clearance 0.015-0.29 m
+    # measured (starting facing the target): mean 0.43-0.48, p95 1.78-1.79, jerk 60,
+    # min clearance 0.19-1.13 m
     "demo_crowd_follow": dict(collisions=0, mean=0.8, p95=2.4, jerk=61.0),
 }
 
