@@ -94,8 +94,10 @@ ROWS: Dict[str, Row] = {
 
 #: The rows measured again with the thesis's algorithm as written (``variant = "thesis"``,
 #: :data:`experiments.config.THESIS_VARIANT`): ``<row>_literal``, the row's overrides kept.
-LITERAL_ROWS = ("6.4.1_test1", "6.4.1_test2", "6.4.1_test3", "6.5.1_test1", "6.5.1_test2",
-                "6.5.1_test3", "6.5.1_test4", "6.6.1_test1", "6.6.1_test2", "8.1_test1",
+LITERAL_ROWS = ("6.4.1_test1", "6.4.1_test2", "6.4.1_test3", "6.5.1_test1",
+                "6.5.1_test1_eq_6_63", "6.5.1_test1_jerk", "6.5.1_test1_jerk_applied",
+                "6.5.1_test2", "6.5.1_test3", "6.5.1_test4", "6.6.1_test1", "6.6.1_test2",
+                "6.6.1_test3", "6.6.1_test4_eps0.05", "6.6.1_test4_eps0.1", "8.1_test1",
                 "8.1_test2", "8.1_test3", "8.1_test4", "8.1_test5", "8.2_test1", "8.2_test2",
                 "demo")
 ROWS.update({f"{name}_literal": Row(ROWS[name].scenario,
