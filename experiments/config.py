@@ -5,8 +5,8 @@ A scenario file holds only what differs from the defaults beside the code.  Top-
 ``[[pedestrians]]``, ``[[obstacles]]``, ``[crowd]``, ``[pipeline]`` (``pipeline.stack.StackConfig``),
 ``[sim]`` (``physics``, ``lidar``, ``noise``, ``people_detector``), ``[faults]``, ``[render]`` and
 ``[metrics]``, and ``variant`` (:data:`VARIANTS`: "thesis" applies :data:`THESIS_VARIANT` on top
-of the file, explicit ``--set``s still winning).  One walker (:mod:`experiments.schema`) converts every table by its dataclass;
-unknown keys, wrong types, non-finite and out-of-range values raise ``ScenarioError`` naming the
+of the file, explicit ``--set``s still winning).  One walker (:mod:`experiments.schema`)
+converts every table by its dataclass; unknown keys, wrong types, non-finite and out-of-range values raise ``ScenarioError`` naming the
 file and the dotted key.  ``to_toml(scenario)`` writes the resolved tree (every default filled in;
 a run folder's ``config.toml``), which loads back to an equal tree.
 
@@ -17,6 +17,7 @@ from them when the tree is built (:func:`derive_pipeline`).
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -106,7 +107,8 @@ def _apply_variant(doc: Dict[str, Any], set_keys: Iterable[str], where: str) -> 
     if variant != "thesis":  # "default" changes nothing; a bad value is the schema's to name
         return
     kept = doc.get("variant_kept", [])
-    if not isinstance(kept, (list, tuple)) or not all(k in THESIS_VARIANT for k in kept):
+    if not isinstance(kept, (list, tuple)) or not all(
+            isinstance(k, str) and k in THESIS_VARIANT for k in kept):
         raise ScenarioError(f"{where}: variant_kept: expected keys of the thesis variant "
                             f"({', '.join(THESIS_VARIANT)}), got {kept!r}")
     keep = set(kept) | (set(set_keys) & set(THESIS_VARIANT))
@@ -354,12 +356,16 @@ def _check_scenario(sc: ScenarioConfig, source: str) -> None:
     _check_start(sc, source)
 
 
-def parse_scenario(data: Dict[str, Any], source: str) -> ScenarioConfig:
-    """Validate a parsed TOML document and build the whole scenario tree."""
+def parse_scenario(data: Dict[str, Any], source: str,
+                   set_keys: Iterable[str] = ()) -> ScenarioConfig:
+    """Validate a parsed TOML document and build the whole scenario tree; its ``variant`` is
+    applied first, the dotted ``set_keys`` (explicit ``--set``s already in ``data``) winning."""
     if not isinstance(data, dict):
         raise ScenarioError(f"{source}: expected a TOML document")
     check_document(data, source)  # bounded depth and key length, whoever built the document
-    data = dict(data)
+    # the thesis variant writes into nested tables: never into the caller's document
+    data = copy.deepcopy(data) if data.get("variant") == "thesis" else dict(data)
+    _apply_variant(data, set_keys, source)
     data.setdefault("name", Path(source).stem)
     peds = data.get("pedestrians")
     if isinstance(peds, list):  # before converting thousands of tables
@@ -380,8 +386,7 @@ def load_scenario(path: Path, overrides: Iterable[Tuple[str, Any]] = ()) -> Scen
     overrides = list(overrides)
     for key, value in overrides:
         apply_override(data, key, value, f"{path} (--set {key})")
-    _apply_variant(data, [k for k, _ in overrides], str(path))
-    return parse_scenario(data, str(path))
+    return parse_scenario(data, str(path), [k for k, _ in overrides])
 
 
 def with_overrides(scenario: ScenarioConfig, overrides: Dict[str, Any],
@@ -391,8 +396,7 @@ def with_overrides(scenario: ScenarioConfig, overrides: Dict[str, Any],
     where = where or scenario.source
     for key, value in overrides.items():
         apply_override(doc, key, value, where)
-    _apply_variant(doc, overrides, where)
-    return parse_scenario(doc, where)
+    return parse_scenario(doc, where, overrides)
 
 
 def to_toml(scenario: ScenarioConfig, header: str = "") -> str:

@@ -131,3 +131,17 @@ def test_demo_starts_facing_its_target():
     tx, ty = sc.target.start
     bearing = math.atan2(ty - y, tx - x)
     assert abs(math.remainder(theta - bearing, 2 * math.pi)) < 0.01
+
+
+def test_a_parsed_document_gets_its_variant_and_stays_unchanged():
+    doc = {"variant": "thesis", "goal": {"position": [3.0, 0.0]}}
+    sc = parse_scenario(doc, "doc.toml")
+    assert _thesis_values(sc) == _expected()
+    assert doc == {"variant": "thesis", "goal": {"position": [3.0, 0.0]}}
+
+
+def test_variant_kept_that_is_not_a_list_of_keys_is_one_clear_error():
+    for bad in ([{}], "accel", [1]):
+        doc = {"variant": "thesis", "variant_kept": bad, "goal": {"position": [3.0, 0.0]}}
+        with pytest.raises(ScenarioError, match=r"doc\.toml: variant_kept: expected keys"):
+            parse_scenario(doc, "doc.toml")
