@@ -299,7 +299,6 @@ class Episode:
             out["counterfactual"] = counterfactual_summary(sc, self.seed, np.asarray(self.peds_log))
         return out
 
-
     def group_intrusion(self) -> Dict[str, Any]:
         """``social.group_intrusion_s`` / ``group_intrusions`` of the steps run so far: the robot's
         footprint inside a crowd group's space (``experiments.social_metrics``)."""
@@ -309,7 +308,7 @@ class Episode:
             if groups is not None and np.any(groups >= 0):
                 gid[np.asarray(mdl.indices)] = np.where(groups >= 0, groups + gid.max() + 1, -1)
         steps = min(len(self.peds_log), len(self.metrics.pose))
-        n_groups = int(gid.max()) + 1
+        n_groups = int(gid.max()) + 1 if gid.size else 0  # a world without people has no group
         inside = np.zeros((steps, n_groups), bool)
         if n_groups:
             for t in range(steps):

@@ -232,3 +232,16 @@ def test_the_groups_scenario_runs_and_reports_group_intrusion(tmp_path):
     social = json.loads((run / "metrics.json").read_text())["social"]
     assert math.isfinite(social["group_intrusion_s"]) and social["group_intrusion_s"] >= 0.0
     assert isinstance(social["group_intrusions"], int)
+
+
+def test_a_world_without_people_reports_no_group_intrusion(tmp_path):
+    # The thesis's static-ellipse scenario has no pedestrian at all: the group metric is zero,
+    # not an error at the end of the run.
+    from experiments.config import load_scenario, resolve_scenario
+    from experiments.runner import run_episode
+
+    sc = load_scenario(resolve_scenario("thesis_ch6_static_ellipses"), [("duration_s", 0.5)])
+    res = run_episode(sc, seed=0, out_dir=tmp_path / "run", video=False, rerun=False,
+                      progress=False)
+    assert res.metrics["social"]["group_intrusion_s"] == 0.0
+    assert res.metrics["social"]["group_intrusions"] == 0
