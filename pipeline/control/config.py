@@ -62,7 +62,46 @@ GAIN_SETS = {
 
 
 @dataclass(frozen=True)
-class NmpcVelocityConfig:
+class DirectionRuleConfig:
+    """The direction-of-travel rule's parameters (``pipeline.control.references``), one
+    definition for both nMPC forms; each form has its own ``travel_direction`` switch."""
+
+    direction_trigger_rad: float = field(
+        default=2.356,
+        metadata={
+            "used_when": ("travel_direction", (True,)),
+            "doc": "facing further than this from θ_ref counts as facing away (rad; 3π/4)",
+            "range": "[0, 3.1416]",
+        },
+    )
+    direction_margin_rad: float = field(
+        default=0.2,
+        metadata={
+            "used_when": ("travel_direction", (True,)),
+            "doc": "band around ±π/2 from θ_ref in which the DS implies no direction (rad)",
+            "range": "[0, 3.1416]",
+        },
+    )
+    direction_reversing_mps: float = field(
+        default=0.05,
+        metadata={
+            "used_when": ("travel_direction", (True,)),
+            "doc": "v below minus this counts as reversing (m/s)",
+            "range": "[0, 10]",
+        },
+    )
+    direction_reversing_s: float = field(
+        default=3.0,
+        metadata={
+            "used_when": ("travel_direction", (True,)),
+            "doc": "reversing while facing away this long makes the robot turn round (s)",
+            "range": "[0, 600]",
+        },
+    )
+
+
+@dataclass(frozen=True)
+class NmpcVelocityConfig(DirectionRuleConfig):
     """nMPC velocity control (§6.5, Eq. 6.46–6.61).
 
     ``heading``: "velocity" (Eq. 6.49), "target" (Eq. 6.50, uses
@@ -157,42 +196,10 @@ class NmpcVelocityConfig:
             "doc": "choose forward travel on a cold start and turn round after long reversals (ours; false: the literal thesis cost)"
         },
     )
-    direction_trigger_rad: float = field(
-        default=2.356,
-        metadata={
-            "used_when": ("travel_direction", (True,)),
-            "doc": "facing further than this from θ_ref counts as facing away (rad; 3π/4)",
-            "range": "[0, 3.1416]",
-        },
-    )
-    direction_margin_rad: float = field(
-        default=0.2,
-        metadata={
-            "used_when": ("travel_direction", (True,)),
-            "doc": "band around ±π/2 from θ_ref in which the DS implies no direction (rad)",
-            "range": "[0, 3.1416]",
-        },
-    )
-    direction_reversing_mps: float = field(
-        default=0.05,
-        metadata={
-            "used_when": ("travel_direction", (True,)),
-            "doc": "v below minus this counts as reversing (m/s)",
-            "range": "[0, 10]",
-        },
-    )
-    direction_reversing_s: float = field(
-        default=3.0,
-        metadata={
-            "used_when": ("travel_direction", (True,)),
-            "doc": "reversing while facing away this long makes the robot turn round (s)",
-            "range": "[0, 600]",
-        },
-    )
 
 
 @dataclass(frozen=True)
-class NmpcPositionConfig:
+class NmpcPositionConfig(DirectionRuleConfig):
     """nMPC position control (§6.4, Eq. 6.28–6.42, Q = diag(10, 10, 0.1), R = 0: Eq. 6.44–6.45).
 
     Reference (Eq. 6.31–6.32): the thesis uses one pose ``ξ + dt·ξ̇`` for the whole horizon.  With
@@ -268,38 +275,6 @@ class NmpcPositionConfig:
         metadata={
             "doc": "the velocity form's direction-of-travel rule (nmpc_velocity.travel_direction): forward on a cold start, "
             "turn round after long reversals (ours; off by default so §6.4's scenarios stay as measured)"
-        },
-    )
-    direction_trigger_rad: float = field(
-        default=2.356,
-        metadata={
-            "used_when": ("travel_direction", (True,)),
-            "doc": "facing further than this from θ_ref counts as facing away (rad; 3π/4)",
-            "range": "[0, 3.1416]",
-        },
-    )
-    direction_margin_rad: float = field(
-        default=0.2,
-        metadata={
-            "used_when": ("travel_direction", (True,)),
-            "doc": "band around ±π/2 from θ_ref in which the DS implies no direction (rad)",
-            "range": "[0, 3.1416]",
-        },
-    )
-    direction_reversing_mps: float = field(
-        default=0.05,
-        metadata={
-            "used_when": ("travel_direction", (True,)),
-            "doc": "v below minus this counts as reversing (m/s)",
-            "range": "[0, 10]",
-        },
-    )
-    direction_reversing_s: float = field(
-        default=3.0,
-        metadata={
-            "used_when": ("travel_direction", (True,)),
-            "doc": "reversing while facing away this long makes the robot turn round (s)",
-            "range": "[0, 600]",
         },
     )
 
