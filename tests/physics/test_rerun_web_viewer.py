@@ -58,6 +58,15 @@ def _browser() -> str:
     return exe
 
 
+#: Pedestrian-coloured pixels that show people drawn: the map shows the whole crowd; the 3-D view
+#: opens framed on Qolo, so only the one or two people near it are in view.
+SEEN_PIXELS = {"map": 300, "3d": 100}
+
+
+def _seen_enough(seen: dict) -> bool:
+    return bool(seen) and all(seen[k] > n for k, n in SEEN_PIXELS.items())
+
+
 def _content(png: bytes) -> dict:
     """Pedestrian-coloured pixels in the map (upper left) and the 3-D view (upper right)."""
     from PIL import Image
@@ -104,7 +113,7 @@ async def _screenshot(browser: str, url: str, user_dir: Path, deadline_s: float)
                 await asyncio.sleep(3.0)
                 png = base64.b64decode((await call("Page.captureScreenshot", format="png"))["data"])
                 seen = _content(png)
-                if min(seen.values()) > 300:
+                if _seen_enough(seen):
                     await asyncio.sleep(3.0)  # let late errors reach the console
                     png = base64.b64decode((await call("Page.captureScreenshot", format="png"))["data"])
                     break
@@ -178,6 +187,6 @@ def test_web_viewer_shows_map_and_3d_view_without_error(tmp_path):
     finally:
         _stop(server)
     (tmp_path / "viewer.png").write_bytes(png)
-    assert seen["map"] > 300 and seen["3d"] > 300, seen  # pedestrians drawn in both views
+    assert _seen_enough(seen), seen  # pedestrians drawn in both views
     assert [u for u in _failed_requests(events) if _is_local(u)] == []  # viewer and data loaded
     assert _errors(events) == []
