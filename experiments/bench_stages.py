@@ -255,7 +255,7 @@ def bench_sim(cfg: BenchConfig, res: Dict[str, Any], rates: Dict[str, Any], skip
 def _bench_render(world, cfg: BenchConfig, rates: Dict[str, Any], skipped: Dict[str, str]) -> None:
     key = "render.fps.640x480"
     try:
-        from sim.config import RenderConfig
+        from sim.render_config import RenderConfig
         from sim.render import Renderer
 
         r = Renderer(world.model, RenderConfig(width=640, height=480))

@@ -43,7 +43,6 @@ from sim.config import (
     NoiseConfig,
     ObstacleSpec,
     PhysicsConfig,
-    RenderConfig,
     RobotSpec,
     WorldSpec,
 )
@@ -52,6 +51,7 @@ from sim.crowd.replay import dataset_path, load_trajectories
 from sim.crowd.spawn import MAX_CROWD_PEOPLE, CrowdSpec, crowd_count
 from sim.pedestrians import PedestrianSpec
 from sim.people_detector import PeopleDetectorConfig
+from sim.render_config import RenderConfig
 
 __all__ = [
     "ScenarioConfig",

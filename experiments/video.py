@@ -16,7 +16,7 @@ from PIL import Image, ImageDraw
 
 from experiments.map_view import FrameState, MapView, font
 from experiments.media import VideoStream
-from sim.config import RenderConfig
+from sim.render_config import RenderConfig
 
 __all__ = ["VideoComposer", "frame_state", "panel_sizes", "open_video", "HUD_BOX"]
 

@@ -21,7 +21,7 @@ import mujoco
 import numpy as np
 
 from sim import constants as C
-from sim.config import RenderConfig
+from sim.render_config import RenderConfig
 
 __all__ = ["Renderer", "RenderUnavailable", "check_egl", "EGL_PACKAGES", "Visibility"]
 

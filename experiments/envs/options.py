@@ -27,8 +27,8 @@ import numpy as np
 from experiments.config import ScenarioConfig
 from experiments.envs.rewards import RewardConfig
 from experiments.schema import parse_dataclass
-from sim.config import RenderConfig
 from sim.crowd.spawn import CrowdSpec
+from sim.render_config import RenderConfig
 
 __all__ = ["EnvConfig", "make_config", "OBSERVATION_KEYS", "ACTION_MODES", "ACTION_SPACES",
            "SOURCES", "OPTIONS_SOURCE"]

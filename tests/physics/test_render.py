@@ -11,9 +11,10 @@ import pytest
 from experiments.cli import DEMO_SCENARIO
 from experiments.config import list_scenarios, parse_scenario
 from experiments.runner import run_episode
-from sim.config import RenderConfig, WorldSpec
+from sim.config import WorldSpec
 from sim.pedestrians import PedestrianSpec
 from sim.render import Renderer, RenderUnavailable, check_egl
+from sim.render_config import RenderConfig
 from sim.world import World
 
 

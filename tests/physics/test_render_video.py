@@ -13,9 +13,10 @@ from experiments.map_view import COLORS, FrameState
 from experiments.media import read_video
 from experiments.runner import run_episode
 from experiments.video import HUD_BOX, VideoComposer, panel_sizes
-from sim.config import RenderConfig, WorldSpec
+from sim.config import WorldSpec
 from sim.pedestrians import PedestrianSpec
 from sim.render import Renderer, RenderUnavailable, check_egl
+from sim.render_config import RenderConfig
 from sim.world import World
 
 

@@ -4,9 +4,10 @@ import numpy as np
 import pytest
 
 from experiments.media import read_video, write_video
-from sim.config import RenderConfig, WorldSpec
+from sim.config import WorldSpec
 from sim.pedestrians import PedestrianSpec
 from sim.render import Renderer, RenderUnavailable, check_egl
+from sim.render_config import RenderConfig
 from sim.world import World
 
 
