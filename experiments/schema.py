@@ -39,7 +39,7 @@ from typing import Any, Callable, Dict, List, Mapping, Optional, Tuple, Union
 
 __all__ = ["ScenarioError", "CustomTable", "parse_dataclass", "type_name", "shipped_files",
            "resolve_named_file", "read_toml", "to_table", "dumps_toml", "apply_override",
-           "parse_assignment", "reference_rows", "field_doc", "inert_reason", "settable_fields",
+           "parse_assignment", "settable_fields",
            "plain", "check_range", "DEFAULT_RANGE", "check_document",
            "read_text_bounded", "read_json", "MAX_FILE_BYTES", "MAX_DEPTH", "MAX_KEY_CHARS"]
 
@@ -476,29 +476,6 @@ def parse_assignment(text: str, where: str = "--set") -> Tuple[str, Any]:
 
 
 # --------------------------------------------------------------------------- reference
-def _doc_default(f: dataclasses.Field) -> Any:
-    if f.default is not dataclasses.MISSING:
-        return f.default
-    if f.default_factory is not dataclasses.MISSING:  # type: ignore[misc]
-        return f.default_factory()  # type: ignore[misc]
-    return None
-
-
-def _inner_dataclass(tp: Any) -> Optional[type]:
-    """The dataclass a field holds (directly, Optional, or as a tuple of tables)."""
-    if isinstance(tp, type) and issubclass(tp, CustomTable):
-        return None
-    if dataclasses.is_dataclass(tp):
-        return tp
-    origin = typing.get_origin(tp)
-    if origin in (Union, types.UnionType, tuple, Tuple):
-        for a in typing.get_args(tp):
-            d = _inner_dataclass(a)
-            if d is not None:
-                return d
-    return None
-
-
 def settable_fields(cls: type) -> List[dataclasses.Field]:
     """The fields of ``cls`` a file sets (neither internal nor derived)."""
     return _settable(cls)
@@ -508,84 +485,6 @@ def plain(value: Any) -> Any:
     """The TOML form of a configuration value (tables as dicts, tuples as lists)."""
     return _plain(value)
 
-
-def field_doc(f: dataclasses.Field, inherited: Tuple[str, ...] = ()) -> str:
-    """A field's meaning for the reference: its ``metadata["doc"]``, and when ``used_when``
-    (its own, or ``inherited`` from the tables above it) limits where it is read,
-    "(read only with ...)"."""
-    conds = (*inherited, *_condition_texts(f))
-    note = f" (read only with {' and '.join(conds)})" if conds else ""
-    return str(f.metadata.get("doc", "")) + note
-
-
-def _conditions(f: dataclasses.Field) -> List[Tuple[str, Tuple[Any, ...]]]:
-    """``metadata["used_when"]``: one ``(name, values)`` pair or a tuple of them (all must hold)."""
-    when = f.metadata.get("used_when")
-    if not when:
-        return []
-    return [when] if isinstance(when[0], str) else list(when)
-
-
-def _shown(value: Any) -> str:
-    """A selector value as the reference writes it: strings bare, others as TOML."""
-    return "none" if value is None else value if isinstance(value, str) else _scalar(value)
-
-
-def _condition_texts(f: dataclasses.Field) -> Tuple[str, ...]:
-    return tuple(f"{name} = {' or '.join(map(_shown, values))}" for name, values in _conditions(f))
-
-
-def inert_reason(f: dataclasses.Field, tables: List[Any]) -> Optional[str]:
-    """Why field ``f`` of ``tables[0]`` is not read in this configuration, or ``None``.
-
-    ``metadata["used_when"]``: ``(name, values)`` pairs; the field (or the whole sub-table) is
-    read only when the field ``name`` of the nearest enclosing table that has one (``tables``:
-    the table holding ``f``, then its parents) holds one of ``values``: e.g. the parameters of a
-    non-selected detector, controller, motion model or obstacle shape.
-    """
-    for name, values in _conditions(f):
-        owner = next((t for t in tables if any(g.name == name for g in dataclasses.fields(t))),
-                     None)
-        if owner is None:
-            raise ValueError(f"used_when of {f.name}: no enclosing table has a field {name!r}")
-        current = getattr(owner, name)
-        if current not in values:
-            return (f"{name} = {_shown(current)}: read only with {name} = "
-                    f"{' or '.join(map(_shown, values))}")
-    return None
-
-
-def reference_rows(cls: type, prefix: str = "",
-                   inherited: Tuple[str, ...] = ()) -> List[Dict[str, str]]:
-    """One row per settable leaf key of ``cls``: key, type, default, range, meaning.
-
-    Everything comes from the fields' metadata (``doc``, ``range``, ``choices``, ``pattern_doc``,
-    ``used_when``) and defaults; the default is written as TOML would write it.
-    """
-    rows: List[Dict[str, str]] = []
-    hints = _type_hints(cls)
-    for f in _settable(cls):
-        key = f"{prefix}{f.name}"
-        tp = hints[f.name]
-        sub = _inner_dataclass(tp)
-        if sub is not None:
-            is_array = typing.get_origin(tp) in (tuple, Tuple)
-            # a table read only under a condition: each of its keys says so
-            rows.extend(reference_rows(sub, f"{key}[]." if is_array else f"{key}.",
-                                       (*inherited, *_condition_texts(f))))
-            continue
-        default = _doc_default(f)
-        rng = f.metadata.get("range") or (
-            ", ".join(map(_shown, f.metadata["choices"])) if "choices" in f.metadata else "") or (
-            DEFAULT_RANGE if _is_numeric(tp) else "") or (
-            f.metadata.get("pattern_doc", "") if "pattern" in f.metadata else "")
-        if isinstance(tp, type) and issubclass(tp, CustomTable):
-            shown = "{}"
-        else:
-            shown = "none" if default is None else _scalar(_plain(default))
-        rows.append({"key": key, "type": type_name(tp), "default": shown, "range": rng,
-                     "meaning": field_doc(f, inherited)})
-    return rows
 
 
 # --------------------------------------------------------------------------- files

@@ -15,16 +15,14 @@ import numpy as np
 import pytest
 
 from experiments.config import ScenarioConfig, list_scenarios, load_scenario, with_overrides
-from experiments.reference import inert_keys, leaf_keys, reference_markdown
-from experiments.schema import (
-    ScenarioError,
+from experiments.reference import (
     _inner_dataclass,
-    check_range,
-    plain,
+    inert_keys,
+    leaf_keys,
+    reference_markdown,
     reference_rows,
-    settable_fields,
-    to_table,
 )
+from experiments.schema import ScenarioError, check_range, plain, settable_fields, to_table
 from experiments.wiring import build_detector, build_policy
 
 SCENARIO = "demo_crowd_follow"
